@@ -1,0 +1,159 @@
+"""Exceptions of prru_pin: one base class, values kept as attributes.
+
+Every error raised on bad user input or on a solver failure derives from :class:`PrruError`, so a
+caller (and the CLI) can catch the package's errors without catching programming errors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+class PrruError(Exception):
+    """Base class of every error raised by prru_pin."""
+
+
+class UrdfError(PrruError):
+    """A URDF or xacro source is missing, malformed, or breaks the declarations of prru_pin.
+
+    Attributes:
+        source: the file (or a short description of the string) that was read.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, source: str, reason: str):
+        self.source = str(source)
+        self.reason = reason
+        super().__init__(f"{self.source}: {reason}")
+
+
+class UnknownNameError(PrruError):
+    """A joint, frame or parameter name that the model does not have.
+
+    Attributes:
+        kind: what was looked up ("frame", "joint", "parameter", ...).
+        name: the name given.
+        valid: the valid names.
+    """
+
+    def __init__(self, kind: str, name: str, valid: Sequence[str]):
+        self.kind = kind
+        self.name = name
+        self.valid = tuple(valid)
+        shown = ", ".join(self.valid[:20]) + (", ..." if len(self.valid) > 20 else "")
+        super().__init__(f"unknown {kind} {name!r}; valid: {shown}")
+
+
+class InvalidValueError(PrruError):
+    """A value given by the user is out of its valid range or of the wrong shape.
+
+    Attributes:
+        name: the quantity.
+        value: the value given.
+        valid: a description of the valid values.
+    """
+
+    def __init__(self, name: str, value: object, valid: str):
+        self.name = name
+        self.value = value
+        self.valid = valid
+        super().__init__(f"{name} = {value!r} is invalid; expected {valid}")
+
+
+class ActuatorLimitError(PrruError):
+    """Actuator positions outside their limits.
+
+    Attributes:
+        joint: the first offending actuated joint.
+        value: its value [m or rad].
+        lower, upper: its limits [m or rad].
+    """
+
+    def __init__(self, joint: str, value: float, lower: float, upper: float):
+        self.joint = joint
+        self.value = float(value)
+        self.lower = float(lower)
+        self.upper = float(upper)
+        super().__init__(
+            f"actuator {joint} = {self.value:.6g} is outside its limits "
+            f"[{self.lower:.6g}, {self.upper:.6g}]"
+        )
+
+
+class ConvergenceError(PrruError):
+    """A numerical solve (loop closure, inverse kinematics, identification) did not converge.
+
+    Attributes:
+        what: the problem that was solved.
+        residual: the final residual norm (inf-norm, SI units) reached.
+        iterations: the iterations spent.
+        tolerance: the residual that was required.
+    """
+
+    def __init__(self, what: str, residual: float, iterations: int, tolerance: float, hint: str = ""):
+        self.what = what
+        self.residual = float(residual)
+        self.iterations = int(iterations)
+        self.tolerance = float(tolerance)
+        msg = (
+            f"{what} did not converge: residual {self.residual:.3e} > tolerance "
+            f"{self.tolerance:.1e} after {self.iterations} iterations"
+        )
+        super().__init__(msg + (f"; {hint}" if hint else ""))
+
+
+class UnreachablePoseError(ConvergenceError):
+    """An inverse-kinematics target that the manipulator cannot reach (or only outside its limits)."""
+
+
+class AssemblyModeError(PrruError):
+    """The loop-closure solution left the assembly mode (branch) of the initial guess.
+
+    Attributes:
+        det_guess: sign (+1, -1, 0) of the determinant of the passive closure Jacobian at the start.
+        det_solution: the same at the solution.
+    """
+
+    def __init__(self, det_guess: float, det_solution: float):
+        self.det_guess = float(det_guess)
+        self.det_solution = float(det_solution)
+        super().__init__(
+            "the loop-closure solution is on another assembly mode than the guess "
+            f"(sign of det of the passive closure Jacobian {self.det_guess:+.0f} -> "
+            f"{self.det_solution:+.0f}); "
+            "move in smaller steps or start from a configuration on the wanted branch"
+        )
+
+
+class IdentifiabilityError(PrruError):
+    """The data cannot identify the requested parameters.
+
+    Attributes:
+        rank: the numerical rank found.
+        required: the rank that identification needs.
+        directions: readable descriptions of the parameter directions the data cannot see.
+    """
+
+    def __init__(self, rank: int, required: int, directions: Sequence[str]):
+        self.rank = int(rank)
+        self.required = int(required)
+        self.directions = tuple(directions)
+        shown = "; ".join(self.directions[:8]) + ("; ..." if len(self.directions) > 8 else "")
+        super().__init__(
+            f"the poses identify only {self.rank} of {self.required} parameter directions; "
+            f"unseen directions: {shown}"
+        )
+
+
+class MeasurementError(PrruError):
+    """A measurement file or array is malformed.
+
+    Attributes:
+        source: the file or array description.
+        reason: what is wrong, with the offending row or column.
+    """
+
+    def __init__(self, source: str, reason: str):
+        self.source = str(source)
+        self.reason = reason
+        super().__init__(f"{self.source}: {reason}")

@@ -1,0 +1,343 @@
+"""Identifiable parameters of the error model: the POE derivation, analytic, and its numerical check.
+
+Step 1, within a joint: a component ``c`` of ``d_j`` that commutes with the joint's own twist
+``S_j`` (``[S_j, c] = 0``) satisfies ``exp(c) exp(S_j q) = exp(S_j q) exp(c)``, so it can be moved
+past the joint into every placement that the joint carries (child joints, frames): revolute joints
+lose the rotation about and the translation along their axis (2), prismatic joints all translations
+and the rotation about the axis (4).
+
+Step 2, across the loops: a passive joint's coordinate is not measured but solved from the closure,
+so its zero offset ``d_j = S_j delta`` is absorbed at every pose (one direction per passive joint).
+
+Both steps are exact symmetries of the measurement map, so the span of their directions (computed
+here from the model, at no configuration) lies in the null space of the identification Jacobian
+at every pose. A serial chain ends with ``4R + 2P + 6``; a non-overconstrained, fully actuated
+parallel robot with ``6(limbs - 1)`` passive joints gives ``4r + 2p + 6`` over all its joints
+(60 for the 3-PRRU). Position measurement of one point: the measured frame contributes 3, not 6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg
+
+from .error_model import ErrorModel, stacked_jacobian
+from .exceptions import IdentifiabilityError
+
+#: A singular value below this fraction of the largest counts as zero in rank decisions. The
+#: analytic Jacobian's null singular values sit near 1e-15 relative; identifiable ones above 1e-6.
+RANK_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class NullDirection:
+    """One analytic unidentifiable direction.
+
+    Attributes:
+        joint: the joint it comes from.
+        step: 1 (commutes with the joint's twist) or 2 (zero offset of a passive joint).
+        component: readable description (``"translation along axis"``, ...).
+        vector: (n,) the direction in parameter space (not normalised).
+    """
+
+    joint: str
+    step: int
+    component: str
+    vector: np.ndarray
+
+
+@dataclass(frozen=True)
+class RemovedParameter:
+    """A parameter left out of the minimal set, and why."""
+
+    name: str
+    joint: str
+    step: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class MinimalParameters:
+    """The minimal (identifiable) parameter set.
+
+    Attributes:
+        indices: (n_min,) indices of the kept parameters in the full vector.
+        names, units: of the kept parameters.
+        removed: the parameters left out, each with the derivation step and reason.
+        null_space: (n, n - n_min) analytic unidentifiable directions (columns).
+        null_directions: their descriptions.
+    """
+
+    indices: np.ndarray
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    removed: tuple[RemovedParameter, ...]
+    null_space: np.ndarray
+    null_directions: tuple[NullDirection, ...]
+
+    @property
+    def n(self) -> int:
+        """Number of minimal parameters."""
+        return len(self.indices)
+
+    def expand(self, minimal: np.ndarray, n_full: int) -> np.ndarray:
+        """Full parameter vector (n_full,) with the minimal values and zeros elsewhere."""
+        full = np.zeros(n_full)
+        full[self.indices] = minimal
+        return full
+
+    def project(self, full: np.ndarray) -> np.ndarray:
+        """Minimal parameters equivalent to a full vector to first order: (n_min,).
+
+        Solves ``full = E_S x + N a`` (kept coordinates plus null directions) for ``x``.
+        """
+        n_full = len(full)
+        basis = np.hstack([np.eye(n_full)[:, self.indices], self.null_space])
+        return np.linalg.solve(basis, full)[: self.n]
+
+
+def _commuting_basis(kind: str, axis: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """Twists (linear, angular) that commute with a joint twist of this kind and axis."""
+    z = np.zeros(3)
+    out = [("translation along axis", np.r_[axis, z]), ("rotation about axis", np.r_[z, axis])]
+    if kind == "prismatic":
+        # all translations commute with a pure translation: add two perpendicular to the axis
+        u = np.linalg.svd(axis[None, :])[2][1:]
+        out += [(f"translation perpendicular to axis ({i + 1})", np.r_[u[i], z]) for i in range(2)]
+    return out
+
+
+def _carried_blocks(em: ErrorModel, jid: int):
+    """Parametrised placements carried directly by joint jid, with how a left factor exp(c) in
+    joint jid's frame maps into each one's parameters: list of (slice, (size, 6) matrix)."""
+    model = em.clm.model
+    out = []
+    closure_a = {c.frame_a_id: em.block(c.frame_b) for c in em.clm.closures}
+    for b in em.blocks:
+        if b.kind == "joint" and model.parents[b.index] == jid:
+            # exp(c) M_k = M_k exp(Ad(M_k^-1) c): cancel with d_k = -Ad(M_k^-1) c
+            out.append((b.slice, -model.jointPlacements[b.index].inverse().action))
+        elif b.kind in ("frame", "point") and model.frames[b.index].parentJoint == jid:
+            jMf = model.frames[b.index].placement
+            if b.kind == "frame":
+                out.append((b.slice, -jMf.inverse().action))
+            else:
+                p = jMf.act(em.reflector)
+                # the point moves by v + w x p in joint axes; cancel in the frame's axes
+                out.append((b.slice, -jMf.rotation.T @ np.hstack([np.eye(3), -pin.skew(p)])))
+    for fid, bblock in closure_a.items():
+        if model.frames[fid].parentJoint == jid:
+            # a moved by exp(-x) (x = Ad(jMa^-1) c) equals b moved by exp(+x)
+            out.append((bblock.slice, model.frames[fid].placement.inverse().action))
+    return out
+
+
+def analytic_null_directions(em: ErrorModel) -> tuple[NullDirection, ...]:
+    """The unidentifiable directions of steps 1 and 2 (see module doc), from the model alone."""
+    clm = em.clm
+    passive = set(clm.passive_joints)
+    out = []
+    for b in em.blocks:
+        if b.kind != "joint":
+            continue
+        kind, axis = clm.joint_kind(b.name), clm.joint_axis(b.name)
+        carried = _carried_blocks(em, b.index)
+        for label, c in _commuting_basis(kind, axis):
+            v = np.zeros(em.n)
+            v[b.slice] = c
+            for sl, mapping in carried:
+                v[sl] += mapping @ c
+            out.append(NullDirection(b.name, 1, label, v))
+        if b.name in passive:
+            v = np.zeros(em.n)
+            S = np.r_[np.zeros(3), axis] if kind == "revolute" else np.r_[axis, np.zeros(3)]
+            v[b.slice] = S
+            out.append(NullDirection(b.name, 2, "zero offset of a passive joint", v))
+    return tuple(out)
+
+
+def minimal_parameters(em: ErrorModel) -> MinimalParameters:
+    """Build the minimal parameter set from the derivation.
+
+    Step 1 removes, per joint, the local components most aligned with its commuting directions
+    (exactly the axis components when the axis is a coordinate axis of the joint frame). Step 2
+    reduces each passive joint's offset direction modulo the step-1 directions and removes the
+    kept component that carries most of it (Gaussian elimination with partial pivoting).
+
+    Returns:
+        The kept parameters and, for each removed one, why.
+    """
+    dirs = analytic_null_directions(em)
+    names = em.names
+    removed: list[RemovedParameter] = []
+    removed_idx: list[int] = []
+    step1 = [d for d in dirs if d.step == 1]
+    # step 1: pivot each commuting direction on its own joint's block
+    for d in step1:
+        sl = em.block(d.joint).slice
+        local = d.vector[sl].copy()
+        # pick the largest entry not yet removed (for an axis-aligned joint: the axis component)
+        for i in np.argsort(-np.abs(local)):
+            if sl.start + i not in removed_idx:
+                break
+        idx = sl.start + int(i)
+        removed_idx.append(idx)
+        removed.append(RemovedParameter(names[idx], d.joint, 1, f"{d.component}: commutes with the joint twist"))
+    N1 = np.column_stack([d.vector for d in step1])
+    rows1 = np.array(removed_idx)
+    # step 2: represent each offset direction modulo span(N1), zero on the step-1 rows
+    reps = []
+    for d in dirs:
+        if d.step != 2:
+            continue
+        alpha = np.linalg.solve(N1[rows1], d.vector[rows1])
+        reps.append((d, d.vector - N1 @ alpha))
+    basis_rows = list(removed_idx)
+    reduced = []
+    for d, r in reps:
+        r = r.copy()
+        for prev_idx, prev in reduced:  # eliminate earlier pivots
+            r -= prev * (r[prev_idx] / prev[prev_idx])
+        r[basis_rows] = 0.0
+        idx = int(np.argmax(np.abs(r)))
+        reduced.append((idx, r))
+        basis_rows.append(idx)
+        removed.append(
+            RemovedParameter(names[idx], d.joint, 2, f"absorbs the zero offset of passive joint {d.joint}")
+        )
+    kept = np.array(sorted(set(range(em.n)) - set(basis_rows)))
+    return MinimalParameters(
+        indices=kept,
+        names=tuple(names[i] for i in kept),
+        units=tuple(em.units[i] for i in kept),
+        removed=tuple(removed),
+        null_space=np.column_stack([d.vector for d in dirs]),
+        null_directions=dirs,
+    )
+
+
+@dataclass(frozen=True)
+class RankStudy:
+    """Numerical check of the derivation over a set of configurations.
+
+    Attributes:
+        n_full: number of full parameters; n_analytic: identifiable count from the derivation;
+        formula: ``4r + 2p + 6`` (pose) or ``4r + 2p + 3`` (position);
+        numeric_rank: numerical rank of the stacked full Jacobian (threshold RANK_RTOL);
+        singular_values: (n_full,) of the stacked full Jacobian (SI units, unscaled);
+        gap_decades: log10(sigma_rank / sigma_rank+1), the drop at the numerical rank;
+        null_space_angle: largest principal angle [rad] between the analytic and numerical null
+            spaces (inf when their dimensions differ);
+        minimal_rank: rank of the stacked minimal Jacobian (full when equal to n_min);
+        minimal_condition: its condition number after scaling each column to unit norm.
+    """
+
+    n_full: int
+    n_analytic: int
+    formula: int
+    numeric_rank: int
+    singular_values: np.ndarray
+    gap_decades: float
+    null_space_angle: float
+    minimal_rank: int
+    minimal_condition: float
+    revolute: int
+    prismatic: int
+
+
+def _rank(sv: np.ndarray) -> int:
+    return int(np.sum(sv > RANK_RTOL * sv[0]))
+
+
+def formula_count(em: ErrorModel) -> tuple[int, int, int]:
+    """(4r + 2p + 6 or + 3 for position, r, p) over all joints of the model."""
+    kinds = [em.clm.joint_kind(b.name) for b in em.blocks if b.kind == "joint"]
+    r, p = kinds.count("revolute"), kinds.count("prismatic")
+    return 4 * r + 2 * p + (6 if em.measure == "pose" else 3), r, p
+
+
+def rank_study(em: ErrorModel, configurations: np.ndarray, minimal: MinimalParameters | None = None) -> RankStudy:
+    """Compare the analytic identifiable set with the numerical rank over configurations.
+
+    Args:
+        em: the error model (nominal).
+        configurations: (m, nq) assembled configurations.
+        minimal: the minimal set (built when None).
+
+    Returns:
+        The study; see :class:`RankStudy`.
+    """
+    minimal = minimal_parameters(em) if minimal is None else minimal
+    J = stacked_jacobian(em, configurations)
+    _, sv, Vt = np.linalg.svd(J, full_matrices=True)
+    sv_full = np.zeros(em.n)
+    sv_full[: len(sv)] = sv
+    rank = _rank(sv_full)
+    gap = float(np.log10(sv_full[rank - 1] / max(sv_full[rank], 1e-300))) if rank < em.n else np.inf
+    null_num = Vt[rank:].T
+    N = minimal.null_space
+    n_analytic = em.n - np.linalg.matrix_rank(N)
+    if null_num.shape[1] == em.n - n_analytic:
+        angle = float(np.max(scipy.linalg.subspace_angles(null_num, N))) if null_num.size else 0.0
+    else:
+        angle = np.inf
+    Jm = J[:, minimal.indices]
+    Jm_scaled = Jm / np.linalg.norm(Jm, axis=0)
+    svm = np.linalg.svd(Jm_scaled, compute_uv=False)
+    formula, r, p = formula_count(em)
+    return RankStudy(
+        n_full=em.n,
+        n_analytic=int(n_analytic),
+        formula=formula,
+        numeric_rank=rank,
+        singular_values=sv_full,
+        gap_decades=gap,
+        null_space_angle=angle,
+        minimal_rank=_rank(svm),
+        minimal_condition=float(svm[0] / svm[-1]),
+        revolute=r,
+        prismatic=p,
+    )
+
+
+def check_identifiable(jacobian: np.ndarray, names: tuple[str, ...]) -> None:
+    """Raise when a stacked (minimal) Jacobian is rank deficient, naming the unseen directions.
+
+    Args:
+        jacobian: (rows, n) stacked Jacobian of the parameters to identify.
+        names: (n,) their names.
+
+    Raises:
+        IdentifiabilityError: numerical rank below n; the message lists, for each null direction,
+            its dominant parameters.
+    """
+    scaled = jacobian / np.maximum(np.linalg.norm(jacobian, axis=0), 1e-300)
+    _, sv, Vt = np.linalg.svd(scaled, full_matrices=True)
+    n = jacobian.shape[1]
+    sv_full = np.zeros(n)
+    sv_full[: len(sv)] = sv
+    rank = _rank(sv_full) if sv_full[0] > 0 else 0
+    if rank == n:
+        return
+    directions = []
+    for v in Vt[rank:]:
+        top = np.argsort(-np.abs(v))[:3]
+        directions.append(" + ".join(f"{v[i]:+.2f} {names[i]}" for i in top if abs(v[i]) > 0.05))
+    raise IdentifiabilityError(rank, n, directions)
+
+
+__all__ = [
+    "RANK_RTOL",
+    "MinimalParameters",
+    "NullDirection",
+    "RankStudy",
+    "RemovedParameter",
+    "analytic_null_directions",
+    "check_identifiable",
+    "formula_count",
+    "minimal_parameters",
+    "rank_study",
+]
