@@ -1,1 +1,93 @@
-"""prru_pin."""
+"""prru_pin: URDF-driven modelling and kinematic calibration of parallel manipulators on Pinocchio.
+
+The flagship is a 3-PRRU parallel manipulator (Kong et al., RCIM 2021); every function works on any
+URDF that follows the package's declarations (transmissions, ``<loop_closure>``, measured frame).
+"""
+
+from .error_model import (
+    ErrorModel,
+    build_error_model,
+    identification_jacobian,
+    simulate_measurement,
+    stacked_jacobian,
+)
+from .exceptions import (
+    ActuatorLimitError,
+    AssemblyModeError,
+    ConvergenceError,
+    IdentifiabilityError,
+    InvalidValueError,
+    MeasurementError,
+    PrruError,
+    UnknownNameError,
+    UnreachablePoseError,
+    UrdfError,
+)
+from .identifiability import (
+    MinimalParameters,
+    RankStudy,
+    analytic_null_directions,
+    check_identifiable,
+    minimal_parameters,
+    rank_study,
+)
+from .kinematics import (
+    Conditioning,
+    ForwardKinematics,
+    InverseKinematics,
+    WorkspaceSamples,
+    closure_jacobian,
+    closure_residual,
+    conditioning,
+    platform_jacobian,
+    pose_components,
+    sample_workspace,
+    solve_closure,
+    solve_forward_kinematics,
+    solve_inverse_kinematics,
+)
+from .model import ClosedLoopModel, LoopClosure, load_model, load_model_from_string, locate_urdf
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ActuatorLimitError",
+    "AssemblyModeError",
+    "ClosedLoopModel",
+    "Conditioning",
+    "ConvergenceError",
+    "ErrorModel",
+    "ForwardKinematics",
+    "IdentifiabilityError",
+    "InvalidValueError",
+    "InverseKinematics",
+    "LoopClosure",
+    "MeasurementError",
+    "MinimalParameters",
+    "PrruError",
+    "RankStudy",
+    "UnknownNameError",
+    "UnreachablePoseError",
+    "UrdfError",
+    "WorkspaceSamples",
+    "analytic_null_directions",
+    "build_error_model",
+    "check_identifiable",
+    "closure_jacobian",
+    "closure_residual",
+    "conditioning",
+    "identification_jacobian",
+    "load_model",
+    "load_model_from_string",
+    "locate_urdf",
+    "minimal_parameters",
+    "platform_jacobian",
+    "pose_components",
+    "rank_study",
+    "sample_workspace",
+    "simulate_measurement",
+    "solve_closure",
+    "solve_forward_kinematics",
+    "solve_inverse_kinematics",
+    "stacked_jacobian",
+]

@@ -140,46 +140,42 @@ class ErrorModel:
     def apply(self, params: np.ndarray) -> ClosedLoopModel:
         """A new closed-loop model with the error parameters applied (the nominal one is kept).
 
+        A point block (position measure) moves the measured frame by ``(x, y, z)`` in its own axes,
+        which moves the reflector point by the same vector: the whole calibrated robot then lives
+        in the Pinocchio model (and in an exported URDF).
+
         Args:
             params: (n,) [m, rad] full parameter vector.
 
         Returns:
             The perturbed model; its ``q_home`` is the nominal home closed on the new model.
-            The reflector point (position measure) is not part of a Pinocchio model: see
-            :meth:`reflector_point`.
         """
         p = self.check_parameters(params)
         model = pin.Model(self.clm.model)
         for b in self.blocks:
             if b.kind == "joint":
                 model.jointPlacements[b.index] = model.jointPlacements[b.index] * pin.exp6(p[b.slice])
-            elif b.kind == "frame":
-                frame = model.frames[b.index]
+                continue
+            frame = model.frames[b.index]
+            if b.kind == "frame":
                 frame.placement = frame.placement * pin.exp6(p[b.slice])
-                model.frames[b.index] = frame
+            else:
+                frame.placement = frame.placement * pin.SE3(np.eye(3), p[b.slice])
+            model.frames[b.index] = frame
         clm = dataclasses.replace(self.clm, model=model, q_home=self.clm.q_home.copy())
         clm.q_home = solve_closure(clm, self.clm.q_home).q
         return clm
 
-    def reflector_point(self, params: np.ndarray) -> np.ndarray:
-        """(3,) [m] reflector point in the measured frame under ``params`` (position measure)."""
-        p = self.check_parameters(params)
-        if self.measure != "position":
-            return np.zeros(3)
-        b = self.blocks[-1]
-        return self.reflector + p[b.slice]
-
-    def measure_pose(self, clm: ClosedLoopModel, fk: ForwardKinematics, params=None) -> np.ndarray:
-        """Predicted measurement of an assembled configuration.
+    def measure_pose(self, fk: ForwardKinematics) -> np.ndarray:
+        """Predicted measurement of an assembled configuration, in ``base``.
 
         Returns:
-            pose: (7,) position [m] and quaternion xyzw of the measured frame in ``base``;
-            position: (3,) [m] the reflector point in ``base``.
+            pose measure: (7,) position [m] and quaternion ``xyzw`` of the measured frame;
+            position measure: (3,) [m] the reflector point.
         """
         if self.measure == "pose":
             return pin.SE3ToXYZQUAT(fk.oMplatform)
-        point = self.reflector if params is None else self.reflector_point(params)
-        return fk.oMplatform.act(point)
+        return fk.oMplatform.act(self.reflector)
 
 
 def build_error_model(
@@ -274,7 +270,7 @@ def identification_jacobian(
         Y_q = Jm
         out_map = None
     else:
-        point = em.reflector if params is None else em.reflector_point(params)
+        point = em.reflector
         R = oMf[fid].rotation
         # point in base = oMf * point: d = R (v + w x point) for a local twist (v, w)
         out_map = R @ np.hstack([np.eye(3), -pin.skew(point)])
@@ -320,7 +316,7 @@ def simulate_measurement(
     """
     clm = em.apply(params) if clm is None else clm
     fk = solve_forward_kinematics(clm, actuators, q_guess, tol=CLOSURE_TOL)
-    return em.measure_pose(clm, fk, params), fk
+    return em.measure_pose(fk), fk
 
 
 __all__ = [

@@ -33,6 +33,8 @@ LOCAL = pin.ReferenceFrame.LOCAL
 WORLD = pin.ReferenceFrame.WORLD
 #: Closure residual required at return of every solve [m and rad, inf-norm].
 CLOSURE_TOL = 1e-12
+#: Closure residual of workspace samples [m and rad]: rounding level, for rank decisions.
+_POLISH_TOL = 1e-14
 #: Names of the pose components that an inverse-kinematics target may prescribe.
 POSE_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
 #: Default inverse-kinematics task of the 3-PRRU (1T2R): height and tilt about x and y.
@@ -494,7 +496,7 @@ class WorkspaceSamples:
 
     Attributes:
         actuators: (n, n_act) [m or rad].
-        q: (n, nq) [m or rad] assembled configurations (closure residual <= 1e-12).
+        q: (n, nq) [m or rad] assembled configurations (closure residual <= 1e-14).
         closure_condition: (n,) condition number of the passive closure Jacobian at each sample.
     """
 
@@ -508,21 +510,22 @@ def sample_workspace(
     n: int,
     *,
     seed: int = 0,
-    half_range: float | np.ndarray = 0.05,
+    half_range: float | np.ndarray | None = None,
     max_condition: float = 1e3,
 ) -> WorkspaceSamples:
     """Sample assembled configurations with actuators uniform in a box around home.
 
     Each sample is solved by forward kinematics with continuation from home (so all samples are on
-    home's assembly mode). Samples whose FK fails or whose closure Jacobian is worse conditioned
-    than ``max_condition`` are redrawn.
+    home's assembly mode) and polished to a closure residual <= 1e-14 (rank decisions on
+    identification Jacobians need the loops closed to rounding level). Samples whose FK fails or
+    whose closure Jacobian is worse conditioned than ``max_condition`` are redrawn.
 
     Args:
         clm: the model.
         n: number of samples.
         seed: seed of ``np.random.default_rng``.
         half_range: half-width of the box around the home actuators [m or rad], scalar or
-            (n_act,); the box is clipped to the actuator limits.
+            (n_act,), clipped to the actuator limits; None uses the whole actuator range.
         max_condition: reject configurations whose closure condition number exceeds it.
 
     Returns:
@@ -537,8 +540,11 @@ def sample_workspace(
     rng = np.random.default_rng(seed)
     home = clm.q_home[clm.actuated_idx]
     lim = clm.actuator_limits
-    lo = np.maximum(home - half_range, lim[:, 0])
-    hi = np.minimum(home + half_range, lim[:, 1])
+    if half_range is None:
+        lo, hi = lim[:, 0], lim[:, 1]
+    else:
+        lo = np.maximum(home - half_range, lim[:, 0])
+        hi = np.minimum(home + half_range, lim[:, 1])
     acts, qs, conds = [], [], []
     draws = 0
     while len(qs) < n:
@@ -550,6 +556,7 @@ def sample_workspace(
         a = rng.uniform(lo, hi)
         try:
             fk = solve_forward_kinematics(clm, a)
+            fk = solve_closure(clm, fk.q, tol=_POLISH_TOL, max_iter=5)
         except (ConvergenceError, AssemblyModeError):
             continue
         cond = conditioning(clm, fk.q).closure_condition
