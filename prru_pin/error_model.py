@@ -163,7 +163,8 @@ class ErrorModel:
                 frame.placement = frame.placement * pin.SE3(np.eye(3), p[b.slice])
             model.frames[b.index] = frame
         clm = dataclasses.replace(self.clm, model=model, q_home=self.clm.q_home.copy())
-        clm.q_home = solve_closure(clm, self.clm.q_home).q
+        if clm.closures:  # a serial (closure-free) model has nothing to close
+            clm.q_home = solve_closure(clm, self.clm.q_home).q
         return clm
 
     def measure_pose(self, fk: ForwardKinematics) -> np.ndarray:
@@ -246,7 +247,11 @@ def identification_jacobian(
         Actuated coordinates are held; passive ones follow the closure.
     """
     model, data = clm.model, clm.data
-    res, G_q = _residual_and_jacobian(clm, q)  # also leaves joint Jacobians and frames at q
+    if clm.closures:
+        _, G_q = _residual_and_jacobian(clm, q)  # also leaves joint Jacobians and frames at q
+    else:  # serial model: no closure equations, every joint is actuated
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
     pas = clm.passive_idx
     n_joint_params = 6 * (model.njoints - 1)
     G_p = np.zeros((clm.n_constraints, em.n))
@@ -275,11 +280,15 @@ def identification_jacobian(
         # point in base = oMf * point: d = R (v + w x point) for a local twist (v, w)
         out_map = R @ np.hstack([np.eye(3), -pin.skew(point)])
         Y_q = Jm
-    # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp
-    _, _, dqp_dp, info = dgesv(G_q[:, pas], -G_p)
-    if info != 0:
-        raise InvalidValueError("configuration", "singular closure", "a non-singular configuration")
-    J = Y_p + Y_q[:, pas] @ dqp_dp
+    J = Y_p
+    if len(pas):
+        # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp
+        _, _, dqp_dp, info = dgesv(G_q[:, pas], -G_p)
+        if info != 0:
+            raise InvalidValueError(
+                "configuration", "singular closure", "a non-singular configuration"
+            )
+        J = Y_p + Y_q[:, pas] @ dqp_dp
     if out_map is not None:
         J = out_map @ J
         J[:, last.slice] += oMf[fid].rotation

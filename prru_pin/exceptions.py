@@ -103,7 +103,11 @@ class ConvergenceError(PrruError):
 
 
 class UnreachablePoseError(ConvergenceError):
-    """An inverse-kinematics target that the manipulator cannot reach (or only outside its limits)."""
+    """An inverse-kinematics target that no assembled configuration reaches.
+
+    A target that is reached only with actuators outside their limits raises
+    :class:`ActuatorLimitError` instead.
+    """
 
 
 class AssemblyModeError(PrruError):
@@ -157,3 +161,15 @@ class MeasurementError(PrruError):
         self.source = str(source)
         self.reason = reason
         super().__init__(f"{self.source}: {reason}")
+
+
+class OutputExistsError(PrruError):
+    """An output file exists already and overwriting it was not allowed.
+
+    Attributes:
+        path: the existing file.
+    """
+
+    def __init__(self, path: str):
+        self.path = str(path)
+        super().__init__(f"{self.path} exists; pass force=True to overwrite it")

@@ -314,7 +314,11 @@ def check_identifiable(jacobian: np.ndarray, names: tuple[str, ...]) -> None:
         IdentifiabilityError: numerical rank below n; the message lists, for each null direction,
             its dominant parameters.
     """
-    scaled = jacobian / np.maximum(np.linalg.norm(jacobian, axis=0), 1e-300)
+    norms = np.linalg.norm(jacobian, axis=0)
+    # columns at rounding level (e.g. a passive revolute's rotation about its own axis) are zero:
+    # scaling them to unit norm would turn rounding noise into fake identifiable directions
+    zero = norms <= RANK_RTOL * norms.max(initial=0.0)  # all columns when the matrix is zero
+    scaled = jacobian / np.where(zero, np.inf, norms)
     _, sv, Vt = np.linalg.svd(scaled, full_matrices=True)
     n = jacobian.shape[1]
     sv_full = np.zeros(n)

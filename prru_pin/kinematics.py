@@ -128,6 +128,8 @@ def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
 
 def _residual(clm: ClosedLoopModel) -> np.ndarray:
     """Residual from the frame placements already in ``clm.data``."""
+    if not clm.closures:
+        return np.zeros(0)
     oMf = clm.data.oMf
     return np.concatenate([pin.log6(oMf[a].actInv(oMf[b])).vector for a, b in clm._closure_frames])
 
@@ -138,6 +140,8 @@ def _residual_and_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndar
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
     oMf = data.oMf
+    if not clm.closures:  # a serial or tree robot: nothing to close
+        return np.zeros(0), np.zeros((0, model.nv))
     res, rows = [], []
     for a, b in clm._closure_frames:
         oMa, oMb = oMf[a], oMf[b]
@@ -176,6 +180,8 @@ def _newton_closure(
     pas = clm.passive_idx
     q = q.copy()
     res, jac = _residual_and_jacobian(clm, q)
+    if not clm.closures:
+        return q, 0.0, 0, 1.0, 1.0
     err = np.abs(res).max()
     lu, piv, step, _ = dgesv(jac[:, pas], -res)
     sign0 = sign = _lu_det_sign(lu, piv)

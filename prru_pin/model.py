@@ -99,8 +99,12 @@ class ClosedLoopModel:
         self.data = self.model.createData()
         # cached because the solvers' inner loops read them (a property lookup costs ~10 us)
         jid = self.model.getJointId
-        self._actuated_idx = np.array([self.model.joints[jid(n)].idx_q for n in self.actuated_joints])
-        self._passive_idx = np.array([self.model.joints[jid(n)].idx_q for n in self.passive_joints])
+        self._actuated_idx = np.array(
+            [self.model.joints[jid(n)].idx_q for n in self.actuated_joints], dtype=int
+        )
+        self._passive_idx = np.array(
+            [self.model.joints[jid(n)].idx_q for n in self.passive_joints], dtype=int
+        )
         self._measured_frame_id = self.model.getFrameId(self.measured_frame, pin.FrameType.BODY)
         idx = self._actuated_idx
         self._actuator_limits = np.column_stack(
@@ -252,12 +256,16 @@ def load_model_from_string(
         raise UrdfError(source, f"Pinocchio could not build the model: {exc}") from exc
 
     movable = [n for n in list(model.names)[1:]]
+    # URDF types of the robot's joints (direct children only: <transmission> also holds <joint>)
+    urdf_types = {j.get("name"): j.get("type") for j in root.findall("joint")}
     for name in movable:
         jmodel = model.joints[model.getJointId(name)]
         try:
             _joint_kind(jmodel)
         except InvalidValueError as exc:
-            raise UrdfError(source, f"joint {name!r}: {exc}") from exc
+            raise UrdfError(
+                source, f"joint {name!r} has URDF type {urdf_types.get(name)!r}: {exc}"
+            ) from exc
 
     actuated = []
     for trans in root.iter("transmission"):

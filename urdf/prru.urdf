@@ -12,7 +12,9 @@
   Conventions (see README, "Conventions"):
   - every joint is 0 at home: the joint origins below place the robot in its home pose;
   - limb i has its own frame at the rail: x radial outward, y tangent, z up (rotation azimuth_i about z);
-    every joint frame of the limb keeps that orientation at home;
+    the P, R1 and R2 frames keep that orientation at home; the U cross (R3, R4 frames) is tilted
+    about the tangent by u_tilt_deg, so that R3 (its x) and R4 (its z) both turn when the platform
+    tilts; limb_end turns back to the limb frame's orientation;
   - the platform hangs from limb 1 (limb1_end = platform_anchor1 -> platform -> platform_anchor2/3);
     limbs 2 and 3 are cut at their ends and closed by the <loop_closure> elements (6-D, frame_a must
     coincide with frame_b in every assembled configuration).
@@ -49,7 +51,7 @@
   <joint name="limb1_r3" type="revolute">
     <parent link="limb1_link2"/>
     <child link="limb1_cross"/>
-    <origin rpy="0 0 0" xyz="-0.17677669529663687 0 0.1767766952966369"/>
+    <origin rpy="0 -1.0471975511965976 0" xyz="-0.17677669529663687 0 0.1767766952966369"/>
     <axis xyz="1 0 0"/>
     <limit effort="0" lower="-3.0" upper="3.0" velocity="10"/>
   </joint>
@@ -60,10 +62,11 @@
     <axis xyz="0 0 1"/>
     <limit effort="0" lower="-3.0" upper="3.0" velocity="10"/>
   </joint>
+  <!-- limb_end takes the limb frame's orientation back (x radial, z up at home) -->
   <joint name="limb1_end_joint" type="fixed">
     <parent link="limb1_link4"/>
     <child link="limb1_end"/>
-    <origin rpy="0 0 0" xyz="0 0 0"/>
+    <origin rpy="0 1.0471975511965976 0" xyz="0 0 0"/>
   </joint>
   <transmission name="limb1_p_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -104,7 +107,7 @@
   <joint name="limb2_r3" type="revolute">
     <parent link="limb2_link2"/>
     <child link="limb2_cross"/>
-    <origin rpy="0 0 0" xyz="-0.17677669529663687 0 0.1767766952966369"/>
+    <origin rpy="0 -1.0471975511965976 0" xyz="-0.17677669529663687 0 0.1767766952966369"/>
     <axis xyz="1 0 0"/>
     <limit effort="0" lower="-3.0" upper="3.0" velocity="10"/>
   </joint>
@@ -115,10 +118,11 @@
     <axis xyz="0 0 1"/>
     <limit effort="0" lower="-3.0" upper="3.0" velocity="10"/>
   </joint>
+  <!-- limb_end takes the limb frame's orientation back (x radial, z up at home) -->
   <joint name="limb2_end_joint" type="fixed">
     <parent link="limb2_link4"/>
     <child link="limb2_end"/>
-    <origin rpy="0 0 0" xyz="0 0 0"/>
+    <origin rpy="0 1.0471975511965976 0" xyz="0 0 0"/>
   </joint>
   <transmission name="limb2_p_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -159,7 +163,7 @@
   <joint name="limb3_r3" type="revolute">
     <parent link="limb3_link2"/>
     <child link="limb3_cross"/>
-    <origin rpy="0 0 0" xyz="-0.17677669529663687 0 0.1767766952966369"/>
+    <origin rpy="0 -1.0471975511965976 0" xyz="-0.17677669529663687 0 0.1767766952966369"/>
     <axis xyz="1 0 0"/>
     <limit effort="0" lower="-3.0" upper="3.0" velocity="10"/>
   </joint>
@@ -170,10 +174,11 @@
     <axis xyz="0 0 1"/>
     <limit effort="0" lower="-3.0" upper="3.0" velocity="10"/>
   </joint>
+  <!-- limb_end takes the limb frame's orientation back (x radial, z up at home) -->
   <joint name="limb3_end_joint" type="fixed">
     <parent link="limb3_link4"/>
     <child link="limb3_end"/>
-    <origin rpy="0 0 0" xyz="0 0 0"/>
+    <origin rpy="0 1.0471975511965976 0" xyz="0 0 0"/>
   </joint>
   <transmission name="limb3_p_transmission">
     <type>transmission_interface/SimpleTransmission</type>

@@ -8,7 +8,9 @@
   Conventions (see README, "Conventions"):
   - every joint is 0 at home: the joint origins below place the robot in its home pose;
   - limb i has its own frame at the rail: x radial outward, y tangent, z up (rotation azimuth_i about z);
-    every joint frame of the limb keeps that orientation at home;
+    the P, R1 and R2 frames keep that orientation at home; the U cross (R3, R4 frames) is tilted
+    about the tangent by u_tilt_deg, so that R3 (its x) and R4 (its z) both turn when the platform
+    tilts; limb_end turns back to the limb frame's orientation;
   - the platform hangs from limb 1 (limb1_end = platform_anchor1 -> platform -> platform_anchor2/3);
     limbs 2 and 3 are cut at their ends and closed by the <loop_closure> elements (6-D, frame_a must
     coincide with frame_b in every assembled configuration).
@@ -27,6 +29,8 @@
   <xacro:property name="platform_radius" value="${p['rail_radius'] + u_radial}"/>
   <xacro:property name="platform_height" value="${p['rail_height'] + u_height}"/>
   <xacro:property name="r_lim" value="${p['passive_limit']}"/>
+  <!-- the U cross is tilted about the limb tangent: R3 = radial rotated up by u_tilt, R4 perpendicular -->
+  <xacro:property name="u_tilt" value="${radians(p['u_tilt_deg'])}"/>
 
   <link name="base"/>
 
@@ -64,21 +68,22 @@
     <joint name="limb${i}_r3" type="revolute">
       <parent link="limb${i}_link2"/>
       <child link="limb${i}_cross"/>
-      <origin xyz="${l2 * cos(a2)} 0 ${l2 * sin(a2)}" rpy="0 0 0"/>
-      <axis xyz="${p['r3_axis']}"/>
+      <origin xyz="${l2 * cos(a2)} 0 ${l2 * sin(a2)}" rpy="0 ${-u_tilt} 0"/>
+      <axis xyz="1 0 0"/>
       <limit lower="${-r_lim}" upper="${r_lim}" effort="0" velocity="10"/>
     </joint>
     <joint name="limb${i}_r4" type="revolute">
       <parent link="limb${i}_cross"/>
       <child link="limb${i}_link4"/>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <axis xyz="${p['r4_axis']}"/>
+      <axis xyz="0 0 1"/>
       <limit lower="${-r_lim}" upper="${r_lim}" effort="0" velocity="10"/>
     </joint>
+    <!-- limb_end takes the limb frame's orientation back (x radial, z up at home) -->
     <joint name="limb${i}_end_joint" type="fixed">
       <parent link="limb${i}_link4"/>
       <child link="limb${i}_end"/>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0 0" rpy="0 ${u_tilt} 0"/>
     </joint>
 
     <transmission name="limb${i}_p_transmission">

@@ -7,8 +7,8 @@ link1_length: 0.25              # R1 -> R2
 link2_length: 0.25              # R2 -> U centre
 link1_angle_deg: 60.0           # home direction of link R1->R2 in the limb plane (0 = radial outward, 90 = up)
 link2_angle_deg: 135.0          # home direction of link R2->U centre
-r3_axis: "1 0 0"                # R3 axis in the limb frame at home (perpendicular to R2 = y)
-r4_axis: "0 0 1"                # R4 axis in the limb frame at home (perpendicular to R3, fixed in the platform)
+u_tilt_deg: 60.0                # R3 axis = radial direction turned up by this angle about the tangent;
+                                # R4 is perpendicular to R3 and to the tangent (fixed in the platform)
 actuator_lower: -0.1            # actuator travel around home [m]
 actuator_upper: 0.1
 passive_limit: 3.0              # |passive joint angle| limit [rad]

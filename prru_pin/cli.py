@@ -1,0 +1,446 @@
+"""Command-line interface ``prru-pin``.
+
+Every subcommand takes ``--urdf PATH`` (default: the shipped 3-PRRU) and most take ``--json`` for
+machine-readable output. Errors of the package end the program with exit code 2 and one line on
+stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from . import calibration as cal
+from .error_model import build_error_model
+from .exceptions import OutputExistsError, PrruError
+from .identifiability import minimal_parameters, rank_study
+from .io import read_measurements, to_json, write_json, write_measurements, write_urdf
+from .kinematics import (
+    DEFAULT_TASK,
+    conditioning,
+    closure_residual,
+    sample_workspace,
+    solve_forward_kinematics,
+    solve_inverse_kinematics,
+)
+from .model import ClosedLoopModel, load_model
+
+
+def _pose_json(oMp: pin.SE3) -> dict:
+    xyzq = pin.SE3ToXYZQUAT(oMp)
+    return {
+        "position": xyzq[:3].tolist(),
+        "quaternion_xyzw": xyzq[3:].tolist(),
+        "rotation_vector": pin.log3(oMp.rotation).tolist(),
+    }
+
+
+def _emit(args, payload: dict, text: str) -> None:
+    print(to_json(payload) if args.json else text)
+
+
+def _load(args) -> ClosedLoopModel:
+    return load_model(args.urdf)
+
+
+def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
+    cells = [[str(c) for c in header]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------- info
+def cmd_info(args) -> int:
+    clm = _load(args)
+    lim = clm.actuator_limits
+    home = clm.q_home
+    cond = conditioning(clm, home)
+    payload = {
+        "urdf": clm.source,
+        "nq": clm.nq,
+        "actuated_joints": list(clm.actuated_joints),
+        "passive_joints": list(clm.passive_joints),
+        "closures": [
+            {"name": c.name, "type": c.type, "frame_a": c.frame_a, "frame_b": c.frame_b}
+            for c in clm.closures
+        ],
+        "measured_frame": clm.measured_frame,
+        "home": {
+            "actuators": home[clm.actuated_idx].tolist(),
+            "q": home.tolist(),
+            "platform": _pose_json(solve_forward_kinematics(clm, home[clm.actuated_idx], home).oMplatform),
+            "closure_condition_number": cond.closure_condition,
+        },
+        "actuator_limits": {n: lim[k].tolist() for k, n in enumerate(clm.actuated_joints)},
+    }
+    joints = list(clm.model.names)[1:]
+    rows = [
+        (n, clm.joint_kind(n), "actuated" if n in clm.actuated_joints else "passive", f"{home[k]:+.6f}")
+        for k, n in enumerate(joints)
+    ]
+    text = "\n".join(
+        [
+            f"urdf: {clm.source}",
+            f"nq: {clm.nq}   measured frame: {clm.measured_frame}",
+            _table(rows, ("joint", "kind", "role", "home")),
+            "closures: " + ", ".join(f"{c.name} ({c.type}: {c.frame_a} = {c.frame_b})" for c in clm.closures),
+            "actuator limits [m]: "
+            + ", ".join(f"{n} [{lo:+.3f}, {hi:+.3f}]" for n, (lo, hi) in zip(clm.actuated_joints, lim, strict=True)),
+            f"closure condition number at home: {cond.closure_condition:.2f}",
+        ]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- fk / ik
+def cmd_fk(args) -> int:
+    clm = _load(args)
+    fk = solve_forward_kinematics(clm, np.array(args.actuators))
+    res = float(np.max(np.abs(closure_residual(clm, fk.q))))
+    cond = conditioning(clm, fk.q)
+    payload = {
+        "actuators": list(args.actuators),
+        "platform": _pose_json(fk.oMplatform),
+        "q": fk.q.tolist(),
+        "joint_names": list(clm.model.names)[1:],
+        "closure_residual": res,
+        "iterations": fk.iterations,
+        "closure_condition_number": cond.closure_condition,
+    }
+    p = fk.oMplatform.translation
+    rv = pin.log3(fk.oMplatform.rotation)
+    text = "\n".join(
+        [
+            "platform pose in base:",
+            f"  position [m]          {p[0]:+.9f} {p[1]:+.9f} {p[2]:+.9f}",
+            f"  rotation vector [rad] {rv[0]:+.9f} {rv[1]:+.9f} {rv[2]:+.9f}",
+            f"closure residual {res:.2e} after {fk.iterations} Newton iterations; "
+            f"closure condition number {cond.closure_condition:.1f}",
+            _table(
+                [(n, f"{v:+.9f}") for n, v in zip(list(clm.model.names)[1:], fk.q, strict=True)],
+                ("joint", "q [m or rad]"),
+            ),
+        ]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def cmd_ik(args) -> int:
+    clm = _load(args)
+    target = np.array([args.z, args.rx, args.ry])
+    ik = solve_inverse_kinematics(clm, target, task=DEFAULT_TASK)
+    payload = {
+        "task": list(DEFAULT_TASK),
+        "target": target.tolist(),
+        "actuators": ik.actuators.tolist(),
+        "platform": _pose_json(ik.oMplatform),
+        "q": ik.q.tolist(),
+        "residual": ik.residual,
+        "iterations": ik.iterations,
+    }
+    p, rv = ik.oMplatform.translation, pin.log3(ik.oMplatform.rotation)
+    text = "\n".join(
+        [
+            f"target z = {args.z:+.6f} m, rx = {args.rx:+.6f} rad, ry = {args.ry:+.6f} rad",
+            _table(
+                [(n, f"{v:+.9f}") for n, v in zip(clm.actuated_joints, ik.actuators, strict=True)],
+                ("actuator", "position [m]"),
+            ),
+            f"parasitic motion: x = {p[0]:+.3e} m, y = {p[1]:+.3e} m, rz = {rv[2]:+.3e} rad",
+            f"residual {ik.residual:.2e} after {ik.iterations} iterations",
+        ]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- identifiability
+def identifiability_payload(clm: ClosedLoopModel, measure: str, poses: int, seed: int, reflector) -> dict:
+    """The identifiability study as plain data (shared by the CLI and the demo)."""
+    em = build_error_model(clm, measure, reflector=reflector)
+    minimal = minimal_parameters(em)
+    ws = sample_workspace(clm, poses, seed=seed)
+    st = rank_study(em, ws.q, minimal)
+    joints = []
+    removed_by_block: dict[str, list] = {}
+    for r in minimal.removed:
+        removed_by_block.setdefault(r.name.split(".")[0], []).append(
+            {"name": r.name, "step": r.step, "reason": r.reason}
+        )
+    kept_by_block: dict[str, list] = {}
+    for n in minimal.names:
+        kept_by_block.setdefault(n.split(".")[0], []).append(n)
+    for b in em.blocks:
+        kind = clm.joint_kind(b.name) if b.kind == "joint" else b.kind
+        joints.append(
+            {
+                "block": b.name,
+                "kind": kind,
+                "kept": kept_by_block.get(b.name, []),
+                "removed": removed_by_block.get(b.name, []),
+            }
+        )
+    return {
+        "urdf": clm.source,
+        "measure": measure,
+        "poses": poses,
+        "parameters_full": st.n_full,
+        "identifiable_formula": st.formula,
+        "identifiable_analytic": st.n_analytic,
+        "identifiable_numeric": st.numeric_rank,
+        "singular_value_gap_decades": st.gap_decades,
+        "null_space_angle_rad": st.null_space_angle,
+        "minimal_rank": st.minimal_rank,
+        "minimal_condition_number": st.minimal_condition,
+        "minimal_condition_scaling": "columns of the stacked minimal Jacobian scaled to unit norm",
+        "revolute": st.revolute,
+        "prismatic": st.prismatic,
+        "singular_values": st.singular_values.tolist(),
+        "blocks": joints,
+        "minimal_parameters": list(minimal.names),
+    }
+
+
+def cmd_identifiability(args) -> int:
+    clm = _load(args)
+    payload = identifiability_payload(clm, args.measure, args.poses, args.seed, args.reflector)
+    rows = []
+    for b in payload["blocks"]:
+        kept = ", ".join(n.split(".")[1] for n in b["kept"]) or "-"
+        removed = "; ".join(f"{r['name'].split('.')[1]} (step {r['step']}: {r['reason']})" for r in b["removed"]) or "-"
+        rows.append((b["block"], b["kind"], kept, removed))
+    sv = payload["singular_values"]
+    k = payload["identifiable_numeric"]
+    text = "\n".join(
+        [
+            _table(rows, ("block", "kind", "kept", "removed (why)")),
+            "",
+            f"measure: {payload['measure']}, {payload['poses']} workspace poses",
+            f"parameters (complete model): {payload['parameters_full']}",
+            f"identifiable: formula 4r+2p+{6 if args.measure == 'pose' else 3} = {payload['identifiable_formula']} "
+            f"(r = {payload['revolute']}, p = {payload['prismatic']}), analytic {payload['identifiable_analytic']}, "
+            f"numeric rank {k}",
+            f"singular values around the rank: s{k} = {sv[k - 1]:.3e}, s{k + 1} = "
+            f"{sv[k] if k < len(sv) else 0.0:.3e} (gap {payload['singular_value_gap_decades']:.2f} decades)",
+            f"largest principal angle analytic vs numerical null space: {payload['null_space_angle_rad']:.2e} rad",
+            f"minimal model: rank {payload['minimal_rank']} of {len(payload['minimal_parameters'])}, "
+            f"condition number {payload['minimal_condition_number']:.3e} (unit-norm columns)",
+        ]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- simulate
+def cmd_simulate(args) -> int:
+    clm = _load(args)
+    measure = "position" if args.position_only else "pose"
+    out = Path(args.out)
+    truth_path = Path(args.truth) if args.truth else None
+    for p in (out, truth_path):
+        if p is not None and p.exists() and not args.force:
+            raise OutputExistsError(str(p))
+    sim = cal.simulate(
+        clm,
+        args.poses,
+        seed=args.seed,
+        measure=measure,
+        error_position=args.error_position,
+        error_orientation=args.error_orientation,
+        noise_position=args.noise_position,
+        noise_orientation=args.noise_orientation,
+        reflector=args.reflector,
+    )
+    write_measurements(out, sim.measurements, force=args.force)
+    truth = cal.truth_payload(sim)
+    if truth_path is not None:
+        write_json(truth_path, truth, force=args.force)
+    nominal = cal.pose_errors(clm, sim.measurements.actuators, sim.poses_true_device, sim.device_M_base, reflector=sim.em.reflector)
+    payload = {"out": str(out), "truth": str(truth_path) if truth_path else None, "poses": args.poses,
+               "measure": measure, "uncalibrated_errors_true_device_frame": nominal.summary()}
+    s = nominal.summary()
+    text = (
+        f"wrote {args.poses} {measure} measurements to {out}"
+        + (f" and the truth to {truth_path}" if truth_path else "")
+        + f"\nuncalibrated (nominal model, true device frame): mean position error {s['mean_position'] * 1e3:.3f} mm"
+        + (f", mean orientation error {s['mean_orientation'] * 1e3:.3f} mrad" if measure == "pose" else "")
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- calibrate / validate
+def cmd_calibrate(args) -> int:
+    clm = _load(args)
+    for p in (Path(args.out), Path(args.report) if args.report else None):
+        if p is not None and p.exists() and not args.force:
+            raise OutputExistsError(str(p))
+    meas = read_measurements(args.file, clm)
+    if args.model == "cmc":
+        result = cal.calibrate(
+            clm, meas, reflector=args.reflector, noise_position=args.noise_position,
+            noise_orientation=args.noise_orientation,
+        )
+        report = cal.report_payload(result, meas)
+        model = result.model
+    else:
+        result = cal.calibrate_conventional(clm, meas)
+        report = cal.conventional_report_payload(result, meas)
+        model = result.model
+    write_urdf(model, args.out, force=args.force)
+    report["urdf_out"] = str(args.out)
+    if args.report:
+        write_json(args.report, report, force=args.force)
+    tr = report["training_errors"]
+    dev = report["device_frame"]["base_in_device"]
+    text = "\n".join(
+        [
+            f"{args.model} calibration from {meas.n} {meas.measure} measurements ({args.file})",
+            f"  unknowns: {report['n_unknowns']}, iterations: {report['iterations']}, "
+            f"cost {report['cost_initial']:.4g} -> {report['cost_final']:.4g}, {report['seconds']:.2f} s",
+            f"  training errors: mean position {tr['mean_position'] * 1e6:.2f} um, max {tr['max_position'] * 1e6:.2f} um"
+            + (f"; mean orientation {tr['mean_orientation'] * 1e6:.2f} urad" if meas.measure == "pose" else ""),
+            f"  device frame: base at {np.round(dev['position'], 6).tolist()} m, rpy "
+            f"{np.round(dev['rpy'], 6).tolist()} rad in the device frame",
+            f"  wrote {args.out}" + (f" and {args.report}" if args.report else ""),
+        ]
+    )
+    _emit(args, report, text)
+    return 0
+
+
+def cmd_validate(args) -> int:
+    clm = _load(args)
+    meas = read_measurements(args.file, clm)
+    dMb = None
+    how = "fitted to the file (rigid registration of the model's predictions, 6 parameters)"
+    if args.device:
+        dev = json.loads(Path(args.device).read_text())["device_frame"]["base_in_device"]
+        dMb = pin.XYZQUATToSE3(np.r_[dev["position"], dev["quaternion_xyzw"]])
+        how = f"from {args.device}"
+    errors, dMb = cal.validate(clm, meas, device_M_base=dMb, reflector=args.reflector)
+    s = errors.summary()
+    payload = {"urdf": clm.source, "file": args.file, "poses": meas.n, "measure": meas.measure,
+               "device_frame": how, "device_M_base": _pose_json(dMb), **s}
+    text = "\n".join(
+        [
+            f"{clm.source} against {args.file} ({meas.n} {meas.measure} measurements; device frame {how})",
+            f"  position error    mean {s['mean_position'] * 1e6:10.2f} um   max {s['max_position'] * 1e6:10.2f} um",
+        ]
+        + (
+            [f"  orientation error mean {s['mean_orientation'] * 1e6:10.2f} urad max {s['max_orientation'] * 1e6:10.2f} urad"]
+            if meas.measure == "pose"
+            else []
+        )
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    payload, text = run_demo(
+        out=Path(args.out), seed=args.seed, trials=args.trials, force=args.force, progress=not args.json
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- parser
+def _parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--urdf", default=None, help="URDF or xacro of the robot (default: the shipped 3-PRRU)")
+    common.add_argument("--json", action="store_true", help="machine-readable output")
+    refl = argparse.ArgumentParser(add_help=False)
+    refl.add_argument("--reflector", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                      help="reflector point in the measured frame [m] (position measurements)")
+    noise = argparse.ArgumentParser(add_help=False)
+    noise.add_argument("--noise-position", type=float, default=cal.NOISE_POSITION, metavar="M",
+                       help="position noise std per axis [m] (default %(default)g)")
+    noise.add_argument("--noise-orientation", type=float, default=cal.NOISE_ORIENTATION, metavar="RAD",
+                       help="orientation noise std per axis [rad] (default %(default)g)")
+
+    parser = argparse.ArgumentParser(prog="prru-pin", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", parents=[common], help="joints, closures, home, limits")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("fk", parents=[common], help="forward kinematics: actuators -> platform pose")
+    p.add_argument("actuators", type=float, nargs="+", metavar="Q", help="actuator positions [m]")
+    p.set_defaults(func=cmd_fk)
+
+    p = sub.add_parser("ik", parents=[common], help="inverse kinematics: z, rx, ry -> actuators")
+    p.add_argument("z", type=float, help="platform height in base [m]")
+    p.add_argument("rx", type=float, help="rotation-vector x component of the platform [rad]")
+    p.add_argument("ry", type=float, help="rotation-vector y component of the platform [rad]")
+    p.set_defaults(func=cmd_ik)
+
+    p = sub.add_parser("identifiability", parents=[common, refl], help="the identifiable parameters")
+    p.add_argument("--measure", choices=("pose", "position"), default="pose")
+    p.add_argument("--poses", type=int, default=60, help="workspace poses of the rank study")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_identifiability)
+
+    p = sub.add_parser("simulate", parents=[common, refl, noise], help="simulate a measurement file")
+    p.add_argument("--out", required=True, help="CSV to write")
+    p.add_argument("--poses", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--truth", default=None, help="JSON to write the true parameters to")
+    p.add_argument("--error-position", type=float, default=cal.ERROR_POSITION, metavar="M",
+                   help="std of every linear placement error [m] (default %(default)g)")
+    p.add_argument("--error-orientation", type=float, default=cal.ERROR_ORIENTATION, metavar="RAD",
+                   help="std of every angular placement error [rad] (default %(default)g)")
+    p.add_argument("--position-only", action="store_true", help="measure a point, not the pose")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("calibrate", parents=[common, refl, noise], help="calibrate from a measurement file")
+    p.add_argument("file", help="measurement CSV")
+    p.add_argument("--out", required=True, help="calibrated URDF to write")
+    p.add_argument("--report", default=None, help="JSON report to write")
+    p.add_argument("--model", choices=("cmc", "conventional"), default="cmc")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("validate", parents=[common, refl], help="errors of a model against a measurement file")
+    p.add_argument("file", help="measurement CSV")
+    p.add_argument("--device", default=None, help="calibration report JSON whose device frame to use")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("demo", parents=[common], help="the whole calibration, simulated, with plots")
+    p.add_argument("--out", default="demo_out", help="folder for plots, URDF, CSV and report")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--trials", type=int, default=20, help="Monte Carlo trials (random true robots)")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code (0, or 2 on a package error)."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except PrruError as exc:
+        print(f"prru-pin: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # unreadable / unwritable paths the package did not anticipate
+        print(f"prru-pin: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,776 @@
+"""The conventional (ideal-joint, inverse-kinematics) error model: the paper's baseline.
+
+Kong et al. compare their complete, minimal and continuous model with the model obtained by
+differentiating each limb's inverse kinematics with IDEAL joints: axes parallel, perpendicular and
+intersecting as designed, passive-joint errors ignored. The residual of that model is the measured
+actuator value minus the inverse kinematics of the measured platform pose; what it cannot represent
+(axis tilts, U-joint offsets, ...) leaves a residual floor that the complete model does not have.
+
+Limb geometry (everything in ``base`` unless stated; one PRRU limb = P, R1, R2, R3, R4):
+
+- the rail: base point ``b`` and unit direction ``u``; the carriage point (origin of R1) is
+  ``p1 = b + (q + q0) u`` with ``q`` the actuator and ``q0`` its zero offset;
+- R1 and R2 axes are parallel to ``w``, the design tangent (R1 axis at home) projected
+  perpendicular to ``u``; ``L1`` is the distance between the R1 and R2 axes;
+- link 2 joins the R2 axis to the U centre ``c`` (R3 and R4 axes intersect there), length ``L2``,
+  perpendicular to ``w``; its direction ``e2`` makes the fixed design angle ``beta`` about ``w``
+  with the R3 axis ``s``;
+- the R4 axis ``n`` is fixed in the platform; the R3 axis is perpendicular to ``w`` and ``n``.
+
+Closed-form inverse kinematics of a limb for a platform pose ``oMp``: ``c = oMp c_p``, ``n = R_p
+n_p``, ``s = +-normalise(w x n)`` (the sign of the nominal home), ``e2 = Rot(w, beta) s``,
+``p2 = c - L2 e2``; the carriage solves ``|P_w (b + t u - p2)| = L1`` (``P_w`` projects
+perpendicular to ``w``: only the distance between the parallel R1 and R2 axes is fixed), a
+quadratic in ``t = q + q0`` whose root is the one of the nominal branch.
+
+Parameters, 13 per limb, named ``limb{i}.<name>`` (``i`` = 1, 2, ... in the order of
+``clm.actuated_joints``), in this order:
+
+====================  ===  ==========================================================================
+name                  unit meaning
+====================  ===  ==========================================================================
+``b_x, b_y, b_z``     m    rail base point ``b`` (carriage point at actuator 0 with ``q0 = 0``)
+``u_rot_r``           rad  rail tilt: rotation of ``u`` about ``r0 = t0 x u0`` (limb radial at home)
+``u_rot_t``           rad  rail tilt: rotation of ``u`` about the design tangent ``t0``
+``q0``                m    actuator zero offset (redundant with ``b`` along ``u``)
+``L1``                m    R1 -> R2 axis distance
+``L2``                m    R2 axis -> U centre
+``c_x, c_y, c_z``     m    U centre in the platform (measured) frame
+``n_rot_s``           rad  rotation of the R4 direction about the home R3 axis (platform frame)
+``n_rot_t``           rad  rotation of the R4 direction about ``n0 x s0`` (platform frame)
+====================  ===  ==========================================================================
+
+The rotations are exponential coordinates of a rotation perpendicular to the nominal direction
+(``u = exp3(u_rot_r r0 + u_rot_t t0) u0``), so every angle is 0 on the nominal robot. Design
+constants (not identified): the design tangent ``t0`` (hence ``w``), ``beta``, the branches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg
+import scipy.optimize
+
+from .exceptions import (
+    IdentifiabilityError,
+    InvalidValueError,
+    MeasurementError,
+    UnknownNameError,
+    UnreachablePoseError,
+)
+from .kinematics import solve_closure
+from .model import ClosedLoopModel
+
+#: Parameter names of one limb, in order (see the module doc).
+LIMB_PARAMETERS = (
+    "b_x",
+    "b_y",
+    "b_z",
+    "u_rot_r",
+    "u_rot_t",
+    "q0",
+    "L1",
+    "L2",
+    "c_x",
+    "c_y",
+    "c_z",
+    "n_rot_s",
+    "n_rot_t",
+)
+_LIMB_UNITS = ("m", "m", "m", "rad", "rad", "m", "m", "m", "m", "m", "m", "rad", "rad")
+_NP = len(LIMB_PARAMETERS)
+#: Names of the device-registration perturbation ``xi`` (``device_M_base0 * exp6(xi)``).
+REGISTRATION_PARAMETERS = tuple(
+    f"registration.{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")
+)
+#: Relative tolerance of the ideal-joint checks on the nominal model (parallel, perpendicular,
+#: intersecting axes) [m / m and rad].
+_DESIGN_TOL = 1e-9
+#: Central-difference step of the identification Jacobian [m or rad]: truncation error ~h^2 ~1e-12,
+#: rounding ~eps |q| / h ~1e-11, both far below the 1e-6 rank threshold.
+_FD_STEP = 1e-6
+#: Default relative threshold of the rank decision; see :func:`identify_conventional`.
+RANK_TOL = 1e-6
+#: Pivoting groups of the identifiable-subset QR, most preferred first: the pivoting stays inside
+#: a group until the group is exhausted, so the redundancies are resolved by fixing the least
+#: preferred parameters (the actuator offsets, then the rail base points, which carry the base
+#: frame's gauge); the registration is always kept (its first guess is rough).
+PIVOT_GROUPS = ("registration", "links and platform", "rail tilts", "rail base points", "offsets")
+_GROUP_OF = dict(
+    zip(
+        LIMB_PARAMETERS,
+        (3, 3, 3, 2, 2, 4, 1, 1, 1, 1, 1, 1, 1),
+        strict=True,
+    )
+)
+
+
+@dataclass(frozen=True)
+class LimbDesign:
+    """Indices and design constants of one PRRU limb (read from the nominal model).
+
+    Attributes:
+        name: ``"limb1"``, ... (the parameter prefix).
+        actuator: name of the actuated (prismatic) joint.
+        joints: Pinocchio joint ids of P, R1, R2, R3, R4.
+        u0: (3,) nominal rail direction in ``base``.
+        t0: (3,) design tangent = nominal R1 axis in ``base`` (perpendicular to ``u0``).
+        rail_axes: (3, 2) rotation axes of ``u_rot_r`` (``t0 x u0``) and ``u_rot_t`` (``t0``).
+        beta: [rad] angle about ``w`` from the R3 axis to the link-2 direction.
+        s_sign: +1 or -1: ``s = s_sign * normalise(w x n)``.
+        branch: +1 or -1: ``t = u.d + branch * sqrt(disc)``.
+        n_axes: (3, 2) rotation axes of ``n_rot_s`` and ``n_rot_t`` in the platform frame.
+        n0: (3,) nominal R4 axis in the platform frame.
+        pRu0: (3, 3) nominal orientation of the U frame (R4 joint frame) in the platform frame.
+        link1_dir, link2_dir: (3,) unit translations of the R2 and R3 joint placements.
+        r1_offset: (3,) translation of the R1 joint placement (in the carriage frame).
+        end_frame: frame id of the limb's closure frame (None for the limb carrying the platform).
+        anchor_frame: frame id of the closure's frame on the platform (None for the carrier).
+        end_placement: R4 joint -> ``end_frame`` placement (identity for the carrier).
+    """
+
+    name: str
+    actuator: str
+    joints: tuple[int, int, int, int, int]
+    u0: np.ndarray
+    t0: np.ndarray
+    rail_axes: np.ndarray
+    beta: float
+    s_sign: float
+    branch: float
+    n_axes: np.ndarray
+    n0: np.ndarray
+    pRu0: np.ndarray
+    link1_dir: np.ndarray
+    link2_dir: np.ndarray
+    r1_offset: np.ndarray
+    end_frame: int | None
+    anchor_frame: int | None
+    end_placement: pin.SE3 = field(repr=False)
+
+
+@dataclass(frozen=True)
+class ConventionalModel:
+    """The conventional ideal-joint model of a closed-loop robot with PRRU limbs.
+
+    Attributes:
+        nominal: the nominal closed-loop model it was read from (never mutated).
+        names: (n,) parameter names, ``limb{i}.<name>`` (see the module doc), limb after limb.
+        units: (n,) ``"m"`` or ``"rad"``.
+        values0: (n,) nominal parameter values [m, rad].
+        limbs: design constants, one per actuated joint.
+        carrier: index in ``limbs`` of the limb the platform hangs from in the Pinocchio tree.
+    """
+
+    nominal: ClosedLoopModel
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    values0: np.ndarray
+    limbs: tuple[LimbDesign, ...]
+    carrier: int
+
+    @property
+    def n(self) -> int:
+        """Number of conventional parameters (13 per limb)."""
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Index of a parameter name (``"limb2.L1"``)."""
+        if name not in self.names:
+            raise UnknownNameError("conventional parameter", name, self.names)
+        return self.names.index(name)
+
+    def check_parameters(self, theta: np.ndarray) -> np.ndarray:
+        """Validate a parameter vector: (n,) finite, lengths ``L1, L2`` positive.
+
+        Raises:
+            InvalidValueError: wrong shape, not finite, or a non-positive length.
+        """
+        th = np.asarray(theta, dtype=float).reshape(-1)
+        if th.shape != (self.n,) or not np.isfinite(th).all():
+            raise InvalidValueError("theta", f"shape {th.shape}", f"{self.n} finite values")
+        lengths = th.reshape(-1, _NP)[:, 6:8]
+        if (lengths <= 0).any():
+            raise InvalidValueError("theta (L1, L2)", lengths.tolist(), "positive lengths [m]")
+        return th
+
+
+@dataclass(frozen=True)
+class ConventionalResult:
+    """Result of :func:`identify_conventional`.
+
+    Attributes:
+        theta: (n,) [m, rad] identified conventional parameters (fixed ones at nominal).
+        device_M_base: identified registration (``base`` in the device frame).
+        xi: (6,) [m, rad] its right perturbation of ``device_M_base0``.
+        identified: names of the identified unknowns (``limb{i}.*`` and ``registration.*``).
+        fixed: names held at nominal (unidentifiable at the start), in pivot order.
+        rank: numerical rank of the scaled start Jacobian (= ``len(identified)``).
+        r_diagonal: (n + 6,) ``|R_kk| / |R_00|`` of the pivoted QR, in pivot order.
+        iterations: Jacobian evaluations of the solver (= its iterations).
+        function_evaluations: residual evaluations of the solver.
+        initial_cost, final_cost: ``0.5 * sum(residual^2)`` at start and end [m^2].
+        rms_residual: root mean square actuator residual at the end [m].
+        residuals: (m, n_act) [m] final ``q_measured - conventional_ik``.
+        success: the solver's convergence flag; ``message`` its reason.
+        model: :func:`conventional_to_model` of ``theta`` (FK poses in the identified ``base``).
+    """
+
+    theta: np.ndarray
+    device_M_base: pin.SE3
+    xi: np.ndarray
+    identified: tuple[str, ...]
+    fixed: tuple[str, ...]
+    rank: int
+    r_diagonal: np.ndarray
+    iterations: int
+    function_evaluations: int
+    initial_cost: float
+    final_cost: float
+    rms_residual: float
+    residuals: np.ndarray
+    success: bool
+    message: str
+    model: ClosedLoopModel = field(repr=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Building the model
+# --------------------------------------------------------------------------------------------
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _design_error(what: str, value: float) -> InvalidValueError:
+    return InvalidValueError(
+        "nominal model",
+        f"{what} = {value:.3e}",
+        "an ideal PRRU design (the conventional model needs the designed parallel, perpendicular "
+        "and intersecting axes; build it from the nominal model, not a perturbed one)",
+    )
+
+
+def _check_small(what: str, value: float, scale: float = 1.0) -> None:
+    if abs(value) > _DESIGN_TOL * scale:
+        raise _design_error(what, value)
+
+
+def _limb_chain(clm: ClosedLoopModel, actuator: str) -> tuple[int, int, int, int, int]:
+    """Joint ids P, R1..R4 of the serial chain that starts at an actuated joint."""
+    model = clm.model
+    parents = list(model.parents)
+    jid = model.getJointId(actuator)
+    chain = [jid]
+    topology = "a P-R-R-R-R chain from the base for every actuated joint"
+    if parents[jid] != 0 or clm.joint_kind(actuator) != "prismatic":
+        raise InvalidValueError("limb topology", actuator, topology)
+    for _ in range(4):
+        children = [k for k in range(1, model.njoints) if parents[k] == chain[-1]]
+        if len(children) != 1 or clm.joint_kind(model.names[children[0]]) != "revolute":
+            raise InvalidValueError("limb topology", actuator, topology)
+        chain.append(children[0])
+    if any(parents[k] == chain[-1] for k in range(1, model.njoints)):
+        raise InvalidValueError("limb topology", actuator, topology)
+    return tuple(chain)
+
+
+def build_conventional_model(clm: ClosedLoopModel) -> ConventionalModel:
+    """The conventional model of a nominal PRRU robot, with nominal values read from its placements.
+
+    Each actuated joint must start a P-R-R-R-R chain (P, R1, R2, R3, R4) from the base; the measured
+    frame hangs from the R4 joint of one limb (the carrier) and each other limb is closed on it by
+    one closure. The nominal placements must be ideal: P perpendicular to R1, R1 parallel to R2,
+    both links perpendicular to the R1/R2 axes, R3 perpendicular to R2 and intersecting R4 at the
+    R4 joint origin, R4 perpendicular to R3.
+
+    Args:
+        clm: the nominal model (home configuration assembled).
+
+    Returns:
+        The conventional model; ``values0`` reproduces the nominal robot.
+
+    Raises:
+        InvalidValueError: the topology or the nominal placements are not an ideal PRRU design.
+    """
+    model = clm.model
+    data = model.createData()
+    q = clm.q_home
+    pin.framesForwardKinematics(model, data, q)
+    oMp = pin.SE3(data.oMf[clm.measured_frame_id])
+    meas_parent = model.frames[clm.measured_frame_id].parentJoint
+    pMj1 = model.frames[clm.measured_frame_id].placement.inverse()  # platform <- carrier R4
+
+    chains = [_limb_chain(clm, a) for a in clm.actuated_joints]
+    carriers = [k for k, ch in enumerate(chains) if ch[4] == meas_parent]
+    if len(carriers) != 1:
+        raise InvalidValueError(
+            "measured frame", clm.measured_frame, "a frame on the last (R4) joint of one limb"
+        )
+    carrier = carriers[0]
+    closure_of: dict[int, tuple[int, int]] = {}  # limb -> (end frame id, anchor frame id)
+    for c in clm.closures:
+        pa, pb = (model.frames[f].parentJoint for f in (c.frame_a_id, c.frame_b_id))
+        for end, anchor, p_end, p_anchor in (
+            (c.frame_a_id, c.frame_b_id, pa, pb),
+            (c.frame_b_id, c.frame_a_id, pb, pa),
+        ):
+            limbs = [k for k, ch in enumerate(chains) if ch[4] == p_end and k != carrier]
+            if p_anchor == meas_parent and limbs:
+                closure_of[limbs[0]] = (end, anchor)
+                break
+        else:
+            raise InvalidValueError(
+                "closure", c.name, "a closure between a limb's last joint and the platform"
+            )
+    if sorted(closure_of) != [k for k in range(len(chains)) if k != carrier]:
+        raise InvalidValueError(
+            "closures", [c.name for c in clm.closures], "one closure per limb but the carrier"
+        )
+
+    limbs, values = [], []
+    act_home = q[clm.actuated_idx]
+    for k, (actuator, chain) in enumerate(zip(clm.actuated_joints, chains, strict=True)):
+        jP, j1, j2, j3, j4 = chain
+        oMi = [data.oMi[j] for j in chain]
+        axes = [oMi[i].rotation @ clm.joint_axis(model.names[j]) for i, j in enumerate(chain)]
+        u0, t0 = _unit(axes[0]), _unit(axes[1])
+        _check_small(f"{actuator}: rail . R1 axis", float(u0 @ t0))
+        _check_small(f"{actuator}: |R1 x R2 axes|", float(np.linalg.norm(np.cross(t0, axes[2]))))
+        p1, p2 = oMi[1].translation, oMi[2].translation
+        c_w = oMi[4].translation
+        _check_small(f"{actuator}: link 1 along the R1 axis", float(t0 @ (p2 - p1)), 1.0)
+        _check_small(f"{actuator}: link 2 along the R2 axis", float(t0 @ (c_w - p2)), 1.0)
+        s0, n_w = _unit(axes[3]), _unit(axes[4])
+        _check_small(f"{actuator}: R3 axis . R2 axis", float(s0 @ t0))
+        _check_small(f"{actuator}: R4 axis . R3 axis", float(s0 @ n_w))
+        t4 = model.jointPlacements[j4].translation
+        _check_small(f"{actuator}: R3-R4 offset", float(np.linalg.norm(t4)), 1.0)
+        # link directions in the joint placements: the conventional lengths scale them
+        L1 = float(np.linalg.norm(p2 - p1))
+        L2 = float(np.linalg.norm(c_w - p2))
+        e2 = (c_w - p2) / L2
+        beta = float(np.arctan2(t0 @ np.cross(s0, e2), s0 @ e2))
+        s_sign = 1.0 if s0 @ np.cross(t0, n_w) > 0 else -1.0
+        b = p1 - act_home[k] * u0
+        d = p2 - b
+        ud = float(u0 @ d)
+        disc = ud**2 - float(d @ d) + L1**2
+        if disc <= 0:
+            raise _design_error(f"{actuator}: carriage discriminant", disc)
+        roots = ud + np.array([1.0, -1.0]) * np.sqrt(disc)
+        branch = 1.0 if abs(roots[0] - act_home[k]) <= abs(roots[1] - act_home[k]) else -1.0
+        if k == carrier:
+            pMu = pMj1
+            end_frame = anchor_frame = None
+            end_placement = pin.SE3.Identity()
+        else:
+            end_frame, anchor_frame = closure_of[k]
+            end_placement = pin.SE3(model.frames[end_frame].placement)
+            pMu = pMj1 * model.frames[anchor_frame].placement * end_placement.inverse()
+        n0 = _unit(pMu.rotation @ clm.joint_axis(model.names[j4]))
+        s0_p = oMp.rotation.T @ s0
+        s0_p = _unit(s0_p - (s0_p @ n0) * n0)
+        limbs.append(
+            LimbDesign(
+                name=f"limb{k + 1}",
+                actuator=actuator,
+                joints=chain,
+                u0=u0,
+                t0=t0,
+                rail_axes=np.column_stack([np.cross(t0, u0), t0]),
+                beta=beta,
+                s_sign=s_sign,
+                branch=branch,
+                n_axes=np.column_stack([s0_p, np.cross(n0, s0_p)]),
+                n0=n0,
+                pRu0=pMu.rotation.copy(),
+                link1_dir=_unit(model.jointPlacements[j2].translation),
+                link2_dir=_unit(model.jointPlacements[j3].translation),
+                r1_offset=model.jointPlacements[j1].translation.copy(),
+                end_frame=end_frame,
+                anchor_frame=anchor_frame,
+                end_placement=end_placement,
+            )
+        )
+        values.append(np.concatenate([b, [0.0, 0.0, 0.0, L1, L2], pMu.translation, [0.0, 0.0]]))
+    names = tuple(f"{lb.name}.{p}" for lb in limbs for p in LIMB_PARAMETERS)
+    units = _LIMB_UNITS * len(limbs)
+    return ConventionalModel(clm, names, units, np.concatenate(values), tuple(limbs), carrier)
+
+
+# --------------------------------------------------------------------------------------------
+# Inverse kinematics
+# --------------------------------------------------------------------------------------------
+def _limb_geometry(lb: LimbDesign, th: np.ndarray):
+    """(b, u, w, q0, L1, L2, c_p, n_p) of one limb from its 13 parameters."""
+    u = pin.exp3(lb.rail_axes @ th[3:5]) @ lb.u0
+    w = _unit(lb.t0 - (lb.t0 @ u) * u)
+    n_p = pin.exp3(lb.n_axes @ th[11:13]) @ lb.n0
+    return th[0:3], u, w, th[5], th[6], th[7], th[8:11], n_p
+
+
+def _ik_batch(
+    cm: ConventionalModel, theta: np.ndarray, R: np.ndarray, p: np.ndarray, *, strict: bool
+) -> np.ndarray:
+    """Ideal IK of m poses (R (m, 3, 3), p (m, 3)) -> (m, n_limbs) actuators [m].
+
+    ``strict`` raises on a negative discriminant (unreachable pose); otherwise it is clipped at 0
+    (keeps the least-squares residual finite during trial steps).
+    """
+    out = np.empty((R.shape[0], len(cm.limbs)))
+    for k, lb in enumerate(cm.limbs):
+        b, u, w, q0, L1, L2, c_p, n_p = _limb_geometry(lb, theta[_NP * k : _NP * (k + 1)])
+        c = R @ c_p + p
+        n = R @ n_p
+        s = np.cross(w, n)
+        s *= lb.s_sign / np.linalg.norm(s, axis=1, keepdims=True)
+        e2 = np.cos(lb.beta) * s + np.sin(lb.beta) * np.cross(w, s)  # Rot(w, beta) s, s _|_ w
+        d = c - L2 * e2 - b
+        d -= np.outer(d @ w, w)
+        ud = d @ u
+        disc = ud**2 - np.einsum("ij,ij->i", d, d) + L1**2
+        if strict and (disc < 0).any():
+            raise UnreachablePoseError(
+                f"conventional inverse kinematics of {lb.name}",
+                float(-disc.min()),
+                0,
+                0.0,
+                hint="the link of length L1 cannot reach the rail (negative discriminant)",
+            )
+        out[:, k] = ud + lb.branch * np.sqrt(np.maximum(disc, 0.0)) - q0
+    return out
+
+
+def _as_se3(value: object, name: str) -> pin.SE3:
+    if not isinstance(value, pin.SE3):
+        raise InvalidValueError(name, type(value).__name__, "a pinocchio.SE3")
+    return value
+
+
+def conventional_ik(cm: ConventionalModel, theta: np.ndarray, oMplatform: pin.SE3) -> np.ndarray:
+    """Ideal-joint inverse kinematics of a platform pose.
+
+    Args:
+        cm: the conventional model.
+        theta: (n,) [m, rad] conventional parameters (``cm.values0`` for the nominal robot).
+        oMplatform: pose of the measured frame in ``base``.
+
+    Returns:
+        (n_act,) [m] actuator positions, in the order of ``clm.actuated_joints`` (limits are not
+        checked: a measured pose may sit slightly outside them).
+
+    Raises:
+        InvalidValueError: bad ``theta`` or a pose that is not a ``pinocchio.SE3``.
+        UnreachablePoseError: a link of length ``L1`` cannot reach its rail.
+    """
+    th = cm.check_parameters(theta)
+    M = _as_se3(oMplatform, "oMplatform")
+    return _ik_batch(cm, th, M.rotation[None], M.translation[None], strict=True)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# An ideal-joint Pinocchio model realising theta
+# --------------------------------------------------------------------------------------------
+def _frame_on(u: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Orthonormal frame (u, t, u x t) as columns (u _|_ t, both unit)."""
+    return np.column_stack([u, t, np.cross(u, t)])
+
+
+def conventional_to_model(cm: ConventionalModel, theta: np.ndarray) -> ClosedLoopModel:
+    """An ideal-joint Pinocchio model whose placements realise ``theta``.
+
+    A copy of the nominal model gets, per limb: the rail placement from ``b, u, q0`` (its rotation
+    maps the nominal rail direction and design tangent to ``u`` and ``w``, so the R1/R2 axes stay
+    parallel to ``w``); the R2 and R3 joint origins at ``L1`` and ``L2`` along the nominal link
+    directions; the U frame in the platform at ``c_p`` with orientation ``exp3(n_rot) pRu0`` (the
+    minimal rotation taking the nominal R4 axis to ``n_p``, applied to the nominal orientation).
+    The measured frame (hanging from the carrier's R4 joint) and the closure anchors are placed
+    from those U frames. Its closed-loop FK agrees with :func:`conventional_ik` of the same
+    ``theta``.
+
+    Args:
+        cm: the conventional model.
+        theta: (n,) [m, rad] conventional parameters.
+
+    Returns:
+        A new closed-loop model; its ``q_home`` is the nominal home closed on the new placements.
+
+    Raises:
+        InvalidValueError: bad ``theta``.
+        ConvergenceError: the loops cannot be closed near the nominal home.
+    """
+    th = cm.check_parameters(theta)
+    nominal = cm.nominal
+    model = pin.Model(nominal.model)
+    pMu = []
+    for k, lb in enumerate(cm.limbs):
+        b, u, w, q0, L1, L2, c_p, n_p = _limb_geometry(lb, th[_NP * k : _NP * (k + 1)])
+        jP, _, j2, j3, _ = lb.joints
+        rot = _frame_on(u, w) @ _frame_on(lb.u0, lb.t0).T @ nominal.model.jointPlacements[jP].rotation
+        model.jointPlacements[jP] = pin.SE3(rot, b + q0 * u - rot @ lb.r1_offset)
+        for j, length, direction in ((j2, L1, lb.link1_dir), (j3, L2, lb.link2_dir)):
+            M = nominal.model.jointPlacements[j]
+            model.jointPlacements[j] = pin.SE3(M.rotation, length * direction)
+        pMu.append(pin.SE3(pin.exp3(lb.n_axes @ th[_NP * k + 11 : _NP * k + 13]) @ lb.pRu0, c_p))
+    j1Mp = pMu[cm.carrier].inverse()
+    _set_frame(model, nominal.measured_frame_id, j1Mp)
+    for k, lb in enumerate(cm.limbs):
+        if lb.anchor_frame is not None:
+            _set_frame(model, lb.anchor_frame, j1Mp * pMu[k] * lb.end_placement)
+    clm = dataclasses.replace(nominal, model=model, q_home=nominal.q_home.copy())
+    if clm.closures:
+        clm.q_home = solve_closure(clm, nominal.q_home).q
+    return clm
+
+
+def _set_frame(model: pin.Model, fid: int, placement: pin.SE3) -> None:
+    frame = model.frames[fid]
+    frame.placement = placement
+    model.frames[fid] = frame
+
+
+# --------------------------------------------------------------------------------------------
+# Identification
+# --------------------------------------------------------------------------------------------
+def _poses_arrays(poses: object, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """(R (m, 3, 3), p (m, 3)) from SE3 poses, (m, 7) xyz+quaternion xyzw or (m, 4, 4)."""
+    position_only = MeasurementError(
+        "poses_device",
+        "position-only measurements are not supported by the conventional model: its residual "
+        "is the actuator value minus the inverse kinematics of the measured pose, which needs the "
+        "platform orientation; give full 6-D poses (pinocchio.SE3, (m, 7) xyz + quaternion xyzw, "
+        "or (m, 4, 4)), or calibrate position data with the complete error model "
+        "(build_error_model(clm, 'position'))",
+    )
+    if isinstance(poses, np.ndarray) or (
+        isinstance(poses, Sequence) and len(poses) and not isinstance(poses[0], pin.SE3)
+    ):
+        try:
+            arr = np.asarray(poses, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidValueError("poses_device", "not numeric", "pinocchio.SE3 poses") from exc
+        if arr.ndim == 2 and arr.shape[1] == 3 or arr.ndim == 1 and arr.shape == (3,):
+            raise position_only
+        if arr.ndim == 2 and arr.shape[1] == 7:
+            poses = [pin.XYZQUATToSE3(row) for row in arr]
+        elif arr.ndim == 3 and arr.shape[1:] == (4, 4):
+            poses = [pin.SE3(a[:3, :3], a[:3, 3]) for a in arr]
+        else:
+            raise InvalidValueError(
+                "poses_device", f"array of shape {arr.shape}", "(m, 7) or (m, 4, 4) poses"
+            )
+    if not isinstance(poses, Sequence) or not all(isinstance(P, pin.SE3) for P in poses):
+        raise InvalidValueError("poses_device", type(poses).__name__, "a list of pinocchio.SE3")
+    if len(poses) != m:
+        raise InvalidValueError("poses_device", f"{len(poses)} poses", f"{m} (one per row)")
+    R = np.array([P.rotation for P in poses])
+    p = np.array([P.translation for P in poses])
+    if not (np.isfinite(R).all() and np.isfinite(p).all()):
+        raise InvalidValueError("poses_device", "non-finite values", "finite poses")
+    return R, p
+
+
+def _group(name: str) -> int:
+    """Index in :data:`PIVOT_GROUPS` of a parameter name."""
+    head, comp = name.split(".")
+    return 0 if head == "registration" else _GROUP_OF[comp]
+
+
+def _select_columns(
+    J: np.ndarray, groups: list[int], tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rank-revealing column selection: column-pivoted QR restricted to priority groups.
+
+    Columns are scaled to unit norm (zero columns stay zero). Group after group, the group's
+    columns are projected perpendicular to the columns already kept and factored by
+    ``scipy.linalg.qr(pivoting=True)``; a pivoted column is kept while ``|R_kk| > tol`` (its
+    distance, in units of its own norm, from the span of the kept ones).
+
+    Returns:
+        (kept column indices (sorted), fixed column indices (pivot order),
+        ``|R_kk|`` of the whole factorisation in the order kept-then-fixed).
+    """
+    norms = np.linalg.norm(J, axis=0)
+    Js = J / np.where(norms > 0, norms, 1.0)
+    groups_arr = np.asarray(groups)
+    kept: list[int] = []
+    fixed: list[int] = []
+    basis = np.zeros((J.shape[0], 0))
+    for g in sorted(set(groups)):
+        cols = np.flatnonzero(groups_arr == g)
+        A = Js[:, cols] - basis @ (basis.T @ Js[:, cols])
+        _, R, piv = scipy.linalg.qr(A, mode="economic", pivoting=True)
+        diag = np.zeros(cols.size)
+        diag[: min(R.shape)] = np.abs(np.diag(R))
+        # pivoted-QR diagonals do not increase: the pivots before the first one <= tol are kept
+        small = np.flatnonzero(diag <= tol)
+        k = int(small[0]) if small.size else cols.size
+        kept += cols[piv[:k]].tolist()
+        fixed += cols[piv[k:]].tolist()
+        basis = np.linalg.qr(Js[:, kept])[0] if kept else basis
+    order = kept + fixed
+    R_all = scipy.linalg.qr(Js[:, order], mode="r")[0]
+    r_diag = np.zeros(len(order))
+    r_diag[: min(R_all.shape)] = np.abs(np.diag(R_all))
+    return np.sort(np.array(kept, dtype=int)), np.array(fixed, dtype=int), r_diag
+
+
+def identify_conventional(
+    cm: ConventionalModel,
+    actuators: np.ndarray,
+    poses_device: Sequence[pin.SE3] | np.ndarray,
+    device_M_base0: pin.SE3,
+    *,
+    max_nfev: int = 200,
+    rank_tol: float = RANK_TOL,
+    method: str = "lm",
+) -> ConventionalResult:
+    """Identify the conventional parameters and the device registration from measured poses.
+
+    Unknowns: ``theta`` (``cm.n``) and the right perturbation ``xi`` (6) of the registration,
+    ``device_M_base = device_M_base0 * exp6(xi)``. Residual (``m * n_act``, [m]): the measured
+    actuators minus :func:`conventional_ik` of ``base_M_device * pose_device``, all poses and limbs.
+
+    Identifiable subset: the Jacobian at the start (``theta = values0``, ``xi = 0``) is
+    column-scaled to unit norms, each column multiplied by a tie-break preference in [0.6, 1]
+    (registration first, actuator offsets last: among exactly redundant columns the pivoting keeps
+    the preferred), and factored by a column-pivoted QR (``scipy.linalg.qr(pivoting=True)``). The
+    rank is the number of ``|R_kk| / |R_00| > rank_tol``; the pivoted columns beyond it are fixed
+    at nominal and reported. On the 3-PRRU the structural redundancies are exact: each ``q0`` with
+    ``b`` along its rail, ``b`` along ``w`` (a slide along the R1 axis), and the base translation
+    with the registration; the horizontal base rotations are absorbed by the rail tilts to first
+    order (the design tangent breaks it only at second order, too weakly to identify), so they are
+    fixed too. With unit columns an identifiable direction of a well-spread pose set lies above
+    ~1e-4 while these sit at the finite-difference noise (<= 1e-8): the default threshold 1e-6
+    separates them with two decades of margin on each side.
+
+    The Jacobian is a central finite difference (step 1e-6 m / rad, accuracy ~1e-10 relative; the
+    closed-form IK is cheap, vectorised over the poses); the solver is
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default).
+
+    Args:
+        cm: the conventional model.
+        actuators: (m, n_act) [m] measured actuator positions.
+        poses_device: m measured poses of the measured frame in the device frame:
+            ``pinocchio.SE3`` list, (m, 7) ``xyz`` + quaternion ``xyzw``, or (m, 4, 4).
+        device_M_base0: first guess of the registration (``base`` in the device frame).
+        max_nfev: limit of residual evaluations of the solver.
+        rank_tol: relative threshold of the rank decision (see above).
+        method: ``"lm"`` or ``"trf"`` (``scipy.optimize.least_squares``).
+
+    Returns:
+        The identified parameters, registration, subset and residuals.
+
+    Raises:
+        InvalidValueError: wrong shapes, non-finite values, or bad options.
+        MeasurementError: position-only data (the IK-based residual needs full poses).
+        IdentifiabilityError: the data identify nothing (rank 0).
+    """
+    n_act = len(cm.limbs)
+    a = np.asarray(actuators, dtype=float)
+    if a.ndim != 2 or a.shape[1] != n_act or a.shape[0] < 1 or not np.isfinite(a).all():
+        raise InvalidValueError(
+            "actuators", f"shape {a.shape}", f"(m, {n_act}) finite values, m >= 1 [m]"
+        )
+    R_d, p_d = _poses_arrays(poses_device, a.shape[0])
+    M0 = _as_se3(device_M_base0, "device_M_base0")
+    if method not in ("lm", "trf"):
+        raise InvalidValueError("method", method, "'lm' or 'trf'")
+    if not (int(max_nfev) >= 1 and 0 < rank_tol < 1):
+        raise InvalidValueError("max_nfev / rank_tol", (max_nfev, rank_tol), ">= 1 / in (0, 1)")
+    bMd0 = M0.inverse()
+    R0 = bMd0.rotation @ R_d  # base_M_device0 * device_M_platform
+    p0 = p_d @ bMd0.rotation.T + bMd0.translation
+    n = cm.n
+    x_start = np.concatenate([cm.values0, np.zeros(6)])
+    names = cm.names + REGISTRATION_PARAMETERS
+
+    def residual_full(x: np.ndarray) -> np.ndarray:
+        E = pin.exp6(-x[n:])  # base_M_device = exp6(-xi) * base_M_device0
+        R = E.rotation @ R0
+        p = p0 @ E.rotation.T + E.translation
+        return (a - _ik_batch(cm, x[:n], R, p, strict=False)).ravel()
+
+    def jacobian_full(x: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        J = np.empty((a.size, cols.size))
+        for k, col in enumerate(cols):
+            xp, xm = x.copy(), x.copy()
+            xp[col] += _FD_STEP
+            xm[col] -= _FD_STEP
+            J[:, k] = (residual_full(xp) - residual_full(xm)) / (2 * _FD_STEP)
+        return J
+
+    # identifiable subset at the start: pivoted QR of the unit-scaled Jacobian, pivoting within
+    # priority groups (registration, then L1/L2/c/n, rail tilts, rail base points, offsets)
+    J0 = jacobian_full(x_start, np.arange(n + 6))
+    free, fixed_idx, r_diag = _select_columns(J0, [_group(nm) for nm in names], rank_tol)
+    rank = free.size
+    if rank == 0:
+        raise IdentifiabilityError(0, n + 6, ["every conventional parameter"])
+    fixed = tuple(names[k] for k in fixed_idx)
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        x = x_start.copy()
+        x[free] = z
+        return residual_full(x)
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        x = x_start.copy()
+        x[free] = z
+        return jacobian_full(x, free)
+
+    r0 = residual_full(x_start)
+    kwargs = {"x_scale": "jac"} if method == "lm" else {"x_scale": "jac", "tr_solver": "exact"}
+    sol = scipy.optimize.least_squares(
+        fun,
+        x_start[free],
+        jac=jac,
+        method=method,
+        max_nfev=int(max_nfev),
+        ftol=1e-15,
+        xtol=1e-15,
+        gtol=1e-15,
+        **kwargs,
+    )
+    x = x_start.copy()
+    x[free] = sol.x
+    res = residual_full(x)
+    theta = x[:n]
+    xi = x[n:].copy()
+    return ConventionalResult(
+        theta=theta,
+        device_M_base=M0 * pin.exp6(xi),
+        xi=xi,
+        identified=tuple(names[k] for k in free),
+        fixed=fixed,
+        rank=rank,
+        r_diagonal=r_diag,
+        iterations=int(sol.njev or 0),
+        function_evaluations=int(sol.nfev),
+        initial_cost=float(0.5 * r0 @ r0),
+        final_cost=float(0.5 * res @ res),
+        rms_residual=float(np.sqrt(np.mean(res**2))),
+        residuals=res.reshape(a.shape),
+        success=bool(sol.success),
+        message=str(sol.message),
+        model=conventional_to_model(cm, theta),
+    )
+
+
+__all__ = [
+    "LIMB_PARAMETERS",
+    "RANK_TOL",
+    "REGISTRATION_PARAMETERS",
+    "ConventionalModel",
+    "ConventionalResult",
+    "LimbDesign",
+    "build_conventional_model",
+    "conventional_ik",
+    "conventional_to_model",
+    "identify_conventional",
+]

@@ -1,0 +1,320 @@
+"""The whole calibration on a simulated robot: the main job behind ``prru-pin demo``.
+
+1. A true robot: the nominal 3-PRRU with every joint placement perturbed (1 mm, 1 mrad per
+   component), a laser tracker standing somewhere (unknown device frame), 10 um / 20 urad noise.
+2. Calibration poses chosen from a workspace pool by D-optimality; held-out poses drawn at random.
+3. CMC calibration (pose measurements, and position-only with a reflector), conventional
+   calibration (IK-based, ideal joints), validation on the held-out poses against the noise-free
+   truth in the device frame, compensation of task targets on the true robot.
+4. Plots, calibrated URDF, report; then a Monte Carlo over random true robots.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import calibration as cal
+from .error_model import build_error_model, stacked_jacobian
+from .exceptions import OutputExistsError
+from .io import write_json, write_measurements, write_urdf
+from .kinematics import pose_components, sample_workspace
+from .model import load_model
+
+#: Reflector of the position-only run, in the platform frame [m]: off-centre so that platform
+#: tilts move it sideways (a reflector at the centre moves almost on a vertical line).
+DEMO_REFLECTOR = (0.12, 0.05, 0.03)
+_OUTPUTS = (
+    "measurements.csv",
+    "truth.json",
+    "calibrated_cmc.urdf",
+    "calibrated_conventional.urdf",
+    "report.json",
+    "errors_per_pose.png",
+    "singular_values.png",
+    "monte_carlo.png",
+)
+
+
+def _progress(enabled: bool, total: int, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, file=sys.stderr, leave=False)
+
+
+def _row(name: str, errors: cal.PoseErrors) -> dict:
+    return {"model": name, **errors.summary()}
+
+
+def run_demo(
+    out: Path | str = "demo_out",
+    *,
+    seed: int = 1,
+    n_train: int = 100,
+    n_test: int = 100,
+    pool: int = 400,
+    trials: int = 20,
+    force: bool = False,
+    progress: bool = True,
+) -> tuple[dict, str]:
+    """Run the demo; returns (report payload, printed text). See the module doc."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not force:
+        existing = [str(out / f) for f in _OUTPUTS if (out / f).exists()]
+        if existing:
+            raise OutputExistsError(existing[0])
+    t_start = time.perf_counter()
+    clm = load_model()
+    steps = _progress(progress, 8, "demo")
+
+    # 1-2. truth, measurements, pose selection
+    ws = sample_workspace(clm, pool + n_test, seed=seed)
+    sim = cal.simulate(clm, seed=seed, actuators=ws.actuators)
+    steps.update()
+    train_idx = cal.select_poses(clm, ws.q[:pool], n_train)
+    test_idx = np.arange(pool, pool + n_test)
+    train, test = sim.measurements.subset(train_idx), sim.measurements.subset(test_idx)
+    truth_test = sim.poses_true_device[test_idx]
+    steps.update()
+
+    # 3. calibrations
+    cmc = cal.calibrate(clm, train)
+    steps.update()
+    conv = cal.calibrate_conventional(clm, train)
+    steps.update()
+    sim_pos = cal.simulate(
+        clm, seed=seed + 1000, actuators=ws.actuators, measure="position",
+        reflector=DEMO_REFLECTOR, truth=sim.truth, device_M_base=sim.device_M_base,
+    )
+    cmc_pos = cal.calibrate(clm, sim_pos.measurements.subset(train_idx), reflector=DEMO_REFLECTOR)
+    steps.update()
+
+    # validation on held-out poses against the noise-free truth (device frame)
+    nominal_known = cal.pose_errors(clm, test.actuators, truth_test, sim.device_M_base)
+    dMb_nominal = cal.initial_registration(clm, train)
+    nominal_fitted = cal.pose_errors(clm, test.actuators, truth_test, dMb_nominal)
+    conv_err = cal.pose_errors(conv.model, test.actuators, truth_test, conv.device_M_base)
+    cmc_err = cal.pose_errors(cmc.model, test.actuators, truth_test, cmc.device_M_base)
+    cmc_pos_err = cal.pose_errors(
+        cmc_pos.model, test.actuators, sim_pos.poses_true_device[test_idx], cmc_pos.device_M_base,
+        reflector=DEMO_REFLECTOR,
+    )
+    cmc_vs_meas = cal.pose_errors(cmc.model, test.actuators, cal.measured_array(test), cmc.device_M_base)
+    rows = [
+        _row("nominal (true device frame)", nominal_known),
+        _row("nominal (registration fitted)", nominal_fitted),
+        _row("conventional", conv_err),
+        _row("CMC", cmc_err),
+        _row("CMC, position only", cmc_pos_err),
+    ]
+    steps.update()
+
+    # compensation: task targets reachable by the nominal model, commanded by each model
+    targets = np.array([pose_components(f.oMplatform)[[2, 3, 4]] for f in cal.forward_all(clm, test.actuators[:30])])
+    comp = {}
+    for name, model, dMb in (
+        ("nominal", clm, cmc.device_M_base),
+        ("conventional", conv.model, conv.device_M_base),
+        ("CMC", cmc.model, cmc.device_M_base),
+    ):
+        c = cal.compensate(model, sim.truth, targets, device_M_model=dMb, device_M_truth=sim.device_M_base)
+        comp[name] = {
+            "mean_abs_z": float(np.mean(np.abs(c.task_errors[:, 0]))),
+            "max_abs_z": float(np.max(np.abs(c.task_errors[:, 0]))),
+            "mean_abs_tilt": float(np.mean(np.linalg.norm(c.task_errors[:, 1:], axis=1))),
+            "max_abs_tilt": float(np.max(np.linalg.norm(c.task_errors[:, 1:], axis=1))),
+        }
+    steps.update()
+
+    # outputs
+    write_measurements(out / "measurements.csv", sim.measurements, force=True)
+    write_json(out / "truth.json", cal.truth_payload(sim), force=True)
+    write_urdf(cmc.model, out / "calibrated_cmc.urdf", force=True)
+    write_urdf(conv.model, out / "calibrated_conventional.urdf", force=True)
+    em = build_error_model(clm)
+    sv = np.linalg.svd(stacked_jacobian(em, ws.q[train_idx]), compute_uv=False)
+    _plot_errors(out / "errors_per_pose.png", nominal_known, conv_err, cmc_err)
+    _plot_singular_values(out / "singular_values.png", sv)
+    steps.update()
+    steps.close()
+
+    mc = monte_carlo(clm, trials, seed=seed + 1, progress=progress) if trials > 0 else []
+    if mc:
+        _plot_monte_carlo(out / "monte_carlo.png", mc)
+    mc_summary = _summarise_monte_carlo(mc)
+
+    payload = {
+        "seed": seed,
+        "train_poses": n_train,
+        "test_poses": n_test,
+        "noise": {"position": cal.NOISE_POSITION, "orientation": cal.NOISE_ORIENTATION},
+        "errors": {"position": cal.ERROR_POSITION, "orientation": cal.ERROR_ORIENTATION},
+        "held_out_vs_truth": rows,
+        "cmc_vs_measured": cmc_vs_meas.summary(),
+        "cmc": {k: v for k, v in cal.report_payload(cmc, train).items() if k != "parameters"},
+        "conventional": {k: v for k, v in cal.conventional_report_payload(conv, train).items() if k != "parameters"},
+        "compensation_task_errors": comp,
+        "monte_carlo": mc_summary,
+        "paper": {"uncalibrated_mean_position": 4.60e-3, "calibrated_mean_position": 1.93e-5,
+                  "uncalibrated_mean_orientation": 1.18e-2},
+        "seconds": time.perf_counter() - t_start,
+        "outputs": [str(out / f) for f in _OUTPUTS if (out / f).exists()],
+    }
+    write_json(out / "report.json", payload, force=True)
+    return payload, format_report(payload)
+
+
+def _fmt_row(r: dict) -> str:
+    o = r["mean_orientation"]
+    om = r["max_orientation"]
+    ori = f"{o * 1e3:9.4f} {om * 1e3:9.4f}" if o is not None and math.isfinite(o) else f"{'-':>9} {'-':>9}"
+    return f"| {r['model']:<31} | {r['mean_position'] * 1e3:9.4f} | {r['max_position'] * 1e3:9.4f} | {ori.split()[0]:>9} | {ori.split()[1]:>9} |"
+
+
+def format_report(p: dict) -> str:
+    """The demo's printed text (Markdown tables)."""
+    lines = [
+        f"Held-out poses ({p['test_poses']}), errors against the noise-free truth in the device frame "
+        f"(training: {p['train_poses']} D-optimal poses, noise {p['noise']['position'] * 1e6:.0f} um / "
+        f"{p['noise']['orientation'] * 1e6:.0f} urad):",
+        "",
+        "| model                           | mean pos [mm] | max pos [mm] | mean ori [mrad] | max ori [mrad] |",
+        "|---------------------------------|-----------|-----------|-----------|-----------|",
+    ]
+    lines += [_fmt_row(r) for r in p["held_out_vs_truth"]]
+    lines += [
+        "",
+        "Paper (Kong et al. 2021, experiment): mean position 4.60 mm -> 0.0193 mm, "
+        "mean orientation 11.8 mrad -> (not in our copy).",
+        f"CMC: {p['cmc']['n_unknowns']} unknowns, {p['cmc']['iterations']} LM iterations, "
+        f"{p['cmc']['seconds']:.2f} s; conventional: {p['conventional']['n_unknowns']} unknowns, "
+        f"actuator residual rms {p['conventional']['rms_actuator_residual'] * 1e6:.2f} um.",
+        "",
+        "Compensation on the true robot (30 task targets z, rx, ry): achieved minus target",
+        "",
+        "| commands from | mean abs z [um] | max abs z [um] | mean tilt [urad] | max tilt [urad] |",
+        "|---------------|-----------|-----------|-----------|-----------|",
+    ]
+    for name, c in p["compensation_task_errors"].items():
+        lines.append(
+            f"| {name:<13} | {c['mean_abs_z'] * 1e6:9.2f} | {c['max_abs_z'] * 1e6:9.2f} | "
+            f"{c['mean_abs_tilt'] * 1e6:9.2f} | {c['max_abs_tilt'] * 1e6:9.2f} |"
+        )
+    mc = p["monte_carlo"]
+    if mc:
+        lines += [
+            "",
+            f"Monte Carlo over {mc['trials']} random true robots (median [min, max] of the held-out "
+            "mean position error, mm):",
+            "",
+        ]
+        for name, s in mc["mean_position"].items():
+            lines.append(f"- {name}: {s['median'] * 1e3:.4f} [{s['min'] * 1e3:.4f}, {s['max'] * 1e3:.4f}]")
+        lines.append(
+            f"- CMC better than conventional in {mc['cmc_better_than_conventional']} of {mc['trials']} trials"
+        )
+    lines += ["", f"outputs: {', '.join(p['outputs'])}", f"total {p['seconds']:.1f} s"]
+    return "\n".join(lines)
+
+
+def monte_carlo(clm, trials: int, *, seed: int = 0, n_train: int = 100, n_test: int = 50, progress: bool = True) -> list[dict]:
+    """Calibrate ``trials`` random true robots with both models; held-out errors vs truth."""
+    results = []
+    bar = _progress(progress, trials, "Monte Carlo")
+    for t in range(trials):
+        s = seed * 1000 + t
+        ws = sample_workspace(clm, n_train + n_test, seed=s)
+        sim = cal.simulate(clm, seed=s, actuators=ws.actuators)
+        train = sim.measurements.subset(np.arange(n_train))
+        test = sim.measurements.subset(np.arange(n_train, n_train + n_test))
+        truth = sim.poses_true_device[n_train:]
+        cmc = cal.calibrate(clm, train)
+        conv = cal.calibrate_conventional(clm, train)
+        results.append(
+            {
+                "seed": s,
+                "nominal": cal.pose_errors(clm, test.actuators, truth, sim.device_M_base).summary(),
+                "conventional": cal.pose_errors(conv.model, test.actuators, truth, conv.device_M_base).summary(),
+                "CMC": cal.pose_errors(cmc.model, test.actuators, truth, cmc.device_M_base).summary(),
+                "cmc_seconds": cmc.seconds,
+            }
+        )
+        bar.update()
+    bar.close()
+    return results
+
+
+def _summarise_monte_carlo(mc: list[dict]) -> dict:
+    if not mc:
+        return {}
+    out = {"trials": len(mc), "mean_position": {}, "mean_orientation": {}}
+    for name in ("nominal", "conventional", "CMC"):
+        for key in ("mean_position", "mean_orientation"):
+            v = np.array([r[name][key] for r in mc])
+            out[key][name] = {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())}
+    out["cmc_better_than_conventional"] = int(
+        sum(r["CMC"]["mean_position"] < r["conventional"]["mean_position"] for r in mc)
+    )
+    out["cmc_seconds_median"] = float(np.median([r["cmc_seconds"] for r in mc]))
+    return out
+
+
+def _figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _plot_errors(path: Path, nominal, conventional, cmc) -> None:
+    plt = _figure()
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    k = np.arange(len(cmc.position))
+    for name, e, style in (("nominal", nominal, "o-"), ("conventional", conventional, "s-"), ("CMC", cmc, "^-")):
+        axes[0].semilogy(k, e.position * 1e3, style, ms=3, lw=0.8, label=name)
+        axes[1].semilogy(k, e.orientation * 1e3, style, ms=3, lw=0.8, label=name)
+    axes[0].set_ylabel("position error [mm]")
+    axes[1].set_ylabel("orientation error [mrad]")
+    axes[1].set_xlabel("held-out pose")
+    axes[0].legend()
+    axes[0].set_title("Per-pose error against the noise-free truth")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_singular_values(path: Path, sv: np.ndarray) -> None:
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogy(np.arange(1, len(sv) + 1), sv, ".-")
+    ax.axvline(60.5, color="gray", ls="--", lw=0.8)
+    ax.set_xlabel("index")
+    ax.set_ylabel("singular value (SI units)")
+    ax.set_title("Identification Jacobian of all 108 parameters over the calibration poses")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_monte_carlo(path: Path, mc: list[dict]) -> None:
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    names = ("nominal", "conventional", "CMC")
+    data = [[r[n]["mean_position"] * 1e3 for r in mc] for n in names]
+    ax.boxplot(data, tick_labels=names)
+    ax.set_yscale("log")
+    ax.set_ylabel("held-out mean position error [mm]")
+    ax.set_title(f"Monte Carlo over {len(mc)} random true robots")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+__all__ = ["DEMO_REFLECTOR", "format_report", "monte_carlo", "run_demo"]

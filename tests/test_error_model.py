@@ -1,0 +1,351 @@
+"""Tests of the complete error model: parameter vector, ``apply`` and the identification Jacobian.
+
+The Jacobian is checked against central finite differences of the *full* forward kinematics
+(each parameter perturbed in ``em.apply``, the loops re-closed by Newton with the actuators held),
+which exercises the implicit-function-theorem elimination of the passive joints end to end.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import prru_pin as pp
+from prru_pin.exceptions import InvalidValueError, UnknownNameError
+from prru_pin.kinematics import CLOSURE_TOL
+
+#: Reflector point in the measured frame [m]: non-zero, so the point terms -skew(p) are exercised.
+REFLECTOR = np.array([0.05, 0.02, 0.03])
+MEASURES = [("pose", None), ("position", REFLECTOR)]
+MEASURE_IDS = ["pose", "position"]
+TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+
+
+@pytest.fixture(scope="module", params=MEASURES, ids=MEASURE_IDS)
+def em(request, clm) -> pp.ErrorModel:
+    measure, reflector = request.param
+    return pp.build_error_model(clm, measure, reflector=reflector)
+
+
+def _random_params(em: pp.ErrorModel, rng: np.random.Generator, scale: float) -> np.ndarray:
+    """(n,) parameters ~ N(0, scale) in every entry [m, rad]."""
+    return rng.normal(0.0, scale, em.n)
+
+
+def _placements(clm: pp.ClosedLoopModel) -> list[np.ndarray]:
+    """Homogeneous matrices of every joint placement and frame placement (copies)."""
+    m = clm.model
+    return [np.array(M.homogeneous) for M in m.jointPlacements] + [
+        np.array(f.placement.homogeneous) for f in m.frames
+    ]
+
+
+# --------------------------------------------------------------------------- parameter vector
+
+
+@pytest.mark.parametrize(
+    ("measure", "reflector", "n", "last_block"),
+    [
+        ("pose", None, 108, ("platform", "frame", 6)),
+        ("position", REFLECTOR, 105, ("platform", "point", 3)),
+    ],
+    ids=["pose-108", "position-105"],
+)
+def test_parameter_count_and_block_order(clm, measure, reflector, n, last_block):
+    em = pp.build_error_model(clm, measure, reflector=reflector)
+    # 15 joints * 6 = 90, 2 closure anchors * 6 = 12, measured frame 6 (pose) or 3 (point)
+    assert em.n == n
+    assert len(em.names) == len(em.units) == n
+    assert len(set(em.names)) == n, "parameter names must be unique"
+    joints = list(clm.model.names)[1:]  # Pinocchio order, universe excluded
+    anchors = [c.frame_b for c in clm.closures]
+    assert [b.name for b in em.blocks] == [*joints, *anchors, clm.measured_frame]
+    assert anchors == ["platform_anchor2", "platform_anchor3"]
+    assert [b.kind for b in em.blocks] == ["joint"] * 15 + ["frame"] * 2 + [last_block[1]]
+    assert (em.blocks[-1].name, em.blocks[-1].kind, em.blocks[-1].size) == last_block
+    # blocks tile the vector contiguously, in order
+    starts = [b.start for b in em.blocks]
+    assert starts == list(np.cumsum([0] + [b.size for b in em.blocks[:-1]]))
+    assert em.n_measure == (6 if measure == "pose" else 3)
+
+
+@pytest.mark.parametrize(("measure", "reflector"), MEASURES, ids=MEASURE_IDS)
+def test_names_and_units_follow_components(clm, measure, reflector):
+    em = pp.build_error_model(clm, measure, reflector=reflector)
+    for b in em.blocks:
+        names = em.names[b.slice]
+        units = em.units[b.slice]
+        if b.kind == "point":
+            assert names == tuple(f"{b.name}.{c}" for c in "xyz")
+            assert units == ("m", "m", "m")
+        else:
+            assert names == tuple(f"{b.name}.{c}" for c in TWIST)
+            assert units == ("m", "m", "m", "rad", "rad", "rad")
+
+
+#: (name, index): joint block j (Pinocchio id j) starts at 6 (j - 1), components vx vy vz wx wy wz.
+INDEX_CASES = [
+    ("limb1_p.vx", 0),
+    ("limb1_r1.wy", 6 + 4),
+    ("limb2_r3.wy", 6 * 8 + 4),  # limb2_r3 is joint 9
+    ("limb3_r4.wz", 6 * 14 + 5),  # last joint
+    ("platform_anchor2.vx", 90),
+    ("platform_anchor3.wz", 90 + 6 + 5),
+    ("platform.vx", 102),
+]
+
+
+@pytest.mark.parametrize(("name", "expected"), INDEX_CASES, ids=[c[0] for c in INDEX_CASES])
+def test_index_of_names(clm, name, expected):
+    em = pp.build_error_model(clm, "pose")
+    assert em.index(name) == expected
+    assert em.names[expected] == name
+
+
+def test_index_matches_pinocchio_joint_ids(clm):
+    em = pp.build_error_model(clm, "pose")
+    for jid in range(1, clm.model.njoints):
+        name = clm.model.names[jid]
+        b = em.block(name)
+        assert (b.kind, b.index, b.start, b.size) == ("joint", jid, 6 * (jid - 1), 6)
+        assert em.index(f"{name}.wz") == 6 * (jid - 1) + 5
+    for c in clm.closures:
+        assert em.block(c.frame_b).index == c.frame_b_id
+    assert em.block("platform").index == clm.measured_frame_id
+
+
+def test_position_block_is_a_point(clm):
+    em = pp.build_error_model(clm, "position", reflector=REFLECTOR)
+    b = em.block("platform")
+    assert (b.kind, b.size, b.start) == ("point", 3, 102)
+    assert em.index("platform.z") == 104
+    np.testing.assert_array_equal(em.reflector, REFLECTOR)
+
+
+@pytest.mark.parametrize(
+    ("lookup", "bad", "match"),
+    [
+        ("index", "limb9_r3.wy", r"unknown parameter 'limb9_r3\.wy'"),
+        ("index", "limb2_r3.wq", r"unknown parameter 'limb2_r3\.wq'"),
+        ("index", "limb2_r3", r"unknown parameter 'limb2_r3'"),
+        ("block", "limb7_p", r"unknown parameter block 'limb7_p'"),
+        ("block", "limb2_end", r"unknown parameter block 'limb2_end'"),  # frame_a: no parameters
+    ],
+    ids=[
+        "index-bad-joint",
+        "index-bad-component",
+        "index-block-name",
+        "block-bad",
+        "block-frame_a",
+    ],
+)
+def test_unknown_names_raise(clm, lookup, bad, match):
+    em = pp.build_error_model(clm, "pose")
+    with pytest.raises(UnknownNameError, match=match) as info:
+        getattr(em, lookup)(bad)
+    assert info.value.name == bad
+    assert len(info.value.valid) > 0
+
+
+def test_position_model_has_no_platform_rotation_names(clm):
+    em = pp.build_error_model(clm, "position", reflector=REFLECTOR)
+    with pytest.raises(UnknownNameError, match=r"unknown parameter 'platform\.wx'"):
+        em.index("platform.wx")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (
+            {"measure": "orientation"},
+            r"measure = 'orientation' is invalid; expected pose or position",
+        ),
+        (
+            {"measure": "position", "reflector": [0.0, 0.1]},
+            r"reflector = \[0\.0, 0\.1\] is invalid",
+        ),
+        ({"measure": "position", "reflector": [0.0, np.nan, 0.0]}, r"reflector = .* is invalid"),
+    ],
+    ids=["bad-measure", "short-reflector", "nan-reflector"],
+)
+def test_build_rejects_bad_arguments(clm, kwargs, match):
+    with pytest.raises(InvalidValueError, match=match):
+        pp.build_error_model(clm, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [np.zeros(107), np.zeros(109), np.r_[np.zeros(107), np.inf]],
+    ids=["too-short", "too-long", "not-finite"],
+)
+def test_apply_rejects_bad_parameter_vectors(clm, params):
+    em = pp.build_error_model(clm, "pose")
+    with pytest.raises(InvalidValueError, match=r"parameters = .* expected 108 finite values"):
+        em.apply(params)
+
+
+# --------------------------------------------------------------------------- apply
+
+
+def test_apply_never_mutates_the_nominal_model(em, rng):
+    before = _placements(em.clm)
+    home = em.clm.q_home.copy()
+    cal = em.apply(_random_params(em, rng, 1e-3))
+    after = _placements(em.clm)
+    # exact equality: the nominal model must be untouched bit for bit
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(em.clm.q_home, home)
+    assert cal.model is not em.clm.model
+    assert cal.data is not em.clm.data
+    # and the perturbed model really is different
+    assert any(not np.array_equal(a, b) for a, b in zip(before, _placements(cal), strict=True))
+
+
+def test_apply_is_a_right_perturbation(clm, rng):
+    """M_j -> M_j exp(d_j) for joints and anchors, the point block translates the measured frame."""
+    em_pose = pp.build_error_model(clm, "pose")
+    p = _random_params(em_pose, rng, 1e-3)
+    cal = em_pose.apply(p)
+    for b in em_pose.blocks:
+        if b.kind == "joint":
+            nominal, moved = clm.model.jointPlacements[b.index], cal.model.jointPlacements[b.index]
+        else:
+            nominal, moved = (
+                clm.model.frames[b.index].placement,
+                cal.model.frames[b.index].placement,
+            )
+        expected = nominal * pin.exp6(p[b.slice])
+        # one SE3 product of O(1) matrices: rounding level
+        assert np.abs(moved.homogeneous - expected.homogeneous).max() <= 1e-15, b.name
+    em_pos = pp.build_error_model(clm, "position", reflector=REFLECTOR)
+    p = np.zeros(em_pos.n)
+    p[em_pos.block("platform").slice] = [1e-3, -2e-3, 3e-3]
+    cal = em_pos.apply(p)
+    fid = clm.measured_frame_id
+    nominal, moved = clm.model.frames[fid].placement, cal.model.frames[fid].placement
+    np.testing.assert_array_equal(moved.rotation, nominal.rotation)
+    # translated by (x, y, z) in the frame's own axes (rounding level)
+    d = nominal.rotation.T @ (moved.translation - nominal.translation)
+    np.testing.assert_allclose(d, [1e-3, -2e-3, 3e-3], rtol=0, atol=1e-15)
+
+
+def test_zero_parameters_give_the_same_forward_kinematics(em, workspace):
+    cal = em.apply(np.zeros(em.n))
+    for a, q in zip(workspace.actuators[:10], workspace.q[:10], strict=True):
+        fk0 = pp.solve_forward_kinematics(em.clm, a, q)
+        fk1 = pp.solve_forward_kinematics(cal, a, q)
+        # exp6(0) is the identity, so both models are the same numbers: bit-identical results
+        np.testing.assert_array_equal(fk0.q, fk1.q)
+        np.testing.assert_array_equal(fk0.oMplatform.homogeneous, fk1.oMplatform.homogeneous)
+        np.testing.assert_array_equal(em.measure_pose(fk0), em.measure_pose(fk1))
+
+
+def test_apply_then_forward_kinematics_closes(em, workspace, rng):
+    cal = em.apply(_random_params(em, rng, 1e-3))
+    # the perturbed home is closed on the perturbed model
+    assert np.abs(pp.closure_residual(cal, cal.q_home)).max() <= CLOSURE_TOL
+    moved = 0.0
+    for a, q in zip(workspace.actuators, workspace.q, strict=True):
+        fk = pp.solve_forward_kinematics(cal, a, q)
+        # CLOSURE_TOL = 1e-12 is the contract of every solve
+        assert np.abs(pp.closure_residual(cal, fk.q)).max() <= 1e-12
+        np.testing.assert_array_equal(fk.q[cal.actuated_idx], a)
+        moved = max(moved, np.abs(fk.q - q).max())
+    # 1 mm / 1 mrad errors must move the passive joints by far more than rounding
+    assert moved > 1e-5
+
+
+# --------------------------------------------------------------------------- Jacobian vs FD
+
+#: Central-difference step [m or rad]: truncation error ~h^2 |y'''| ~ 1e-12, rounding error
+#: ~ eps |y| / h + (closure residual) / h ~ 1e-10 (Newton converges quadratically, far below
+#: CLOSURE_TOL), both well under the 1e-6 relative acceptance.
+FD_STEP = 1e-6
+#: Relative Frobenius-norm acceptance of analytic vs finite-difference Jacobian (measured ~2e-10).
+FD_RTOL = 1e-6
+N_FD_POSES = 10
+
+
+def _measure_difference(em, fk_ref, fk):
+    """Pose: local twist log6(oM_ref^-1 oM) [m, rad]; position: point difference in base [m]."""
+    if em.measure == "pose":
+        return pin.log6(fk_ref.oMplatform.actInv(fk.oMplatform)).vector
+    return em.measure_pose(fk) - em.measure_pose(fk_ref)
+
+
+def _finite_difference_jacobians(em, params, actuators, q_guess):
+    """Central differences of the full FK for every parameter, at every pose: list of (m, n)."""
+    cal0 = em.apply(params)
+    fk0 = [pp.solve_forward_kinematics(cal0, a, q) for a, q in zip(actuators, q_guess, strict=True)]
+    out = [np.zeros((em.n_measure, em.n)) for _ in fk0]
+    for i in range(em.n):
+        plus, minus = params.copy(), params.copy()
+        plus[i] += FD_STEP
+        minus[i] -= FD_STEP
+        cal_p, cal_m = em.apply(plus), em.apply(minus)
+        for k, (a, f0) in enumerate(zip(actuators, fk0, strict=True)):
+            # warm start from the reference solution: same assembly mode, one Newton solve
+            fp = pp.solve_forward_kinematics(cal_p, a, f0.q)
+            fm = pp.solve_forward_kinematics(cal_m, a, f0.q)
+            out[k][:, i] = (_measure_difference(em, f0, fp) - _measure_difference(em, f0, fm)) / (
+                2 * FD_STEP
+            )
+    return cal0, fk0, out
+
+
+@pytest.mark.parametrize("perturbed", [False, True], ids=["nominal", "perturbed-1e-3"])
+def test_jacobian_matches_finite_differences_of_forward_kinematics(em, workspace, perturbed):
+    rng = np.random.default_rng(31 if perturbed else 30)
+    params = _random_params(em, rng, 1e-3) if perturbed else np.zeros(em.n)
+    pick = rng.choice(len(workspace.q), N_FD_POSES, replace=False)
+    cal0, fk0, fd = _finite_difference_jacobians(
+        em, params, workspace.actuators[pick], workspace.q[pick]
+    )
+    worst = 0.0
+    for f0, J_fd in zip(fk0, fd, strict=True):
+        # params= makes the Jacobian differentiate exp(d_j) exactly at d_j != 0 (Jexp6)
+        J = pp.identification_jacobian(em, cal0, f0.q, params if perturbed else None)
+        assert J.shape == (em.n_measure, em.n)
+        rel = np.linalg.norm(J - J_fd) / np.linalg.norm(J)
+        worst = max(worst, rel)
+    assert worst <= FD_RTOL, f"worst relative Jacobian error {worst:.2e}"
+
+
+def test_jacobian_at_perturbed_model_needs_params(clm, workspace):
+    """Without params= the exp6 chain rule is dropped: the error is first order in |d| (~1e-3),
+    which the FD comparison above would flag; this shows that test can fail."""
+    em = pp.build_error_model(clm, "pose")
+    params = _random_params(em, np.random.default_rng(5), 1e-2)
+    cal = em.apply(params)
+    a, q = workspace.actuators[0], workspace.q[0]
+    fk = pp.solve_forward_kinematics(cal, a, q)
+    J_exact = pp.identification_jacobian(em, cal, fk.q, params)
+    J_plain = pp.identification_jacobian(em, cal, fk.q)
+    rel = np.linalg.norm(J_exact - J_plain) / np.linalg.norm(J_exact)
+    # Jexp6(d) = I + ad(d)/2 + ...: relative change ~|d|/2 ~ 1e-2, far above FD_RTOL
+    assert rel > 100 * FD_RTOL
+
+
+def test_stacked_jacobian_stacks_per_pose_jacobians(em, workspace):
+    J = pp.stacked_jacobian(em, workspace.q[:4])
+    assert J.shape == (4 * em.n_measure, em.n)
+    for k in range(4):
+        Jk = pp.identification_jacobian(em, em.clm, workspace.q[k])
+        np.testing.assert_array_equal(J[k * em.n_measure : (k + 1) * em.n_measure], Jk)
+
+
+def test_simulate_measurement_matches_apply_and_forward_kinematics(em, workspace, rng):
+    params = _random_params(em, rng, 1e-3)
+    cal = em.apply(params)
+    a, q = workspace.actuators[3], workspace.q[3]
+    meas, fk = pp.simulate_measurement(em, params, a, q_guess=q)
+    ref = pp.solve_forward_kinematics(cal, a, q)
+    assert meas.shape == ((7,) if em.measure == "pose" else (3,))
+    # same model, same warm start: the same Newton iterates
+    np.testing.assert_allclose(fk.q, ref.q, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(meas, em.measure_pose(ref), rtol=0, atol=1e-14)
+    if em.measure == "position":
+        # the reflector is the point REFLECTOR of the measured frame
+        np.testing.assert_allclose(meas, ref.oMplatform.act(REFLECTOR), rtol=0, atol=1e-15)

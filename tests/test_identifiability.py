@@ -1,0 +1,567 @@
+"""Tests of the identifiable parameter set: the two-step POE derivation, its numerical check, and
+identification with the minimal parameters only (completeness, continuity, generality).
+
+Measured figures quoted in comments come from these seeded fixtures (workspace: 60 poses over the
+full +-100 mm actuator range, seed 7).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import prru_pin as pp
+from prru_pin.exceptions import IdentifiabilityError
+from prru_pin.identifiability import RANK_RTOL, formula_count
+
+#: Reflector point in the measured frame [m] for the position measure (non-zero on purpose).
+REFLECTOR = np.array([0.05, 0.02, 0.03])
+MEASURES = [("pose", None), ("position", REFLECTOR)]
+MEASURE_IDS = ["pose", "position"]
+#: Step-1 components per joint type/axis (the shipped joints have coordinate axes: r1 and r2
+#: about y, r3 about x, r4 about z, p along z).
+AXIS_COMPONENTS = {"r1": {"vy", "wy"}, "r2": {"vy", "wy"}, "r3": {"vx", "wx"}, "r4": {"vz", "wz"}}
+PRISMATIC_COMPONENTS = {"vx", "vy", "vz", "wz"}
+JOINTS = [f"limb{i}_{j}" for i in (1, 2, 3) for j in ("p", "r1", "r2", "r3", "r4")]
+#: Central gap required between the last identifiable and the first null singular value: the
+#: null ones sit at rounding (~3e-16 relative), the identifiable ones above ~2e-8 (measured gap:
+#: 10.0 decades pose, 8.0 position).
+MIN_GAP_DECADES = 6.0
+#: Largest principal angle between analytic and numerical null spaces [rad] (measured: 1.6e-11
+#: pose, 1.5e-9 position; the numerical basis is only as good as ~eps / (sigma_min / sigma_1)).
+MAX_NULL_ANGLE = 1e-6
+
+
+def _em(clm, measure, reflector=None) -> pp.ErrorModel:
+    return pp.build_error_model(clm, measure, reflector=reflector)
+
+
+@pytest.fixture(scope="module", params=MEASURES, ids=MEASURE_IDS)
+def em(request, clm) -> pp.ErrorModel:
+    return _em(clm, *request.param)
+
+
+@pytest.fixture(scope="module")
+def minimal(em) -> pp.MinimalParameters:
+    return pp.minimal_parameters(em)
+
+
+@pytest.fixture(scope="module")
+def held_out(clm) -> pp.WorkspaceSamples:
+    """20 poses not used for training (another seed), over the full range."""
+    return pp.sample_workspace(clm, 20, seed=2024, half_range=0.1)
+
+
+# --------------------------------------------------------------------------- the derivation
+
+
+def _removed(minimal, step):
+    return [r for r in minimal.removed if r.step == step]
+
+
+@pytest.mark.parametrize("joint", JOINTS, ids=JOINTS)
+def test_step1_removes_the_components_commuting_with_the_joint(clm, joint):
+    minimal = pp.minimal_parameters(_em(clm, "pose"))
+    got = {r.name.split(".")[1] for r in _removed(minimal, 1) if r.joint == joint}
+    kind = joint.split("_")[1]
+    if kind == "p":
+        # a pure translation commutes with every translation and with the rotation about itself
+        assert got == PRISMATIC_COMPONENTS
+    else:
+        # a rotation commutes with the translation along and the rotation about its axis
+        assert got == AXIS_COMPONENTS[kind]
+    # the removed parameters are the joint's own
+    assert all(r.name.startswith(joint + ".") for r in _removed(minimal, 1) if r.joint == joint)
+
+
+def test_step2_removes_one_parameter_per_passive_joint(em, minimal):
+    clm = em.clm
+    step2 = _removed(minimal, 2)
+    assert len(step2) == 12
+    assert sorted(r.joint for r in step2) == sorted(clm.passive_joints)
+    assert not set(clm.actuated_joints) & {r.joint for r in step2}, "actuators are measured"
+    names = [r.name for r in minimal.removed]
+    assert len(names) == len(set(names)) == em.n - minimal.n
+    assert all("zero offset of passive joint" in r.reason for r in step2)
+    # analytic directions: 36 from step 1 (3 * (4 + 2 * 4)), 12 from step 2, independent
+    steps = [d.step for d in minimal.null_directions]
+    assert (steps.count(1), steps.count(2)) == (36, 12)
+    assert minimal.null_space.shape == (em.n, 48)
+    assert np.linalg.matrix_rank(minimal.null_space) == 48
+
+
+@pytest.mark.parametrize(
+    ("measure", "reflector", "expected"),
+    [("pose", None, (60, 12, 3)), ("position", REFLECTOR, (57, 12, 3))],
+    ids=["pose-60", "position-57"],
+)
+def test_minimal_count_is_the_formula(clm, measure, reflector, expected):
+    em = _em(clm, measure, reflector)
+    minimal = pp.minimal_parameters(em)
+    # 4r + 2p + 6 (pose) or + 3 (position), r = 12 revolute (U = 2), p = 3 prismatic
+    assert formula_count(em) == expected
+    assert minimal.n == expected[0]
+    assert minimal.names == tuple(em.names[i] for i in minimal.indices)
+    assert minimal.units == tuple(em.units[i] for i in minimal.indices)
+    assert set(minimal.names).isdisjoint(r.name for r in minimal.removed)
+    assert np.all(np.diff(minimal.indices) > 0), "kept parameters stay in full-vector order"
+
+
+def test_expand_and_project_are_consistent(em, minimal, rng):
+    x = rng.normal(0.0, 1e-3, minimal.n)
+    full = minimal.expand(x, em.n)
+    assert full.shape == (em.n,)
+    np.testing.assert_array_equal(full[minimal.indices], x)
+    assert not np.any(np.delete(full, minimal.indices))
+    # a linear solve with an O(1)-conditioned basis: rounding level
+    np.testing.assert_allclose(minimal.project(full), x, rtol=0, atol=1e-15)
+    # adding any null direction does not change the minimal equivalent
+    shifted = full + minimal.null_space @ rng.normal(0.0, 1e-3, minimal.null_space.shape[1])
+    np.testing.assert_allclose(minimal.project(shifted), x, rtol=0, atol=1e-14)
+
+
+def test_analytic_null_directions_are_exactly_null(em, minimal, workspace):
+    J = pp.stacked_jacobian(em, workspace.q)
+    N = minimal.null_space / np.linalg.norm(minimal.null_space, axis=0)
+    # exact symmetries of the measurement map: J N is rounding (measured ~4e-15 |J|)
+    assert np.abs(J @ N).max() <= 1e-10 * np.abs(J).max()
+    # ... while no kept parameter is null on its own (each column clearly non-zero)
+    Jm = J[:, minimal.indices]
+    assert np.linalg.norm(Jm, axis=0).min() > 1e-6 * np.linalg.norm(Jm, axis=0).max()
+
+
+def test_analytic_null_directions_are_not_trivially_null(em, minimal, workspace):
+    """The same directions with the compensation in the carried placements dropped are NOT null:
+    the previous test can fail (a direction that forgets to move its children is seen)."""
+    J = pp.stacked_jacobian(em, workspace.q)
+    worst = 0.0
+    for d in minimal.null_directions:
+        if d.step != 1:
+            continue
+        own = np.zeros(em.n)
+        sl = em.block(d.joint).slice
+        own[sl] = d.vector[sl]
+        if np.allclose(own, d.vector):
+            continue  # nothing carried (cannot happen here: every joint carries something)
+        worst = max(worst, np.abs(J @ own).max() / np.linalg.norm(own))
+    assert worst > 1e-3 * np.abs(J).max()
+
+
+# --------------------------------------------------------------------------- rank study
+
+
+def test_rank_study_pose(clm, workspace):
+    em = _em(clm, "pose")
+    study = pp.rank_study(em, workspace.q)
+    assert (study.n_full, study.n_analytic, study.formula) == (108, 60, 60)
+    assert (study.revolute, study.prismatic) == (12, 3)
+    assert study.numeric_rank == 60
+    sv = study.singular_values
+    assert study.gap_decades == pytest.approx(np.log10(sv[59] / sv[60]), rel=1e-12)
+    assert study.gap_decades >= MIN_GAP_DECADES  # measured 10.0
+    assert sv[60] <= 1e-13 * sv[0]  # the 48 null ones are rounding (measured 3e-16 relative)
+    assert study.null_space_angle <= MAX_NULL_ANGLE  # measured 1.6e-11 rad
+    assert study.minimal_rank == 60
+    # column-scaled minimal Jacobian: measured 1.7e5; rank 60 at RANK_RTOL already means < 1e9
+    assert study.minimal_condition < 1e8
+
+
+def test_rank_study_position_full_range(clm, workspace):
+    em = _em(clm, "position", REFLECTOR)
+    study = pp.rank_study(em, workspace.q)
+    assert (study.n_full, study.n_analytic, study.formula) == (105, 57, 57)
+    assert study.numeric_rank == 57
+    assert study.gap_decades >= MIN_GAP_DECADES  # measured 7.97
+    assert study.null_space_angle <= MAX_NULL_ANGLE  # measured 1.5e-9 rad
+    assert study.minimal_rank == 57
+    assert study.minimal_condition < 1 / RANK_RTOL  # measured 1.4e7
+
+
+@pytest.fixture(scope="module")
+def box50(clm) -> pp.WorkspaceSamples:
+    """60 poses in a +-50 mm actuator box around home (same seed as the full-range workspace)."""
+    return pp.sample_workspace(clm, 60, seed=7, half_range=0.05)
+
+
+def _u_or_platform_rotation(name: str) -> bool:
+    block, comp = name.split(".")
+    return comp.startswith("w") and (block.endswith(("_r3", "_r4")) or block.startswith("platform"))
+
+
+def test_rank_study_position_small_box_is_ill_conditioned_not_deficient(clm, box50):
+    """Measured fact (seed 7, 60 poses, +-50 mm box, one point measured): the 3 weakest of the
+    57 minimal directions sit right at the library threshold RANK_RTOL = 1e-9 (sigma/sigma_1 =
+    1.1e-9, 7.7e-10, 6.2e-10 with the U cross tilted by u_tilt_deg; 4.9e-10..1.6e-10 with the
+    earlier untilted U), so the numerical rank at RANK_RTOL drops below 57 (55 here, 54 before)
+    with no real gap there. The analytic null singular values (58th on) stay at rounding
+    (~2.5e-16), so the structural rank is still 57 (gap at 57: 6.4 decades): the data observe
+    those 3 directions very weakly, they are not lost. They are ~90 % rotation components of the
+    U joints and the platform anchors (limb*_r4.wy, limb*_r3.wz): errors that only show through
+    small platform rotations, which one point sees at lever-arm scale. Over the full +-100 mm
+    range the same three are ~30x stronger (2.2e-8..3.4e-8 relative), hence rank 57 there; pose
+    measurement keeps rank 60 (gap 9.1 decades) even in the small box. Re-measure the quoted
+    numbers if the default geometry changes.
+    """
+    em = _em(clm, "position", REFLECTOR)
+    study = pp.rank_study(em, box50.q)
+    sv = study.singular_values / study.singular_values[0]
+    assert study.n_analytic == 57
+    assert study.numeric_rank < 57  # at RANK_RTOL = 1e-9 (measured 55)
+    assert study.null_space_angle == np.inf  # dimensions differ at that rank
+    # the three weakest identifiable directions: within a decade of the threshold, far above
+    # rounding
+    assert np.all((sv[54:57] > 1e-11) & (sv[54:57] < 10 * RANK_RTOL))
+    assert sv[57] <= 1e-14  # analytic nulls: rounding level (measured 2.5e-16)
+    assert np.log10(sv[56] / sv[57]) >= 4.0  # structural rank 57 (measured 6.4 decades)
+    # composition of the three weakest identifiable directions
+    J = pp.stacked_jacobian(em, box50.q)
+    Vt = np.linalg.svd(J)[2]
+    weak = Vt[54:57]
+    mask = np.array([_u_or_platform_rotation(n) for n in em.names])
+    share = np.sum(weak[:, mask] ** 2) / np.sum(weak**2)
+    assert share >= 0.8  # measured 0.90 (0.97 with the untilted U)
+    # same samples, pose measurement: full rank with a clear gap
+    pose = pp.rank_study(_em(clm, "pose"), box50.q)
+    assert pose.numeric_rank == 60
+    assert pose.gap_decades >= MIN_GAP_DECADES
+
+
+# --------------------------------------------------------------------------- check_identifiable
+
+
+@pytest.mark.parametrize("case", ["3-poses", "60-copies-of-one-pose"], ids=str)
+def test_check_identifiable_rejects_poor_pose_sets(em, minimal, workspace, case):
+    q = workspace.q[:3] if case == "3-poses" else np.repeat(workspace.q[:1], 60, axis=0)
+    J = pp.stacked_jacobian(em, q)[:, minimal.indices]
+    # 3 poses give at most 3 * n_measure rows; one pose repeated has the rank of one pose
+    expected_rank = em.n_measure * (3 if case == "3-poses" else 1)
+    name = r"(limb[123]_(p|r[1-4])|platform\w*)\.(v|w)?[xyz]"
+    msg = (
+        rf"identify only {expected_rank} of {minimal.n} parameter directions; "
+        rf"unseen directions: [+-]\d\.\d\d {name}"
+    )
+    with pytest.raises(IdentifiabilityError, match=msg) as info:
+        pp.check_identifiable(J, minimal.names)
+    err = info.value
+    assert (err.rank, err.required) == (expected_rank, minimal.n)
+    assert len(err.directions) == minimal.n - expected_rank
+    assert all(re.search(name, d) for d in err.directions)
+
+
+def test_check_identifiable_accepts_the_workspace(em, minimal, workspace):
+    J = pp.stacked_jacobian(em, workspace.q)[:, minimal.indices]
+    assert pp.check_identifiable(J, minimal.names) is None
+
+
+def test_check_identifiable_treats_rounding_level_columns_as_zero(em, minimal, workspace):
+    """A passive revolute's rotation about its own axis is a pure zero offset: its column is
+    rounding noise (~1e-15); column scaling must not promote it to an identifiable direction."""
+    J = pp.stacked_jacobian(em, workspace.q)
+    extra = em.index("limb1_r1.wy")
+    assert np.linalg.norm(J[:, extra]) <= 1e-12 * np.linalg.norm(J, axis=0).max()
+    cols = [*minimal.indices, extra]
+    with pytest.raises(
+        IdentifiabilityError, match=r"unseen directions: [+-]1\.00 limb1_r1\.wy"
+    ) as info:
+        pp.check_identifiable(J[:, cols], tuple(em.names[i] for i in cols))
+    assert (info.value.rank, info.value.required) == (minimal.n, minimal.n + 1)
+
+
+def test_check_identifiable_rejects_the_full_parameter_set(em, workspace):
+    J = pp.stacked_jacobian(em, workspace.q)
+    n_min = formula_count(em)[0]
+    with pytest.raises(IdentifiabilityError, match=rf"only {n_min} of {em.n} ") as info:
+        pp.check_identifiable(J, em.names)
+    assert (info.value.rank, info.value.required) == (n_min, em.n)
+
+
+# --------------------------------------------------------------------------- identification
+
+#: Training residual at which Gauss-Newton stops [m, rad]: the forward kinematics closes the
+#: loops to CLOSURE_TOL = 1e-12, so the predictions are only that exact. A step criterion alone
+#: (|dx| < 1e-13) is not reachable: the step floor is that residual noise (~1e-13) divided by
+#: the smallest singular value of the unscaled minimal Jacobian (measured 8.6e-5 pose, 2.1e-7
+#: position at 40 poses), i.e. 1e-9..1e-6 on the weakest directions, which do not change any
+#: prediction above 1e-12. (Measured: pose converges in 4 evaluations, position in 6.)
+GN_RESIDUAL_TOL = 1e-12
+GN_STEP_TOL = 1e-13
+#: Held-out acceptance [m and rad]: three orders above GN_RESIDUAL_TOL for the FK of 20 new poses.
+HELD_OUT_TOL = 1e-9
+N_TRAIN = 40
+
+
+def _true_params(em, rng):
+    """Every placement perturbed: linear N(0, 1 mm), angular N(0, 1 mrad); point N(0, 1 mm)."""
+    return rng.normal(0.0, 1e-3, em.n)
+
+
+def _measurements(em, params, actuators, q_guess):
+    true = em.apply(params)
+    out = []
+    for a, q in zip(actuators, q_guess, strict=True):
+        m, _ = pp.simulate_measurement(em, params, a, clm=true, q_guess=q)
+        out.append(pin.XYZQUATToSE3(m) if em.measure == "pose" else m)
+    return out
+
+
+def _residual_and_rows(em, fk, measured, J):
+    """Residual r (measured vs predicted) and dr/dx."""
+    if em.measure == "pose":
+        E = fk.oMplatform.actInv(measured)
+        # r = log6(E), E = oM_pred^-1 oM_meas; oM_pred -> oM_pred exp(J dx) gives
+        # dr = -Jlog6(E) Ad(E^-1) J dx
+        return pin.log6(E).vector, -pin.Jlog6(E) @ E.inverse().action @ J
+    return measured - em.measure_pose(fk), -J
+
+
+def _gauss_newton(em, minimal, actuators, measured, q_guess, max_iter=12):
+    """Identify the minimal parameters from the nominal: (x, converged, residual history)."""
+    x = np.zeros(minimal.n)
+    qs = [q.copy() for q in q_guess]
+    history = []
+    for _ in range(max_iter):
+        full = minimal.expand(x, em.n)
+        cal = em.apply(full)
+        res, rows = [], []
+        for k, (a, m) in enumerate(zip(actuators, measured, strict=True)):
+            fk = pp.solve_forward_kinematics(cal, a, qs[k])  # warm start: previous iterate
+            qs[k] = fk.q
+            J = pp.identification_jacobian(em, cal, fk.q, full)[:, minimal.indices]
+            r, A = _residual_and_rows(em, fk, m, J)
+            res.append(r)
+            rows.append(A)
+        r, A = np.concatenate(res), np.vstack(rows)
+        history.append(np.abs(r).max())
+        if history[-1] <= GN_RESIDUAL_TOL:
+            return x, True, history
+        step = np.linalg.lstsq(A, -r, rcond=None)[0]
+        x = x + step
+        if np.abs(step).max() < GN_STEP_TOL:
+            return x, True, history
+    return x, False, history
+
+
+def _held_out_errors(em, true_params, minimal, x, samples):
+    """Max (linear [m], angular [rad]) prediction error of the calibrated model on new poses."""
+    true, cal = em.apply(true_params), em.apply(minimal.expand(x, em.n))
+    lin = ang = 0.0
+    for a, q in zip(samples.actuators, samples.q, strict=True):
+        ft = pp.solve_forward_kinematics(true, a, q)
+        fc = pp.solve_forward_kinematics(cal, a, q)
+        if em.measure == "pose":
+            e = pin.log6(fc.oMplatform.actInv(ft.oMplatform)).vector
+            lin, ang = max(lin, np.abs(e[:3]).max()), max(ang, np.abs(e[3:]).max())
+        else:
+            lin = max(lin, np.abs(em.measure_pose(ft) - em.measure_pose(fc)).max())
+    return lin, ang
+
+
+def _identify_and_check(em, true_params, train, held_out, minimal=None):
+    minimal = pp.minimal_parameters(em) if minimal is None else minimal
+    acts, qs = train.actuators[:N_TRAIN], train.q[:N_TRAIN]
+    measured = _measurements(em, true_params, acts, qs)
+    x, converged, history = _gauss_newton(em, minimal, acts, measured, qs)
+    return minimal, x, converged, history, _held_out_errors(em, true_params, minimal, x, held_out)
+
+
+def test_identification_with_minimal_parameters_is_complete(em, workspace, held_out):
+    """Any perturbation of every placement is reproduced exactly by the 60 (57) minimal ones."""
+    true_params = _true_params(em, np.random.default_rng(2021))
+    nominal = pp.minimal_parameters(em)
+    before = _held_out_errors(em, true_params, nominal, np.zeros(nominal.n), held_out)
+    minimal, x, converged, history, (lin, ang) = _identify_and_check(
+        em, true_params, workspace, held_out
+    )
+    assert before[0] > 1e-3  # the uncalibrated model is off by millimetres: a real test
+    assert converged, f"Gauss-Newton residual history {history}"
+    assert history[0] > 1e-4 and history[-1] <= GN_RESIDUAL_TOL
+    assert lin <= HELD_OUT_TOL and ang <= HELD_OUT_TOL, (lin, ang)
+    # the identified full vector is NOT the true one (removed entries are 0): only equivalent
+    assert np.abs(minimal.expand(x, em.n) - true_params).max() > 1e-4
+
+
+def test_identification_without_one_minimal_parameter_fails(clm, workspace, held_out):
+    """Negative control: drop one identifiable parameter and the residual stays at its effect."""
+    em = _em(clm, "pose")
+    minimal = pp.minimal_parameters(em)
+    keep = np.array([i for i in minimal.indices if em.names[i] != "limb1_p.wx"])
+    assert len(keep) == 59
+    reduced = dataclasses.replace(minimal, indices=keep, names=tuple(em.names[i] for i in keep))
+    true_params = _true_params(em, np.random.default_rng(2021))
+    _, _, converged, history, (lin, ang) = _identify_and_check(
+        em, true_params, workspace, held_out, minimal=reduced
+    )
+    assert not converged
+    # a 1 mrad rail tilt is largely but not fully absorbed by the other 59 (measured: training
+    # residual 2.6e-5, held-out 4.5e-5 m / 4.6e-5 rad), thousands of times HELD_OUT_TOL
+    assert history[-1] > 1e-6
+    assert max(lin, ang) > 1e-6
+
+
+# --------------------------------------------------------------------------- continuity
+
+#: Tilt of every R2 axis away from R1 in the near-parallel variant [rad].
+TILT = 1e-6
+
+
+def _world_axis(clm, q, joint):
+    clm_data = clm.model.createData()
+    pin.forwardKinematics(clm.model, clm_data, q)
+    jid = clm.model.getJointId(joint)
+    return clm_data.oMi[jid].rotation @ clm.joint_axis(joint)
+
+
+def _r1_r2_angles(clm, q):
+    out = []
+    for i in (1, 2, 3):
+        a1, a2 = _world_axis(clm, q, f"limb{i}_r1"), _world_axis(clm, q, f"limb{i}_r2")
+        out.append(np.arctan2(np.linalg.norm(np.cross(a1, a2)), abs(a1 @ a2)))
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def tilted(clm) -> pp.ClosedLoopModel:
+    """The shipped URDF with each limb{i}_r2 origin rotated by TILT about x: R2 no longer
+    parallel to R1 (a DH model's parameters would jump here). The loader re-closes home."""
+    xml = pp.locate_urdf().read_text()
+    pattern = r'(<joint name="limb\d_r2" type="revolute">.*?<origin rpy=")0 0 0(")'
+    new, n = re.subn(pattern, rf"\g<1>{TILT!r} 0 0\g<2>", xml, flags=re.S)
+    assert n == 3
+    return pp.load_model_from_string(new)
+
+
+@pytest.fixture(scope="module")
+def tilted_workspace(tilted) -> pp.WorkspaceSamples:
+    return pp.sample_workspace(tilted, 60, seed=7, half_range=0.1)
+
+
+@pytest.fixture(scope="module")
+def tilted_held_out(tilted) -> pp.WorkspaceSamples:
+    return pp.sample_workspace(tilted, 20, seed=2024, half_range=0.1)
+
+
+def test_default_design_has_exactly_parallel_r1_r2(clm, workspace, tilted):
+    # the default design: parallel to rounding at home and over the workspace
+    for q in (clm.q_home, *workspace.q[:5]):
+        assert _r1_r2_angles(clm, q).max() <= 1e-15
+    # the variant: tilted by TILT (to rounding of the composed rotations)
+    np.testing.assert_allclose(_r1_r2_angles(tilted, tilted.q_home), TILT, rtol=1e-9)
+    # the tilt changes the home closure: the loader had to re-close it
+    assert np.abs(pp.closure_residual(tilted, clm.q_home)).max() > 1e-8
+    assert np.abs(pp.closure_residual(tilted, tilted.q_home)).max() <= 1e-12
+
+
+def test_rank_study_near_parallel(clm, tilted, tilted_workspace):
+    em = _em(tilted, "pose")
+    study = pp.rank_study(em, tilted_workspace.q)
+    minimal = pp.minimal_parameters(em)
+    assert study.numeric_rank == 60 == minimal.n
+    assert study.gap_decades >= MIN_GAP_DECADES  # measured 10.0, as for the parallel design
+    assert study.null_space_angle <= MAX_NULL_ANGLE  # measured 1.5e-11 rad
+    assert study.minimal_rank == 60
+    # continuity: the same parameters are kept as for the exactly parallel design
+    assert minimal.names == pp.minimal_parameters(_em(clm, "pose")).names
+
+
+def test_identification_near_parallel(tilted, tilted_workspace, tilted_held_out):
+    em = _em(tilted, "pose")
+    true_params = _true_params(em, np.random.default_rng(7))
+    _, _, converged, history, (lin, ang) = _identify_and_check(
+        em, true_params, tilted_workspace, tilted_held_out
+    )
+    assert converged, f"Gauss-Newton residual history {history}"
+    assert lin <= HELD_OUT_TOL and ang <= HELD_OUT_TOL, (lin, ang)
+
+
+def test_identification_near_parallel_nominal_exactly_parallel_truth(
+    tilted, tilted_workspace, tilted_held_out
+):
+    """Nominal near-parallel, true robot exactly parallel: the parameters cross the DH
+    singularity, the POE model does not notice."""
+    em = _em(tilted, "pose")
+    true_params = _true_params(em, np.random.default_rng(8))
+    for i in (1, 2, 3):
+        sl = em.block(f"limb{i}_r2").slice
+        # R_x(TILT) exp(-TILT x) = I: R2 rotation about y only, i.e. parallel to R1 again
+        true_params[sl][3:] = [-TILT, 0.0, 0.0]
+    true = em.apply(true_params)
+    assert _r1_r2_angles(true, true.q_home).max() <= 1e-15
+    _, _, converged, history, (lin, ang) = _identify_and_check(
+        em, true_params, tilted_workspace, tilted_held_out
+    )
+    assert converged, f"Gauss-Newton residual history {history}"
+    assert lin <= HELD_OUT_TOL and ang <= HELD_OUT_TOL, (lin, ang)
+
+
+# --------------------------------------------------------------------------- generality
+
+
+def _joint(name, kind, parent, child, xyz, rpy, axis, limit):
+    return (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>'
+        f'<limit lower="{-limit}" upper="{limit}" effort="1" velocity="1"/></joint>'
+        f'<transmission name="{name}_transmission"><joint name="{name}"/></transmission>'
+    )
+
+
+#: A 3-PRRU-like limb alone, as a serial P-R-R-R-R chain ending in a `platform` link; every
+#: joint has a transmission, so there are no passive joints and no closures.
+SERIAL_URDF = (
+    '<robot name="prrrr">'
+    + "".join(
+        f'<link name="{n}"/>'
+        for n in ("base", "carriage", "link1", "link2", "cross", "link4", "end", "platform")
+    )
+    + _joint(
+        "p", "prismatic", "base", "carriage", "0 0.3 0", "0 0 1.5707963267948966", "0 0 1", 0.1
+    )
+    + _joint("r1", "revolute", "carriage", "link1", "0 0 0", "0 0 0", "0 1 0", 3)
+    + _joint("r2", "revolute", "link1", "link2", "0.125 0 0.2165", "0 0 0", "0 1 0", 3)
+    + _joint("r3", "revolute", "link2", "cross", "-0.1768 0 0.1768", "0 0 0", "1 0 0", 3)
+    + _joint("r4", "revolute", "cross", "link4", "0 0 0", "0 0 0", "0 0 1", 3)
+    + '<joint name="end_joint" type="fixed"><parent link="link4"/><child link="end"/>'
+    '<origin xyz="0 0 0" rpy="0 0 0"/></joint>'
+    + '<joint name="platform_joint" type="fixed"><parent link="end"/><child link="platform"/>'
+    '<origin xyz="-0.248 0 0" rpy="0 0 -1.5707963267948966"/></joint>' + "</robot>"
+)
+
+
+def test_minimal_parameters_of_a_serial_chain():
+    serial = pp.load_model_from_string(SERIAL_URDF)
+    assert serial.passive_joints == () and serial.closures == ()
+    em = _em(serial, "pose")
+    minimal = pp.minimal_parameters(em)
+    assert em.n == 5 * 6 + 6
+    # 4R + 2P + 6 = 4 * 4 + 2 * 1 + 6 = 24 for a serial chain with a 6-D end frame
+    assert formula_count(em) == (24, 4, 1)
+    assert minimal.n == 24
+    assert {r.step for r in minimal.removed} == {1}  # no passive joints: no step 2
+    # any configuration is assembled (no loops): 30 random ones over the joint ranges
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-1.0, 1.0, (30, serial.nq))
+    q[:, 0] *= 0.1  # prismatic within +-0.1 m
+    study = pp.rank_study(em, q, minimal)
+    assert study.numeric_rank == 24
+    assert study.gap_decades >= MIN_GAP_DECADES  # measured 13.9
+    assert study.null_space_angle <= MAX_NULL_ANGLE  # measured 5e-15 rad
+    # three such limbs, minus the 12 passive joints of the 3-PRRU: 3 * 24 - 12 = 60
+    assert 3 * minimal.n - 12 == pp.minimal_parameters(_em(pp.load_model(), "pose")).n
+
+
+def test_serial_chain_jacobian_is_the_frame_regressor():
+    """No closures: the identification Jacobian is Pinocchio's kinematic regressor of the measured
+    frame plus the identity on its own block."""
+    serial = pp.load_model_from_string(SERIAL_URDF)
+    em = _em(serial, "pose")
+    q = np.array([0.05, 0.3, -0.7, 0.4, 1.1])
+    J = pp.identification_jacobian(em, serial, q)
+    model, data = serial.model, serial.model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    R = pin.computeFrameKinematicRegressor(model, data, serial.measured_frame_id, pin.LOCAL)
+    np.testing.assert_allclose(J[:, :30], R, rtol=0, atol=1e-14)  # same computation
+    np.testing.assert_array_equal(J[:, 30:], np.eye(6))

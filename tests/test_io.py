@@ -1,0 +1,495 @@
+"""Measurement CSV files and URDF export (nominal and calibrated)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+
+import prru_pin as pp
+from prru_pin.exceptions import OutputExistsError
+from prru_pin.io import (
+    Measurements,
+    read_measurements,
+    urdf_string,
+    write_measurements,
+    write_urdf,
+)
+
+# Placements rebuilt from a written URDF: 17-digit text and rpy -> matrix lose ~1e-16.
+PLACEMENT_TOL = 1e-12
+# Forward kinematics of two models: closure solves stop at 1e-12, amplified by the conditioning.
+FK_TOL = 1e-9
+# yourdfpy and Pinocchio compose the same origins in different float order.
+TREE_FK_TOL = 1e-9
+MEASURES = ("pose", "position")
+
+
+def _max_diff(a_M_b: pin.SE3, c_M_d: pin.SE3) -> float:
+    return float(np.max(np.abs(a_M_b.homogeneous - c_M_d.homogeneous)))
+
+
+def _assert_same_placements(model: pin.Model, other: pin.Model, tol: float) -> None:
+    assert list(model.names) == list(other.names)
+    for jid in range(1, model.njoints):
+        assert model.parents[jid] == other.parents[jid]
+        assert _max_diff(model.jointPlacements[jid], other.jointPlacements[jid]) <= tol
+    for frame in model.frames:
+        if frame.type != pin.FrameType.BODY:
+            continue
+        twin = other.frames[other.getFrameId(frame.name, pin.FrameType.BODY)]
+        assert frame.parentJoint == twin.parentJoint, frame.name
+        assert _max_diff(frame.placement, twin.placement) <= tol, frame.name
+
+
+def _actuator_samples(clm: pp.ClosedLoopModel, rng: np.random.Generator, m: int) -> np.ndarray:
+    """(m, n_act) [m] actuators well inside the limits (80 % of the range)."""
+    lim = clm.actuator_limits
+    mid, half = lim.mean(axis=1), 0.4 * (lim[:, 1] - lim[:, 0])
+    return mid + rng.uniform(-1.0, 1.0, (m, len(clm.actuated_joints))) * half
+
+
+@pytest.fixture(scope="module")
+def calibrated(clm) -> dict[str, pp.ClosedLoopModel]:
+    """Calibrated models, one per measure kind (params ~ N(0, 1e-3), seeded)."""
+    rng = np.random.default_rng(2024)
+    out = {}
+    for measure in MEASURES:
+        em = pp.build_error_model(clm, measure)
+        out[measure] = em.apply(rng.normal(0.0, 1e-3, em.n))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# URDF export
+# ---------------------------------------------------------------------------------------------
+
+
+def test_urdf_round_trip_nominal(clm, tmp_path):
+    path = write_urdf(clm, tmp_path / "nominal.urdf")
+    loaded = pp.load_model(path)
+    _assert_same_placements(clm.model, loaded.model, PLACEMENT_TOL)
+    assert loaded.actuated_joints == clm.actuated_joints
+    assert loaded.passive_joints == clm.passive_joints
+    assert loaded.measured_frame == clm.measured_frame
+    strip = [(c.name, c.type, c.frame_a, c.frame_b) for c in clm.closures]
+    assert [(c.name, c.type, c.frame_a, c.frame_b) for c in loaded.closures] == strip
+    text = path.read_text()
+    assert "Written by prru_pin" in text and "nominal model" in text
+    root = ET.fromstring(text)
+    assert len(root.findall("transmission")) == len(clm.actuated_joints)
+    assert [e.get("name") for e in root.findall("loop_closure")] == [c.name for c in clm.closures]
+    # limits and axes are the template's
+    template = ET.fromstring(clm.urdf_xml)
+    for joint in template.findall("joint"):
+        twin = root.find(f"joint[@name='{joint.get('name')}']")
+        for tag in ("axis", "limit"):
+            old, new = joint.find(tag), twin.find(tag)
+            assert (old is None and new is None) or old.attrib == new.attrib
+
+
+@pytest.mark.parametrize("measure", MEASURES, ids=[f"{m}-error-model" for m in MEASURES])
+def test_urdf_calibrated_forward_kinematics(clm, calibrated, measure, tmp_path, rng):
+    cal = calibrated[measure]
+    path = write_urdf(cal, tmp_path / "calibrated.urdf")
+    assert "calibrated model" in path.read_text()
+    loaded = pp.load_model(path)
+    _assert_same_placements(cal.model, loaded.model, PLACEMENT_TOL)
+    for actuators in _actuator_samples(clm, rng, 5):
+        expected = pp.solve_forward_kinematics(cal, actuators).oMplatform
+        got = pp.solve_forward_kinematics(loaded, actuators).oMplatform
+        assert _max_diff(expected, got) <= FK_TOL
+    # the calibration is visible: the nominal model's FK differs by far more than FK_TOL
+    nominal = pp.solve_forward_kinematics(clm, actuators).oMplatform
+    assert _max_diff(expected, nominal) > 1e3 * FK_TOL
+
+
+@pytest.mark.parametrize("measure", MEASURES, ids=[f"{m}-error-model" for m in MEASURES])
+def test_urdf_calibrated_yourdfpy_matches_pinocchio(calibrated, measure, tmp_path, rng):
+    cal = calibrated[measure]
+    path = write_urdf(cal, tmp_path / "calibrated.urdf")
+    robot = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
+    model, data = cal.model, cal.model.createData()
+    for _ in range(3):
+        # random tree configuration (loops open): checks every origin, not only assembled ones
+        q = rng.uniform(-0.5, 0.5, model.nq)
+        pin.framesForwardKinematics(model, data, q)
+        robot.update_cfg(
+            {model.names[j]: q[model.joints[j].idx_q] for j in range(1, model.njoints)}
+        )
+        for link in ("limb1_end", "limb2_end", "limb3_end", "platform"):
+            oMf = data.oMf[model.getFrameId(link, pin.FrameType.BODY)]
+            base_M_link = robot.get_transform(frame_to=link, frame_from="base")
+            assert np.max(np.abs(base_M_link - oMf.homogeneous)) <= TREE_FK_TOL, link
+
+
+def test_urdf_declares_overridden_measured_frame(tmp_path):
+    clm = pp.load_model(measured_frame="platform_anchor1")
+    loaded = pp.load_model(write_urdf(clm, tmp_path / "m.urdf"))
+    assert loaded.measured_frame == "platform_anchor1"
+
+
+def test_urdf_rejects_link_offset_from_its_joint(clm):
+    model = pin.Model(clm.model)
+    fid = model.getFrameId("limb1_link1", pin.FrameType.BODY)
+    frame = model.frames[fid]
+    frame.placement = pin.SE3(np.eye(3), np.array([1e-3, 0.0, 0.0]))
+    model.frames[fid] = frame
+    broken = dataclasses.replace(clm, model=model)
+    with pytest.raises(pp.UrdfError, match=r"link 'limb1_link1' is offset from its parent joint"):
+        urdf_string(broken)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writers: overwrite protection, atomicity
+# ---------------------------------------------------------------------------------------------
+
+
+def _write_urdf(clm, path, force):
+    return write_urdf(clm, path, force=force)
+
+
+def _write_csv(clm, path, force):
+    meas = Measurements(np.zeros((1, 3)), np.zeros((1, 3)), None)
+    return write_measurements(path, meas, force=force)
+
+
+@pytest.mark.parametrize("writer", [_write_urdf, _write_csv], ids=["urdf", "csv"])
+def test_overwrite_needs_force(clm, tmp_path, writer):
+    path = tmp_path / "out.txt"
+    path.write_text("old")
+    with pytest.raises(OutputExistsError, match=r"out\.txt exists; pass force=True") as err:
+        writer(clm, path, False)
+    assert err.value.path == str(path)
+    assert path.read_text() == "old"
+    assert writer(clm, path, True) == path
+    assert path.read_text() != "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]  # no temp file left
+
+
+@pytest.mark.parametrize("writer", [_write_urdf, _write_csv], ids=["urdf", "csv"])
+def test_write_into_missing_folder(clm, tmp_path, writer):
+    with pytest.raises(pp.InvalidValueError, match=r"a file in an existing folder"):
+        writer(clm, tmp_path / "nowhere" / "out.txt", False)
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------------------------
+# Measurement CSV
+# ---------------------------------------------------------------------------------------------
+
+
+def _random_measurements(clm, rng, m: int, measure: str) -> Measurements:
+    quat = None
+    if measure == "pose":
+        quat = rng.normal(size=(m, 4))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return Measurements(_actuator_samples(clm, rng, m), rng.normal(0.0, 0.3, (m, 3)), quat)
+
+
+@pytest.mark.parametrize("measure", MEASURES)
+def test_csv_round_trip_is_exact(clm, tmp_path, rng, measure):
+    meas = _random_measurements(clm, rng, 20, measure)
+    extra = {
+        "temperature": rng.normal(20.0, 1.0, meas.n),
+        "label": np.array([f"p{k}" for k in range(20)]),
+    }
+    path = write_measurements(tmp_path / "m.csv", meas, extra_columns=extra)
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[-2:] == ["temperature", "label"]
+    back = read_measurements(path, clm)
+    assert back.measure == measure and back.n == 20 and back.source == str(path)
+    assert np.array_equal(back.actuators, meas.actuators)
+    assert np.array_equal(back.positions, meas.positions)
+    if measure == "pose":
+        assert np.array_equal(back.quaternions, meas.quaternions)
+    else:
+        assert back.quaternions is None
+
+
+def test_csv_columns_in_any_order_and_extra_columns_ignored(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text(
+        "note,qw,z,q3,qy,x,q1,qz,y,qx,q2,stamp\n"
+        "first,1,0.3,0.03,0,0.1,0.01,0,0.2,0,0.02,12:00\n"
+        "\n"  # blank lines are skipped
+        "second,0,0.6,-0.03,0,0.4,-0.01,0,0.5,1,-0.02,12:01\n"
+    )
+    meas = read_measurements(path, clm)
+    assert meas.measure == "pose" and meas.n == 2
+    np.testing.assert_array_equal(meas.actuators, [[0.01, 0.02, 0.03], [-0.01, -0.02, -0.03]])
+    np.testing.assert_array_equal(meas.positions, [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
+    np.testing.assert_array_equal(meas.quaternions, [[0, 0, 0, 1], [1, 0, 0, 0]])
+    poses = meas.poses()
+    assert np.allclose(poses[1].rotation, np.diag([1.0, -1.0, -1.0]), atol=1e-15)
+
+
+def test_position_only_file(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n")
+    meas = read_measurements(path, clm)
+    assert meas.measure == "position" and meas.quaternions is None
+    with pytest.raises(
+        pp.MeasurementError, match=r"position-only measurements have no orientation"
+    ):
+        meas.poses()
+
+
+def test_quaternion_within_tolerance_is_normalised(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("q1,q2,q3,x,y,z,qx,qy,qz,qw\n0,0,0,0,0,0,0.6,0,0,0.80000008\n")
+    quat = read_measurements(path, clm, quaternion_tol=1e-6).quaternions[0]
+    # normalised to rounding (one division): a few eps
+    assert abs(np.linalg.norm(quat) - 1.0) <= 4 * np.finfo(float).eps
+    np.testing.assert_allclose(
+        quat, np.array([0.6, 0, 0, 0.80000008]) / np.hypot(0.6, 0.80000008), rtol=1e-15
+    )
+
+
+def test_read_leaves_file_unchanged_and_opens_read_only(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n")
+    before = (path.read_bytes(), path.stat().st_mtime_ns)
+    path.chmod(0o444)
+    try:
+        read_measurements(path, clm)
+    finally:
+        path.chmod(0o644)
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before
+
+
+HEAD = "q1,q2,q3,x,y,z,qx,qy,qz,qw\n"
+ROW = "0,0,0,0.1,0.2,0.3,0,0,0,1\n"
+ROW2 = "0.01,0,0,0.1,0.2,0.3,0,0,0,1\n"
+BAD_FILES = {
+    "empty-file": ("", {}, r"the file is empty \(no header row\)"),
+    "header-only": (HEAD, {}, r"no data rows after the header"),
+    "missing-columns": (
+        "q1,q2,x,y,w\n0,0,0,0,0\n",
+        {},
+        r"missing column\(s\) q3, z; the header has \['q1', 'q2', 'x', 'y', 'w'\]",
+    ),
+    "some-quaternion-columns": (
+        "q1,q2,q3,x,y,z,qx,qy\n0,0,0,0,0,0,0,0\n",
+        {},
+        r"only some quaternion columns: has qx, qy, missing qz, qw",
+    ),
+    "non-numeric": (
+        HEAD + ROW + "0,abc,0,0.1,0.2,0.3,0,0,0,1\n",
+        {},
+        r"data row 2 \(1-based, header not counted; file line 3\), "
+        r"column 'q2': 'abc' is not a number",
+    ),
+    "empty-value": (
+        HEAD + "0,0,0,0.1,,0.3,0,0,0,1\n",
+        {},
+        r"data row 1 .*column 'y': the value is empty",
+    ),
+    "nan": (
+        HEAD + "0,0,0,0.1,nan,0.3,0,0,0,1\n",
+        {},
+        r"data row 1 .*column 'y': 'nan' is not finite",
+    ),
+    "inf": (
+        HEAD + ROW + "0,0,0,0.1,0.2,-inf,0,0,0,1\n",
+        {},
+        r"data row 2 .*column 'z': '-inf' is not finite",
+    ),
+    "non-unit-quaternion": (
+        HEAD + "0,0,0,0.1,0.2,0.3,0,0,0,1.1\n",
+        {},
+        r"data row 1 .*quaternion \(qx, qy, qz, qw\) = \(0.0, 0.0, 0.0, 1.1\) has norm 1.1",
+    ),
+    "duplicate-rows": (
+        HEAD + ROW + ROW2 + ROW,
+        {},
+        r"data rows 1 and 3 \(1-based, header not counted; file lines 2 and 4\) are identical",
+    ),
+    "too-few-rows": (
+        HEAD + ROW + ROW2,
+        {"min_poses": 5},
+        r"2 data row\(s\); at least 5 poses are required",
+    ),
+    "too-few-rows-for-parameters": (
+        HEAD + ROW + ROW2,
+        {"n_parameters": 40},
+        r"40 parameters need at least 7 poses \(6 equations per pose measurement\)",
+    ),
+    "actuator-outside-limits": (
+        HEAD + ROW + "0,0.2,0,0.1,0.2,0.3,0,0,0,1\n",
+        {},
+        r"data row 2 .*column 'q2' \(actuator limb2_p\): 0.2 is outside its limits \[-0.1, 0.1\]",
+    ),
+    "wrong-field-count": (
+        HEAD + "0,0,0,0.1,0.2,0.3,0,0,0\n",
+        {},
+        r"data row 1 .*has 9 fields; the header has 10",
+    ),
+    "unknown-actuator-column": (
+        "q1,q2,q3,q4,x,y,z\n0,0,0,0,0,0,0\n",
+        {},
+        r"column 'q4' has no actuator: the model has 3 actuated joints",
+    ),
+    "duplicate-column": ("q1,q2,q3,x,y,z,x\n0,0,0,0,0,0,0\n", {}, r"column 'x' appears twice"),
+    "semicolons": ("q1;q2;q3;x;y;z\n0;0;0;0;0;0\n", {}, r"must be comma-separated"),
+}
+
+
+@pytest.mark.parametrize(("text", "kwargs", "match"), BAD_FILES.values(), ids=BAD_FILES.keys())
+def test_bad_measurement_file(clm, tmp_path, text, kwargs, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    before = (path.read_bytes(), path.stat().st_mtime_ns)
+    with pytest.raises(pp.MeasurementError, match=match) as err:
+        read_measurements(path, clm, **kwargs)
+    assert err.value.source == str(path)
+    assert str(path) in str(err.value)
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before
+
+
+def test_missing_file(clm, tmp_path):
+    with pytest.raises(pp.MeasurementError, match=r"nothere\.csv: no such file"):
+        read_measurements(tmp_path / "nothere.csv", clm)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"min_poses": 0}, r"min_poses = 0"), ({"quaternion_tol": -1.0}, r"quaternion_tol = -1.0")],
+    ids=["min-poses", "quaternion-tol"],
+)
+def test_bad_read_options(clm, tmp_path, kwargs, match):
+    path = tmp_path / "m.csv"
+    path.write_text(HEAD + ROW)
+    with pytest.raises(pp.InvalidValueError, match=match):
+        read_measurements(path, clm, **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Measurements dataclass
+# ---------------------------------------------------------------------------------------------
+
+
+def test_measurements_subset_and_poses(clm, rng):
+    meas = _random_measurements(clm, rng, 6, "pose")
+    sub = meas.subset([4, 1])
+    np.testing.assert_array_equal(sub.positions, meas.positions[[4, 1]])
+    np.testing.assert_array_equal(sub.quaternions, meas.quaternions[[4, 1]])
+    assert meas.subset(2).n == 1 and meas.subset(np.arange(6) % 2 == 0).n == 3
+    pose = meas.poses()[3]
+    np.testing.assert_array_equal(pose.translation, meas.positions[3])
+    # quaternion -> rotation matrix: rounding only
+    np.testing.assert_allclose(
+        pin.SE3ToXYZQUAT(pose)[3:] * np.sign(meas.quaternions[3, 3]),
+        meas.quaternions[3] * np.sign(meas.quaternions[3, 3]),
+        atol=1e-15,
+    )
+    assert not meas.positions.flags.writeable
+    with pytest.raises(pp.InvalidValueError, match=r"idx = \[7\] is invalid"):
+        meas.subset([7])
+    with pytest.raises(pp.InvalidValueError, match=r"selecting >= 1 row"):
+        meas.subset([])
+
+
+@pytest.mark.parametrize(
+    ("actuators", "positions", "quaternions", "match"),
+    [
+        (
+            np.zeros((2, 3)),
+            np.zeros((3, 3)),
+            None,
+            r"positions has shape \(3, 3\); expected \(2, 3\)",
+        ),
+        (np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), r"quaternions has shape \(2, 3\)"),
+        (np.zeros((0, 3)), np.zeros((0, 3)), None, r"actuators has shape \(0, 3\)"),
+        (np.zeros((1, 3)), [[0.0, np.nan, 0.0]], None, r"positions\[0, 1\] = nan is not finite"),
+    ],
+    ids=["positions-rows", "quaternion-cols", "no-rows", "nan"],
+)
+def test_measurements_validation(actuators, positions, quaternions, match):
+    with pytest.raises(pp.MeasurementError, match=match):
+        Measurements(actuators, positions, quaternions)
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        ({"x": np.zeros(2)}, r"extra column name = 'x'"),
+        ({"q4": np.zeros(2)}, r"extra column name = 'q4'"),
+        ({"t": np.zeros(3)}, r"extra column 't' = 'shape \(3,\)'"),
+    ],
+    ids=["reserved", "actuator-like", "wrong-length"],
+)
+def test_write_measurements_bad_extra_columns(tmp_path, extra, match):
+    meas = Measurements(np.zeros((2, 3)), np.ones((2, 3)), None)
+    with pytest.raises(pp.InvalidValueError, match=match):
+        write_measurements(tmp_path / "m.csv", meas, extra_columns=extra)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_written_file_permissions_follow_umask(tmp_path):
+    meas = Measurements(np.zeros((1, 3)), np.ones((1, 3)), None)
+    path = write_measurements(tmp_path / "m.csv", meas)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+    assert isinstance(path, Path)
+
+
+# A serial arm whose movable joint hangs from a link offset by a fixed joint, and a fixed joint
+# without <origin>: exercises the parts of the export the 3-PRRU does not.
+ARM_URDF = """<?xml version="1.0"?>
+<robot name="arm">
+  <link name="base"/>
+  <link name="mount"/>
+  <link name="arm"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0"
+    izz="1"/></inertial></link>
+  <link name="slider"/>
+  <link name="tip"/>
+  <joint name="mount_joint" type="fixed">
+    <parent link="base"/><child link="mount"/><origin xyz="0.1 0.2 0.3" rpy="0.1 0.2 0.3"/>
+  </joint>
+  <joint name="j1" type="revolute">
+    <parent link="mount"/><child link="arm"/><origin xyz="0 0 0.1" rpy="0 0.3 0"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j2" type="prismatic">
+    <parent link="arm"/><child link="slider"/><origin xyz="0.2 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-0.1" upper="0.1" effort="1" velocity="1"/>
+  </joint>
+  <joint name="tip_joint" type="fixed"><parent link="slider"/><child link="tip"/></joint>
+  <transmission name="t1"><joint name="j1"/></transmission>
+  <transmission name="t2"><joint name="j2"/></transmission>
+  <measured_frame link="tip"/>
+</robot>
+"""
+
+
+def test_urdf_export_of_offset_parents_and_missing_origins(tmp_path, rng):
+    arm = pp.load_model_from_string(ARM_URDF)
+    model = pin.Model(arm.model)
+    for jid in range(1, model.njoints):
+        model.jointPlacements[jid] = model.jointPlacements[jid] * pin.exp6(rng.normal(0, 1e-2, 6))
+    for link in ("mount", "tip"):  # mount: the parent link of j1, offset from the universe
+        fid = model.getFrameId(link, pin.FrameType.BODY)
+        frame = model.frames[fid]
+        frame.placement = frame.placement * pin.exp6(rng.normal(0, 1e-2, 6))
+        model.frames[fid] = frame
+    moved = dataclasses.replace(arm, model=model)
+    path = write_urdf(moved, tmp_path / "arm.urdf")
+    loaded = pp.load_model(path)
+    _assert_same_placements(moved.model, loaded.model, PLACEMENT_TOL)
+    assert loaded.measured_frame == "tip"
+    robot = yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=False)
+    data = model.createData()
+    q = np.array([0.7, -0.05])
+    pin.framesForwardKinematics(model, data, q)
+    robot.update_cfg({"j1": q[0], "j2": q[1]})
+    oMtip = data.oMf[model.getFrameId("tip", pin.FrameType.BODY)]
+    assert np.max(np.abs(robot.get_transform("tip", "base") - oMtip.homogeneous)) <= TREE_FK_TOL

@@ -1,0 +1,663 @@
+"""Tests of :mod:`prru_pin.kinematics`: tree FK cross-checks, loop closure, FK/IK, Jacobians.
+
+Pinocchio's tree kinematics is checked against two independent implementations on the same URDF
+(yourdfpy, and a product of exponentials built from the URDF text with numpy); the closed-loop
+solvers against their own contracts (closure residual at return, FK(IK) round trips, assembly
+mode); every analytic Jacobian against central finite differences.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import scipy.linalg
+import yourdfpy
+
+import prru_pin as pp
+from prru_pin.kinematics import _lu_det_sign
+
+#: Agreement of two double-precision compositions of ~8 rigid transforms [m, rad].
+TIGHT = 1e-12
+#: Closure residual required of every solve (the library's CLOSURE_TOL) [m, rad].
+CLOSURE_TOL = 1e-12
+#: FK/IK round trips: both solves stop at 1e-12 residual; 1e-9 leaves room for conditioning ~20.
+ROUND_TRIP = 1e-9
+
+BODY = pin.FrameType.BODY
+#: Frames compared between the kinematic trees: the limb ends and the platform side of the cuts.
+FRAMES = (
+    "limb1_end",
+    "limb2_end",
+    "limb3_end",
+    "platform",
+    "platform_anchor2",
+    "platform_anchor3",
+)
+
+
+def _frame_id(clm, name: str) -> int:
+    return clm.model.getFrameId(name, BODY)
+
+
+def _pose(clm, q, name: str) -> pin.SE3:
+    pin.framesForwardKinematics(clm.model, clm.data, q)
+    return pin.SE3(clm.data.oMf[_frame_id(clm, name)])
+
+
+def _idx_q(clm, joint: str) -> int:
+    return clm.model.joints[clm.model.getJointId(joint)].idx_q
+
+
+def _random_tree_configurations(clm, rng, n: int) -> np.ndarray:
+    """Random q, not assembled: actuators in their box, passive joints in [-1.5, 1.5] rad."""
+    qs = rng.uniform(-1.5, 1.5, size=(n, clm.nq))
+    lim = clm.actuator_limits
+    qs[:, clm.actuated_idx] = rng.uniform(lim[:, 0], lim[:, 1], size=(n, lim.shape[0]))
+    return qs
+
+
+def _pose_error(a: pin.SE3, b: pin.SE3) -> float:
+    """Inf-norm of log6(a^-1 b) [m, rad]."""
+    return float(np.abs(pin.log6(a.actInv(b)).vector).max())
+
+
+def _passive_det(clm, q) -> float:
+    """Determinant of the passive closure Jacobian, computed with numpy (not the LU helper)."""
+    return float(np.linalg.det(pp.closure_jacobian(clm, q)[:, clm.passive_idx]))
+
+
+@pytest.fixture(scope="module")
+def workspace100(clm) -> pp.WorkspaceSamples:
+    """100 assembled samples over the whole actuator box, for the FK(IK) round trip."""
+    return pp.sample_workspace(clm, 100, seed=2024, half_range=0.1)
+
+
+# --------------------------------------------------------------------------------------------
+# Cross-check 1: yourdfpy forward kinematics of the same URDF file
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ydf() -> yourdfpy.URDF:
+    return yourdfpy.URDF.load(
+        str(pp.locate_urdf("prru.urdf")), build_scene_graph=True, load_meshes=False
+    )
+
+
+def test_yourdfpy_sees_the_same_movable_joints(clm, ydf):
+    assert sorted(ydf.actuated_joint_names) == sorted(list(clm.model.names)[1:])
+
+
+def test_tree_fk_matches_yourdfpy(clm, ydf):
+    """Pinocchio's oMf equals yourdfpy's base->frame transform at 25 random configurations."""
+    rng = np.random.default_rng(101)
+    joints = list(clm.model.names)[1:]
+    for q in _random_tree_configurations(clm, rng, 25):
+        ydf.update_cfg({j: float(q[_idx_q(clm, j)]) for j in joints})
+        pin.framesForwardKinematics(clm.model, clm.data, q)
+        for name in FRAMES:
+            want = ydf.get_transform(name, "base")
+            got = clm.data.oMf[_frame_id(clm, name)].homogeneous
+            err = np.abs(got - want).max()
+            # same transforms composed in the same order by two libraries: rounding level
+            assert err <= TIGHT, f"{name} at q={q.tolist()}: |dT| = {err:.3e}"
+
+
+# --------------------------------------------------------------------------------------------
+# Cross-check 2: product of exponentials from the URDF home geometry
+# --------------------------------------------------------------------------------------------
+def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
+    """URDF rpy: fixed-axis roll about x, then pitch about y, then yaw about z."""
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+class PoeTree:
+    """Space-frame product of exponentials of a URDF tree, built from the URDF text only.
+
+    For each link: ``M`` = its pose at q = 0 and the chain of movable joints from ``base``, each
+    with its screw ``S = (v, w)`` in ``base`` at q = 0; then
+    ``T(q) = exp([S1] q1) ... exp([Sn] qn) M``.
+    """
+
+    def __init__(self, xml: str):
+        root = ET.fromstring(xml)
+        self.parent_joint = {}  # child link -> (joint name, type, parent link, origin, axis)
+        for j in root.findall("joint"):
+            origin = j.find("origin")
+            xyz = [float(v) for v in origin.get("xyz", "0 0 0").split()]
+            rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
+            origin_T = np.eye(4)
+            origin_T[:3, :3] = _rpy_matrix(*rpy)
+            origin_T[:3, 3] = xyz
+            axis_el = j.find("axis")
+            axis = np.array(
+                [float(v) for v in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()]
+            )
+            self.parent_joint[j.find("child").get("link")] = (
+                j.get("name"),
+                j.get("type"),
+                j.find("parent").get("link"),
+                origin_T,
+                axis / np.linalg.norm(axis),
+            )
+
+    def home(self, link: str) -> np.ndarray:
+        """Pose of a link in base at q = 0 (composition of the joint origins)."""
+        if link == "base":
+            return np.eye(4)
+        _, _, parent, origin_T, _ = self.parent_joint[link]
+        return self.home(parent) @ origin_T
+
+    def chain(self, link: str) -> list[tuple[str, np.ndarray]]:
+        """Movable joints from base to ``link`` with their 4x4 screw matrices [S] in base."""
+        out = []
+        while link != "base":
+            name, jtype, parent, _, axis = self.parent_joint[link]
+            if jtype != "fixed":
+                T = self.home(link)  # the joint frame is its child link's frame at q = 0
+                R, p = T[:3, :3], T[:3, 3]
+                if jtype == "prismatic":
+                    w, v = np.zeros(3), R @ axis
+                else:  # revolute: a line through p along R axis
+                    w = R @ axis
+                    v = -np.cross(w, p)
+                S = np.zeros((4, 4))
+                S[:3, :3] = _hat(w)
+                S[:3, 3] = v
+                out.append((name, S))
+            link = parent
+        return out[::-1]
+
+    def fk(self, link: str, q_of: dict[str, float]) -> np.ndarray:
+        T = np.eye(4)
+        for name, S in self.chain(link):
+            T = T @ scipy.linalg.expm(S * q_of[name])
+        return T @ self.home(link)
+
+
+@pytest.fixture(scope="module")
+def poe(clm) -> PoeTree:
+    return PoeTree(clm.urdf_xml)
+
+
+@pytest.mark.parametrize("name", FRAMES, ids=FRAMES)
+def test_home_geometry_of_poe_matches_yourdfpy(poe, ydf, name):
+    """The numpy composition of URDF origins is itself right (same as yourdfpy at q = 0)."""
+    ydf.update_cfg({j: 0.0 for j in ydf.actuated_joint_names})
+    # both compose the same origins: rounding level
+    np.testing.assert_allclose(poe.home(name), ydf.get_transform(name, "base"), rtol=0, atol=TIGHT)
+
+
+def test_poe_chains_are_the_limbs(poe):
+    assert [n for n, _ in poe.chain("limb2_end")] == [
+        f"limb2_{j}" for j in ("p", "r1", "r2", "r3", "r4")
+    ]
+    # the platform hangs from limb 1
+    assert [n for n, _ in poe.chain("platform_anchor3")] == [n for n, _ in poe.chain("limb1_end")]
+
+
+def test_tree_fk_matches_product_of_exponentials(clm, poe):
+    """Pinocchio's oMf equals the space-frame PoE at 25 random (unassembled) configurations."""
+    rng = np.random.default_rng(202)
+    joints = list(clm.model.names)[1:]
+    for q in _random_tree_configurations(clm, rng, 25):
+        q_of = {j: float(q[_idx_q(clm, j)]) for j in joints}
+        pin.framesForwardKinematics(clm.model, clm.data, q)
+        for name in FRAMES:
+            want = poe.fk(name, q_of)
+            got = clm.data.oMf[_frame_id(clm, name)].homogeneous
+            err = np.abs(got - want).max()
+            # expm (Pade, 1e-16 relative) of <= 5 screws with |q| <= 1.5: rounding level
+            assert err <= TIGHT, f"{name} at q={q.tolist()}: |dT| = {err:.3e}"
+
+
+# --------------------------------------------------------------------------------------------
+# Forward kinematics (loop closure)
+# --------------------------------------------------------------------------------------------
+FK_TARGETS = [
+    np.array([0.1, -0.1, 0.1]),
+    np.array([-0.1, -0.1, -0.1]),
+    np.array([0.05, 0.02, -0.08]),
+    np.array([0.0, 0.0, 0.1]),
+]
+
+
+@pytest.mark.parametrize(
+    "actuators", FK_TARGETS, ids=["corner+-+", "corner---", "inside", "one-axis"]
+)
+def test_fk_from_home_continuation(clm, actuators):
+    """FK by continuation from home: actuators held exactly, loops closed, on home's branch."""
+    fk = pp.solve_forward_kinematics(clm, actuators)
+    np.testing.assert_array_equal(fk.q[clm.actuated_idx], actuators)
+    # the library's bound, checked by an independent evaluation of the residual
+    assert fk.closure_residual <= CLOSURE_TOL
+    assert np.abs(pp.closure_residual(clm, fk.q)).max() <= CLOSURE_TOL
+    # the returned pose is the measured frame at the returned q
+    assert _pose_error(fk.oMplatform, _pose(clm, fk.q, "platform")) <= TIGHT
+    assert np.sign(_passive_det(clm, fk.q)) == np.sign(_passive_det(clm, clm.q_home))
+
+
+def test_fk_warm_start_agrees_with_continuation(clm, workspace):
+    """Warm-started FK from a neighbouring sample gives the continuation's configuration."""
+    lim = clm.actuator_limits
+    for k in (0, 7, 21, 42):
+        q0 = workspace.q[k]
+        target = np.clip(workspace.actuators[k] + [0.004, -0.003, 0.002], lim[:, 0], lim[:, 1])
+        warm = pp.solve_forward_kinematics(clm, target, q_guess=q0)
+        cold = pp.solve_forward_kinematics(clm, target)
+        assert np.abs(pp.closure_residual(clm, warm.q)).max() <= CLOSURE_TOL
+        # same solution on the same branch: both within 1e-12 residual, conditioning ~20
+        np.testing.assert_allclose(warm.q, cold.q, rtol=0, atol=ROUND_TRIP)
+        assert warm.iterations < cold.iterations  # one Newton solve versus a continuation
+
+
+def test_fk_warm_start_at_solution_needs_no_iteration(clm, workspace):
+    q = workspace.q[3]
+    fk = pp.solve_forward_kinematics(clm, workspace.actuators[3], q_guess=q)
+    assert fk.iterations == 0
+    np.testing.assert_array_equal(fk.q, q)
+
+
+def test_workspace_samples_are_fk_solutions(clm, workspace):
+    """Each sample is what FK from home returns for its actuators."""
+    for k in range(0, 60, 6):
+        fk = pp.solve_forward_kinematics(clm, workspace.actuators[k])
+        # both solved to <= 1e-12 (the sample then polished to 1e-14)
+        np.testing.assert_allclose(fk.q, workspace.q[k], rtol=0, atol=ROUND_TRIP)
+
+
+# --------------------------------------------------------------------------------------------
+# Inverse kinematics: FK(IK(target)) round trip
+# --------------------------------------------------------------------------------------------
+def test_ik_fk_round_trip_over_workspace(clm, workspace100):
+    """IK from home of (z, rx, ry) of 100 samples returns their actuators and full pose."""
+    errs = {"actuators": 0.0, "ik pose": 0.0, "fk pose": 0.0, "closure": 0.0}
+    for a, q in zip(workspace100.actuators, workspace100.q, strict=True):
+        oM = _pose(clm, q, "platform")
+        target = pp.pose_components(oM)[[2, 3, 4]]
+        ik = pp.solve_inverse_kinematics(clm, target)
+        fk = pp.solve_forward_kinematics(clm, ik.actuators)
+        errs["actuators"] = max(errs["actuators"], np.abs(ik.actuators - a).max())
+        # full pose, including the parasitic x, y, rz that the task does not prescribe
+        errs["ik pose"] = max(errs["ik pose"], _pose_error(ik.oMplatform, oM))
+        errs["fk pose"] = max(errs["fk pose"], _pose_error(fk.oMplatform, oM))
+        errs["closure"] = max(errs["closure"], np.abs(pp.closure_residual(clm, ik.q)).max())
+        assert ik.residual <= CLOSURE_TOL
+        np.testing.assert_array_equal(ik.target, target)
+        assert ik.task == ("z", "rx", "ry")
+    assert max(errs["actuators"], errs["ik pose"], errs["fk pose"]) <= ROUND_TRIP, errs
+    assert errs["closure"] <= CLOSURE_TOL, errs
+
+
+@pytest.mark.parametrize(
+    "task", [("z", "rx", "ry"), ("ry", "z", "rx")], ids=["z-rx-ry", "reordered"]
+)
+def test_ik_task_order(clm, workspace, task):
+    """The target follows the order of ``task``: a reordered task reaches the same pose."""
+    idx = [pp.kinematics.POSE_COMPONENTS.index(c) for c in task]
+    for k in (5, 33):
+        oM = _pose(clm, workspace.q[k], "platform")
+        ik = pp.solve_inverse_kinematics(clm, pp.pose_components(oM)[idx], task=task)
+        np.testing.assert_allclose(ik.actuators, workspace.actuators[k], rtol=0, atol=ROUND_TRIP)
+        assert _pose_error(ik.oMplatform, oM) <= ROUND_TRIP
+
+
+# --------------------------------------------------------------------------------------------
+# Analytic Jacobians versus central finite differences
+# --------------------------------------------------------------------------------------------
+#: Central differences: truncation ~h^2 |f'''| ~ 1e-12, rounding ~eps/h ~ 1e-10 (closure) or
+#: (FK residual <= 1e-12)/h ~ 1e-7 (platform); 1e-6 relative to the largest entry is 10x margin.
+FD_RTOL = 1e-6
+SAMPLES = (0, 13, 29, 47)
+
+
+@pytest.mark.parametrize("k", SAMPLES, ids=[f"sample{k}" for k in SAMPLES])
+def test_closure_jacobian_finite_differences(clm, workspace, k):
+    """d residual / dq at an unassembled q near a workspace sample (all 15 columns)."""
+    rng = np.random.default_rng(300 + k)
+    q = workspace.q[k] + rng.normal(0.0, 0.05, clm.nq)
+    assert np.abs(pp.closure_residual(clm, q)).max() > 1e-3  # really not assembled
+    J = pp.closure_jacobian(clm, q)
+    h = 1e-6
+    J_fd = np.empty_like(J)
+    for j in range(clm.nq):
+        dq = np.zeros(clm.nq)
+        dq[j] = h
+        J_fd[:, j] = (pp.closure_residual(clm, q + dq) - pp.closure_residual(clm, q - dq)) / (2 * h)
+    err = np.abs(J - J_fd).max()
+    assert err <= FD_RTOL * np.abs(J).max(), f"|J - J_fd| = {err:.3e}, |J| = {np.abs(J).max():.3g}"
+
+
+def _fk_pair(clm, q, j: int, h: float) -> tuple[pin.SE3, pin.SE3]:
+    """Platform poses at actuators +-h along actuator j, FK warm-started from q."""
+    a = q[clm.actuated_idx]
+    out = []
+    for s in (+1.0, -1.0):
+        da = np.zeros_like(a)
+        da[j] = s * h
+        fk = pp.solve_forward_kinematics(clm, a + da, q_guess=q)
+        out.append(fk.oMplatform)
+    return out[0], out[1]
+
+
+@pytest.mark.parametrize("k", SAMPLES, ids=[f"sample{k}" for k in SAMPLES])
+@pytest.mark.parametrize("reference", ["local", "world"], ids=["local", "world"])
+def test_platform_jacobian_finite_differences(clm, workspace, reference, k):
+    """Platform twist per actuator rate, against re-solved FK at actuators +-h."""
+    q = workspace.q[k]
+    lim = clm.actuator_limits
+    h = 1e-5
+    a = q[clm.actuated_idx]
+    # the +-h stencil must stay inside the limits, or FK would refuse it
+    assert np.all(a + h <= lim[:, 1]) and np.all(a - h >= lim[:, 0])
+    J = pp.platform_jacobian(clm, q, reference=reference)
+    assert J.shape == (6, 3)
+    J_fd = np.empty_like(J)
+    for j in range(3):
+        plus, minus = _fk_pair(clm, q, j, h)
+        if reference == "local":
+            # body twist of the platform, midpoint rule: log6(M-^-1 M+) is odd in h
+            J_fd[:, j] = pin.log6(minus.actInv(plus)).vector / (2 * h)
+        else:
+            J_fd[:3, j] = (plus.translation - minus.translation) / (2 * h)
+            J_fd[3:, j] = pin.log3(plus.rotation @ minus.rotation.T) / (2 * h)
+    err = np.abs(J - J_fd).max()
+    assert err <= FD_RTOL * np.abs(J).max(), f"|J - J_fd| = {err:.3e}, |J| = {np.abs(J).max():.3g}"
+
+
+def test_platform_jacobian_frames_are_consistent(clm, workspace):
+    """world = blockdiag(R, R) local: the two references describe the same motion."""
+    q = workspace.q[11]
+    R = _pose(clm, q, "platform").rotation
+    local = pp.platform_jacobian(clm, q, reference="local")
+    world = pp.platform_jacobian(clm, q, reference="world")
+    # one rotation product: rounding level
+    np.testing.assert_allclose(world[:3], R @ local[:3], rtol=0, atol=TIGHT)
+    np.testing.assert_allclose(world[3:], R @ local[3:], rtol=0, atol=TIGHT)
+
+
+# --------------------------------------------------------------------------------------------
+# Conditioning over the +-50 mm actuator box
+# --------------------------------------------------------------------------------------------
+def test_closure_conditioning_over_50mm_box(clm):
+    """Closure condition <= 100 at the 8 corners and 50 random points of the +-50 mm box."""
+    rng = np.random.default_rng(404)
+    home = clm.q_home[clm.actuated_idx]
+    points = [home + np.array(c) for c in itertools.product((-0.05, 0.05), repeat=3)]
+    points += list(home + rng.uniform(-0.05, 0.05, size=(50, 3)))
+    worst, where = 0.0, None
+    for a in points:
+        fk = pp.solve_forward_kinematics(clm, a)  # converges everywhere in the box
+        assert np.abs(pp.closure_residual(clm, fk.q)).max() <= CLOSURE_TOL
+        cond = pp.conditioning(clm, fk.q).closure_condition
+        if cond > worst:
+            worst, where = cond, a
+    # far from a parallel singularity: the FK Newton keeps ~14 of 16 digits (measured: ~18)
+    assert worst <= 100.0, f"max closure condition {worst:.1f} at actuators {where}"
+
+
+def test_conditioning_fields(clm):
+    c = pp.conditioning(clm, clm.q_home)
+    sv = np.linalg.svd(pp.closure_jacobian(clm, clm.q_home)[:, clm.passive_idx], compute_uv=False)
+    assert c.closure_condition == pytest.approx(sv[0] / sv[-1], rel=1e-12)  # same SVD
+    assert c.closure_min_singular_value == pytest.approx(sv[-1], rel=1e-12)
+    assert 1.0 <= c.task_condition < 100.0
+
+
+# --------------------------------------------------------------------------------------------
+# Assembly modes
+# --------------------------------------------------------------------------------------------
+def _elbow_flip(clm, limb: int) -> tuple[float, float]:
+    """(r1, r2) of limb's other elbow posture with the same U-centre position (home actuators).
+
+    In the limb's x-z plane, R1 at the origin, links l1 at angle a1 and l2 at a2 (from the URDF
+    origins); reflecting both links about the line R1 -> U centre keeps the U centre. A rotation
+    q about +y turns a direction at angle t into t - q.
+    """
+    m = clm.model
+    link1 = m.jointPlacements[m.getJointId(f"limb{limb}_r2")].translation
+    link2 = m.jointPlacements[m.getJointId(f"limb{limb}_r3")].translation
+    a1, a2 = math.atan2(link1[2], link1[0]), math.atan2(link2[2], link2[0])
+    u = link1 + link2
+    a_u = math.atan2(u[2], u[0])
+    q1 = 2.0 * (a1 - a_u)
+    q12 = 2.0 * (a2 - a_u)
+    return q1, q12 - q1
+
+
+def _flipped_guess(clm, limbs) -> np.ndarray:
+    q = clm.q_home.copy()
+    for i in limbs:
+        q[_idx_q(clm, f"limb{i}_r1")], q[_idx_q(clm, f"limb{i}_r2")] = _elbow_flip(clm, i)
+    return q
+
+
+def test_elbow_flip_keeps_the_u_centre(clm):
+    """The flip helper is right: the U centre of the flipped limb does not move."""
+    q = _flipped_guess(clm, [2])
+    before = _pose(clm, clm.q_home, "limb2_cross").translation
+    after = _pose(clm, q, "limb2_cross").translation
+    np.testing.assert_allclose(after, before, rtol=0, atol=TIGHT)  # closed-form angles
+    assert np.abs(q - clm.q_home).max() > 1.0  # a real flip, not a small perturbation
+
+
+def test_assembly_mode_error_when_newton_leaves_the_guess_branch(clm):
+    """Warm start with limbs 2 and 3 elbow-flipped; Newton lands on home's (unflipped) branch.
+
+    The guess has a passive closure Jacobian of the opposite determinant sign to the solution
+    that Newton reaches (checked with numpy, independently of the solver's LU), so FK must refuse
+    it instead of silently returning a configuration on another assembly mode.
+    """
+    guess = _flipped_guess(clm, [2, 3])
+    actuators = guess[clm.actuated_idx]
+    with pytest.raises(pp.AssemblyModeError, match=r"another assembly mode than the guess") as exc:
+        pp.solve_forward_kinematics(clm, actuators, q_guess=guess)
+    fk = pp.solve_forward_kinematics(clm, actuators, q_guess=guess, check_assembly_mode=False)
+    assert np.abs(pp.closure_residual(clm, fk.q)).max() <= CLOSURE_TOL
+    sign_guess, sign_solution = np.sign(_passive_det(clm, guess)), np.sign(_passive_det(clm, fk.q))
+    assert sign_guess != sign_solution
+    assert (exc.value.det_guess, exc.value.det_solution) == (sign_guess, sign_solution)
+    # the solution is home itself: the elbows were unflipped by Newton
+    np.testing.assert_allclose(fk.q, clm.q_home, rtol=0, atol=ROUND_TRIP)
+
+
+def test_other_assembly_mode_is_kept_when_warm_started_on_it(clm):
+    """All three elbows flipped with link 2 kept parallel: an exact second assembly mode.
+
+    r1 = 2 a1, r2 = -2 a1 mirrors link 1 about the horizontal; every U centre drops by
+    2 l1 sin(a1), so the platform translates straight down and the loops stay closed. FK
+    warm-started on that branch must stay on it (no false AssemblyModeError).
+    """
+    m = clm.model
+    link1 = m.jointPlacements[m.getJointId("limb1_r2")].translation
+    a1, l1 = math.atan2(link1[2], link1[0]), float(np.linalg.norm(link1))
+    q_low = clm.q_home.copy()
+    for i in (1, 2, 3):
+        q_low[_idx_q(clm, f"limb{i}_r1")], q_low[_idx_q(clm, f"limb{i}_r2")] = 2 * a1, -2 * a1
+    assert np.abs(pp.closure_residual(clm, q_low)).max() <= TIGHT  # closed form
+    drop = (
+        _pose(clm, clm.q_home, "platform").translation - _pose(clm, q_low, "platform").translation
+    )
+    np.testing.assert_allclose(drop, [0.0, 0.0, 2 * l1 * math.sin(a1)], rtol=0, atol=TIGHT)
+    assert np.sign(_passive_det(clm, q_low)) != np.sign(_passive_det(clm, clm.q_home))
+
+    target = np.array([0.03, -0.02, 0.01])
+    fk = pp.solve_forward_kinematics(clm, target, q_guess=q_low)
+    assert np.sign(_passive_det(clm, fk.q)) == np.sign(_passive_det(clm, q_low))
+    # still the low platform: actuators moved <= 30 mm, the branches are 2 l1 sin(a1) apart
+    z_low = _pose(clm, q_low, "platform").translation[2]
+    assert abs(fk.oMplatform.translation[2] - z_low) < 0.05
+    home_branch = pp.solve_forward_kinematics(clm, target)
+    assert abs(home_branch.oMplatform.translation[2] - fk.oMplatform.translation[2]) > 0.3
+
+
+def test_lu_det_sign_matches_numpy():
+    """The LU sign helper (used for the assembly-mode check) on random seeded matrices."""
+    from scipy.linalg.lapack import dgesv
+
+    rng = np.random.default_rng(505)
+    for _ in range(300):
+        n = int(rng.integers(1, 13))
+        A = rng.normal(size=(n, n))
+        lu, piv, _, info = dgesv(A.copy(), np.ones(n))
+        assert info == 0
+        assert _lu_det_sign(lu, piv) == np.sign(np.linalg.det(A))
+    lu, piv, _, _ = dgesv(np.zeros((3, 3)), np.ones(3))
+    assert _lu_det_sign(lu, piv) == 0.0  # exactly singular
+
+
+# --------------------------------------------------------------------------------------------
+# Bad input
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("side", [-1.0, 1.0], ids=["below", "above"])
+@pytest.mark.parametrize("k", [0, 1, 2], ids=["limb1_p", "limb2_p", "limb3_p"])
+def test_fk_actuator_outside_limits(clm, k, side):
+    a = np.zeros(3)
+    a[k] = side * 0.1001
+    with pytest.raises(
+        pp.ActuatorLimitError,
+        match=rf"actuator limb{k + 1}_p = {side * 0.1001:.6g} is outside its limits \[-0.1, 0.1\]",
+    ) as exc:
+        pp.solve_forward_kinematics(clm, a)
+    assert (exc.value.joint, exc.value.lower, exc.value.upper) == (f"limb{k + 1}_p", -0.1, 0.1)
+
+
+@pytest.mark.parametrize(
+    "actuators",
+    [np.zeros(2), np.zeros(4), np.array([0.0, np.nan, 0.0]), np.array([0.0, np.inf, 0.0])],
+    ids=["too-short", "too-long", "nan", "inf"],
+)
+def test_fk_bad_actuator_shape(clm, actuators):
+    with pytest.raises(
+        pp.InvalidValueError, match=r"actuators = .* expected 3 finite values for limb1_p"
+    ):
+        pp.solve_forward_kinematics(clm, actuators)
+
+
+@pytest.mark.parametrize(
+    "func",
+    [pp.closure_residual, pp.closure_jacobian, pp.platform_jacobian, pp.solve_closure],
+    ids=["closure_residual", "closure_jacobian", "platform_jacobian", "solve_closure"],
+)
+def test_bad_configuration_shape(clm, func):
+    with pytest.raises(pp.InvalidValueError, match=r"q = .* expected 15 finite values"):
+        func(clm, np.zeros(14))
+
+
+def test_fk_bad_guess_shape(clm):
+    with pytest.raises(pp.InvalidValueError, match=r"expected 15 finite values"):
+        pp.solve_forward_kinematics(clm, np.zeros(3), q_guess=np.zeros(3))
+
+
+def test_platform_jacobian_bad_reference(clm):
+    with pytest.raises(pp.InvalidValueError, match=r"reference = 'body' .* 'local' or 'world'"):
+        pp.platform_jacobian(clm, clm.q_home, reference="body")
+
+
+def test_ik_unreachable_target(clm):
+    """A tilt of 2 rad (115 deg) is beyond what the limbs can reach at any actuator position."""
+    z_home = _pose(clm, clm.q_home, "platform").translation[2]
+    with pytest.raises(pp.UnreachablePoseError, match=r"looks unreachable") as exc:
+        pp.solve_inverse_kinematics(clm, [z_home, 2.0, 0.0])
+    assert isinstance(exc.value, pp.ConvergenceError)
+    assert np.isfinite(exc.value.residual) and exc.value.residual > CLOSURE_TOL
+    assert exc.value.iterations > 0
+    assert exc.value.tolerance == CLOSURE_TOL
+
+
+def test_ik_target_needing_actuators_beyond_limits(clm):
+    """z = 2 m is reachable by the unbounded tree only with limb sliders ~1.6 m out: refused."""
+    with pytest.raises(pp.ActuatorLimitError, match=r"actuator limb1_p = .* \[-0.1, 0.1\]"):
+        pp.solve_inverse_kinematics(clm, [2.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "task",
+    [("z", "rx", "bogus"), ("z", "z", "rx"), ("z", "rx"), ("x", "y", "z", "rz")],
+    ids=["unknown-name", "duplicate", "too-few", "too-many"],
+)
+def test_ik_bad_task(clm, task):
+    with pytest.raises(
+        pp.InvalidValueError, match=r"task = .* expected 3 distinct names among x, y, z, rx, ry, rz"
+    ):
+        pp.solve_inverse_kinematics(clm, np.zeros(len(task)), task=task)
+
+
+@pytest.mark.parametrize(
+    "target", [np.zeros(2), np.array([0.4, np.nan, 0.0])], ids=["wrong-shape", "nan"]
+)
+def test_ik_bad_target(clm, target):
+    with pytest.raises(pp.InvalidValueError, match=r"target = .* expected 3 finite values"):
+        pp.solve_inverse_kinematics(clm, target)
+
+
+def test_solve_closure_convergence_error(clm):
+    """One Newton step from a guess 0.5 rad away cannot close the loops to 1e-12."""
+    guess = clm.q_home.copy()
+    guess[clm.passive_idx] += 0.5
+    with pytest.raises(
+        pp.ConvergenceError, match=r"loop closure did not converge: .* after 1 iterations"
+    ) as exc:
+        pp.solve_closure(clm, guess, max_iter=1)
+    assert exc.value.iterations == 1
+    assert exc.value.residual > CLOSURE_TOL
+    # the same guess converges with the default iteration budget
+    assert pp.solve_closure(clm, guess).closure_residual <= CLOSURE_TOL
+
+
+# --------------------------------------------------------------------------------------------
+# sample_workspace
+# --------------------------------------------------------------------------------------------
+def test_sample_workspace_is_reproducible(clm):
+    a = pp.sample_workspace(clm, 8, seed=11, half_range=0.05)
+    b = pp.sample_workspace(clm, 8, seed=11, half_range=0.05)
+    c = pp.sample_workspace(clm, 8, seed=12, half_range=0.05)
+    np.testing.assert_array_equal(a.actuators, b.actuators)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.closure_condition, b.closure_condition)
+    assert not np.allclose(a.actuators, c.actuators)
+
+
+def test_sample_workspace_contract(clm, workspace):
+    """Samples closed to 1e-14, inside the limits, actuators as in q, condition below the cap."""
+    assert workspace.q.shape == (60, 15)
+    assert workspace.actuators.shape == (60, 3)
+    lim = clm.actuator_limits
+    assert np.all(workspace.actuators >= lim[:, 0]) and np.all(workspace.actuators <= lim[:, 1])
+    np.testing.assert_array_equal(workspace.q[:, clm.actuated_idx], workspace.actuators)
+    worst = max(np.abs(pp.closure_residual(clm, q)).max() for q in workspace.q)
+    assert worst <= 1e-14, f"worst closure residual {worst:.2e}"  # the documented polish level
+    assert np.all(workspace.closure_condition <= 1e3)
+    # spread over the box, not clustered at home
+    assert np.ptp(workspace.actuators, axis=0).min() > 0.15
+
+
+def test_sample_workspace_half_range_box(clm):
+    ws = pp.sample_workspace(clm, 10, seed=3, half_range=np.array([0.01, 0.02, 0.03]))
+    assert np.all(np.abs(ws.actuators) <= [0.01, 0.02, 0.03])
+
+
+@pytest.mark.parametrize("n", [0, -3], ids=["zero", "negative"])
+def test_sample_workspace_bad_n(clm, n):
+    with pytest.raises(
+        pp.InvalidValueError, match=rf"n = {n} is invalid; expected an integer >= 1"
+    ):
+        pp.sample_workspace(clm, n)

@@ -1,0 +1,477 @@
+"""Tests of :mod:`prru_pin.model`: the shipped 3-PRRU description, xacro regeneration, bad input.
+
+The shipped model is checked against what the URDF declares (transmissions, loop closures,
+limits), the committed ``prru.urdf`` against a fresh xacro expansion of ``prru.urdf.xacro``
+(parsed XML, not text), and every malformed description against the package's own
+:class:`~prru_pin.UrdfError` with a message that names the offending value.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import xacro
+import yaml
+
+import prru_pin as pp
+
+#: Rounding level of a few composed double-precision transforms [m, rad].
+TIGHT = 1e-12
+
+LIMBS = (1, 2, 3)
+ACTUATED = tuple(f"limb{i}_p" for i in LIMBS)
+PASSIVE = tuple(f"limb{i}_r{k}" for i in LIMBS for k in (1, 2, 3, 4))
+
+
+@pytest.fixture(scope="module")
+def urdf_text() -> str:
+    """Text of the committed URDF, the starting point of every hand-broken description."""
+    return pp.locate_urdf("prru.urdf").read_text()
+
+
+# --------------------------------------------------------------------------------------------
+# The shipped model
+# --------------------------------------------------------------------------------------------
+def test_shipped_model_declarations(clm):
+    """Actuated joints come from <transmission>, the rest of the movable joints are passive."""
+    assert clm.actuated_joints == ACTUATED
+    assert clm.passive_joints == PASSIVE
+    assert clm.nq == 15
+    assert clm.model.nv == 15
+    assert clm.measured_frame == "platform"
+    assert clm.n_constraints == 12
+    # one coordinate per joint: the actuated and passive indices partition q
+    assert sorted([*clm.actuated_idx, *clm.passive_idx]) == list(range(15))
+    for name in ACTUATED:
+        assert clm.joint_kind(name) == "prismatic"
+        np.testing.assert_array_equal(clm.joint_axis(name), [0.0, 0.0, 1.0])
+    for name in PASSIVE:
+        assert clm.joint_kind(name) == "revolute"
+
+
+def test_shipped_model_closures(clm):
+    """The two 6-D closures are read from the file, with their Pinocchio frame indices."""
+    got = [(c.name, c.type, c.frame_a, c.frame_b) for c in clm.closures]
+    assert got == [
+        ("limb2_closure", "6d", "limb2_end", "platform_anchor2"),
+        ("limb3_closure", "6d", "limb3_end", "platform_anchor3"),
+    ]
+    for c in clm.closures:
+        assert clm.model.frames[c.frame_a_id].name == c.frame_a
+        assert clm.model.frames[c.frame_b_id].name == c.frame_b
+
+
+def test_shipped_model_home_is_assembled_and_horizontal(clm):
+    """Home is q = 0 (the URDF convention), assembled, with the platform level."""
+    np.testing.assert_array_equal(clm.q_home, np.zeros(15))
+    residual = pp.closure_residual(clm, clm.q_home)
+    # the home geometry is built exactly by xacro: only rounding of the origins remains
+    assert np.abs(residual).max() <= TIGHT
+    oMp = clm.data.oMf[clm.measured_frame_id]
+    # platform horizontal at home: orientation = identity up to rounding of the rpy angles
+    np.testing.assert_allclose(oMp.rotation, np.eye(3), rtol=0, atol=TIGHT)
+    # platform centred on the rail circle's axis
+    np.testing.assert_allclose(oMp.translation[:2], 0.0, rtol=0, atol=TIGHT)
+
+
+def test_shipped_model_actuator_limits(clm):
+    """Actuator limits are the URDF <limit> of the prismatic joints, in actuator order."""
+    np.testing.assert_array_equal(clm.actuator_limits, [[-0.1, 0.1]] * 3)
+    # a copy: callers cannot corrupt the cached limits
+    lim = clm.actuator_limits
+    lim[:] = 0.0
+    np.testing.assert_array_equal(clm.actuator_limits, [[-0.1, 0.1]] * 3)
+
+
+def test_unknown_joint_name_lists_valid_joints(clm):
+    with pytest.raises(pp.UnknownNameError, match=r"unknown joint 'limb9_r1'; valid: limb1_p"):
+        clm.joint_kind("limb9_r1")
+
+
+# --------------------------------------------------------------------------------------------
+# locate_urdf
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "name",
+    ["prru.urdf", "prru.urdf.xacro", "prru_params.yaml"],
+    ids=["urdf", "xacro", "params"],
+)
+def test_locate_urdf_finds_shipped_files(name):
+    path = pp.locate_urdf(name)
+    assert path.is_absolute()
+    assert path.is_file()
+    assert path.name == name
+
+
+def test_locate_urdf_default_is_the_urdf():
+    assert pp.locate_urdf() == pp.locate_urdf("prru.urdf")
+
+
+def test_locate_urdf_unknown_name_lists_valid_names():
+    with pytest.raises(
+        pp.UnknownNameError, match=r"'prru\.sdf'; valid: .*prru\.urdf\.xacro"
+    ) as exc:
+        pp.locate_urdf("prru.sdf")
+    assert set(exc.value.valid) >= {"prru.urdf", "prru.urdf.xacro", "prru_params.yaml"}
+    # package internals are not offered as robot descriptions
+    assert not any(v.startswith("_") for v in exc.value.valid)
+
+
+# --------------------------------------------------------------------------------------------
+# Regeneration: the committed URDF is the xacro's expansion
+# --------------------------------------------------------------------------------------------
+def _floats(text: str | None) -> np.ndarray:
+    return np.array([float(t) for t in (text or "").split()])
+
+
+def _joints(root: ET.Element) -> dict[str, dict]:
+    """Joint table of a URDF: the robot's own <joint> children (not the transmissions')."""
+    table = {}
+    for j in root.findall("joint"):
+        origin = j.find("origin")
+        axis = j.find("axis")
+        limit = j.find("limit")
+        table[j.get("name")] = {
+            "type": j.get("type"),
+            "parent": j.find("parent").get("link"),
+            "child": j.find("child").get("link"),
+            "xyz": _floats(origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"),
+            "rpy": _floats(origin.get("rpy", "0 0 0") if origin is not None else "0 0 0"),
+            "axis": None if axis is None else _floats(axis.get("xyz")),
+            "limit": None if limit is None else {k: float(v) for k, v in limit.attrib.items()},
+        }
+    return table
+
+
+def _transmissions(root: ET.Element) -> dict[str, tuple]:
+    table = {}
+    for t in root.findall("transmission"):
+        joints = tuple(
+            (j.get("name"), tuple(h.text.strip() for h in j.findall("hardwareInterface")))
+            for j in t.findall("joint")
+        )
+        actuators = tuple(
+            (a.get("name"), float(a.find("mechanicalReduction").text))
+            for a in t.findall("actuator")
+        )
+        table[t.get("name")] = (t.find("type").text.strip(), joints, actuators)
+    return table
+
+
+def _xacro_direct() -> str:
+    path = pp.locate_urdf("prru.urdf.xacro")
+    return xacro.process_file(str(path), mappings={}).toprettyxml(indent="  ")
+
+
+def _xacro_default_params_explicit() -> str:
+    path = pp.locate_urdf("prru.urdf.xacro")
+    params = str(pp.locate_urdf("prru_params.yaml"))
+    return xacro.process_file(str(path), mappings={"params": params}).toprettyxml(indent="  ")
+
+
+def _xacro_through_load_model() -> str:
+    return pp.load_model(pp.locate_urdf("prru.urdf.xacro")).urdf_xml
+
+
+@pytest.fixture(
+    scope="module",
+    params=[_xacro_direct, _xacro_default_params_explicit, _xacro_through_load_model],
+    ids=["xacro-api", "xacro-api-explicit-params", "load_model"],
+)
+def regenerated(request) -> ET.Element:
+    """A fresh expansion of the shipped xacro (three routes), parsed."""
+    return ET.fromstring(request.param())
+
+
+@pytest.fixture(scope="module")
+def committed(urdf_text) -> ET.Element:
+    return ET.fromstring(urdf_text)
+
+
+def test_regenerated_links_match(regenerated, committed):
+    links = sorted(link.get("name") for link in committed.findall("link"))
+    assert sorted(link.get("name") for link in regenerated.findall("link")) == links
+    assert regenerated.get("name") == committed.get("name")
+
+
+def test_regenerated_joints_match(regenerated, committed):
+    new, old = _joints(regenerated), _joints(committed)
+    assert list(new) == list(old)  # same names, same order (Pinocchio's joint order follows it)
+    for name, want in old.items():
+        got = new[name]
+        for key in ("type", "parent", "child", "limit"):
+            assert got[key] == want[key], f"joint {name}: {key} {got[key]} != {want[key]}"
+        if want["axis"] is None:
+            assert got["axis"] is None, f"joint {name}: unexpected axis"
+        else:
+            np.testing.assert_array_equal(got["axis"], want["axis"], err_msg=f"joint {name} axis")
+        # both come from the same float expressions; only print/parse rounding may differ
+        for key in ("xyz", "rpy"):
+            np.testing.assert_allclose(
+                got[key], want[key], rtol=0, atol=TIGHT, err_msg=f"joint {name} origin {key}"
+            )
+
+
+def test_regenerated_transmissions_and_closures_match(regenerated, committed):
+    assert _transmissions(regenerated) == _transmissions(committed)
+    assert [c.attrib for c in regenerated.findall("loop_closure")] == [
+        c.attrib for c in committed.findall("loop_closure")
+    ]
+    assert [m.attrib for m in regenerated.findall("measured_frame")] == [
+        m.attrib for m in committed.findall("measured_frame")
+    ]
+
+
+def test_xacro_and_urdf_build_the_same_model(clm):
+    """The two shipped sources give the same Pinocchio model (placements to rounding level)."""
+    from_xacro = pp.load_model(pp.locate_urdf("prru.urdf.xacro"))
+    assert list(from_xacro.model.names) == list(clm.model.names)
+    assert [f.name for f in from_xacro.model.frames] == [f.name for f in clm.model.frames]
+    for k, (a, b) in enumerate(
+        zip(from_xacro.model.jointPlacements, clm.model.jointPlacements, strict=True)
+    ):
+        # xacro writes floats with repr(): the round trip through text is exact or 1 ulp off
+        assert np.abs(a.homogeneous - b.homogeneous).max() <= TIGHT, clm.model.names[k]
+    assert from_xacro.closures == clm.closures
+    assert from_xacro.actuated_joints == clm.actuated_joints
+
+
+# --------------------------------------------------------------------------------------------
+# xacro parameters
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def params() -> dict:
+    return yaml.safe_load(pp.locate_urdf("prru_params.yaml").read_text())
+
+
+def _home_geometry(p: dict) -> tuple[float, float]:
+    """(platform radius, platform height) of the home pose, from the xacro's own formulas."""
+    a1, a2 = math.radians(p["link1_angle_deg"]), math.radians(p["link2_angle_deg"])
+    u_radial = p["link1_length"] * math.cos(a1) + p["link2_length"] * math.cos(a2)
+    u_height = p["link1_length"] * math.sin(a1) + p["link2_length"] * math.sin(a2)
+    return p["rail_radius"] + u_radial, p["rail_height"] + u_height
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("rail_radius", 0.35), ("link2_length", 0.30), ("rail_height", 0.05)],
+    ids=["rail_radius", "link2_length", "rail_height"],
+)
+def test_xacro_params_change_the_model(tmp_path, params, clm, key, value):
+    """A YAML copy with one changed dimension moves exactly what that dimension drives."""
+    changed = dict(params, **{key: value})
+    yaml_path = tmp_path / "params.yaml"
+    yaml_path.write_text(yaml.safe_dump(changed))
+    new = pp.load_model(pp.locate_urdf("prru.urdf.xacro"), xacro_args={"params": str(yaml_path)})
+
+    # still assembled at q = 0: the xacro derives the platform from the limb dimensions
+    np.testing.assert_array_equal(new.q_home, np.zeros(15))
+    assert np.abs(pp.closure_residual(new, new.q_home)).max() <= TIGHT
+    radius, height = _home_geometry(changed)
+
+    oMp = new.data.oMf[new.measured_frame_id]
+    # closed-form home pose of the platform versus the model built from the file
+    np.testing.assert_allclose(oMp.translation, [0.0, 0.0, height], rtol=0, atol=TIGHT)
+    for i, azimuth in zip(LIMBS, changed["rail_azimuths_deg"], strict=True):
+        phi = math.radians(azimuth)
+        rail = new.model.jointPlacements[new.model.getJointId(f"limb{i}_p")].translation
+        want = [changed["rail_radius"] * math.cos(phi), changed["rail_radius"] * math.sin(phi)]
+        np.testing.assert_allclose(rail, [*want, changed["rail_height"]], rtol=0, atol=TIGHT)
+        anchor = new.data.oMf[new.model.getFrameId(f"platform_anchor{i}", pin.FrameType.BODY)]
+        assert math.hypot(*anchor.translation[:2]) == pytest.approx(radius, abs=TIGHT)
+
+    # and the default model really differs (the YAML copy was read, not the default one): every
+    # change above is 50 mm, which moves some joint origin by >= 50 mm * cos(45 deg) = 35 mm
+    shift = max(
+        np.abs(a.translation - b.translation).max()
+        for a, b in zip(new.model.jointPlacements, clm.model.jointPlacements, strict=True)
+    )
+    assert shift >= 0.03, f"changing {key} to {value} moved no joint origin (max shift {shift})"
+
+
+def test_xacro_missing_params_file_is_a_urdf_error(tmp_path):
+    missing = tmp_path / "nope.yaml"
+    with pytest.raises(pp.UrdfError, match=r"prru\.urdf\.xacro: xacro failed: .*nope\.yaml"):
+        pp.load_model(pp.locate_urdf("prru.urdf.xacro"), xacro_args={"params": str(missing)})
+
+
+# --------------------------------------------------------------------------------------------
+# Bad input: each one raises UrdfError (never a Pinocchio error) naming the bad value
+# --------------------------------------------------------------------------------------------
+def test_missing_file(tmp_path):
+    missing = tmp_path / "missing.urdf"
+    with pytest.raises(pp.UrdfError, match=r"missing\.urdf: no such file") as exc:
+        pp.load_model(missing)
+    assert exc.value.source == str(missing)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (
+            '<robot xmlns:xacro="http://www.ros.org/wiki/xacro">'
+            '<link name="${undefined_thing}"/></robot>',
+            r"xacro failed: .*undefined_thing",
+        ),
+        (
+            '<robot xmlns:xacro="http://www.ros.org/wiki/xacro"><link name="a"></robot>',
+            r"xacro failed: mismatched tag",
+        ),
+        (
+            '<robot xmlns:xacro="http://www.ros.org/wiki/xacro">'
+            '<xacro:include filename="does_not_exist.xacro"/></robot>',
+            r"xacro failed: .*does_not_exist\.xacro",
+        ),
+    ],
+    ids=["undefined-property", "mismatched-tag", "missing-include"],
+)
+def test_malformed_xacro(tmp_path, text, match):
+    path = tmp_path / "bad.urdf.xacro"
+    path.write_text(text)
+    with pytest.raises(pp.UrdfError, match=r"bad\.urdf\.xacro: " + match):
+        pp.load_model(path)
+
+
+def _drop_closure(text: str, name: str) -> str:
+    out, n = re.subn(rf'\s*<loop_closure [^>]*name="{name}"[^>]*/>', "", text)
+    assert n == 1
+    return out
+
+
+def _replace_once(text: str, old: str, new: str) -> str:
+    assert text.count(old) >= 1, old
+    return text.replace(old, new, 1)
+
+
+BAD_URDFS = [
+    (
+        "malformed-xml",
+        lambda t: t[: len(t) // 2],
+        r"malformed XML",
+    ),
+    (
+        "root-not-robot",
+        lambda t: '<?xml version="1.0"?><sdf version="1.9"/>',
+        r"root element is <sdf>, expected <robot>",
+    ),
+    (
+        "closure-missing-frame",
+        lambda t: _replace_once(t, 'frame_b="platform_anchor2"', 'frame_b="platform_anchor9"'),
+        r"loop_closure 'limb2_closure': frame_b='platform_anchor9' is not a link of the model; "
+        r"links: .*platform_anchor2",
+    ),
+    (
+        "closure-unsupported-type",
+        lambda t: _replace_once(
+            t, 'name="limb2_closure" type="6d"', 'name="limb2_closure" type="3d"'
+        ),
+        r"loop_closure 'limb2_closure' has type '3d'; valid: 6d",
+    ),
+    (
+        "transmission-unknown-joint",
+        lambda t: _replace_once(
+            t,
+            '<joint name="limb2_p">\n      <hardwareInterface>',
+            '<joint name="limb9_p">\n      <hardwareInterface>',
+        ),
+        r"transmission 'limb2_p_transmission' names joint 'limb9_p', which is not a movable joint; "
+        r"movable joints: limb1_p, limb1_r1",
+    ),
+    (
+        "transmission-on-fixed-joint",
+        lambda t: _replace_once(
+            t,
+            '<joint name="limb2_p">\n      <hardwareInterface>',
+            '<joint name="limb2_end_joint">\n      <hardwareInterface>',
+        ),
+        r"names joint 'limb2_end_joint', which is not a movable joint",
+    ),
+    (
+        "no-transmission",
+        lambda t: re.sub(r"\s*<transmission.*?</transmission>", "", t, flags=re.DOTALL),
+        r"no <transmission> declares an actuated joint",
+    ),
+    (
+        "continuous-joint",
+        lambda t: _replace_once(
+            t,
+            '<joint name="limb1_r1" type="revolute">',
+            '<joint name="limb1_r1" type="continuous">',
+        ),
+        r"joint 'limb1_r1' has URDF type 'continuous': .*expected revolute or prismatic joints",
+    ),
+    (
+        "floating-joint",
+        lambda t: _replace_once(
+            t, '<joint name="limb1_r1" type="revolute">', '<joint name="limb1_r1" type="floating">'
+        ),
+        r"joint 'limb1_r1' has URDF type 'floating': .*expected revolute or prismatic joints",
+    ),
+    (
+        "one-closure-too-few",
+        lambda t: _drop_closure(t, "limb3_closure"),
+        r"1 closures give 6 equations for 12 passive joints",
+    ),
+    (
+        "three-closures-too-many",
+        lambda t: _replace_once(
+            t,
+            "</robot>",
+            '<loop_closure name="extra" type="6d" frame_a="limb1_end" frame_b="platform_anchor1"/>'
+            "</robot>",
+        ),
+        r"3 closures give 18 equations for 12 passive joints",
+    ),
+    (
+        "unknown-measured-frame",
+        lambda t: _replace_once(t, "</robot>", '<measured_frame link="tool"/></robot>'),
+        r"measured frame 'tool' is not a link; links: .*platform",
+    ),
+    (
+        "joint-with-missing-parent-link",
+        lambda t: _replace_once(t, '<parent link="limb1_carriage"/>', '<parent link="nowhere"/>'),
+        r"Pinocchio could not build the model",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"), [b[1:] for b in BAD_URDFS], ids=[b[0] for b in BAD_URDFS]
+)
+def test_bad_urdf(tmp_path, urdf_text, edit, match):
+    """A hand-broken copy of the shipped URDF is refused with a UrdfError naming the problem."""
+    path = tmp_path / "broken.urdf"
+    path.write_text(edit(urdf_text))
+    with pytest.raises(pp.UrdfError, match=match) as exc:
+        pp.load_model(path)
+    # the file is named, so the user knows which description to fix
+    assert str(exc.value).startswith(f"{path}: ")
+    assert exc.value.source == str(path)
+
+
+def test_bad_urdf_from_string_names_string_source(urdf_text):
+    with pytest.raises(pp.UrdfError, match=r"^<string>: no <transmission>"):
+        pp.load_model_from_string(
+            re.sub(r"<transmission.*?</transmission>", "", urdf_text, flags=re.S)
+        )
+
+
+def test_measured_frame_override(urdf_text):
+    """The measured_frame argument overrides the default 'platform' and is validated."""
+    clm = pp.load_model_from_string(urdf_text, measured_frame="platform_anchor2")
+    assert clm.measured_frame == "platform_anchor2"
+    with pytest.raises(pp.UrdfError, match=r"measured frame 'tool' is not a link; links: base"):
+        pp.load_model_from_string(urdf_text, measured_frame="tool")
+
+
+def test_urdf_path_may_be_str(urdf_text):
+    path = pp.locate_urdf("prru.urdf")
+    clm = pp.load_model(str(path))
+    assert clm.source == str(Path(path))
+    assert clm.urdf_xml == urdf_text
