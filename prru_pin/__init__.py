@@ -46,7 +46,14 @@ from .kinematics import (
     solve_forward_kinematics,
     solve_inverse_kinematics,
 )
-from .model import ClosedLoopModel, LoopClosure, load_model, load_model_from_string, locate_urdf
+from .model import (
+    ClosedLoopModel,
+    LoopClosure,
+    load_model,
+    load_model_from_string,
+    locate_example_robot,
+    locate_urdf,
+)
 
 __version__ = "0.1.0"
 
@@ -79,6 +86,7 @@ __all__ = [
     "identification_jacobian",
     "load_model",
     "load_model_from_string",
+    "locate_example_robot",
     "locate_urdf",
     "minimal_parameters",
     "platform_jacobian",

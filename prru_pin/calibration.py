@@ -520,15 +520,24 @@ def initial_registration(
 
     Points: Kabsch (the least-squares optimum for positions). Poses: Kabsch, then Gauss-Newton on
     the noise-weighted pose residuals ``log6(pred^-1 base_M_device meas)`` of the 6 registration
-    parameters alone (the model's forward kinematics is computed once).
+    parameters alone (the model's forward kinematics is computed once). One measured pose fixes
+    the frame, so pose data whose points cannot be registered (fewer than 3, or collinear) start
+    from the first pose, ``meas_0 * pred_0^-1``, instead.
+
+    Raises:
+        MeasurementError: position data with fewer than 3 or collinear points.
     """
     point = np.zeros(3) if reflector is None else np.asarray(reflector, dtype=float)
     fks = forward_all(clm, meas.actuators)
-    dMb = register_points(np.array([fk.oMplatform.act(point) for fk in fks]), meas.positions)
+    points = np.array([fk.oMplatform.act(point) for fk in fks])
     if meas.quaternions is None:
-        return dMb
-    w = np.r_[np.full(3, 1 / noise_position), np.full(3, 1 / noise_orientation)]
+        return register_points(points, meas.positions)
     poses = meas.poses()
+    try:
+        dMb = register_points(points, meas.positions)
+    except MeasurementError:
+        dMb = poses[0] * fks[0].oMplatform.inverse()
+    w = np.r_[np.full(3, 1 / noise_position), np.full(3, 1 / noise_orientation)]
     for _ in range(20):
         bMd = dMb.inverse()
         res, jac = [], []

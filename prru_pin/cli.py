@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +20,7 @@ import pinocchio as pin
 
 from . import calibration as cal
 from .error_model import build_error_model
-from .exceptions import OutputExistsError, PrruError
+from .exceptions import InvalidValueError, OutputExistsError, PrruError
 from .identifiability import minimal_parameters, rank_study
 from .io import read_measurements, to_json, write_json, write_measurements, write_urdf
 from .kinematics import (
@@ -299,6 +301,8 @@ def cmd_calibrate(args) -> int:
         model = result.model
     write_urdf(model, args.out, force=args.force)
     report["urdf_out"] = str(args.out)
+    if args.model == "cmc":
+        report["reflector"] = result.unknowns.em.reflector.tolist()
     if args.report:
         write_json(args.report, report, force=args.force)
     tr = report["training_errors"]
@@ -319,16 +323,38 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def _read_device_frame(path: str) -> tuple[pin.SE3, list | None]:
+    """Device frame (and reflector, when recorded) of a calibration report or truth JSON."""
+    expected = (
+        "a calibration report or truth JSON (calibrate --report, simulate --truth) with "
+        "device_frame.base_in_device.position and .quaternion_xyzw"
+    )
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        dev = doc["device_frame"]["base_in_device"]
+        xyzq = np.array(np.r_[dev["position"], dev["quaternion_xyzw"]], dtype=float)
+    except (ValueError, KeyError, TypeError, IndexError) as exc:
+        reason = f"{expected} ({type(exc).__name__}: {exc})"
+        raise InvalidValueError("--device", path, reason) from None
+    unit = abs(np.linalg.norm(xyzq[3:]) - 1) <= 1e-6 if xyzq.shape == (7,) else False
+    if not (unit and np.isfinite(xyzq).all()):
+        raise InvalidValueError("--device", path, f"{expected}: finite values, a unit quaternion")
+    reflector = doc.get("reflector") if isinstance(doc, dict) else None
+    return pin.XYZQUATToSE3(xyzq), reflector
+
+
 def cmd_validate(args) -> int:
     clm = _load(args)
     meas = read_measurements(args.file, clm)
     dMb = None
+    reflector = args.reflector
     how = "fitted to the file (rigid registration of the model's predictions, 6 parameters)"
     if args.device:
-        dev = json.loads(Path(args.device).read_text())["device_frame"]["base_in_device"]
-        dMb = pin.XYZQUATToSE3(np.r_[dev["position"], dev["quaternion_xyzw"]])
+        dMb, stored_reflector = _read_device_frame(args.device)
+        if reflector is None:
+            reflector = stored_reflector  # the point the report was calibrated with
         how = f"from {args.device}"
-    errors, dMb = cal.validate(clm, meas, device_M_base=dMb, reflector=args.reflector)
+    errors, dMb = cal.validate(clm, meas, device_M_base=dMb, reflector=reflector)
     s = errors.summary()
     payload = {"urdf": clm.source, "file": args.file, "poses": meas.n, "measure": meas.measure,
                "device_frame": how, "device_M_base": _pose_json(dMb), **s}
@@ -351,13 +377,25 @@ def cmd_demo(args) -> int:
     from .demo import run_demo
 
     payload, text = run_demo(
-        out=Path(args.out), seed=args.seed, trials=args.trials, force=args.force, progress=not args.json
+        out=Path(args.out), urdf=args.urdf, seed=args.seed, trials=args.trials, force=args.force,
+        progress=not args.json,
     )
     _emit(args, payload, text)
     return 0
 
 
 # ------------------------------------------------------------------------------------- parser
+# argparse (3.10-3.12) reads "-1e-05" as an unknown option: only "-1" and "-1.5" look like negative
+# numbers to it. The CLI's own JSON writes such values (repr), so accept exponents too.
+_NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$")
+
+
+def _accept_negative_exponents(parsers) -> None:
+    for p in parsers:
+        if hasattr(p, "_negative_number_matcher"):  # private, present in 3.10-3.13
+            p._negative_number_matcher = _NEGATIVE_NUMBER
+
+
 def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--urdf", default=None, help="URDF or xacro of the robot (default: the shipped 3-PRRU)")
@@ -425,6 +463,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=20, help="Monte Carlo trials (random true robots)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_demo)
+    _accept_negative_exponents([parser, *sub.choices.values()])
     return parser
 
 
@@ -434,6 +473,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except OutputExistsError as exc:  # its message names the Python keyword force=True
+        print(f"prru-pin: error: {exc.path} exists; pass --force to overwrite it", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # the reader of stdout went away (prru-pin ... | head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error at exit
+        return 1
     except PrruError as exc:
         print(f"prru-pin: error: {exc}", file=sys.stderr)
         return 2

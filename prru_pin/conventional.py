@@ -2,9 +2,12 @@
 
 Kong et al. compare their complete, minimal and continuous model with the model obtained by
 differentiating each limb's inverse kinematics with IDEAL joints: axes parallel, perpendicular and
-intersecting as designed, passive-joint errors ignored. The residual of that model is the measured
-actuator value minus the inverse kinematics of the measured platform pose; what it cannot represent
-(axis tilts, U-joint offsets, ...) leaves a residual floor that the complete model does not have.
+intersecting as designed, passive-joint errors ignored. For a lower-mobility (1T2R) manipulator a
+limb's inverse kinematics is two equations: its actuation equation and its constraint equation
+(the U centre stays in the limb plane, see below). The residual of the model is, per pose and
+limb, the measured actuator value minus the inverse kinematics of the measured platform pose, and
+the constraint of that pose; what it cannot represent (axis tilts, U-joint offsets, ...) leaves a
+floor that the complete model does not have.
 
 Limb geometry (everything in ``base`` unless stated; one PRRU limb = P, R1, R2, R3, R4):
 
@@ -23,31 +26,45 @@ n_p``, ``s = +-normalise(w x n)`` (the sign of the nominal home), ``e2 = Rot(w, 
 perpendicular to ``w``: only the distance between the parallel R1 and R2 axes is fixed), a
 quadratic in ``t = q + q0`` whose root is the one of the nominal branch.
 
+Constraint equation of a limb (:func:`conventional_constraints`): the R1 and R2 axes are parallel
+to ``w`` and both links perpendicular to it, so the carriage point, the R2 axis and the U centre
+lie in the limb plane through ``p1`` perpendicular to ``w``: ``g = w . (c - p1) = 0``, and since
+``w _|_ u``, ``g = w . (c - b)`` whatever the actuator. The 3 actuation and 3 constraint equations
+together fix the 6-D platform pose.
+
 Parameters, 13 per limb, named ``limb{i}.<name>`` (``i`` = 1, 2, ... in the order of
 ``clm.actuated_joints``), in this order:
 
-====================  ===  ==========================================================================
-name                  unit meaning
-====================  ===  ==========================================================================
-``b_x, b_y, b_z``     m    rail base point ``b`` (carriage point at actuator 0 with ``q0 = 0``)
-``u_rot_r``           rad  rail tilt: rotation of ``u`` about ``r0 = t0 x u0`` (limb radial at home)
-``u_rot_t``           rad  rail tilt: rotation of ``u`` about the design tangent ``t0``
-``q0``                m    actuator zero offset (redundant with ``b`` along ``u``)
-``L1``                m    R1 -> R2 axis distance
-``L2``                m    R2 axis -> U centre
-``c_x, c_y, c_z``     m    U centre in the platform (measured) frame
-``n_rot_s``           rad  rotation of the R4 direction about the home R3 axis (platform frame)
-``n_rot_t``           rad  rotation of the R4 direction about ``n0 x s0`` (platform frame)
-====================  ===  ==========================================================================
+=================  ====  ===========================================================================
+name               unit  meaning
+=================  ====  ===========================================================================
+``b_x, b_y, b_z``  m     rail base point ``b`` (carriage point at actuator 0 when ``q0 = 0``)
+``u_rot_r``        rad   rail tilt: rotation of ``u`` about ``r0 = t0 x u0`` (limb radial at home)
+``u_rot_t``        rad   rail tilt: rotation of ``u`` about the design tangent ``t0``
+``q0``             m     actuator zero offset (redundant with ``b`` along ``u``)
+``L1``             m     R1 -> R2 axis distance
+``L2``             m     R2 axis -> U centre
+``c_x, c_y, c_z``  m     U centre in the platform (measured) frame
+``n_rot_s``        rad   rotation of the R4 direction about the home R3 axis (platform frame)
+``n_rot_t``        rad   rotation of the R4 direction about ``n0 x s0`` (platform frame)
+=================  ====  ===========================================================================
 
 The rotations are exponential coordinates of a rotation perpendicular to the nominal direction
 (``u = exp3(u_rot_r r0 + u_rot_t t0) u0``), so every angle is 0 on the nominal robot. Design
 constants (not identified): the design tangent ``t0`` (hence ``w``), ``beta``, the branches.
+
+Why the constraint rows matter (see :func:`identify_conventional`): a slide of a rail along its R1
+axis (``b`` along ``w``) leaves the actuation equation unchanged but moves the limb's plane, hence
+the platform's constrained (parasitic) motion. Only the constraint ``g`` sees it: an actuator-only
+fit (``constraint_residuals=False``) keeps those three limb-plane offsets at nominal, so its
+actuator residual is tiny while its forward-kinematics poses stay millimetres off in the
+constrained directions.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -85,15 +102,15 @@ LIMB_PARAMETERS = (
 _LIMB_UNITS = ("m", "m", "m", "rad", "rad", "m", "m", "m", "m", "m", "m", "rad", "rad")
 _NP = len(LIMB_PARAMETERS)
 #: Names of the device-registration perturbation ``xi`` (``device_M_base0 * exp6(xi)``).
-REGISTRATION_PARAMETERS = tuple(
-    f"registration.{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")
-)
+REGISTRATION_PARAMETERS = tuple(f"registration.{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz"))
 #: Relative tolerance of the ideal-joint checks on the nominal model (parallel, perpendicular,
 #: intersecting axes) [m / m and rad].
 _DESIGN_TOL = 1e-9
 #: Central-difference step of the identification Jacobian [m or rad]: truncation error ~h^2 ~1e-12,
 #: rounding ~eps |q| / h ~1e-11, both far below the 1e-6 rank threshold.
 _FD_STEP = 1e-6
+#: Relative preference per column position inside a pivoting group (deterministic tie-break).
+_TIE_BREAK = 1e-3
 #: Default relative threshold of the rank decision; see :func:`identify_conventional`.
 RANK_TOL = 1e-6
 #: Pivoting groups of the identifiable-subset QR, most preferred first: the pivoting stays inside
@@ -101,13 +118,17 @@ RANK_TOL = 1e-6
 #: preferred parameters (the actuator offsets, then the rail base points, which carry the base
 #: frame's gauge); the registration is always kept (its first guess is rough).
 PIVOT_GROUPS = ("registration", "links and platform", "rail tilts", "rail base points", "offsets")
-_GROUP_OF = dict(
-    zip(
+_GROUP_OF = {
+    p: PIVOT_GROUPS.index(g)
+    for p, g in zip(
         LIMB_PARAMETERS,
-        (3, 3, 3, 2, 2, 4, 1, 1, 1, 1, 1, 1, 1),
+        ("rail base points",) * 3
+        + ("rail tilts",) * 2
+        + ("offsets",)
+        + ("links and platform",) * 7,
         strict=True,
     )
-)
+}
 
 
 @dataclass(frozen=True)
@@ -206,27 +227,39 @@ class ConventionalResult:
 
     Attributes:
         theta: (n,) [m, rad] identified conventional parameters (fixed ones at nominal).
+        names: (n,) their names (``cm.names``).
         device_M_base: identified registration (``base`` in the device frame).
         xi: (6,) [m, rad] its right perturbation of ``device_M_base0``.
         identified: names of the identified unknowns (``limb{i}.*`` and ``registration.*``).
-        fixed: names held at nominal (unidentifiable at the start), in pivot order.
+        fixed: names held at nominal (unidentifiable at the start), group by group in parameter
+            order.
         rank: numerical rank of the scaled start Jacobian (= ``len(identified)``).
-        r_diagonal: (n + 6,) ``|R_kk| / |R_00|`` of the pivoted QR, in pivot order.
+        pivot_order: (n + 6,) names in the QR's column order: the identified ones as pivoted,
+            then ``fixed``.
+        r_diagonal: (n + 6,) ``|R_kk|`` of the unit-scaled start Jacobian in ``pivot_order``.
         iterations: Jacobian evaluations of the solver (= its iterations).
         function_evaluations: residual evaluations of the solver.
-        initial_cost, final_cost: ``0.5 * sum(residual^2)`` at start and end [m^2].
+        initial_cost, final_cost: ``0.5 * sum(residual^2)`` of the fitted residual vector (actuator
+            and, with ``constraint_residuals``, constraint rows) at start and end [m^2].
         rms_residual: root mean square actuator residual at the end [m].
         residuals: (m, n_act) [m] final ``q_measured - conventional_ik``.
+        rms_constraint: root mean square of ``constraints`` [m].
+        constraints: (m, n_act) [m] final limb-plane constraints ``g_i`` of the measured poses
+            (:func:`conventional_constraints`; computed even when they were not fitted).
+        constraint_residuals: whether the constraint rows were in the fitted residual.
         success: the solver's convergence flag; ``message`` its reason.
+        seconds: wall time of :func:`identify_conventional` [s] (validation to the built model).
         model: :func:`conventional_to_model` of ``theta`` (FK poses in the identified ``base``).
     """
 
     theta: np.ndarray
+    names: tuple[str, ...]
     device_M_base: pin.SE3
     xi: np.ndarray
     identified: tuple[str, ...]
     fixed: tuple[str, ...]
     rank: int
+    pivot_order: tuple[str, ...]
     r_diagonal: np.ndarray
     iterations: int
     function_evaluations: int
@@ -234,8 +267,12 @@ class ConventionalResult:
     final_cost: float
     rms_residual: float
     residuals: np.ndarray
+    rms_constraint: float
+    constraints: np.ndarray
+    constraint_residuals: bool
     success: bool
     message: str
+    seconds: float
     model: ClosedLoopModel = field(repr=False)
 
 
@@ -335,7 +372,7 @@ def build_conventional_model(clm: ClosedLoopModel) -> ConventionalModel:
     limbs, values = [], []
     act_home = q[clm.actuated_idx]
     for k, (actuator, chain) in enumerate(zip(clm.actuated_joints, chains, strict=True)):
-        jP, j1, j2, j3, j4 = chain
+        _, j1, j2, j3, j4 = chain
         oMi = [data.oMi[j] for j in chain]
         axes = [oMi[i].rotation @ clm.joint_axis(model.names[j]) for i, j in enumerate(chain)]
         u0, t0 = _unit(axes[0]), _unit(axes[1])
@@ -446,10 +483,55 @@ def _ik_batch(
     return out
 
 
+def _constraint_batch(
+    cm: ConventionalModel, theta: np.ndarray, R: np.ndarray, p: np.ndarray
+) -> np.ndarray:
+    """Limb-plane constraints of m poses (R (m, 3, 3), p (m, 3)) -> (m, n_limbs) [m].
+
+    ``g_i = w_i . (c_i - p1_i)`` with ``c_i = R c_p + p`` the U centre: the signed distance of the
+    U centre from the plane through the carriage point perpendicular to the R1/R2 axes, 0 for
+    every assembled configuration of an ideal-joint limb (both links are perpendicular to ``w``).
+    ``w _|_ u``, so ``w . p1 = w . (b + (q + q0) u) = w . b``: the constraint needs no actuator.
+    """
+    out = np.empty((R.shape[0], len(cm.limbs)))
+    for k, lb in enumerate(cm.limbs):
+        b, _, w, _, _, _, c_p, _ = _limb_geometry(lb, theta[_NP * k : _NP * (k + 1)])
+        out[:, k] = (R @ c_p + p - b) @ w
+    return out
+
+
 def _as_se3(value: object, name: str) -> pin.SE3:
     if not isinstance(value, pin.SE3):
         raise InvalidValueError(name, type(value).__name__, "a pinocchio.SE3")
     return value
+
+
+def conventional_constraints(
+    cm: ConventionalModel, theta: np.ndarray, oMplatform: pin.SE3
+) -> np.ndarray:
+    """Ideal-joint constraint equations of a platform pose (the limb planes).
+
+    For an ideal PRRU limb the carriage point, the R2 axis and the U centre lie in the plane
+    through the carriage point perpendicular to ``w`` (R1 and R2 axes parallel to ``w``, both
+    links perpendicular to it): ``g_i = w_i . (oMplatform c_p,i - p1_i) = 0``. Together with the
+    actuation equations (:func:`conventional_ik`) they are the limb's inverse kinematics of a
+    lower-mobility (1T2R) manipulator: the 3 actuations and the 3 constraints fix the 6-D pose.
+
+    Args:
+        cm: the conventional model.
+        theta: (n,) [m, rad] conventional parameters.
+        oMplatform: pose of the measured frame in ``base``.
+
+    Returns:
+        (n_act,) [m] signed distances of the U centres from their limb planes (0 on any pose the
+        model with ``theta`` reaches).
+
+    Raises:
+        InvalidValueError: bad ``theta`` or a pose that is not a ``pinocchio.SE3``.
+    """
+    th = cm.check_parameters(theta)
+    M = _as_se3(oMplatform, "oMplatform")
+    return _constraint_batch(cm, th, M.rotation[None], M.translation[None])[0]
 
 
 def conventional_ik(cm: ConventionalModel, theta: np.ndarray, oMplatform: pin.SE3) -> np.ndarray:
@@ -509,9 +591,11 @@ def conventional_to_model(cm: ConventionalModel, theta: np.ndarray) -> ClosedLoo
     model = pin.Model(nominal.model)
     pMu = []
     for k, lb in enumerate(cm.limbs):
-        b, u, w, q0, L1, L2, c_p, n_p = _limb_geometry(lb, th[_NP * k : _NP * (k + 1)])
+        b, u, w, q0, L1, L2, c_p, _ = _limb_geometry(lb, th[_NP * k : _NP * (k + 1)])
         jP, _, j2, j3, _ = lb.joints
-        rot = _frame_on(u, w) @ _frame_on(lb.u0, lb.t0).T @ nominal.model.jointPlacements[jP].rotation
+        # rail rotation: (u0, t0) -> (u, w), so the P axis is u and the R1/R2 axes are w
+        correction = _frame_on(u, w) @ _frame_on(lb.u0, lb.t0).T
+        rot = correction @ nominal.model.jointPlacements[jP].rotation
         model.jointPlacements[jP] = pin.SE3(rot, b + q0 * u - rot @ lb.r1_offset)
         for j, length, direction in ((j2, L1, lb.link1_dir), (j3, L2, lb.link2_dir)):
             M = nominal.model.jointPlacements[j]
@@ -554,7 +638,7 @@ def _poses_arrays(poses: object, m: int) -> tuple[np.ndarray, np.ndarray]:
             arr = np.asarray(poses, dtype=float)
         except (TypeError, ValueError) as exc:
             raise InvalidValueError("poses_device", "not numeric", "pinocchio.SE3 poses") from exc
-        if arr.ndim == 2 and arr.shape[1] == 3 or arr.ndim == 1 and arr.shape == (3,):
+        if (arr.ndim == 2 and arr.shape[1] == 3) or arr.shape == (3,):
             raise position_only
         if arr.ndim == 2 and arr.shape[1] == 7:
             poses = [pin.XYZQUATToSE3(row) for row in arr]
@@ -589,11 +673,12 @@ def _select_columns(
     Columns are scaled to unit norm (zero columns stay zero). Group after group, the group's
     columns are projected perpendicular to the columns already kept and factored by
     ``scipy.linalg.qr(pivoting=True)``; a pivoted column is kept while ``|R_kk| > tol`` (its
-    distance, in units of its own norm, from the span of the kept ones).
+    distance, in units of its own norm, from the span of the kept ones). Exact ties inside a
+    group go to the earlier column (the k-th column of a group is weighted ``1 - 1e-3 k``).
 
     Returns:
-        (kept column indices (sorted), fixed column indices (pivot order),
-        ``|R_kk|`` of the whole factorisation in the order kept-then-fixed).
+        (kept column indices in pivot order, fixed column indices (group by group, in column
+        order), ``|R_kk|`` of the whole factorisation in the order kept-then-fixed).
     """
     norms = np.linalg.norm(J, axis=0)
     Js = J / np.where(norms > 0, norms, 1.0)
@@ -604,6 +689,10 @@ def _select_columns(
     for g in sorted(set(groups)):
         cols = np.flatnonzero(groups_arr == g)
         A = Js[:, cols] - basis @ (basis.T @ Js[:, cols])
+        # exact ties (e.g. b_x and b_y of a limb both act only through its radial direction) are
+        # broken by column order, not by rounding: weights 1, 1 - 1e-3, ... (the rank decision
+        # is unaffected: the weights stay within a few percent of 1)
+        A = A * (1.0 - _TIE_BREAK * np.arange(cols.size))
         _, R, piv = scipy.linalg.qr(A, mode="economic", pivoting=True)
         diag = np.zeros(cols.size)
         diag[: min(R.shape)] = np.abs(np.diag(R))
@@ -611,13 +700,13 @@ def _select_columns(
         small = np.flatnonzero(diag <= tol)
         k = int(small[0]) if small.size else cols.size
         kept += cols[piv[:k]].tolist()
-        fixed += cols[piv[k:]].tolist()
+        fixed += sorted(cols[piv[k:]].tolist())  # below threshold the pivot order is noise
         basis = np.linalg.qr(Js[:, kept])[0] if kept else basis
     order = kept + fixed
     R_all = scipy.linalg.qr(Js[:, order], mode="r")[0]
     r_diag = np.zeros(len(order))
     r_diag[: min(R_all.shape)] = np.abs(np.diag(R_all))
-    return np.sort(np.array(kept, dtype=int)), np.array(fixed, dtype=int), r_diag
+    return np.array(kept, dtype=int), np.array(fixed, dtype=int), r_diag
 
 
 def identify_conventional(
@@ -629,28 +718,50 @@ def identify_conventional(
     max_nfev: int = 200,
     rank_tol: float = RANK_TOL,
     method: str = "lm",
+    constraint_residuals: bool = True,
 ) -> ConventionalResult:
     """Identify the conventional parameters and the device registration from measured poses.
 
     Unknowns: ``theta`` (``cm.n``) and the right perturbation ``xi`` (6) of the registration,
-    ``device_M_base = device_M_base0 * exp6(xi)``. Residual (``m * n_act``, [m]): the measured
-    actuators minus :func:`conventional_ik` of ``base_M_device * pose_device``, all poses and limbs.
+    ``device_M_base = device_M_base0 * exp6(xi)``. Residual ([m]), with ``X = base_M_device *
+    pose_device`` the measured pose in ``base``: per pose and limb, ``[q_measured - q_IK(X),
+    g(X)]`` (actuation, :func:`conventional_ik`, and limb-plane constraint,
+    :func:`conventional_constraints`), ``2 m n_act`` rows; with ``constraint_residuals=False`` the
+    actuation rows alone (``m n_act``; the previous, actuator-only conventional model).
 
-    Identifiable subset: the Jacobian at the start (``theta = values0``, ``xi = 0``) is
-    column-scaled to unit norms, each column multiplied by a tie-break preference in [0.6, 1]
-    (registration first, actuator offsets last: among exactly redundant columns the pivoting keeps
-    the preferred), and factored by a column-pivoted QR (``scipy.linalg.qr(pivoting=True)``). The
-    rank is the number of ``|R_kk| / |R_00| > rank_tol``; the pivoted columns beyond it are fixed
-    at nominal and reported. On the 3-PRRU the structural redundancies are exact: each ``q0`` with
-    ``b`` along its rail, ``b`` along ``w`` (a slide along the R1 axis), and the base translation
-    with the registration; the horizontal base rotations are absorbed by the rail tilts to first
-    order (the design tangent breaks it only at second order, too weakly to identify), so they are
-    fixed too. With unit columns an identifiable direction of a well-spread pose set lies above
-    ~1e-4 while these sit at the finite-difference noise (<= 1e-8): the default threshold 1e-6
-    separates them with two decades of margin on each side.
+    Weighting: none. Both rows are in metres and of the same sensitivity to the measured pose
+    (``g`` moves one to one with the U centre along ``w``, the actuation through the O(1) IK
+    Jacobian), and the fit is governed by the ideal-joint model's structural floor rather than by
+    the noise (noise-free, 1 mm / 1 mrad general errors: rms ~1-4 um on the actuator rows and
+    ~20-60 um on ``g``; 10 um / 20 urad pose noise adds ~15 um rms to the actuator rows), so a
+    noise-based weighting has nothing to gain. Scaling the constraint rows by 0.1 or 10 changed
+    the held-out pose error by < 6 % (measured 45.5, 45.3, 47.8 um mean over 5 general-error
+    robots, 100 noisy training poses, for weights 0.1, 1, 10).
+
+    Identifiable subset (chosen once, at the start ``theta = values0``, ``xi = 0``): the columns of
+    the Jacobian are scaled to unit norm and selected by a column-pivoted QR
+    (``scipy.linalg.qr(pivoting=True)``) whose pivoting stays inside the :data:`PIVOT_GROUPS`,
+    most preferred first (registration; L1, L2, c, n; rail tilts; rail base points; offsets): each
+    group's columns are projected perpendicular to the columns already kept and a pivot is kept
+    while ``|R_kk| > rank_tol``, i.e. while its distance from the span of the kept columns exceeds
+    ``rank_tol`` times its own norm. The rest are fixed at nominal and reported.
+
+    On the 3-PRRU (vertical rails) with the constraint rows, 8 redundancies, 37 of 45 identified:
+    each ``q0`` with ``b`` along its rail (3, exact: ``g`` does not depend on either since
+    ``w _|_ u``); the base translation with the registration (3, exact); the two horizontal base
+    rotations with the rail tilts and heights (2, exact to first order only: the design tangent
+    ``w`` breaks them at second order, far too weakly to identify them). The grouping makes the
+    offsets and rail base points carry them: the 3 ``q0``, the 3 rail heights ``b_z`` (the
+    vertical translation and the two horizontal rotations) and 2 horizontal ``b`` components (the
+    horizontal translation) are fixed. ``b`` along ``w`` is identified: it enters ``g``
+    directly. Without the constraint rows ``b`` along ``w`` is invisible (3 more exact
+    redundancies: 34 identified, 11 fixed, 8 of the 9 ``b``). With unit columns and 40 poses over
+    the actuator box the smallest kept ``|R_kk|`` is 1.4e-3 with the constraint rows (9e-5
+    without) and the redundant ones sit at the finite-difference noise (<= 1.1e-10): the default
+    ``rank_tol = 1e-6`` has over two decades of margin on one side and four on the other.
 
     The Jacobian is a central finite difference (step 1e-6 m / rad, accuracy ~1e-10 relative; the
-    closed-form IK is cheap, vectorised over the poses); the solver is
+    closed-form IK and constraints are cheap, vectorised over the poses); the solver is
     ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default).
 
     Args:
@@ -662,15 +773,18 @@ def identify_conventional(
         max_nfev: limit of residual evaluations of the solver.
         rank_tol: relative threshold of the rank decision (see above).
         method: ``"lm"`` or ``"trf"`` (``scipy.optimize.least_squares``).
+        constraint_residuals: include the limb-plane constraint rows (default); False fits the
+            actuator residual alone.
 
     Returns:
-        The identified parameters, registration, subset and residuals.
+        The identified parameters, registration, subset, residuals and wall time.
 
     Raises:
         InvalidValueError: wrong shapes, non-finite values, or bad options.
         MeasurementError: position-only data (the IK-based residual needs full poses).
         IdentifiabilityError: the data identify nothing (rank 0).
     """
+    t_start = time.perf_counter()
     n_act = len(cm.limbs)
     a = np.asarray(actuators, dtype=float)
     if a.ndim != 2 or a.shape[1] != n_act or a.shape[0] < 1 or not np.isfinite(a).all():
@@ -689,15 +803,23 @@ def identify_conventional(
     n = cm.n
     x_start = np.concatenate([cm.values0, np.zeros(6)])
     names = cm.names + REGISTRATION_PARAMETERS
+    rows_per_limb = 2 if constraint_residuals else 1
 
-    def residual_full(x: np.ndarray) -> np.ndarray:
+    def parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(m, n_act) actuator residuals and (m, n_act) constraints (None when not used)."""
         E = pin.exp6(-x[n:])  # base_M_device = exp6(-xi) * base_M_device0
         R = E.rotation @ R0
         p = p0 @ E.rotation.T + E.translation
-        return (a - _ik_batch(cm, x[:n], R, p, strict=False)).ravel()
+        r_act = a - _ik_batch(cm, x[:n], R, p, strict=False)
+        return r_act, (_constraint_batch(cm, x[:n], R, p) if constraint_residuals else None)
+
+    def residual_full(x: np.ndarray) -> np.ndarray:
+        r_act, g = parts(x)
+        # per pose and limb: [q_measured - q_IK, g] (or [q_measured - q_IK] alone), in metres
+        return r_act.ravel() if g is None else np.stack([r_act, g], axis=-1).ravel()
 
     def jacobian_full(x: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        J = np.empty((a.size, cols.size))
+        J = np.empty((a.size * rows_per_limb, cols.size))
         for k, col in enumerate(cols):
             xp, xm = x.copy(), x.copy()
             xp[col] += _FD_STEP
@@ -708,7 +830,8 @@ def identify_conventional(
     # identifiable subset at the start: pivoted QR of the unit-scaled Jacobian, pivoting within
     # priority groups (registration, then L1/L2/c/n, rail tilts, rail base points, offsets)
     J0 = jacobian_full(x_start, np.arange(n + 6))
-    free, fixed_idx, r_diag = _select_columns(J0, [_group(nm) for nm in names], rank_tol)
+    kept_idx, fixed_idx, r_diag = _select_columns(J0, [_group(nm) for nm in names], rank_tol)
+    free = np.sort(kept_idx)
     rank = free.size
     if rank == 0:
         raise IdentifiabilityError(0, n + 6, ["every conventional parameter"])
@@ -740,25 +863,35 @@ def identify_conventional(
     x = x_start.copy()
     x[free] = sol.x
     res = residual_full(x)
+    r_act = res.reshape(a.shape[0], n_act, rows_per_limb)[:, :, 0]
     theta = x[:n]
     xi = x[n:].copy()
+    E = pin.exp6(-xi)
+    g = _constraint_batch(cm, theta, E.rotation @ R0, p0 @ E.rotation.T + E.translation)
+    model = conventional_to_model(cm, theta)
     return ConventionalResult(
         theta=theta,
+        names=cm.names,
         device_M_base=M0 * pin.exp6(xi),
         xi=xi,
         identified=tuple(names[k] for k in free),
         fixed=fixed,
         rank=rank,
+        pivot_order=tuple(names[k] for k in np.concatenate([kept_idx, fixed_idx])),
         r_diagonal=r_diag,
         iterations=int(sol.njev or 0),
         function_evaluations=int(sol.nfev),
         initial_cost=float(0.5 * r0 @ r0),
         final_cost=float(0.5 * res @ res),
-        rms_residual=float(np.sqrt(np.mean(res**2))),
-        residuals=res.reshape(a.shape),
+        rms_residual=float(np.sqrt(np.mean(r_act**2))),
+        residuals=r_act,
+        rms_constraint=float(np.sqrt(np.mean(g**2))),
+        constraints=g,
+        constraint_residuals=bool(constraint_residuals),
         success=bool(sol.success),
         message=str(sol.message),
-        model=conventional_to_model(cm, theta),
+        seconds=time.perf_counter() - t_start,
+        model=model,
     )
 
 
@@ -770,6 +903,7 @@ __all__ = [
     "ConventionalResult",
     "LimbDesign",
     "build_conventional_model",
+    "conventional_constraints",
     "conventional_ik",
     "conventional_to_model",
     "identify_conventional",

@@ -21,6 +21,7 @@ import numpy as np
 from . import calibration as cal
 from .error_model import build_error_model, stacked_jacobian
 from .exceptions import OutputExistsError
+from .identifiability import minimal_parameters
 from .io import write_json, write_measurements, write_urdf
 from .kinematics import pose_components, sample_workspace
 from .model import load_model
@@ -53,6 +54,7 @@ def _row(name: str, errors: cal.PoseErrors) -> dict:
 def run_demo(
     out: Path | str = "demo_out",
     *,
+    urdf: Path | str | None = None,
     seed: int = 1,
     n_train: int = 100,
     n_test: int = 100,
@@ -61,7 +63,11 @@ def run_demo(
     force: bool = False,
     progress: bool = True,
 ) -> tuple[dict, str]:
-    """Run the demo; returns (report payload, printed text). See the module doc."""
+    """Run the demo; returns (report payload, printed text). See the module doc.
+
+    ``urdf`` is the robot (None: the shipped 3-PRRU); the payload's ``outputs`` lists the files
+    this run wrote (``report.json`` included).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if not force:
@@ -69,7 +75,7 @@ def run_demo(
         if existing:
             raise OutputExistsError(existing[0])
     t_start = time.perf_counter()
-    clm = load_model()
+    clm = load_model(urdf)
     steps = _progress(progress, 8, "demo")
 
     # 1-2. truth, measurements, pose selection
@@ -114,8 +120,14 @@ def run_demo(
     ]
     steps.update()
 
-    # compensation: task targets reachable by the nominal model, commanded by each model
-    targets = np.array([pose_components(f.oMplatform)[[2, 3, 4]] for f in cal.forward_all(clm, test.actuators[:30])])
+    # compensation: task targets reachable by the nominal model, commanded by each model. The
+    # held-out actuators are pulled 20 % towards home first: a target reached by the nominal model
+    # at an actuator limit can need a command beyond it on the true or a calibrated robot.
+    home = clm.q_home[clm.actuated_idx]
+    comp_act = home + 0.8 * (test.actuators[:30] - home)
+    targets = np.array(
+        [pose_components(f.oMplatform)[[2, 3, 4]] for f in cal.forward_all(clm, comp_act)]
+    )
     comp = {}
     for name, model, dMb in (
         ("nominal", clm, cmc.device_M_base),
@@ -139,13 +151,15 @@ def run_demo(
     em = build_error_model(clm)
     sv = np.linalg.svd(stacked_jacobian(em, ws.q[train_idx]), compute_uv=False)
     _plot_errors(out / "errors_per_pose.png", nominal_known, conv_err, cmc_err)
-    _plot_singular_values(out / "singular_values.png", sv)
+    _plot_singular_values(out / "singular_values.png", sv, em.n, minimal_parameters(em).n)
+    written = [f for f in _OUTPUTS if f not in ("monte_carlo.png", "report.json")]
     steps.update()
     steps.close()
 
     mc = monte_carlo(clm, trials, seed=seed + 1, progress=progress) if trials > 0 else []
     if mc:
         _plot_monte_carlo(out / "monte_carlo.png", mc)
+        written.append("monte_carlo.png")
     mc_summary = _summarise_monte_carlo(mc)
 
     payload = {
@@ -158,22 +172,42 @@ def run_demo(
         "cmc_vs_measured": cmc_vs_meas.summary(),
         "cmc": {k: v for k, v in cal.report_payload(cmc, train).items() if k != "parameters"},
         "conventional": {k: v for k, v in cal.conventional_report_payload(conv, train).items() if k != "parameters"},
+        "compensation_targets": len(targets),
         "compensation_task_errors": comp,
         "monte_carlo": mc_summary,
         "paper": {"uncalibrated_mean_position": 4.60e-3, "calibrated_mean_position": 1.93e-5,
                   "uncalibrated_mean_orientation": 1.18e-2},
         "seconds": time.perf_counter() - t_start,
-        "outputs": [str(out / f) for f in _OUTPUTS if (out / f).exists()],
+        # this run's files only: a monte_carlo.png left by an earlier run (force) is not listed
+        "outputs": [str(out / f) for f in [*written, "report.json"]],
     }
     write_json(out / "report.json", payload, force=True)
     return payload, format_report(payload)
 
 
-def _fmt_row(r: dict) -> str:
-    o = r["mean_orientation"]
-    om = r["max_orientation"]
-    ori = f"{o * 1e3:9.4f} {om * 1e3:9.4f}" if o is not None and math.isfinite(o) else f"{'-':>9} {'-':>9}"
-    return f"| {r['model']:<31} | {r['mean_position'] * 1e3:9.4f} | {r['max_position'] * 1e3:9.4f} | {ori.split()[0]:>9} | {ori.split()[1]:>9} |"
+def _md_table(header: tuple[str, ...], rows: list[list[str]]) -> list[str]:
+    """Markdown table lines whose columns line up in plain text too (first column left-aligned)."""
+    widths = [max(len(c) for c in col) for col in zip(header, *rows, strict=True)]
+
+    def line(cells):
+        padded = [
+            c.ljust(w) if k == 0 else c.rjust(w)
+            for k, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ]
+        return "| " + " | ".join(padded) + " |"
+
+    rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return [line(header), rule] + [line(r) for r in rows]
+
+
+def _ori_cells(r: dict) -> list[str]:
+    o, om = r["mean_orientation"], r["max_orientation"]
+    if o is None or not math.isfinite(o):  # position-only data (NaN, or null after JSON)
+        return ["-", "-"]
+    return [f"{o * 1e3:.4f}", f"{om * 1e3:.4f}"]
+
+
+_COMPENSATION_KEYS = ("mean_abs_z", "max_abs_z", "mean_abs_tilt", "max_abs_tilt")
 
 
 def format_report(p: dict) -> str:
@@ -183,10 +217,15 @@ def format_report(p: dict) -> str:
         f"(training: {p['train_poses']} D-optimal poses, noise {p['noise']['position'] * 1e6:.0f} um / "
         f"{p['noise']['orientation'] * 1e6:.0f} urad):",
         "",
-        "| model                           | mean pos [mm] | max pos [mm] | mean ori [mrad] | max ori [mrad] |",
-        "|---------------------------------|-----------|-----------|-----------|-----------|",
     ]
-    lines += [_fmt_row(r) for r in p["held_out_vs_truth"]]
+    lines += _md_table(
+        ("model", "mean pos [mm]", "max pos [mm]", "mean ori [mrad]", "max ori [mrad]"),
+        [
+            [r["model"], f"{r['mean_position'] * 1e3:.4f}", f"{r['max_position'] * 1e3:.4f}",
+             *_ori_cells(r)]
+            for r in p["held_out_vs_truth"]
+        ],
+    )
     lines += [
         "",
         "Paper (Kong et al. 2021, experiment): mean position 4.60 mm -> 0.0193 mm, "
@@ -195,16 +234,18 @@ def format_report(p: dict) -> str:
         f"{p['cmc']['seconds']:.2f} s; conventional: {p['conventional']['n_unknowns']} unknowns, "
         f"actuator residual rms {p['conventional']['rms_actuator_residual'] * 1e6:.2f} um.",
         "",
-        "Compensation on the true robot (30 task targets z, rx, ry): achieved minus target",
+        f"Compensation on the true robot ({p['compensation_targets']} task targets z, rx, ry): "
+        "achieved minus target",
         "",
-        "| commands from | mean abs z [um] | max abs z [um] | mean tilt [urad] | max tilt [urad] |",
-        "|---------------|-----------|-----------|-----------|-----------|",
     ]
-    for name, c in p["compensation_task_errors"].items():
-        lines.append(
-            f"| {name:<13} | {c['mean_abs_z'] * 1e6:9.2f} | {c['max_abs_z'] * 1e6:9.2f} | "
-            f"{c['mean_abs_tilt'] * 1e6:9.2f} | {c['max_abs_tilt'] * 1e6:9.2f} |"
-        )
+    lines += _md_table(
+        ("commands from", "mean abs z [um]", "max abs z [um]", "mean tilt [urad]",
+         "max tilt [urad]"),
+        [
+            [name] + [f"{c[k] * 1e6:.2f}" for k in _COMPENSATION_KEYS]
+            for name, c in p["compensation_task_errors"].items()
+        ],
+    )
     mc = p["monte_carlo"]
     if mc:
         lines += [
@@ -290,14 +331,19 @@ def _plot_errors(path: Path, nominal, conventional, cmc) -> None:
     plt.close(fig)
 
 
-def _plot_singular_values(path: Path, sv: np.ndarray) -> None:
+def _plot_singular_values(
+    path: Path, sv: np.ndarray, n_parameters: int, n_identifiable: int
+) -> None:
     plt = _figure()
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.semilogy(np.arange(1, len(sv) + 1), sv, ".-")
-    ax.axvline(60.5, color="gray", ls="--", lw=0.8)
+    ax.axvline(n_identifiable + 0.5, color="gray", ls="--", lw=0.8)
     ax.set_xlabel("index")
     ax.set_ylabel("singular value (SI units)")
-    ax.set_title("Identification Jacobian of all 108 parameters over the calibration poses")
+    ax.set_title(
+        f"Identification Jacobian of all {n_parameters} parameters over the calibration poses "
+        f"({n_identifiable} identifiable)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

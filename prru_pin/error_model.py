@@ -154,7 +154,9 @@ class ErrorModel:
         model = pin.Model(self.clm.model)
         for b in self.blocks:
             if b.kind == "joint":
-                model.jointPlacements[b.index] = model.jointPlacements[b.index] * pin.exp6(p[b.slice])
+                model.jointPlacements[b.index] = model.jointPlacements[b.index] * pin.exp6(
+                    p[b.slice]
+                )
                 continue
             frame = model.frames[b.index]
             if b.kind == "frame":

@@ -90,7 +90,9 @@ class ConvergenceError(PrruError):
         tolerance: the residual that was required.
     """
 
-    def __init__(self, what: str, residual: float, iterations: int, tolerance: float, hint: str = ""):
+    def __init__(
+        self, what: str, residual: float, iterations: int, tolerance: float, hint: str = ""
+    ):
         self.what = what
         self.residual = float(residual)
         self.iterations = int(iterations)

@@ -1,4 +1,4 @@
-"""Identifiable parameters of the error model: the POE derivation, analytic, and its numerical check.
+"""Identifiable parameters of the error model: the POE derivation and its numerical check.
 
 Step 1, within a joint: a component ``c`` of ``d_j`` that commutes with the joint's own twist
 ``S_j`` (``[S_j, c] = 0``) satisfies ``exp(c) exp(S_j q) = exp(S_j q) exp(c)``, so it can be moved
@@ -185,7 +185,11 @@ def minimal_parameters(em: ErrorModel) -> MinimalParameters:
                 break
         idx = sl.start + int(i)
         removed_idx.append(idx)
-        removed.append(RemovedParameter(names[idx], d.joint, 1, f"{d.component}: commutes with the joint twist"))
+        removed.append(
+            RemovedParameter(
+                names[idx], d.joint, 1, f"{d.component}: commutes with the joint twist"
+            )
+        )
     N1 = np.column_stack([d.vector for d in step1])
     rows1 = np.array(removed_idx)
     # step 2: represent each offset direction modulo span(N1), zero on the step-1 rows
@@ -206,7 +210,9 @@ def minimal_parameters(em: ErrorModel) -> MinimalParameters:
         reduced.append((idx, r))
         basis_rows.append(idx)
         removed.append(
-            RemovedParameter(names[idx], d.joint, 2, f"absorbs the zero offset of passive joint {d.joint}")
+            RemovedParameter(
+                names[idx], d.joint, 2, f"absorbs the zero offset of passive joint {d.joint}"
+            )
         )
     kept = np.array(sorted(set(range(em.n)) - set(basis_rows)))
     return MinimalParameters(
@@ -259,7 +265,9 @@ def formula_count(em: ErrorModel) -> tuple[int, int, int]:
     return 4 * r + 2 * p + (6 if em.measure == "pose" else 3), r, p
 
 
-def rank_study(em: ErrorModel, configurations: np.ndarray, minimal: MinimalParameters | None = None) -> RankStudy:
+def rank_study(
+    em: ErrorModel, configurations: np.ndarray, minimal: MinimalParameters | None = None
+) -> RankStudy:
     """Compare the analytic identifiable set with the numerical rank over configurations.
 
     Args:

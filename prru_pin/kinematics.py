@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv, dgetrs
 
 from .exceptions import (
     AssemblyModeError,
@@ -25,8 +26,6 @@ from .exceptions import (
     InvalidValueError,
     UnreachablePoseError,
 )
-from scipy.linalg.lapack import dgesv, dgetrs
-
 from .model import ClosedLoopModel, check_configuration
 
 LOCAL = pin.ReferenceFrame.LOCAL
@@ -148,7 +147,9 @@ def _residual_and_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndar
         aMb = oMa.actInv(oMb)
         # right perturbation of aMb: xi = v_b - Ad(bMa) v_a = Ad(bMo) (Jw_b - Jw_a) dq, with
         # v local twists and Jw spatial (WORLD) Jacobians: one adjoint product instead of two
-        dJ = pin.getFrameJacobian(model, data, b, WORLD) - pin.getFrameJacobian(model, data, a, WORLD)
+        dJ = pin.getFrameJacobian(model, data, b, WORLD) - pin.getFrameJacobian(
+            model, data, a, WORLD
+        )
         res.append(pin.log6(aMb).vector)
         rows.append(pin.Jlog6(aMb) @ (oMb.inverse().action @ dJ))
     return np.concatenate(res), np.vstack(rows)
@@ -332,6 +333,22 @@ def pose_components(oMplatform: pin.SE3) -> np.ndarray:
     return np.concatenate([oMplatform.translation, pin.log3(oMplatform.rotation)])
 
 
+def default_task(clm: ClosedLoopModel) -> tuple[str, ...]:
+    """Task components prescribed by inverse kinematics when none are given.
+
+    3 actuators: ``("z", "rx", "ry")`` (the 3-PRRU's 1T2R motion); 6: the full pose.
+
+    Raises:
+        InvalidValueError: any other actuator count (give ``task`` explicitly).
+    """
+    n = len(clm.actuated_joints)
+    if n == 3:
+        return DEFAULT_TASK
+    if n == 6:
+        return POSE_COMPONENTS
+    raise InvalidValueError("task", None, f"{n} names among {', '.join(POSE_COMPONENTS)}")
+
+
 def _task_indices(task: tuple[str, ...], n_act: int) -> list[int]:
     bad = [c for c in task if c not in POSE_COMPONENTS]
     if bad or len(set(task)) != len(task) or len(task) != n_act:
@@ -355,7 +372,7 @@ def solve_inverse_kinematics(
     clm: ClosedLoopModel,
     target: np.ndarray,
     *,
-    task: tuple[str, ...] = DEFAULT_TASK,
+    task: tuple[str, ...] | None = None,
     q_guess: np.ndarray | None = None,
     tol: float = CLOSURE_TOL,
     max_iter: int = 60,
@@ -371,7 +388,7 @@ def solve_inverse_kinematics(
     Args:
         clm: the model.
         target: (n_act,) values of the ``task`` components [m or rad].
-        task: names of the prescribed components, one per actuator.
+        task: names of the prescribed components, one per actuator; None: :func:`default_task`.
         q_guess: (nq,) [m or rad] an assembled configuration near the solution, or None for home.
         tol: required residual (inf-norm) of closure and task equations.
         max_iter: iteration limit per continuation step.
@@ -384,7 +401,8 @@ def solve_inverse_kinematics(
         UnreachablePoseError: no assembled configuration reaches the target (residual given).
         ActuatorLimitError: the solution needs an actuator outside its limits.
     """
-    idx = _task_indices(tuple(task), len(clm.actuated_joints))
+    task = default_task(clm) if task is None else tuple(task)
+    idx = _task_indices(task, len(clm.actuated_joints))
     goal = np.asarray(target, dtype=float).reshape(-1)
     if goal.shape != (len(idx),) or not np.all(np.isfinite(goal)):
         raise InvalidValueError("target", goal.tolist(), f"{len(idx)} finite values for {task}")
@@ -472,19 +490,30 @@ def platform_jacobian(
     jac_c = _residual_and_jacobian(clm, q)[1]
     Jm = pin.getFrameJacobian(clm.model, clm.data, clm.measured_frame_id, frames[reference])
     act, pas = clm.actuated_idx, clm.passive_idx
+    if not clm.closures:
+        return Jm[:, act]
     dqp_dqa = -np.linalg.solve(jac_c[:, pas], jac_c[:, act])
     return Jm[:, act] + Jm[:, pas] @ dqp_dqa
 
 
 def conditioning(
-    clm: ClosedLoopModel, q: np.ndarray, *, task: tuple[str, ...] = DEFAULT_TASK
+    clm: ClosedLoopModel, q: np.ndarray, *, task: tuple[str, ...] | None = None
 ) -> Conditioning:
-    """Conditioning and singularity measures of a configuration; see :class:`Conditioning`."""
-    idx = _task_indices(tuple(task), len(clm.actuated_joints))
+    """Conditioning and singularity measures of a configuration; see :class:`Conditioning`.
+
+    A robot without closures has closure condition number 1 and smallest singular value inf
+    (nothing to invert). ``task`` defaults to :func:`default_task`.
+    """
+    task = default_task(clm) if task is None else tuple(task)
+    idx = _task_indices(task, len(clm.actuated_joints))
     q = check_configuration(clm, q)
     jac_c = _residual_and_jacobian(clm, q)[1]
-    sv = np.linalg.svd(jac_c[:, clm.passive_idx], compute_uv=False)
-    closure_cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    if clm.closures:
+        sv = np.linalg.svd(jac_c[:, clm.passive_idx], compute_uv=False)
+        closure_cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    else:
+        sv = np.array([math.inf])
+        closure_cond = 1.0
     try:
         J = platform_jacobian(clm, q, reference="local")
         oMp = clm.data.oMf[clm.measured_frame_id]
@@ -585,6 +614,7 @@ __all__ = [
     "closure_jacobian",
     "closure_residual",
     "conditioning",
+    "default_task",
     "platform_jacobian",
     "pose_components",
     "sample_workspace",

@@ -5,11 +5,11 @@ Declarations read from the file (never from Python):
 - actuated joints: the joints named in standard ``<transmission>`` elements;
 - passive joints: every other movable joint;
 - loop closures: ``<loop_closure name=".." type="6d" frame_a="LINK" frame_b="LINK"/>`` extension
-  elements (ignored by standard parsers); in an assembled configuration frame_a and frame_b coincide;
+  elements (ignored by standard parsers); frame_a and frame_b coincide when assembled;
 - the measured frame: the link named by ``<measured_frame link=".."/>``, else the link ``platform``.
 
 The Pinocchio model holds the kinematic tree (one joint per movable URDF joint; fixed joints are
-merged into frames). Its joint configuration ``q`` has one coordinate per joint, in Pinocchio's order.
+merged into frames). Its configuration ``q`` has one coordinate per joint, in Pinocchio's order.
 """
 
 from __future__ import annotations
@@ -48,6 +48,27 @@ def locate_urdf(name: str = "prru.urdf") -> Path:
     if name not in shipped:
         raise UnknownNameError("shipped robot description", name, shipped)
     return Path(str(folder / name))
+
+
+def locate_example_robot(relative: str) -> Path:
+    """Path of a robot description installed by ``example-robot-data`` (it has no Python module).
+
+    Args:
+        relative: path under its ``robots`` folder, e.g.
+            ``"ur_description/urdf/ur5_joint_limited_robot.urdf"``.
+
+    Raises:
+        UrdfError: example-robot-data is not installed or has no such file.
+    """
+    import sysconfig
+
+    for key in ("purelib", "platlib"):
+        robots = Path(sysconfig.get_paths()[key]) / "cmeel.prefix/share/example-robot-data/robots"
+        if (robots / relative).is_file():
+            return robots / relative
+    raise UrdfError(
+        relative, "not found under site-packages/cmeel.prefix/share/example-robot-data/robots"
+    )
 
 
 @dataclass(frozen=True)
@@ -94,6 +115,9 @@ class ClosedLoopModel:
     q_home: np.ndarray = field(repr=False)
     #: Pinocchio work data reused by every computation (not thread-safe: one model per thread).
     data: pin.Data = field(init=False, repr=False, compare=False)
+    #: The kinematics solvers' scratch (frame references into ``data``, last linearisation); built
+    #: by :mod:`prru_pin.kinematics` on first use, never copied by ``dataclasses.replace``.
+    _kinematics_cache: object = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
@@ -111,6 +135,8 @@ class ClosedLoopModel:
             [self.model.lowerPositionLimit[idx], self.model.upperPositionLimit[idx]]
         )
         self._closure_frames = tuple((c.frame_a_id, c.frame_b_id) for c in self.closures)
+        # the limits as Python floats: a few comparisons of floats are cheaper than numpy calls
+        self._actuator_bounds = tuple(self._actuator_limits.T.tolist())  # (lower, upper) lists
 
     @property
     def nq(self) -> int:
@@ -168,8 +194,9 @@ class ClosedLoopModel:
         a = np.asarray(actuators, dtype=float).reshape(-1)
         if a.shape != self._actuated_idx.shape or not np.isfinite(a).all():
             raise InvalidValueError(
-                "actuators", a.tolist(), f"{len(self.actuated_joints)} finite values "
-                f"for {', '.join(self.actuated_joints)}"
+                "actuators",
+                a.tolist(),
+                f"{len(self.actuated_joints)} finite values for {', '.join(self.actuated_joints)}",
             )
         lim = self._actuator_limits
         if (a < lim[:, 0]).any() or (a > lim[:, 1]).any():
@@ -289,7 +316,8 @@ def load_model_from_string(
         name, ctype = el.get("name"), el.get("type", "6d")
         if ctype not in CLOSURE_TYPES:
             raise UrdfError(
-                source, f"loop_closure {name!r} has type {ctype!r}; valid: {', '.join(CLOSURE_TYPES)}"
+                source,
+                f"loop_closure {name!r} has type {ctype!r}; valid: {', '.join(CLOSURE_TYPES)}",
             )
         ids = []
         for key in ("frame_a", "frame_b"):
@@ -349,5 +377,6 @@ __all__ = [
     "check_configuration",
     "load_model",
     "load_model_from_string",
+    "locate_example_robot",
     "locate_urdf",
 ]

@@ -565,3 +565,27 @@ def test_serial_chain_jacobian_is_the_frame_regressor():
     R = pin.computeFrameKinematicRegressor(model, data, serial.measured_frame_id, pin.LOCAL)
     np.testing.assert_allclose(J[:, :30], R, rtol=0, atol=1e-14)  # same computation
     np.testing.assert_array_equal(J[:, 30:], np.eye(6))
+
+
+# --------------------------------------------------------------------------------------------
+# A serial arm from example-robot-data: the same code gives the serial result 4R + 2P + 6
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ur5():
+    path = pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf")
+    return pp.load_model(path, measured_frame="tool0")
+
+
+def test_serial_ur5_has_4r_plus_6_identifiable_parameters(ur5):
+    em = pp.build_error_model(ur5)
+    minimal = pp.minimal_parameters(em)
+    rng = np.random.default_rng(5)
+    lim = ur5.actuator_limits
+    qs = rng.uniform(np.maximum(lim[:, 0], -3.0), np.minimum(lim[:, 1], 3.0), (40, ur5.nq))
+    study = pp.rank_study(em, qs, minimal)
+    assert (ur5.passive_joints, ur5.closures) == ((), ())
+    assert minimal.n == 4 * 6 + 6 == study.formula
+    assert study.numeric_rank == 30
+    # no closure solve between parameters and the tool frame: null singular values at rounding
+    assert study.gap_decades >= 10
+    assert study.null_space_angle <= 1e-9

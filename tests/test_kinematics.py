@@ -661,3 +661,22 @@ def test_sample_workspace_bad_n(clm, n):
         pp.InvalidValueError, match=rf"n = {n} is invalid; expected an integer >= 1"
     ):
         pp.sample_workspace(clm, n)
+
+
+def test_serial_arm_forward_and_inverse_kinematics_without_closures():
+    """No closures (UR5 from example-robot-data): FK is the tree FK, IK prescribes the full pose."""
+    path = pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf")
+    ur5 = pp.load_model(path, measured_frame="tool0")
+    q = np.array([0.3, -1.0, 1.2, -0.5, 0.8, 0.2])
+    fk = pp.solve_forward_kinematics(ur5, q)
+    data = ur5.model.createData()
+    pin.framesForwardKinematics(ur5.model, data, q)
+    # no loop to close: FK is one pass of the tree, exact to rounding
+    assert np.allclose(
+        fk.oMplatform.homogeneous, data.oMf[ur5.measured_frame_id].homogeneous, atol=1e-14
+    )
+    assert pp.conditioning(ur5, q).closure_condition == 1.0
+    ik = pp.solve_inverse_kinematics(ur5, pp.pose_components(fk.oMplatform), q_guess=q + 0.05)
+    # Newton on 6 pose equations from 0.05 rad away converges to rounding level
+    assert np.allclose(ik.actuators, q, atol=1e-9)
+    assert pp.platform_jacobian(ur5, q).shape == (6, 6)

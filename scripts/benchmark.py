@@ -1,0 +1,402 @@
+"""Timing figures of prru_pin on the shipped 3-PRRU (a script that prints numbers, not a test).
+
+Run from the repository root (one BLAS thread, so timings do not depend on the machine's load):
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/benchmark.py
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/benchmark.py --repeat 5 --json
+
+Every figure is a set of wall-time samples (``time.perf_counter``) taken after warm-up calls; the
+table gives the median, the 10th and 90th percentiles and the ratio of the median to the median of
+raw ``pinocchio.forwardKinematics`` on the same model, measured in the same run (the reference
+unit: ratios travel between machines better than seconds). All randomness is seeded.
+
+Figures:
+
+1. ``raw_fk``: ``pin.forwardKinematics(model, data, q)`` (timed in batches of calls: one call is
+   close to the timer's resolution).
+2. ``fk_warm``: ``solve_forward_kinematics(clm, a_next, q_prev)`` along a random walk of 1 mm
+   actuator steps (closure to 1e-12); mean Newton iterations in the notes. Target <= 50 us.
+3. ``fk_home``: forward kinematics with continuation from home, random workspace actuators.
+4. ``ik_warm`` / ``ik_home``: ``solve_inverse_kinematics`` of the default task (z, rx, ry) with
+   ``q_guess`` = the previous configuration of the walk, and from home for workspace targets.
+5. ``platform_jacobian``.
+6. ``id_jacobian``: ``identification_jacobian(em, clm, q)``, all 108 parameters, per pose
+   (target <= 100 us); ``id_jacobian_fd``: the naive central finite difference of the same
+   (2 x 108 ``em.apply`` + warm FK per pose); its max deviation from the analytic one in the notes.
+7. ``calibrate_pose``: ``calibrate`` of 60 unknowns from 100 simulated pose measurements, one
+   sample per seed (target <= 0.3 s); ``calibrate_position``: position-only data (reflector
+   [0.12, 0.05, 0.03] m), for information.
+8. ``calibrate_conventional``: the conventional (IK-based) calibration on the same pose data.
+
+``--repeat N`` (default 3) scales every sample count: N calibration seeds, 100 N walk steps, ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+import scipy
+
+import prru_pin as pp
+from prru_pin.calibration import calibrate, calibrate_conventional, simulate
+from prru_pin.kinematics import CLOSURE_TOL, DEFAULT_TASK, POSE_COMPONENTS
+
+SEED = 20240611
+#: Actuator step of the warm-start trajectory [m] and the box it stays in (limits are +-0.1 m).
+STEP = 1e-3
+WALK_BOX = 0.09
+REFLECTOR = np.array([0.12, 0.05, 0.03])
+FD_STEP = 1e-6
+TARGETS = {"fk_warm": 50e-6, "id_jacobian": 100e-6, "calibrate_pose": 0.3}
+
+
+# ------------------------------------------------------------------------------------------
+# Timing helpers
+# ------------------------------------------------------------------------------------------
+def time_calls(fn, inputs, warmup: int = 3) -> tuple[np.ndarray, list]:
+    """Time ``fn(x)`` once per input (after ``warmup`` untimed calls on the first inputs).
+
+    Returns the (n,) per-call seconds and the outputs.
+    """
+    for x in inputs[:warmup]:
+        fn(x)
+    times, outs = [], []
+    for x in inputs:
+        t0 = time.perf_counter()
+        out = fn(x)
+        times.append(time.perf_counter() - t0)
+        outs.append(out)
+    return np.array(times), outs
+
+
+def time_batches(fn, samples: int, number: int, warmup: int = 100) -> np.ndarray:
+    """Per-call seconds of ``fn()``, each sample the mean of a batch of ``number`` calls."""
+    for _ in range(warmup):
+        fn()
+    out = np.empty(samples)
+    for s in range(samples):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        out[s] = (time.perf_counter() - t0) / number
+    return out
+
+
+def walk(clm: pp.ClosedLoopModel, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n + 1, n_act) random walk from home: steps of norm STEP, random directions, reflected
+    into the box +-WALK_BOX around home."""
+    a = [clm.q_home[clm.actuated_idx].copy()]
+    lo, hi = a[0] - WALK_BOX, a[0] + WALK_BOX
+    for _ in range(n):
+        d = rng.normal(size=a[0].size)
+        nxt = a[-1] + STEP * d / np.linalg.norm(d)
+        nxt = np.where(nxt > hi, 2 * hi - nxt, nxt)
+        nxt = np.where(nxt < lo, 2 * lo - nxt, nxt)
+        a.append(nxt)
+    return np.array(a)
+
+
+def fd_identification_jacobian(em, a: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Naive central difference of the local twist of the measured frame: 2 n perturbed models
+    (``em.apply``), each solved by warm-started FK from ``q``."""
+    M0 = pp.solve_forward_kinematics(em.clm, a, q).oMplatform
+    J = np.empty((6, em.n))
+    for i in range(em.n):
+        tw = []
+        for h in (FD_STEP, -FD_STEP):
+            p = np.zeros(em.n)
+            p[i] = h
+            M = pp.solve_forward_kinematics(em.apply(p), a, q).oMplatform
+            tw.append(pin.log6(M0.actInv(M)).vector)
+        J[:, i] = (tw[0] - tw[1]) / (2 * FD_STEP)
+    return J
+
+
+# ------------------------------------------------------------------------------------------
+# Figures
+# ------------------------------------------------------------------------------------------
+def run(repeat: int, progress) -> tuple[dict, list[dict]]:
+    clm = pp.load_model()
+    em = pp.build_error_model(clm)
+    rng = np.random.default_rng(SEED)
+    figs: list[dict] = []
+
+    def add(name, times, notes="", **extra):
+        t = np.asarray(times, dtype=float)
+        figs.append(
+            {
+                "name": name,
+                "samples": int(t.size),
+                "median": float(np.median(t)),
+                "p10": float(np.percentile(t, 10)),
+                "p90": float(np.percentile(t, 90)),
+                "target": TARGETS.get(name),
+                "notes": notes,
+                **extra,
+            }
+        )
+        progress(name)
+
+    # 1. raw Pinocchio forward kinematics (reference unit)
+    q = clm.q_home.copy()
+    add(
+        "raw_fk",
+        time_batches(lambda: pin.forwardKinematics(clm.model, clm.data, q), 50 * repeat, 1000),
+    )
+
+    # 2. warm-started FK along a 1 mm random walk
+    n_walk = 100 * repeat
+    acts = walk(clm, n_walk + 10, rng)  # the first 10 steps are the warm-up
+    qs = [clm.q_home]
+    for a in acts[1:11]:
+        qs.append(pp.solve_forward_kinematics(clm, a, qs[-1], tol=CLOSURE_TOL).q)
+    state = {"q": qs[-1]}
+
+    def fk_step(a):
+        fk = pp.solve_forward_kinematics(clm, a, state["q"], tol=CLOSURE_TOL)
+        state["q"] = fk.q
+        return fk
+
+    times, fks = time_calls(fk_step, list(acts[11:]), warmup=0)
+    iters = np.array([fk.iterations for fk in fks])
+    worst = max(fk.closure_residual for fk in fks)
+    walk_q = np.array([fk.q for fk in fks])
+    add(
+        "fk_warm",
+        times,
+        f"{iters.mean():.2f} Newton it/solve, closure <= {worst:.0e}",
+        mean_iterations=float(iters.mean()),
+    )
+
+    # 3. FK from home (continuation)
+    n_ws = 10 * repeat
+    ws = pp.sample_workspace(clm, n_ws + 2, seed=SEED + 1)
+    times, fks = time_calls(
+        lambda a: pp.solve_forward_kinematics(clm, a), list(ws.actuators), warmup=2
+    )
+    iters = np.array([fk.iterations for fk in fks])
+    add(
+        "fk_home",
+        times[2:],
+        f"{iters[2:].mean():.1f} Newton it/solve",
+        mean_iterations=float(iters[2:].mean()),
+    )
+
+    # 4. inverse kinematics, warm (walk targets, guess = previous q) and from home
+    idx = [POSE_COMPONENTS.index(c) for c in DEFAULT_TASK]
+    tasks = []
+    for qk in walk_q:
+        pin.framesForwardKinematics(clm.model, clm.data, qk)
+        tasks.append(pp.pose_components(clm.data.oMf[clm.measured_frame_id])[idx])
+    pairs = list(zip(tasks[1:], walk_q[:-1], strict=True))
+    times, iks = time_calls(lambda p: pp.solve_inverse_kinematics(clm, p[0], q_guess=p[1]), pairs)
+    iters = np.array([ik.iterations for ik in iks])
+    add(
+        "ik_warm", times, f"{iters.mean():.2f} Newton it/solve", mean_iterations=float(iters.mean())
+    )
+    home_tasks = []
+    for qk in ws.q:
+        pin.framesForwardKinematics(clm.model, clm.data, qk)
+        home_tasks.append(pp.pose_components(clm.data.oMf[clm.measured_frame_id])[idx])
+    times, iks = time_calls(lambda t: pp.solve_inverse_kinematics(clm, t), home_tasks, warmup=2)
+    iters = np.array([ik.iterations for ik in iks[2:]])
+    add(
+        "ik_home",
+        times[2:],
+        f"{iters.mean():.1f} Newton it/solve",
+        mean_iterations=float(iters.mean()),
+    )
+
+    # 5. platform Jacobian
+    times, _ = time_calls(lambda qk: pp.platform_jacobian(clm, qk), list(walk_q))
+    add("platform_jacobian", times)
+
+    # 6. identification Jacobian (analytic, 108 parameters) and its naive finite difference
+    times, jacs = time_calls(lambda qk: pp.identification_jacobian(em, clm, qk), list(ws.q))
+    add("id_jacobian", times, f"{em.n} parameters, per pose")
+    n_fd = max(2, repeat)
+    fd_in = list(zip(ws.actuators[: n_fd + 1], ws.q[: n_fd + 1], strict=True))
+    times, fds = time_calls(lambda p: fd_identification_jacobian(em, p[0], p[1]), fd_in, warmup=1)
+    dev = max(np.abs(fd - j).max() for fd, j in zip(fds, jacs, strict=False))
+    add(
+        "id_jacobian_fd",
+        times[1:],
+        f"central FD, 2x{em.n} apply+FK; max |FD-analytic| {dev:.1e}",
+        max_deviation=float(dev),
+    )
+
+    # 7./8. calibrations, one sample per seed (data simulated outside the timing)
+    seeds = [SEED + 10 + k for k in range(repeat)]
+    sims = [simulate(clm, 100, seed=s) for s in seeds]
+    sims_pos = [simulate(clm, 100, seed=s, measure="position", reflector=REFLECTOR) for s in seeds]
+    calibrate(clm, sims[0].measurements)  # warm-up
+    times, res = time_calls(lambda s: calibrate(clm, s.measurements), sims, warmup=0)
+    it = [r.iterations for r in res]
+    add(
+        "calibrate_pose",
+        times,
+        f"{res[0].unknowns.n} unknowns, 100 poses; LM jac evals {min(it)}-{max(it)}, "
+        f"nfev {min(r.nfev for r in res)}-{max(r.nfev for r in res)}",
+        iterations=it,
+        nfev=[r.nfev for r in res],
+        n_unknowns=res[0].unknowns.n,
+    )
+    times, res = time_calls(
+        lambda s: calibrate(clm, s.measurements, reflector=REFLECTOR), sims_pos, warmup=0
+    )
+    it = [r.iterations for r in res]
+    add(
+        "calibrate_position",
+        times,
+        f"{res[0].unknowns.n} unknowns, 100 points; LM jac evals {min(it)}-{max(it)}, "
+        f"nfev {min(r.nfev for r in res)}-{max(r.nfev for r in res)}",
+        iterations=it,
+        nfev=[r.nfev for r in res],
+        n_unknowns=res[0].unknowns.n,
+    )
+    try:
+        calibrate_conventional(clm, sims[0].measurements, max_nfev=3)  # warm-up (imports, caches)
+        times, res = time_calls(
+            lambda s: calibrate_conventional(clm, s.measurements), sims, warmup=0
+        )
+        it = [r.iterations for r in res]
+        ok = sum(bool(r.success) for r in res)
+        add(
+            "calibrate_conventional",
+            times,
+            f"{len(res[0].identified)} unknowns; solver it {min(it)}-{max(it)}, "
+            f"success {ok}/{len(res)}",
+            iterations=it,
+            success=[bool(r.success) for r in res],
+        )
+    except Exception as exc:  # being finished elsewhere: report, do not fail the benchmark
+        msg = f"calibrate_conventional skipped: {type(exc).__name__}: {exc}"
+        print(msg, file=sys.stderr)
+        figs.append({"name": "calibrate_conventional", "skipped": msg})
+
+    ref = figs[0]["median"]
+    for f in figs:
+        if "median" in f:
+            f["ratio_to_raw_fk"] = f["median"] / ref
+            tgt = f["target"]
+            f["verdict"] = None if tgt is None else ("PASS" if f["median"] <= tgt else "MISS")
+    return facts(), figs
+
+
+def facts() -> dict:
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except AttributeError:
+        affinity = None
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "cpu_affinity": affinity,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "pinocchio": pin.__version__,
+        "prru_pin": pp.__version__,
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "unset"),
+        "load_average_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+    }
+
+
+# ------------------------------------------------------------------------------------------
+# Output
+# ------------------------------------------------------------------------------------------
+def fmt_time(s: float | None) -> str:
+    if s is None:
+        return "-"
+    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6)):
+        if s >= scale:
+            return f"{s / scale:.3g} {unit}"
+    return f"{s / 1e-9:.3g} ns"
+
+
+def print_table(info: dict, figs: list[dict], wall: float) -> None:
+    print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
+    if info["OPENBLAS_NUM_THREADS"] == "unset":
+        print("warning: OPENBLAS_NUM_THREADS is unset (BLAS threads may distort small timings)")
+    head = ("figure", "n", "median", "p10", "p90", "x raw FK", "target", "verdict", "notes")
+    rows = []
+    for f in figs:
+        if "median" not in f:
+            rows.append((f["name"], "-", "-", "-", "-", "-", "-", "SKIP", f["skipped"]))
+            continue
+        rows.append(
+            (
+                f["name"],
+                str(f["samples"]),
+                fmt_time(f["median"]),
+                fmt_time(f["p10"]),
+                fmt_time(f["p90"]),
+                f"{f['ratio_to_raw_fk']:.3g}",
+                "-" if f["target"] is None else "<= " + fmt_time(f["target"]),
+                f["verdict"] or "-",
+                f["notes"],
+            )
+        )
+    width = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+
+    def line(r):  # name and notes left-aligned, numbers right-aligned
+        cells = zip(r, width, strict=True)
+        return "  ".join(
+            c.ljust(w) if i in (0, 8) else c.rjust(w) for i, (c, w) in enumerate(cells)
+        ).rstrip()
+
+    print(line(head))
+    print("-" * len(line(head)))
+    for r in rows:
+        print(line(r))
+    print(f"total wall time {wall:.1f} s")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeat", type=int, default=3, help="sample-count multiplier (default 3)")
+    parser.add_argument(
+        "--json", action="store_true", help="print a JSON object instead of the table"
+    )
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error("--repeat must be >= 1")
+    t0 = time.perf_counter()
+    progress = (
+        (lambda name: None)
+        if args.json or not sys.stderr.isatty()
+        else (
+            lambda name: print(
+                f"  ... {name} done ({time.perf_counter() - t0:.1f} s)", file=sys.stderr
+            )
+        )
+    )
+    info, figs = run(args.repeat, progress)
+    wall = time.perf_counter() - t0
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "machine": info,
+                    "repeat": args.repeat,
+                    "wall_seconds": wall,
+                    "unit": "seconds",
+                    "figures": figs,
+                },
+                indent=2,
+            )
+        )
+    else:
+        print_table(info, figs, wall)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

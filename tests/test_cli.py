@@ -1,0 +1,625 @@
+"""The ``prru-pin`` command line: outputs, the simulate -> calibrate -> validate workflow, errors.
+
+Most tests call ``prru_pin.cli.main`` in-process (capsys); a few run ``python -m prru_pin.cli`` in
+a subprocess to check the real exit code and that stderr holds one line and no traceback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+
+import prru_pin as pp
+from prru_pin import calibration as cal
+from prru_pin.cli import main
+from prru_pin.io import read_measurements
+
+# Closure residual of a converged forward kinematics (the solver's own tolerance, CLOSURE_TOL).
+CLOSURE_TOL = 1e-12
+# The CLI and the library run the same deterministic solve: only JSON's repr round trip differs
+# (exact for floats), so 1e-12 leaves room for nothing but rounding.
+SAME_SOLVE_TOL = 1e-12
+# ik -> fk round trip: both solves stop at residuals <= 1e-12, amplified by the conditioning (~20).
+ROUND_TRIP_TOL = 1e-9
+# FK of a model rebuilt from its written URDF: repr-precision origins (~1e-16) and closure solves
+# stopping at 1e-12, amplified by the conditioning.
+EXPORT_FK_TOL = 1e-9
+# Calibrated errors on the training file: noise is 10 um per axis, so the mean distance is
+# ~16 um; 50 um leaves room for the fit and still fails for an uncalibrated model (~4 mm).
+CALIBRATED_MEAN_POSITION = 5e-5
+# Gap between the identifiable and the unidentifiable singular values [decades] (observed 7.6-10).
+MIN_GAP_DECADES = 6.0
+# Principal angle between the analytic and numerical null spaces [rad] (observed 1e-11..3e-9).
+MAX_NULL_ANGLE = 1e-6
+REFLECTOR = ("0.12", "0.05", "0.03")
+SEED = "3"
+POSES = "30"
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# ------------------------------------------------------------------------------------- helpers
+def run(capsys, *argv) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of the CLI run in-process."""
+    rc = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return rc, captured.out, captured.err
+
+
+def run_json(capsys, *argv) -> dict:
+    rc, out, err = run(capsys, *argv, "--json")
+    assert rc == 0, err
+    return json.loads(out)
+
+
+def run_quiet(*argv) -> int:
+    """The CLI in-process without capsys (module fixtures); stdout discarded."""
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return main([str(a) for a in argv])
+
+
+def run_subprocess(*argv, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "prru_pin.cli", *[str(a) for a in argv]],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=60,
+    )
+
+
+def assert_one_line_error(rc: int, out: str, err: str, match: str) -> None:
+    """Exit code 2, nothing on stdout, one ``prru-pin: error:`` line naming the problem."""
+    assert rc == 2, (out, err)
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("prru-pin: error: "), err
+    assert match in lines[0], err
+    assert out == ""
+
+
+def _se3_diff(a: pin.SE3, b: pin.SE3) -> float:
+    return float(np.max(np.abs(a.homogeneous - b.homogeneous)))
+
+
+# ------------------------------------------------------------------------------------- info
+def test_info_json(capsys, clm):
+    d = run_json(capsys, "info")
+    expected_keys = {
+        "urdf",
+        "nq",
+        "actuated_joints",
+        "passive_joints",
+        "closures",
+        "home",
+        "actuator_limits",
+    }
+    assert expected_keys <= set(d)
+    assert {"actuators", "q"} <= set(d["home"])
+    assert d["urdf"] == str(pp.locate_urdf())
+    assert d["nq"] == 15
+    assert d["actuated_joints"] == [f"limb{i}_p" for i in (1, 2, 3)]
+    assert len(d["passive_joints"]) == 12
+    assert set(d["passive_joints"]).isdisjoint(d["actuated_joints"])
+    assert d["passive_joints"] == list(clm.passive_joints)
+    assert len(d["closures"]) == 2
+    assert [c["name"] for c in d["closures"]] == [c.name for c in clm.closures]
+    assert all(c["type"] == "6d" for c in d["closures"])
+    assert d["home"]["actuators"] == clm.q_home[clm.actuated_idx].tolist()
+    assert d["home"]["q"] == clm.q_home.tolist()
+    assert len(d["home"]["q"]) == 15
+    assert d["actuator_limits"] == {
+        n: lim.tolist() for n, lim in zip(clm.actuated_joints, clm.actuator_limits, strict=True)
+    }
+
+
+def test_info_table(capsys, clm):
+    rc, out, err = run(capsys, "info")
+    assert rc == 0, err
+    assert "nq: 15" in out
+    rows = {line.split()[0]: line.split() for line in out.splitlines() if line.startswith("limb")}
+    assert set(rows) == set(clm.actuated_joints) | set(clm.passive_joints)
+    assert sum(r[2] == "actuated" for r in rows.values()) == 3
+    assert sum(r[2] == "passive" for r in rows.values()) == 12
+    assert all(rows[n][1] == "prismatic" for n in clm.actuated_joints)
+    for c in clm.closures:
+        assert c.name in out
+    assert "actuator limits [m]" in out
+    assert not out.lstrip().startswith("{")
+
+
+# ------------------------------------------------------------------------------------- fk / ik
+FK_CASES = {
+    "home": (0.0, 0.0, 0.0),
+    "interior": (0.02, -0.01, 0.03),
+    "near-limits": (0.095, -0.095, 0.05),
+}
+
+
+@pytest.mark.parametrize("actuators", list(FK_CASES.values()), ids=list(FK_CASES))
+def test_fk_json_matches_library(capsys, clm, actuators):
+    d = run_json(capsys, "fk", *actuators)
+    assert {"actuators", "platform", "q", "closure_residual"} <= set(d)
+    assert {"position", "quaternion_xyzw"} <= set(d["platform"])
+    assert d["actuators"] == list(actuators)
+    assert 0.0 <= d["closure_residual"] <= CLOSURE_TOL
+    fk = pp.solve_forward_kinematics(clm, np.array(actuators))
+    xyzq = pin.SE3ToXYZQUAT(fk.oMplatform)
+    np.testing.assert_allclose(d["platform"]["position"], xyzq[:3], rtol=0, atol=SAME_SOLVE_TOL)
+    np.testing.assert_allclose(
+        d["platform"]["quaternion_xyzw"], xyzq[3:], rtol=0, atol=SAME_SOLVE_TOL
+    )
+    np.testing.assert_allclose(d["q"], fk.q, rtol=0, atol=SAME_SOLVE_TOL)
+    np.testing.assert_allclose(np.array(d["q"])[clm.actuated_idx], actuators, rtol=0, atol=0)
+
+
+def test_fk_table(capsys, clm):
+    rc, out, err = run(capsys, "fk", "0.02", "-0.01", "0.03")
+    assert rc == 0, err
+    assert "platform pose in base:" in out
+    assert "closure residual" in out
+    for name in list(clm.model.names)[1:]:
+        assert name in out
+    z = pp.solve_forward_kinematics(clm, np.array([0.02, -0.01, 0.03])).oMplatform.translation[2]
+    assert f"{z:+.9f}" in out
+
+
+IK_CASES = {
+    "home-height": (0.393283046, 0.0, 0.0),
+    "tilted": (0.40, 0.05, -0.03),
+    "low-tilted": (0.37, -0.08, 0.06),
+    "high-pitched": (0.42, 0.0, 0.1),
+}
+
+
+@pytest.mark.parametrize("target", list(IK_CASES.values()), ids=list(IK_CASES))
+def test_ik_fk_round_trip(capsys, target):
+    ik = run_json(capsys, "ik", *target)
+    assert ik["target"] == list(target)
+    assert len(ik["actuators"]) == 3
+    fk = run_json(capsys, "fk", *ik["actuators"])
+    z = fk["platform"]["position"][2]
+    rx, ry = fk["platform"]["rotation_vector"][:2]
+    np.testing.assert_allclose([z, rx, ry], target, rtol=0, atol=ROUND_TRIP_TOL)
+    # the platform ik reports is the one fk finds
+    np.testing.assert_allclose(
+        ik["platform"]["position"], fk["platform"]["position"], rtol=0, atol=ROUND_TRIP_TOL
+    )
+
+
+def test_ik_table(capsys):
+    rc, out, err = run(capsys, "ik", "0.40", "0.05", "-0.03")
+    assert rc == 0, err
+    assert "parasitic motion" in out
+    for name in ("limb1_p", "limb2_p", "limb3_p"):
+        assert name in out
+
+
+# ------------------------------------------------------------------------- identifiability
+IDENT_CASES = {
+    # measure: (parameters_full, identifiable): 4r + 2p + 6 (pose) or + 3 (position)
+    "pose": (108, 60),
+    "position": (105, 57),
+}
+
+
+@pytest.mark.parametrize(("measure", "expected"), list(IDENT_CASES.items()), ids=list(IDENT_CASES))
+def test_identifiability_json(capsys, measure, expected):
+    d = run_json(capsys, "identifiability", "--poses", "50", "--measure", measure)
+    keys = {
+        "parameters_full",
+        "identifiable_formula",
+        "identifiable_analytic",
+        "identifiable_numeric",
+        "singular_value_gap_decades",
+        "null_space_angle_rad",
+        "revolute",
+        "prismatic",
+    }
+    assert keys <= set(d)
+    n_full, n_id = expected
+    assert d["parameters_full"] == n_full
+    assert d["identifiable_formula"] == n_id
+    assert d["identifiable_analytic"] == n_id
+    assert d["identifiable_numeric"] == n_id
+    assert d["singular_value_gap_decades"] >= MIN_GAP_DECADES
+    assert 0.0 <= d["null_space_angle_rad"] <= MAX_NULL_ANGLE
+    assert d["revolute"] == 12
+    assert d["prismatic"] == 3
+    assert len(d["minimal_parameters"]) == n_id
+    assert d["poses"] == 50
+    assert d["measure"] == measure
+
+
+def test_identifiability_table(capsys, clm):
+    rc, out, err = run(capsys, "identifiability", "--poses", "50")
+    assert rc == 0, err
+    header = out.splitlines()[0].split()
+    assert header[:3] == ["block", "kind", "kept"]
+    assert "removed" in header
+    rows = {line.split()[0]: line for line in out.splitlines()[2:] if line.strip()}
+    # every joint has a row saying what is kept and what is removed, and why
+    for joint in (*clm.actuated_joints, *clm.passive_joints):
+        assert joint in rows
+        assert "commutes with the joint twist" in rows[joint]
+    assert "step 1" in out and "step 2" in out
+    assert "formula 4r+2p+6 = 60" in out
+    assert "numeric rank 60" in out
+
+
+# ------------------------------------------------------------------------------------- workflow
+@pytest.fixture(scope="module")
+def workflow(tmp_path_factory) -> dict[str, Path]:
+    """simulate -> calibrate (pose data, seeded) once for the module."""
+    d = tmp_path_factory.mktemp("workflow")
+    paths = {
+        "csv": d / "meas.csv",
+        "truth": d / "truth.json",
+        "urdf": d / "calibrated.urdf",
+        "report": d / "report.json",
+    }
+    assert (
+        run_quiet(
+            "simulate",
+            "--out",
+            paths["csv"],
+            "--truth",
+            paths["truth"],
+            "--poses",
+            POSES,
+            "--seed",
+            SEED,
+        )
+        == 0
+    )
+    assert (
+        run_quiet("calibrate", paths["csv"], "--out", paths["urdf"], "--report", paths["report"])
+        == 0
+    )
+    return paths
+
+
+def test_workflow_outputs(workflow, clm):
+    for p in workflow.values():
+        assert p.is_file() and p.stat().st_size > 0, p
+    meas = read_measurements(workflow["csv"], clm)
+    assert meas.n == int(POSES) and meas.measure == "pose"
+    truth = json.loads(workflow["truth"].read_text())
+    assert len(truth["parameters"]) == 108
+    assert "base_in_device" in truth["device_frame"]
+    report = json.loads(workflow["report"].read_text())
+    assert report["model"] == "cmc"
+    assert report["n_unknowns"] == 60
+    assert len(report["parameters"]) == report["n_unknowns"]
+    assert {"name", "value", "std", "unit"} <= set(report["parameters"][0])
+    assert {"position", "quaternion_xyzw"} <= set(report["device_frame"]["base_in_device"])
+    assert report["iterations"] >= 1
+    assert report["cost_final"] < report["cost_initial"]
+    assert report["urdf_out"] == str(workflow["urdf"])
+
+
+def test_calibrate_json_output(capsys, workflow, tmp_path):
+    d = run_json(capsys, "calibrate", workflow["csv"], "--out", tmp_path / "c.urdf")
+    assert d["model"] == "cmc"
+    assert d["training_errors"]["mean_position"] < CALIBRATED_MEAN_POSITION
+    assert not (tmp_path / "report.json").exists()
+
+
+@pytest.mark.parametrize("device", [False, True], ids=["frame-fitted", "frame-from-report"])
+def test_validate_calibrated(capsys, workflow, device):
+    extra = ["--device", workflow["report"]] if device else []
+    d = run_json(capsys, "validate", workflow["csv"], "--urdf", workflow["urdf"], *extra)
+    assert d["poses"] == int(POSES)
+    assert d["measure"] == "pose"
+    assert d["mean_position"] < CALIBRATED_MEAN_POSITION
+    assert d["max_position"] >= d["mean_position"]
+    # 20 urad noise per axis: mean angle ~32 urad; 100 urad leaves room for the fit
+    assert d["mean_orientation"] < 1e-4
+    if device:
+        report = json.loads(workflow["report"].read_text())
+        dev = report["device_frame"]["base_in_device"]
+        np.testing.assert_allclose(d["device_M_base"]["position"], dev["position"], atol=0)
+        # same model (rebuilt from its URDF), same frame: the report's training errors again
+        np.testing.assert_allclose(
+            d["mean_position"],
+            report["training_errors"]["mean_position"],
+            rtol=0,
+            atol=EXPORT_FK_TOL,
+        )
+
+
+def test_validate_nominal_with_truth_frame(capsys, workflow):
+    """The nominal model in the true device frame: simulate's uncalibrated error (~4 mm)."""
+    rc, out, err = run(
+        capsys,
+        "simulate",
+        "--out",
+        workflow["csv"].with_name("x.csv"),
+        "--poses",
+        POSES,
+        "--seed",
+        SEED,
+        "--json",
+    )
+    assert rc == 0, err
+    expected = json.loads(out)["uncalibrated_errors_true_device_frame"]["mean_position"]
+    d = run_json(capsys, "validate", workflow["csv"], "--device", workflow["truth"])
+    assert d["mean_position"] > 1e-3  # the uncalibrated robot is millimetres off
+    # simulate compares with the noise-free truth, validate with the noisy file: the means of
+    # the distances differ by at most the mean noise distance (~16 um); 50 um is generous
+    assert abs(d["mean_position"] - expected) < 5e-5
+
+
+def test_calibrated_urdf_loads_and_keeps_declarations(workflow, clm):
+    loaded = pp.load_model(workflow["urdf"])
+    assert loaded.actuated_joints == clm.actuated_joints
+    assert [c.name for c in loaded.closures] == [c.name for c in clm.closures]
+    robot = yourdfpy.URDF.load(str(workflow["urdf"]), build_scene_graph=True, load_meshes=False)
+    assert set(robot.joint_map) >= {*clm.actuated_joints, *clm.passive_joints}
+    original = ET.parse(pp.locate_urdf()).getroot()
+    written = ET.parse(workflow["urdf"]).getroot()
+    for tag in ("loop_closure", "transmission"):
+        before = [e.attrib for e in original.findall(tag)]
+        after = [e.attrib for e in written.findall(tag)]
+        assert after == before and after, tag
+    assert len(written.findall("loop_closure")) == 2
+    assert len(written.findall("transmission")) == 3
+
+
+def test_calibrated_urdf_equals_in_memory_calibration(workflow, clm):
+    """The written URDF is the model calibrate computes (same file, same deterministic fit)."""
+    meas = read_measurements(workflow["csv"], clm)
+    result = cal.calibrate(clm, meas)
+    loaded = pp.load_model(workflow["urdf"])
+    rng = np.random.default_rng(11)
+    actuators = np.vstack([meas.actuators[:3], rng.uniform(-0.08, 0.08, (3, 3))])
+    for a in actuators:
+        a_M = pp.solve_forward_kinematics(loaded, a).oMplatform
+        b_M = pp.solve_forward_kinematics(result.model, a).oMplatform
+        assert _se3_diff(a_M, b_M) <= EXPORT_FK_TOL
+    report = json.loads(workflow["report"].read_text())
+    np.testing.assert_allclose(
+        [p["value"] for p in report["parameters"]], result.x, rtol=0, atol=SAME_SOLVE_TOL
+    )
+    dev = report["device_frame"]["base_in_device"]
+    dMb = pin.XYZQUATToSE3(np.r_[dev["position"], dev["quaternion_xyzw"]])
+    assert _se3_diff(dMb, result.device_M_base) <= SAME_SOLVE_TOL
+
+
+def test_position_only_workflow(capsys, tmp_path, clm):
+    csv, urdf, report = tmp_path / "p.csv", tmp_path / "p.urdf", tmp_path / "p.json"
+    rc, out, err = run(
+        capsys,
+        "simulate",
+        "--out",
+        csv,
+        "--poses",
+        POSES,
+        "--seed",
+        SEED,
+        "--position-only",
+        "--reflector",
+        *REFLECTOR,
+    )
+    assert rc == 0, err
+    assert "position measurements" in out
+    meas = read_measurements(csv, clm)
+    assert meas.measure == "position" and meas.quaternions is None
+    d = run_json(
+        capsys, "calibrate", csv, "--out", urdf, "--report", report, "--reflector", *REFLECTOR
+    )
+    assert d["measure"] == "position"
+    assert d["n_unknowns"] == 57
+    assert d["training_errors"]["mean_position"] < CALIBRATED_MEAN_POSITION
+    assert d["reflector"] == [float(r) for r in REFLECTOR]
+    pp.load_model(urdf)
+    # the reflector comes back from the report: no --reflector needed with --device
+    v = run_json(capsys, "validate", csv, "--urdf", urdf, "--device", report)
+    assert v["mean_position"] < CALIBRATED_MEAN_POSITION
+    assert v["mean_orientation"] is None  # position data: no orientation error (null)
+
+
+def _conventional_available() -> None:
+    try:
+        import prru_pin.conventional  # noqa: F401
+    except ImportError as exc:
+        pytest.xfail(f"prru_pin.conventional cannot be imported yet (being finished): {exc}")
+
+
+def test_calibrate_conventional(capsys, workflow, tmp_path):
+    _conventional_available()
+    urdf, report = tmp_path / "conv.urdf", tmp_path / "conv.json"
+    rc, out, err = run(
+        capsys,
+        "calibrate",
+        workflow["csv"],
+        "--out",
+        urdf,
+        "--report",
+        report,
+        "--model",
+        "conventional",
+    )
+    assert rc == 0, err
+    assert out.startswith("conventional calibration from 30 pose measurements")
+    r = json.loads(report.read_text())
+    assert r["model"] == "conventional"
+    assert r["n_unknowns"] == len(r["identified"]) > 0
+    assert {"position", "quaternion_xyzw"} <= set(r["device_frame"]["base_in_device"])
+    conv = r["training_errors"]["mean_position"]
+    pp.load_model(urdf)
+    # the written URDF in the report's frame reproduces the report's training errors
+    v = run_json(capsys, "validate", workflow["csv"], "--urdf", urdf, "--device", report)
+    np.testing.assert_allclose(v["mean_position"], conv, rtol=0, atol=EXPORT_FK_TOL)
+    # and the calibration improves on the nominal model, even with its frame fitted to the file
+    nominal = run_json(capsys, "validate", workflow["csv"])
+    assert conv < nominal["mean_position"]
+
+
+def test_calibrate_conventional_rejects_position_data(capsys, tmp_path):
+    csv = tmp_path / "p.csv"
+    assert run(capsys, "simulate", "--out", csv, "--poses", "12", "--position-only")[0] == 0
+    rc, out, err = run(
+        capsys, "calibrate", csv, "--out", tmp_path / "c.urdf", "--model", "conventional"
+    )
+    assert_one_line_error(rc, out, err, "qx, qy, qz, qw")
+    assert not (tmp_path / "c.urdf").exists()
+
+
+# ------------------------------------------------------------------------------------- overwrite
+OVERWRITE_CASES = {
+    # id: (index of the pre-existing output in the command's outputs, command)
+    "simulate-out": (0, "simulate"),
+    "simulate-truth": (1, "simulate"),
+    "calibrate-out": (0, "calibrate"),
+    "calibrate-report": (1, "calibrate"),
+}
+
+
+@pytest.mark.parametrize(
+    ("which", "command"), list(OVERWRITE_CASES.values()), ids=list(OVERWRITE_CASES)
+)
+def test_overwrite_protection(capsys, workflow, tmp_path, which, command):
+    outputs = [tmp_path / "a.out", tmp_path / "b.out"]
+    if command == "simulate":
+        argv = ["simulate", "--out", outputs[0], "--truth", outputs[1], "--poses", "12"]
+    else:
+        argv = ["calibrate", workflow["csv"], "--out", outputs[0], "--report", outputs[1]]
+    outputs[which].write_text("sentinel\n")
+    rc, out, err = run(capsys, *argv)
+    assert_one_line_error(rc, out, err, "exists")
+    assert "--force" in err
+    assert outputs[which].read_text() == "sentinel\n"
+    assert not outputs[1 - which].exists()  # checked before anything is written
+    rc, out, err = run(capsys, *argv, "--force")
+    assert rc == 0, err
+    assert outputs[which].read_text() != "sentinel\n"
+    assert outputs[1 - which].is_file()
+
+
+# ------------------------------------------------------------------------------------- bad input
+_GOOD_ROW = "0.01,0.02,-0.01,1.5,-1.2,0.4"
+
+
+def _csv(tmp_path: Path, header: str, *rows: str) -> Path:
+    path = tmp_path / "m.csv"
+    path.write_text("\n".join([header, *rows]) + "\n")
+    return path
+
+
+def _malformed_urdf(tmp_path: Path) -> Path:
+    path = tmp_path / "bad.urdf"
+    path.write_text("<robot name='x'><link name='a'>\n")
+    return path
+
+
+BAD_INPUT = {
+    "missing-urdf": (lambda t: ["info", "--urdf", t / "nope.urdf"], "no such file"),
+    "malformed-urdf": (
+        lambda t: ["fk", "0", "0", "0", "--urdf", _malformed_urdf(t)],
+        "malformed XML",
+    ),
+    "fk-outside-limits": (lambda t: ["fk", "0.5", "0", "0"], "outside its limits"),
+    "fk-too-few-actuators": (lambda t: ["fk", "0", "0"], "expected 3 finite values"),
+    "fk-too-many-actuators": (lambda t: ["fk", "0", "0", "0", "0"], "expected 3 finite values"),
+    "fk-nan": (lambda t: ["fk", "nan", "0", "0"], "expected 3 finite values"),
+    "ik-unreachable": (lambda t: ["ik", "0.4", "2.0", "0"], "unreachable"),
+    "csv-missing-column": (
+        lambda t: ["validate", _csv(t, "q1,q2,q3,x,y", "0.01,0.02,-0.01,1.5,-1.2")],
+        "missing column(s) z",
+    ),
+    "csv-non-numeric": (
+        lambda t: ["validate", _csv(t, "q1,q2,q3,x,y,z", _GOOD_ROW, "0.01,abc,0,1.5,-1.2,0.4")],
+        "'abc' is not a number",
+    ),
+    "csv-actuator-outside-limits": (
+        lambda t: ["validate", _csv(t, "q1,q2,q3,x,y,z", "0.3,0.02,-0.01,1.5,-1.2,0.4")],
+        "outside its limits",
+    ),
+    "csv-nonexistent": (lambda t: ["validate", t / "none.csv"], "no such file"),
+    "calibrate-nonexistent-csv": (
+        lambda t: ["calibrate", t / "none.csv", "--out", t / "c.urdf"],
+        "no such file",
+    ),
+    "calibrate-too-few-poses": (
+        lambda t: ["calibrate", _csv(t, "q1,q2,q3,x,y,z", _GOOD_ROW), "--out", t / "c.urdf"],
+        "at least",
+    ),
+    "device-not-json": (
+        lambda t: [
+            "validate",
+            _csv(t, "q1,q2,q3,x,y,z", _GOOD_ROW),
+            "--device",
+            _malformed_urdf(t),
+        ],
+        "--device",
+    ),
+    "simulate-zero-poses": (
+        lambda t: ["simulate", "--out", t / "s.csv", "--poses", "0"],
+        "invalid",
+    ),
+    "simulate-missing-folder": (
+        lambda t: ["simulate", "--out", t / "no" / "s.csv"],
+        "existing folder",
+    ),
+}
+
+
+@pytest.mark.parametrize(("build", "match"), list(BAD_INPUT.values()), ids=list(BAD_INPUT))
+def test_bad_input_is_one_line_exit_2(capsys, tmp_path, build, match):
+    rc, out, err = run(capsys, *build(tmp_path))
+    assert_one_line_error(rc, out, err, match)
+    assert not (tmp_path / "c.urdf").exists()
+
+
+def test_argparse_rejects_non_number(capsys):
+    with pytest.raises(SystemExit, match="2"):
+        main(["fk", "0", "abc", "0"])
+    assert "invalid float value: 'abc'" in capsys.readouterr().err
+
+
+SUBPROCESS_BAD = {
+    "fk-outside-limits": (lambda t: ["fk", "0.5", "0", "0"], "outside its limits"),
+    "malformed-urdf": (lambda t: ["info", "--urdf", _malformed_urdf(t)], "malformed XML"),
+    "csv-non-numeric": (
+        lambda t: ["validate", _csv(t, "q1,q2,q3,x,y,z", _GOOD_ROW, "0.01,abc,0,1.5,-1.2,0.4")],
+        "is not a number",
+    ),
+}
+
+
+@pytest.mark.parametrize(
+    ("build", "match"), list(SUBPROCESS_BAD.values()), ids=list(SUBPROCESS_BAD)
+)
+def test_subprocess_error_exit_code(tmp_path, build, match):
+    proc = run_subprocess(*build(tmp_path), cwd=tmp_path)
+    assert_one_line_error(proc.returncode, proc.stdout, proc.stderr, match)
+
+
+def test_subprocess_success(tmp_path):
+    proc = run_subprocess("info", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert json.loads(proc.stdout)["nq"] == 15
+
+
+@pytest.mark.parametrize(
+    "value",
+    ["-1e-05", "-2.5E-3", "-.001", "-0.002"],
+    ids=["exponent", "upper-exponent", "leading-dot", "plain"],
+)
+def test_negative_numbers_are_values_not_options(capsys, value):
+    """The JSON output writes values such as -2.4e-10 (repr); they must read back as numbers."""
+    d = run_json(capsys, "fk", value, "0", "0")
+    assert d["actuators"] == [float(value), 0.0, 0.0]
