@@ -24,7 +24,7 @@ import pinocchio as pin
 import scipy.optimize
 
 from .error_model import ErrorModel, _chain_exp, build_error_model, identification_jacobian
-from .exceptions import ConvergenceError, InvalidValueError, MeasurementError, PrruError
+from .exceptions import InvalidValueError, MeasurementError, PrruError
 from .identifiability import (
     MinimalParameters,
     RemovedParameter,
@@ -125,7 +125,10 @@ def calibration_parameters(em: ErrorModel) -> CalibrationParameters:
         kept.remove(idx)
         removed.append(
             RemovedParameter(
-                names[idx], "base", 3, f"base-frame {_TWIST[k]}: absorbed by the device registration"
+                names[idx],
+                "base",
+                3,
+                f"base-frame {_TWIST[k]}: absorbed by the device registration",
             )
         )
     indices = np.array(sorted(kept))
@@ -161,12 +164,16 @@ def register_points(points_base: np.ndarray, points_device: np.ndarray) -> pin.S
     a = np.asarray(points_base, dtype=float)
     b = np.asarray(points_device, dtype=float)
     if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < 3:
-        raise MeasurementError("registration", f"needs >= 3 matching points, got {a.shape} and {b.shape}")
+        raise MeasurementError(
+            "registration", f"needs >= 3 matching points, got {a.shape} and {b.shape}"
+        )
     ca, cb = a.mean(axis=0), b.mean(axis=0)
     H = (a - ca).T @ (b - cb)
     U, s, Vt = np.linalg.svd(H)
     if s[1] < 1e-9 * max(s[0], 1e-300):
-        raise MeasurementError("registration", "the measured points are collinear: the frame is undetermined")
+        raise MeasurementError(
+            "registration", "the measured points are collinear: the frame is undetermined"
+        )
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
     R = Vt.T @ D @ U.T
     return pin.SE3(R, cb - R @ ca)
@@ -209,7 +216,9 @@ def random_device_placement(rng: np.random.Generator) -> pin.SE3:
     return pin.SE3(R, base_in_device)
 
 
-def random_errors(em: ErrorModel, rng: np.random.Generator, sigma_position: float, sigma_orientation: float) -> np.ndarray:
+def random_errors(
+    em: ErrorModel, rng: np.random.Generator, sigma_position: float, sigma_orientation: float
+) -> np.ndarray:
     """(n,) full error vector with every linear component ~N(0, sigma_position) [m] and every
     angular one ~N(0, sigma_orientation) [rad]."""
     sig = np.array([sigma_position if u == "m" else sigma_orientation for u in em.units])
@@ -309,6 +318,7 @@ class CalibrationResult:
             initial registration).
         std: (k,) their standard deviations from the covariance (noise-weighted), same units.
         iterations: Jacobian evaluations of Levenberg-Marquardt; nfev: residual evaluations.
+        converged: False when the evaluation limit stopped the fit; message: why it stopped.
         cost_initial, cost_final: 0.5 * sum of squared weighted residuals.
         condition_number: of the weighted Jacobian with unit-norm columns at the solution.
         observability_index: O1 = (prod sigma_i)^(1/k) / sqrt(rows) of the weighted Jacobian.
@@ -333,20 +343,27 @@ class CalibrationResult:
     rms_orientation: float
     seconds: float
     device_M_base_initial: pin.SE3
+    converged: bool
+    message: str
     q: np.ndarray = field(repr=False)
 
 
 class _Problem:
     """Residuals and analytic Jacobian of a calibration, with FK warm starts between calls."""
 
-    def __init__(self, cp: CalibrationParameters, meas: Measurements, dMb0: pin.SE3, sigma_p, sigma_o):
+    def __init__(
+        self, cp: CalibrationParameters, meas: Measurements, dMb0: pin.SE3, sigma_p, sigma_o
+    ):
         self.cp, self.em, self.meas = cp, cp.em, meas
         self.dMb0 = dMb0
         self.pose = meas.measure == "pose"
         self.w = (
-            np.r_[np.full(3, 1 / sigma_p), np.full(3, 1 / sigma_o)] if self.pose else np.full(3, 1 / sigma_p)
+            np.r_[np.full(3, 1 / sigma_p), np.full(3, 1 / sigma_o)]
+            if self.pose
+            else np.full(3, 1 / sigma_p)
         )
         self.q = None
+        self.n_jacobians = 0
         self.meas_dev = meas.poses() if self.pose else meas.positions
         self._cache_x = None
 
@@ -381,10 +398,13 @@ class _Problem:
         return self._evaluate(x)[3]
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
+        self.n_jacobians += 1
         clm, full, xi, _, parts = self._evaluate(x)
         # d(placement)/d(params) at params != 0: one block-diagonal Jexp6 product for all poses
         J_all = _chain_exp(
-            self.em, full, np.vstack([identification_jacobian(self.em, clm, fk.q) for fk, _, _ in parts])
+            self.em,
+            full,
+            np.vstack([identification_jacobian(self.em, clm, fk.q) for fk, _, _ in parts]),
         )[:, self.cp.indices]
         Jexp_dev = pin.Jexp6(xi)
         m = self.em.n_measure
@@ -402,6 +422,44 @@ class _Problem:
                 J_dev = -np.hstack([np.eye(3), -pin.skew(meas_base)])
             rows.append(np.hstack([J_par, J_dev @ Jexp_dev]) * self.w[:, None])
         return np.vstack(rows)
+
+
+#: Stop when the best cost (0.5 chi-square) improved by less than this over the last evaluations:
+#: a chi-square change below 1 is no significant improvement (1 sigma along one direction).
+#: MINPACK's relative tests alone let LM creep for hundreds of evaluations along the weakly
+#: identified, curved valleys of position-only data, and held-out errors grow meanwhile
+#: (measured: 6.4 um after 10 evaluations, 7.1 um after 222; see README).
+_COST_TOL = 0.5
+_COST_WINDOW = 4
+
+
+class _StatisticalStopError(Exception):
+    """Raised by :class:`_CostTracker` to end the fit."""
+
+
+class _CostTracker:
+    """Residual wrapper that remembers the best point and ends a statistically finished fit."""
+
+    def __init__(self, fun, floor: float):
+        self.fun = fun
+        self.floor = floor  # below it the fit is not at the noise level yet: let MINPACK finish
+        self.calls = 0
+        self.best_x = None
+        self.best_cost = np.inf
+        self.history: list[float] = []
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        r = self.fun(x)
+        self.calls += 1
+        cost = 0.5 * float(r @ r)
+        if cost < self.best_cost:
+            self.best_cost, self.best_x = cost, x.copy()
+        self.history.append(self.best_cost)
+        h = self.history
+        stalled = len(h) > _COST_WINDOW + 1 and h[-_COST_WINDOW - 1] - h[-1] < _COST_TOL
+        if stalled and self.best_cost > self.floor:
+            raise _StatisticalStopError
+        return r
 
 
 def min_poses(n_unknowns: int, measure: str) -> int:
@@ -448,7 +506,10 @@ def calibrate(
         )
     dMb0 = (
         initial_registration(
-            clm, meas, reflector=em.reflector, noise_position=noise_position,
+            clm,
+            meas,
+            reflector=em.reflector,
+            noise_position=noise_position,
             noise_orientation=noise_orientation,
         )
         if device_M_base is None
@@ -459,21 +520,32 @@ def calibrate(
     r0 = problem.residual(x0)
     J0 = problem.jacobian(x0)
     check_identifiable(J0, cp.names)
-    sol = scipy.optimize.least_squares(
-        problem.residual,
-        x0,
-        jac=problem.jacobian,
-        method="lm",
-        # typical magnitude of each unknown (1 mm, 1 mrad): MINPACK's first trust region is
-        # 100 such units; the default (column norms of J) makes it ~1e-5 and LM crawls
-        x_scale=np.full(cp.n, _TYPICAL_ERROR),
-        max_nfev=max_nfev,
-        # a relative cost change of 1e-8 is far below the chi-square's own scatter (~sqrt(2/rows))
-        xtol=1e-10,
-        ftol=1e-8,
-        gtol=1e-10,
-    )
-    x = sol.x
+    # the rule applies at the noise level only: 0.5 chi-square / dof above 0.25 (noise-free data
+    # converge far below it, by MINPACK's own tests)
+    tracker = _CostTracker(problem.residual, floor=0.25 * max(len(r0) - cp.n, 1))
+    try:
+        sol = scipy.optimize.least_squares(
+            tracker,
+            x0,
+            jac=problem.jacobian,
+            method="lm",
+            # typical magnitude of each unknown (1 mm, 1 mrad): MINPACK's first trust region is
+            # 100 such units; the default (column norms of J) makes it ~1e-5 and LM crawls
+            x_scale=np.full(cp.n, _TYPICAL_ERROR),
+            max_nfev=max_nfev,
+            xtol=1e-10,
+            ftol=1e-10,
+            gtol=1e-10,
+        )
+        x, status, message = sol.x, int(sol.status), str(sol.message)
+        njev, nfev = int(sol.njev or 0), int(sol.nfev)
+    except _StatisticalStopError:
+        x, status = tracker.best_x, 5
+        message = (
+            f"the cost improved by less than {_COST_TOL} over {_COST_WINDOW} evaluations "
+            "(statistically insignificant)"
+        )
+        njev, nfev = problem.n_jacobians, tracker.calls
     J = problem.jacobian(x)
     r = problem.residual(x)
     full, xi = cp.split(x)
@@ -494,14 +566,18 @@ def calibrate(
         unknowns=cp,
         x=x,
         std=std,
-        iterations=int(sol.njev or 0),
-        nfev=int(sol.nfev),
+        iterations=njev,
+        nfev=nfev,
+        converged=status > 0,
+        message=message,
         cost_initial=0.5 * float(r0 @ r0),
         cost_final=0.5 * float(r @ r),
         condition_number=float(svs[0] / svs[-1]),
         observability_index=float(np.exp(np.mean(np.log(sv))) / math.sqrt(len(r))),
         rms_position=float(np.sqrt(np.mean(rows[:, :3] ** 2))),
-        rms_orientation=float(np.sqrt(np.mean(rows[:, 3:] ** 2))) if meas.measure == "pose" else float("nan"),
+        rms_orientation=float(np.sqrt(np.mean(rows[:, 3:] ** 2)))
+        if meas.measure == "pose"
+        else float("nan"),
         seconds=seconds,
         device_M_base_initial=dMb0,
         q=problem.q.copy(),
@@ -595,7 +671,10 @@ def report_payload(result: CalibrationResult, meas: Measurements) -> dict:
     """Plain-data report of a CMC calibration (for JSON)."""
     cp = result.unknowns
     train = pose_errors(
-        result.model, meas.actuators, measured_array(meas), result.device_M_base,
+        result.model,
+        meas.actuators,
+        measured_array(meas),
+        result.device_M_base,
         reflector=cp.em.reflector,
     )
     return {
@@ -608,15 +687,15 @@ def report_payload(result: CalibrationResult, meas: Measurements) -> dict:
             {"name": n, "value": float(v), "std": float(s), "unit": u}
             for n, v, s, u in zip(cp.names, result.x, result.std, cp.units, strict=True)
         ],
-        "removed_for_device_frame": [
-            {"name": r.name, "reason": r.reason} for r in cp.removed_base
-        ],
+        "removed_for_device_frame": [{"name": r.name, "reason": r.reason} for r in cp.removed_base],
         "device_frame": {
             "base_in_device": pose_payload(result.device_M_base),
             "initial_registration": pose_payload(result.device_M_base_initial),
         },
         "iterations": result.iterations,
         "nfev": result.nfev,
+        "converged": result.converged,
+        "stop_reason": result.message,
         "cost_initial": result.cost_initial,
         "cost_final": result.cost_final,
         "condition_number": result.condition_number,
@@ -648,12 +727,9 @@ def calibrate_conventional(clm: ClosedLoopModel, meas: Measurements, *, max_nfev
             "the conventional model is identified from the inverse kinematics of measured poses: "
             "it needs the qx, qy, qz, qw columns (use --model cmc for position-only data)",
         )
-    t0 = time.perf_counter()
     dMb0 = initial_registration(clm, meas)
     cm = build_conventional_model(clm)
-    result = identify_conventional(cm, meas.actuators, meas.poses(), dMb0, max_nfev=max_nfev)
-    object.__setattr__(result, "seconds", time.perf_counter() - t0)
-    return result
+    return identify_conventional(cm, meas.actuators, meas.poses(), dMb0, max_nfev=max_nfev)
 
 
 def conventional_report_payload(result, meas: Measurements) -> dict:
@@ -666,9 +742,7 @@ def conventional_report_payload(result, meas: Measurements) -> dict:
         "n_unknowns": len(result.identified),
         "identified": list(result.identified),
         "fixed_at_nominal": list(result.fixed),
-        "parameters": {n: float(v) for n, v in zip(result.names, result.theta, strict=True)}
-        if hasattr(result, "names")
-        else result.theta.tolist(),
+        "parameters": {n: float(v) for n, v in zip(result.names, result.theta, strict=True)},
         "device_frame": {"base_in_device": pose_payload(result.device_M_base)},
         "iterations": result.iterations,
         "nfev": result.function_evaluations,
@@ -676,7 +750,8 @@ def conventional_report_payload(result, meas: Measurements) -> dict:
         "cost_final": result.final_cost,
         "rms_actuator_residual": result.rms_residual,
         "success": result.success,
-        "seconds": getattr(result, "seconds", float("nan")),
+        "seconds": result.seconds,
+        "rms_constraint_residual": result.rms_constraint,
         "training_errors": train.summary(),
     }
 
@@ -763,7 +838,11 @@ def validate(
     Returns:
         (errors, device_M_base used).
     """
-    dMb = initial_registration(clm, meas, reflector=reflector) if device_M_base is None else device_M_base
+    dMb = (
+        initial_registration(clm, meas, reflector=reflector)
+        if device_M_base is None
+        else device_M_base
+    )
     return pose_errors(clm, meas.actuators, measured_array(meas), dMb, reflector=reflector), dMb
 
 
@@ -822,7 +901,9 @@ def compensate(
         cmds.append(ik.actuators)
         errs.append(pose_components(achieved)[idx] - target)
         perr.append(np.linalg.norm(achieved.translation - ik.oMplatform.translation))
-    return CompensationResult(np.atleast_2d(targets), np.array(cmds), np.array(errs), np.array(perr))
+    return CompensationResult(
+        np.atleast_2d(targets), np.array(cmds), np.array(errs), np.array(perr)
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -902,24 +983,24 @@ __all__ = [
     "CalibrationResult",
     "CompensationResult",
     "PoseErrors",
-    "pose_payload",
-    "report_payload",
-    "truth_payload",
     "Simulation",
     "calibrate",
     "calibrate_conventional",
-    "conventional_report_payload",
     "calibration_parameters",
     "compensate",
+    "conventional_report_payload",
     "forward_all",
     "initial_registration",
     "measured_array",
     "min_poses",
     "pose_errors",
+    "pose_payload",
     "random_device_placement",
     "random_errors",
     "register_points",
+    "report_payload",
     "select_poses",
     "simulate",
+    "truth_payload",
     "validate",
 ]

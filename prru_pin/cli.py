@@ -25,8 +25,8 @@ from .identifiability import minimal_parameters, rank_study
 from .io import read_measurements, to_json, write_json, write_measurements, write_urdf
 from .kinematics import (
     DEFAULT_TASK,
-    conditioning,
     closure_residual,
+    conditioning,
     sample_workspace,
     solve_forward_kinematics,
     solve_inverse_kinematics,
@@ -78,14 +78,21 @@ def cmd_info(args) -> int:
         "home": {
             "actuators": home[clm.actuated_idx].tolist(),
             "q": home.tolist(),
-            "platform": _pose_json(solve_forward_kinematics(clm, home[clm.actuated_idx], home).oMplatform),
+            "platform": _pose_json(
+                solve_forward_kinematics(clm, home[clm.actuated_idx], home).oMplatform
+            ),
             "closure_condition_number": cond.closure_condition,
         },
         "actuator_limits": {n: lim[k].tolist() for k, n in enumerate(clm.actuated_joints)},
     }
     joints = list(clm.model.names)[1:]
     rows = [
-        (n, clm.joint_kind(n), "actuated" if n in clm.actuated_joints else "passive", f"{home[k]:+.6f}")
+        (
+            n,
+            clm.joint_kind(n),
+            "actuated" if n in clm.actuated_joints else "passive",
+            f"{home[k]:+.6f}",
+        )
         for k, n in enumerate(joints)
     ]
     text = "\n".join(
@@ -93,9 +100,13 @@ def cmd_info(args) -> int:
             f"urdf: {clm.source}",
             f"nq: {clm.nq}   measured frame: {clm.measured_frame}",
             _table(rows, ("joint", "kind", "role", "home")),
-            "closures: " + ", ".join(f"{c.name} ({c.type}: {c.frame_a} = {c.frame_b})" for c in clm.closures),
+            "closures: "
+            + ", ".join(f"{c.name} ({c.type}: {c.frame_a} = {c.frame_b})" for c in clm.closures),
             "actuator limits [m]: "
-            + ", ".join(f"{n} [{lo:+.3f}, {hi:+.3f}]" for n, (lo, hi) in zip(clm.actuated_joints, lim, strict=True)),
+            + ", ".join(
+                f"{n} [{lo:+.3f}, {hi:+.3f}]"
+                for n, (lo, hi) in zip(clm.actuated_joints, lim, strict=True)
+            ),
             f"closure condition number at home: {cond.closure_condition:.2f}",
         ]
     )
@@ -167,7 +178,9 @@ def cmd_ik(args) -> int:
 
 
 # ------------------------------------------------------------------------------------- identifiability
-def identifiability_payload(clm: ClosedLoopModel, measure: str, poses: int, seed: int, reflector) -> dict:
+def identifiability_payload(
+    clm: ClosedLoopModel, measure: str, poses: int, seed: int, reflector
+) -> dict:
     """The identifiability study as plain data (shared by the CLI and the demo)."""
     em = build_error_model(clm, measure, reflector=reflector)
     minimal = minimal_parameters(em)
@@ -219,7 +232,12 @@ def cmd_identifiability(args) -> int:
     rows = []
     for b in payload["blocks"]:
         kept = ", ".join(n.split(".")[1] for n in b["kept"]) or "-"
-        removed = "; ".join(f"{r['name'].split('.')[1]} (step {r['step']}: {r['reason']})" for r in b["removed"]) or "-"
+        removed = (
+            "; ".join(
+                f"{r['name'].split('.')[1]} (step {r['step']}: {r['reason']})" for r in b["removed"]
+            )
+            or "-"
+        )
         rows.append((b["block"], b["kind"], kept, removed))
     sv = payload["singular_values"]
     k = payload["identifiable_numeric"]
@@ -267,15 +285,30 @@ def cmd_simulate(args) -> int:
     truth = cal.truth_payload(sim)
     if truth_path is not None:
         write_json(truth_path, truth, force=args.force)
-    nominal = cal.pose_errors(clm, sim.measurements.actuators, sim.poses_true_device, sim.device_M_base, reflector=sim.em.reflector)
-    payload = {"out": str(out), "truth": str(truth_path) if truth_path else None, "poses": args.poses,
-               "measure": measure, "uncalibrated_errors_true_device_frame": nominal.summary()}
+    nominal = cal.pose_errors(
+        clm,
+        sim.measurements.actuators,
+        sim.poses_true_device,
+        sim.device_M_base,
+        reflector=sim.em.reflector,
+    )
+    payload = {
+        "out": str(out),
+        "truth": str(truth_path) if truth_path else None,
+        "poses": args.poses,
+        "measure": measure,
+        "uncalibrated_errors_true_device_frame": nominal.summary(),
+    }
     s = nominal.summary()
     text = (
         f"wrote {args.poses} {measure} measurements to {out}"
         + (f" and the truth to {truth_path}" if truth_path else "")
         + f"\nuncalibrated (nominal model, true device frame): mean position error {s['mean_position'] * 1e3:.3f} mm"
-        + (f", mean orientation error {s['mean_orientation'] * 1e3:.3f} mrad" if measure == "pose" else "")
+        + (
+            f", mean orientation error {s['mean_orientation'] * 1e3:.3f} mrad"
+            if measure == "pose"
+            else ""
+        )
     )
     _emit(args, payload, text)
     return 0
@@ -290,7 +323,10 @@ def cmd_calibrate(args) -> int:
     meas = read_measurements(args.file, clm)
     if args.model == "cmc":
         result = cal.calibrate(
-            clm, meas, reflector=args.reflector, noise_position=args.noise_position,
+            clm,
+            meas,
+            reflector=args.reflector,
+            noise_position=args.noise_position,
             noise_orientation=args.noise_orientation,
         )
         report = cal.report_payload(result, meas)
@@ -313,7 +349,11 @@ def cmd_calibrate(args) -> int:
             f"  unknowns: {report['n_unknowns']}, iterations: {report['iterations']}, "
             f"cost {report['cost_initial']:.4g} -> {report['cost_final']:.4g}, {report['seconds']:.2f} s",
             f"  training errors: mean position {tr['mean_position'] * 1e6:.2f} um, max {tr['max_position'] * 1e6:.2f} um"
-            + (f"; mean orientation {tr['mean_orientation'] * 1e6:.2f} urad" if meas.measure == "pose" else ""),
+            + (
+                f"; mean orientation {tr['mean_orientation'] * 1e6:.2f} urad"
+                if meas.measure == "pose"
+                else ""
+            ),
             f"  device frame: base at {np.round(dev['position'], 6).tolist()} m, rpy "
             f"{np.round(dev['rpy'], 6).tolist()} rad in the device frame",
             f"  wrote {args.out}" + (f" and {args.report}" if args.report else ""),
@@ -356,15 +396,24 @@ def cmd_validate(args) -> int:
         how = f"from {args.device}"
     errors, dMb = cal.validate(clm, meas, device_M_base=dMb, reflector=reflector)
     s = errors.summary()
-    payload = {"urdf": clm.source, "file": args.file, "poses": meas.n, "measure": meas.measure,
-               "device_frame": how, "device_M_base": _pose_json(dMb), **s}
+    payload = {
+        "urdf": clm.source,
+        "file": args.file,
+        "poses": meas.n,
+        "measure": meas.measure,
+        "device_frame": how,
+        "device_M_base": _pose_json(dMb),
+        **s,
+    }
     text = "\n".join(
         [
             f"{clm.source} against {args.file} ({meas.n} {meas.measure} measurements; device frame {how})",
             f"  position error    mean {s['mean_position'] * 1e6:10.2f} um   max {s['max_position'] * 1e6:10.2f} um",
         ]
         + (
-            [f"  orientation error mean {s['mean_orientation'] * 1e6:10.2f} urad max {s['max_orientation'] * 1e6:10.2f} urad"]
+            [
+                f"  orientation error mean {s['mean_orientation'] * 1e6:10.2f} urad max {s['max_orientation'] * 1e6:10.2f} urad"
+            ]
             if meas.measure == "pose"
             else []
         )
@@ -377,7 +426,11 @@ def cmd_demo(args) -> int:
     from .demo import run_demo
 
     payload, text = run_demo(
-        out=Path(args.out), urdf=args.urdf, seed=args.seed, trials=args.trials, force=args.force,
+        out=Path(args.out),
+        urdf=args.urdf,
+        seed=args.seed,
+        trials=args.trials,
+        force=args.force,
         progress=not args.json,
     )
     _emit(args, payload, text)
@@ -398,16 +451,34 @@ def _accept_negative_exponents(parsers) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--urdf", default=None, help="URDF or xacro of the robot (default: the shipped 3-PRRU)")
+    common.add_argument(
+        "--urdf", default=None, help="URDF or xacro of the robot (default: the shipped 3-PRRU)"
+    )
     common.add_argument("--json", action="store_true", help="machine-readable output")
     refl = argparse.ArgumentParser(add_help=False)
-    refl.add_argument("--reflector", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
-                      help="reflector point in the measured frame [m] (position measurements)")
+    refl.add_argument(
+        "--reflector",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=None,
+        help="reflector point in the measured frame [m] (position measurements)",
+    )
     noise = argparse.ArgumentParser(add_help=False)
-    noise.add_argument("--noise-position", type=float, default=cal.NOISE_POSITION, metavar="M",
-                       help="position noise std per axis [m] (default %(default)g)")
-    noise.add_argument("--noise-orientation", type=float, default=cal.NOISE_ORIENTATION, metavar="RAD",
-                       help="orientation noise std per axis [rad] (default %(default)g)")
+    noise.add_argument(
+        "--noise-position",
+        type=float,
+        default=cal.NOISE_POSITION,
+        metavar="M",
+        help="position noise std per axis [m] (default %(default)g)",
+    )
+    noise.add_argument(
+        "--noise-orientation",
+        type=float,
+        default=cal.NOISE_ORIENTATION,
+        metavar="RAD",
+        help="orientation noise std per axis [rad] (default %(default)g)",
+    )
 
     parser = argparse.ArgumentParser(prog="prru-pin", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -415,7 +486,9 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", parents=[common], help="joints, closures, home, limits")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("fk", parents=[common], help="forward kinematics: actuators -> platform pose")
+    p = sub.add_parser(
+        "fk", parents=[common], help="forward kinematics: actuators -> platform pose"
+    )
     p.add_argument("actuators", type=float, nargs="+", metavar="Q", help="actuator positions [m]")
     p.set_defaults(func=cmd_fk)
 
@@ -425,26 +498,42 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("ry", type=float, help="rotation-vector y component of the platform [rad]")
     p.set_defaults(func=cmd_ik)
 
-    p = sub.add_parser("identifiability", parents=[common, refl], help="the identifiable parameters")
+    p = sub.add_parser(
+        "identifiability", parents=[common, refl], help="the identifiable parameters"
+    )
     p.add_argument("--measure", choices=("pose", "position"), default="pose")
     p.add_argument("--poses", type=int, default=60, help="workspace poses of the rank study")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_identifiability)
 
-    p = sub.add_parser("simulate", parents=[common, refl, noise], help="simulate a measurement file")
+    p = sub.add_parser(
+        "simulate", parents=[common, refl, noise], help="simulate a measurement file"
+    )
     p.add_argument("--out", required=True, help="CSV to write")
     p.add_argument("--poses", type=int, default=100)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--truth", default=None, help="JSON to write the true parameters to")
-    p.add_argument("--error-position", type=float, default=cal.ERROR_POSITION, metavar="M",
-                   help="std of every linear placement error [m] (default %(default)g)")
-    p.add_argument("--error-orientation", type=float, default=cal.ERROR_ORIENTATION, metavar="RAD",
-                   help="std of every angular placement error [rad] (default %(default)g)")
+    p.add_argument(
+        "--error-position",
+        type=float,
+        default=cal.ERROR_POSITION,
+        metavar="M",
+        help="std of every linear placement error [m] (default %(default)g)",
+    )
+    p.add_argument(
+        "--error-orientation",
+        type=float,
+        default=cal.ERROR_ORIENTATION,
+        metavar="RAD",
+        help="std of every angular placement error [rad] (default %(default)g)",
+    )
     p.add_argument("--position-only", action="store_true", help="measure a point, not the pose")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("calibrate", parents=[common, refl, noise], help="calibrate from a measurement file")
+    p = sub.add_parser(
+        "calibrate", parents=[common, refl, noise], help="calibrate from a measurement file"
+    )
     p.add_argument("file", help="measurement CSV")
     p.add_argument("--out", required=True, help="calibrated URDF to write")
     p.add_argument("--report", default=None, help="JSON report to write")
@@ -452,12 +541,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_calibrate)
 
-    p = sub.add_parser("validate", parents=[common, refl], help="errors of a model against a measurement file")
+    p = sub.add_parser(
+        "validate", parents=[common, refl], help="errors of a model against a measurement file"
+    )
     p.add_argument("file", help="measurement CSV")
-    p.add_argument("--device", default=None, help="calibration report JSON whose device frame to use")
+    p.add_argument(
+        "--device", default=None, help="calibration report JSON whose device frame to use"
+    )
     p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("demo", parents=[common], help="the whole calibration, simulated, with plots")
+    p = sub.add_parser(
+        "demo", parents=[common], help="the whole calibration, simulated, with plots"
+    )
     p.add_argument("--out", default="demo_out", help="folder for plots, URDF, CSV and report")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--trials", type=int, default=20, help="Monte Carlo trials (random true robots)")

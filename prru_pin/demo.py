@@ -94,8 +94,13 @@ def run_demo(
     conv = cal.calibrate_conventional(clm, train)
     steps.update()
     sim_pos = cal.simulate(
-        clm, seed=seed + 1000, actuators=ws.actuators, measure="position",
-        reflector=DEMO_REFLECTOR, truth=sim.truth, device_M_base=sim.device_M_base,
+        clm,
+        seed=seed + 1000,
+        actuators=ws.actuators,
+        measure="position",
+        reflector=DEMO_REFLECTOR,
+        truth=sim.truth,
+        device_M_base=sim.device_M_base,
     )
     cmc_pos = cal.calibrate(clm, sim_pos.measurements.subset(train_idx), reflector=DEMO_REFLECTOR)
     steps.update()
@@ -107,10 +112,15 @@ def run_demo(
     conv_err = cal.pose_errors(conv.model, test.actuators, truth_test, conv.device_M_base)
     cmc_err = cal.pose_errors(cmc.model, test.actuators, truth_test, cmc.device_M_base)
     cmc_pos_err = cal.pose_errors(
-        cmc_pos.model, test.actuators, sim_pos.poses_true_device[test_idx], cmc_pos.device_M_base,
+        cmc_pos.model,
+        test.actuators,
+        sim_pos.poses_true_device[test_idx],
+        cmc_pos.device_M_base,
         reflector=DEMO_REFLECTOR,
     )
-    cmc_vs_meas = cal.pose_errors(cmc.model, test.actuators, cal.measured_array(test), cmc.device_M_base)
+    cmc_vs_meas = cal.pose_errors(
+        cmc.model, test.actuators, cal.measured_array(test), cmc.device_M_base
+    )
     rows = [
         _row("nominal (true device frame)", nominal_known),
         _row("nominal (registration fitted)", nominal_fitted),
@@ -134,7 +144,9 @@ def run_demo(
         ("conventional", conv.model, conv.device_M_base),
         ("CMC", cmc.model, cmc.device_M_base),
     ):
-        c = cal.compensate(model, sim.truth, targets, device_M_model=dMb, device_M_truth=sim.device_M_base)
+        c = cal.compensate(
+            model, sim.truth, targets, device_M_model=dMb, device_M_truth=sim.device_M_base
+        )
         comp[name] = {
             "mean_abs_z": float(np.mean(np.abs(c.task_errors[:, 0]))),
             "max_abs_z": float(np.max(np.abs(c.task_errors[:, 0]))),
@@ -171,12 +183,19 @@ def run_demo(
         "held_out_vs_truth": rows,
         "cmc_vs_measured": cmc_vs_meas.summary(),
         "cmc": {k: v for k, v in cal.report_payload(cmc, train).items() if k != "parameters"},
-        "conventional": {k: v for k, v in cal.conventional_report_payload(conv, train).items() if k != "parameters"},
+        "conventional": {
+            k: v
+            for k, v in cal.conventional_report_payload(conv, train).items()
+            if k != "parameters"
+        },
         "compensation_targets": len(targets),
         "compensation_task_errors": comp,
         "monte_carlo": mc_summary,
-        "paper": {"uncalibrated_mean_position": 4.60e-3, "calibrated_mean_position": 1.93e-5,
-                  "uncalibrated_mean_orientation": 1.18e-2},
+        "paper": {
+            "uncalibrated_mean_position": 4.60e-3,
+            "calibrated_mean_position": 1.93e-5,
+            "uncalibrated_mean_orientation": 1.18e-2,
+        },
         "seconds": time.perf_counter() - t_start,
         # this run's files only: a monte_carlo.png left by an earlier run (force) is not listed
         "outputs": [str(out / f) for f in [*written, "report.json"]],
@@ -221,8 +240,12 @@ def format_report(p: dict) -> str:
     lines += _md_table(
         ("model", "mean pos [mm]", "max pos [mm]", "mean ori [mrad]", "max ori [mrad]"),
         [
-            [r["model"], f"{r['mean_position'] * 1e3:.4f}", f"{r['max_position'] * 1e3:.4f}",
-             *_ori_cells(r)]
+            [
+                r["model"],
+                f"{r['mean_position'] * 1e3:.4f}",
+                f"{r['max_position'] * 1e3:.4f}",
+                *_ori_cells(r),
+            ]
             for r in p["held_out_vs_truth"]
         ],
     )
@@ -239,8 +262,13 @@ def format_report(p: dict) -> str:
         "",
     ]
     lines += _md_table(
-        ("commands from", "mean abs z [um]", "max abs z [um]", "mean tilt [urad]",
-         "max tilt [urad]"),
+        (
+            "commands from",
+            "mean abs z [um]",
+            "max abs z [um]",
+            "mean tilt [urad]",
+            "max tilt [urad]",
+        ),
         [
             [name] + [f"{c[k] * 1e6:.2f}" for k in _COMPENSATION_KEYS]
             for name, c in p["compensation_task_errors"].items()
@@ -255,7 +283,9 @@ def format_report(p: dict) -> str:
             "",
         ]
         for name, s in mc["mean_position"].items():
-            lines.append(f"- {name}: {s['median'] * 1e3:.4f} [{s['min'] * 1e3:.4f}, {s['max'] * 1e3:.4f}]")
+            lines.append(
+                f"- {name}: {s['median'] * 1e3:.4f} [{s['min'] * 1e3:.4f}, {s['max'] * 1e3:.4f}]"
+            )
         lines.append(
             f"- CMC better than conventional in {mc['cmc_better_than_conventional']} of {mc['trials']} trials"
         )
@@ -263,7 +293,9 @@ def format_report(p: dict) -> str:
     return "\n".join(lines)
 
 
-def monte_carlo(clm, trials: int, *, seed: int = 0, n_train: int = 100, n_test: int = 50, progress: bool = True) -> list[dict]:
+def monte_carlo(
+    clm, trials: int, *, seed: int = 0, n_train: int = 100, n_test: int = 50, progress: bool = True
+) -> list[dict]:
     """Calibrate ``trials`` random true robots with both models; held-out errors vs truth."""
     results = []
     bar = _progress(progress, trials, "Monte Carlo")
@@ -280,8 +312,12 @@ def monte_carlo(clm, trials: int, *, seed: int = 0, n_train: int = 100, n_test: 
             {
                 "seed": s,
                 "nominal": cal.pose_errors(clm, test.actuators, truth, sim.device_M_base).summary(),
-                "conventional": cal.pose_errors(conv.model, test.actuators, truth, conv.device_M_base).summary(),
-                "CMC": cal.pose_errors(cmc.model, test.actuators, truth, cmc.device_M_base).summary(),
+                "conventional": cal.pose_errors(
+                    conv.model, test.actuators, truth, conv.device_M_base
+                ).summary(),
+                "CMC": cal.pose_errors(
+                    cmc.model, test.actuators, truth, cmc.device_M_base
+                ).summary(),
                 "cmc_seconds": cmc.seconds,
             }
         )
@@ -297,7 +333,11 @@ def _summarise_monte_carlo(mc: list[dict]) -> dict:
     for name in ("nominal", "conventional", "CMC"):
         for key in ("mean_position", "mean_orientation"):
             v = np.array([r[name][key] for r in mc])
-            out[key][name] = {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())}
+            out[key][name] = {
+                "median": float(np.median(v)),
+                "min": float(v.min()),
+                "max": float(v.max()),
+            }
     out["cmc_better_than_conventional"] = int(
         sum(r["CMC"]["mean_position"] < r["conventional"]["mean_position"] for r in mc)
     )
@@ -318,7 +358,11 @@ def _plot_errors(path: Path, nominal, conventional, cmc) -> None:
     plt = _figure()
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     k = np.arange(len(cmc.position))
-    for name, e, style in (("nominal", nominal, "o-"), ("conventional", conventional, "s-"), ("CMC", cmc, "^-")):
+    for name, e, style in (
+        ("nominal", nominal, "o-"),
+        ("conventional", conventional, "s-"),
+        ("CMC", cmc, "^-"),
+    ):
         axes[0].semilogy(k, e.position * 1e3, style, ms=3, lw=0.8, label=name)
         axes[1].semilogy(k, e.orientation * 1e3, style, ms=3, lw=0.8, label=name)
     axes[0].set_ylabel("position error [mm]")

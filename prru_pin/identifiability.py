@@ -337,7 +337,7 @@ def check_identifiable(jacobian: np.ndarray, names: tuple[str, ...]) -> None:
     directions = []
     for v in Vt[rank:]:
         top = np.argsort(-np.abs(v))[:3]
-        directions.append(" + ".join(f"{v[i]:+.2f} {names[i]}" for i in top if abs(v[i]) > 0.05))
+        directions.append(" ".join(f"{v[i]:+.2f} {names[i]}" for i in top if abs(v[i]) > 0.05))
     raise IdentifiabilityError(rank, n, directions)
 
 

@@ -14,11 +14,12 @@ Conventions:
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv, dgetrs
+from scipy.linalg.lapack import dgetrf, dgetrs
 
 from .exceptions import (
     AssemblyModeError,
@@ -48,7 +49,8 @@ class ForwardKinematics:
         q: (nq,) [m or rad] the assembled configuration.
         oMplatform: pose of the measured frame in ``base``.
         closure_residual: inf-norm of the closure residual at ``q`` [m and rad].
-        iterations: Newton iterations spent (all continuation steps together).
+        iterations: Newton iterations spent, first-order predictor steps included (all
+            continuation steps together).
     """
 
     q: np.ndarray
@@ -106,7 +108,7 @@ def closure_residual(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
     Returns:
         (6K,) [m, rad] twists in each closure's frame_a.
     """
-    q = check_configuration(clm, q)
+    q = _configuration(clm, q)
     pin.framesForwardKinematics(clm.model, clm.data, q)
     return _residual(clm)
 
@@ -121,16 +123,106 @@ def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
     Returns:
         (6K, nv) d(log6(aMb)) / dv, rows in frame_a of each closure.
     """
-    q = check_configuration(clm, q)
+    q = _configuration(clm, q)
     return _residual_and_jacobian(clm, q)[1]
+
+
+# ------------------------------------------------------------------------------------------
+# Solver internals. A warm-started forward kinematics is a few Pinocchio calls of ~1 us each;
+# the rest of its ~40 us is Python overhead, so the inner loops avoid every call they can
+# (numpy calls on a dozen numbers cost more than plain Python on their floats).
+# ------------------------------------------------------------------------------------------
+_F64 = np.dtype(np.float64)
+
+
+def _configuration(clm: ClosedLoopModel, q) -> np.ndarray:
+    """:func:`check_configuration`, with a fast path for a float64 (nq,) array (returned as is)."""
+    if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (clm.model.nq,) and _all_finite(q):
+        return q
+    return check_configuration(clm, q)
+
+
+def _actuators(clm: ClosedLoopModel, actuators) -> np.ndarray:
+    """``clm.check_actuators``, with a fast path for a float64 array of finite values within the
+    limits (returned as is); anything else goes through the full check, which raises."""
+    if (
+        type(actuators) is np.ndarray
+        and actuators.dtype is _F64
+        and actuators.shape == clm._actuated_idx.shape
+    ):
+        values = actuators.tolist()
+        lower, upper = clm._actuator_bounds
+        if (
+            math.isfinite(sum(values))
+            and all(map(operator.le, lower, values))
+            and all(map(operator.le, values, upper))
+        ):
+            return actuators
+    return clm.check_actuators(actuators)
+
+
+def _all_finite(v: np.ndarray) -> bool:
+    """All entries of a float vector finite (a sum of squares of finite values is finite unless
+    it overflows: only then the slower elementwise test)."""
+    return math.isfinite(v.dot(v)) or bool(np.isfinite(v).all())
+
+
+def _inf_norm(v: np.ndarray) -> float:
+    """max |v_i| of a non-empty vector (cheaper than numpy on a dozen elements)."""
+    return max(map(abs, v.tolist()))
+
+
+class _Scratch:
+    """Per-model state of the solvers, kept on ``clm._kinematics_cache`` (see :func:`_scratch`).
+
+    Attributes:
+        data: the ``clm.data`` that the references below point into.
+        closures: per closure (rows of the residual, frame_a id, frame_b id, oMa, oMb), the
+            placements being references into ``data.oMf`` (not copies): they follow every
+            forward-kinematics pass on ``data``, which saves a vector indexing per frame.
+        measured: reference to the measured frame's placement in ``data.oMf``.
+        last: the linearisation at the configuration last returned by a closure solve, or None.
+    """
+
+    __slots__ = ("closures", "data", "last", "measured")
+
+    def __init__(self, clm: ClosedLoopModel):
+        self.data = clm.data
+        oMf = clm.data.oMf
+        self.closures = tuple(
+            (slice(6 * k, 6 * k + 6), a, b, oMf[a], oMf[b])
+            for k, (a, b) in enumerate(clm._closure_frames)
+        )
+        self.measured = oMf[clm.measured_frame_id]
+        self.last = None
+
+    def __reduce__(self):
+        # a copied (or unpickled) model must not share references into the original's data
+        return (_no_scratch, ())
+
+
+def _no_scratch() -> None:
+    return None
+
+
+def _scratch(clm: ClosedLoopModel) -> _Scratch:
+    scratch = clm._kinematics_cache
+    if scratch is None or scratch.data is not clm.data:  # first use, or data was replaced
+        scratch = clm._kinematics_cache = _Scratch(clm)
+    return scratch
 
 
 def _residual(clm: ClosedLoopModel) -> np.ndarray:
     """Residual from the frame placements already in ``clm.data``."""
-    if not clm.closures:
-        return np.zeros(0)
-    oMf = clm.data.oMf
-    return np.concatenate([pin.log6(oMf[a].actInv(oMf[b])).vector for a, b in clm._closure_frames])
+    return _log6_residual(_scratch(clm).closures)
+
+
+def _log6_residual(closures, extra: int = 0) -> np.ndarray:
+    """Stacked log6(aMb) of the closures, followed by ``extra`` unset entries for the caller."""
+    res = np.empty(6 * len(closures) + extra)
+    for rows, _, _, oMa, oMb in closures:
+        res[rows] = pin.log6(oMa.actInv(oMb)).vector
+    return res
 
 
 def _residual_and_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,83 +230,197 @@ def _residual_and_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndar
     model, data = clm.model, clm.data
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
-    oMf = data.oMf
-    if not clm.closures:  # a serial or tree robot: nothing to close
-        return np.zeros(0), np.zeros((0, model.nv))
-    res, rows = [], []
-    for a, b in clm._closure_frames:
-        oMa, oMb = oMf[a], oMf[b]
+    closures = _scratch(clm).closures
+    res, jac = np.empty(6 * len(closures)), np.empty((6 * len(closures), model.nv))
+    for rows, a, b, oMa, oMb in closures:
         aMb = oMa.actInv(oMb)
         # right perturbation of aMb: xi = v_b - Ad(bMa) v_a = Ad(bMo) (Jw_b - Jw_a) dq, with
         # v local twists and Jw spatial (WORLD) Jacobians: one adjoint product instead of two
         dJ = pin.getFrameJacobian(model, data, b, WORLD) - pin.getFrameJacobian(
             model, data, a, WORLD
         )
-        res.append(pin.log6(aMb).vector)
-        rows.append(pin.Jlog6(aMb) @ (oMb.inverse().action @ dJ))
-    return np.concatenate(res), np.vstack(rows)
+        res[rows] = pin.log6(aMb).vector
+        jac[rows] = pin.Jlog6(aMb) @ (oMb.actionInverse @ dJ)
+    return res, jac
+
+
+class _Linearization:
+    """The closure residual at a configuration and a factorised closure Jacobian to step with.
+
+    Attributes:
+        key: ``q.tobytes()`` of the configuration that ``res`` was evaluated at.
+        res: (6K,) the residual there.
+        jac_act: (6K, n_act) actuated columns of the Jacobian.
+        lu, piv: LAPACK LU factors of its passive columns (``dgetrf`` of their transpose).
+        sign: sign of their determinant (0 when singular): the assembly mode.
+    """
+
+    __slots__ = ("jac_act", "key", "lu", "piv", "res", "sign")
+
+    def __init__(self, key, res, jac_act, lu, piv, sign):
+        self.key, self.res, self.jac_act = key, res, jac_act
+        self.lu, self.piv, self.sign = lu, piv, sign
+
+    def at(self, q: np.ndarray, res: np.ndarray) -> _Linearization:
+        """The same factors with the residual at another configuration (a chord linearisation)."""
+        return _Linearization(q.tobytes(), res, self.jac_act, self.lu, self.piv, self.sign)
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``J_p^-1 rhs`` (the Newton step of a residual ``rhs`` is its negative)."""
+        return dgetrs(self.lu, self.piv, rhs, trans=1)[0]
+
+
+def _linearize(clm: ClosedLoopModel, q: np.ndarray) -> _Linearization:
+    """Evaluate and factorise at q (leaves clm.data at q, as :func:`_residual_and_jacobian`)."""
+    res, jac = _residual_and_jacobian(clm, q)
+    # LU of J_p^T: the transpose of a C-ordered array is the Fortran-ordered array that LAPACK
+    # takes without a copy; det(J_p^T) = det(J_p) and dgetrs(trans=1) solves with J_p itself
+    lu, piv, _ = dgetrf(jac.take(clm._passive_idx, 1).T)
+    sign = _lu_det_sign(lu, piv)
+    return _Linearization(q.tobytes(), res, jac.take(clm._actuated_idx, 1), lu, piv, sign)
+
+
+def _linearization(clm: ClosedLoopModel, q: np.ndarray) -> tuple[_Linearization, bool]:
+    """Linearisation at q: the cached one if q is exactly (bit for bit) the last closure
+    solution, else a new evaluation. Returns it and whether clm.data's frames are at q (only for
+    a new one).
+
+    The cached factors were evaluated during (or before) the solve that returned q, and its
+    last step with them contracted fast (else nothing is cached): they are a good Jacobian at q
+    and their determinant sign is q's assembly mode. The model's placements never change for a
+    given ClosedLoopModel (perturbed models are new ones, with an empty cache).
+    """
+    last = _scratch(clm).last
+    if last is not None and last.key == q.tobytes():
+        return last, False
+    return _linearize(clm, q), True
 
 
 def _lu_det_sign(lu: np.ndarray, piv: np.ndarray) -> float:
     """Sign of det from a LAPACK LU factorization (0 when singular)."""
-    negative = np.count_nonzero(lu.diagonal() < 0) + np.count_nonzero(piv != _ARANGE[: piv.size])
-    return 0.0 if not lu.diagonal().all() else (-1.0 if negative % 2 else 1.0)
-
-
-_ARANGE = np.arange(256, dtype=np.int32)
+    diagonal = lu.diagonal().tolist()
+    if 0.0 in diagonal:
+        return 0.0
+    # the sign of a floating-point product is exact (underflow gives +-0, overflow +-inf);
+    # each row interchange (piv[i] != i, 0-based) flips it
+    swaps = sum(map(operator.ne, piv.tolist(), range(len(diagonal))))
+    return math.copysign(1.0, math.prod(diagonal)) * (-1.0 if swaps % 2 else 1.0)
 
 
 #: Largest passive-joint change per Newton step [rad or m]: keeps Newton on its assembly mode.
 _MAX_NEWTON_STEP = 0.2
+#: Contraction of the residual per chord step below which the LU factors are kept. A fresh
+#: Jacobian costs about three chord steps; along 1 mm warm starts 0.01 re-evaluates it every
+#: ~30 solves (0.1: never, at one more step per solve; 0.001: every solve, at none fewer).
+_CHORD_CONTRACTION = 0.01
+
+
+def _step_size_ok(step: np.ndarray) -> bool:
+    """Scale a Newton step down to _MAX_NEWTON_STEP (inf-norm) in place; False if not finite."""
+    if step.dot(step) <= _MAX_NEWTON_STEP**2:  # the 2-norm bounds the inf-norm: nothing to do
+        return True
+    norm = _inf_norm(step)
+    if not math.isfinite(norm):
+        return False
+    if norm > _MAX_NEWTON_STEP:
+        step *= _MAX_NEWTON_STEP / norm
+    return True
+
+
+def _evaluate(clm: ClosedLoopModel, closures, q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Residual at q and its inf-norm (one forward-kinematics pass)."""
+    pin.framesForwardKinematics(clm.model, clm.data, q)
+    res = _log6_residual(closures)
+    return res, _inf_norm(res)
+
+
+def _predict(clm, closures, q_start, lin, da):
+    """First-order predictor: q_start is an (assembled) q with the actuators moved by da.
+
+    ``r(q) + J_a da + J_p dq_p = 0`` gives the passive joints that follow the actuators along
+    the closure: a chord Newton step taken from q's linearisation (no evaluation at q_start).
+    Returns (q_pred, residual, inf-norm, inf-norm of the linear estimate of the residual at
+    q_start), or None when the step leaves the linear model's reach (too long, or no decrease
+    below that estimate).
+    """
+    res_lin = lin.res + lin.jac_act @ da
+    step = lin.solve(res_lin)
+    if not step.dot(step) <= _MAX_NEWTON_STEP**2:  # also refuses a nan step
+        return None
+    q_pred = q_start.copy()
+    q_pred[clm._passive_idx] -= step
+    res, err = _evaluate(clm, closures, q_pred)
+    err_lin = _inf_norm(res_lin)
+    return (q_pred, res, err, err_lin) if err < err_lin else None
 
 
 def _newton_closure(
-    clm: ClosedLoopModel, q: np.ndarray, tol: float, max_iter: int
+    clm: ClosedLoopModel, guess: np.ndarray, actuators: np.ndarray, tol: float, max_iter: int
 ) -> tuple[np.ndarray, float, int, float, float]:
-    """Newton on the passive coordinates (actuated ones held), with chord steps and backtracking.
+    """Close the loops from ``guess`` with its actuated coordinates moved to ``actuators``.
 
-    The Jacobian is re-evaluated only when the residual stops contracting fast: a chord step
-    (reusing the LU factors) costs a forward-kinematics pass instead of a Jacobian.
+    Newton on the passive coordinates, with chord steps and backtracking. A move of the
+    actuators starts with the first-order predictor from the guess's linearisation (cached when
+    the guess is the last solution: a warm start along a trajectory then needs no Jacobian);
+    when the predictor falls short, with new factors at the guess, then Newton from the moved
+    actuators. The Jacobian is re-evaluated only when the residual stops contracting fast: a
+    chord step (reusing the LU factors) costs a forward-kinematics pass instead of a Jacobian.
 
-    Returns (q, residual inf-norm, iterations, det sign at the start, det sign at the end).
+    Leaves clm.data's frames at the returned q. Returns (q, residual inf-norm, iterations,
+    det sign at the guess, det sign of the last factors).
     """
-    pas = clm.passive_idx
-    q = q.copy()
-    res, jac = _residual_and_jacobian(clm, q)
-    if not clm.closures:
+    act = clm._actuated_idx
+    q = guess.copy()
+    q[act] = actuators
+    if not clm.closures:  # a serial or tree robot: nothing to close
+        pin.framesForwardKinematics(clm.model, clm.data, q)
         return q, 0.0, 0, 1.0, 1.0
-    err = np.abs(res).max()
-    lu, piv, step, _ = dgesv(jac[:, pas], -res)
-    sign0 = sign = _lu_det_sign(lu, piv)
-    it = 0
+    closures = _scratch(clm).closures
+    lin, at_q = _linearization(clm, guess)
+    sign0 = lin.sign
+    da = actuators - guess[act]
+    it, fast = 0, True  # fast: the factors fit q (chord steps)
+    if not da.any():
+        res = lin.res
+        err = _inf_norm(res)
+    else:
+        pred = _predict(clm, closures, q, lin, da)
+        if pred is None and not at_q:  # the cached factors were too old: new ones at the guess
+            lin = _linearize(clm, guess)
+            sign0 = lin.sign
+            pred = _predict(clm, closures, q, lin, da)
+        if pred is None:  # plain Newton from the moved actuators
+            lin = _linearize(clm, q)
+            res, err = lin.res, _inf_norm(lin.res)
+        else:
+            q, res, err, err_lin = pred
+            it, fast = 1, err < _CHORD_CONTRACTION * err_lin
+        at_q = True
+    pas = clm._passive_idx
     while err > tol and it < max_iter:
+        if not fast:
+            lin = _linearize(clm, q)
+            res = lin.res
         it += 1
-        norm = np.abs(step).max()
-        if not np.isfinite(norm):
+        step = lin.solve(res)
+        if not _step_size_ok(step):
             break
-        if norm > _MAX_NEWTON_STEP:
-            step *= _MAX_NEWTON_STEP / norm
         for _ in range(30):  # backtracking line search on the inf-norm of the residual
             q_new = q.copy()
-            q_new[pas] += step
-            pin.framesForwardKinematics(clm.model, clm.data, q_new)
-            res_new = _residual(clm)
-            err_new = np.abs(res_new).max()
+            q_new[pas] -= step
+            res_new, err_new = _evaluate(clm, closures, q_new)
             if err_new < err:
                 break
             step *= 0.5
         else:
             break
-        q, res, err_prev, err = q_new, res_new, err, err_new
-        if err <= tol:
-            break
-        if err < 0.1 * err_prev:  # fast contraction: chord step with the old factors
-            step, _ = dgetrs(lu, piv, -res)
-        else:
-            res, jac = _residual_and_jacobian(clm, q)
-            lu, piv, step, _ = dgesv(jac[:, pas], -res)
-            sign = _lu_det_sign(lu, piv)
-    return q, float(err), it, sign0, sign
+        fast = err_new < _CHORD_CONTRACTION * err
+        q, res, err, at_q = q_new, res_new, err_new, True
+    if not at_q:  # a cached linearisation had the loops closed already: nothing evaluated at q
+        pin.framesForwardKinematics(clm.model, clm.data, q)
+    if err <= tol:  # for a warm start from this solution, if the factors still fit it
+        _scratch(clm).last = lin.at(q, res) if fast else None
+    return q, float(err), it, sign0, lin.sign
 
 
 def solve_closure(
@@ -234,11 +440,11 @@ def solve_closure(
     Raises:
         ConvergenceError: the residual stays above ``tol``.
     """
-    q0 = check_configuration(clm, q_guess)
-    q, err, it, _, _ = _newton_closure(clm, q0, tol, max_iter)
+    q0 = _configuration(clm, q_guess)
+    q, err, it, _, _ = _newton_closure(clm, q0, q0[clm._actuated_idx], tol, max_iter)
     if err > tol:
         raise ConvergenceError("loop closure", err, it, tol)
-    return ForwardKinematics(q, pin.SE3(clm.data.oMf[clm.measured_frame_id]), err, it)
+    return ForwardKinematics(q, pin.SE3(_scratch(clm).measured), err, it)
 
 
 def solve_forward_kinematics(
@@ -254,7 +460,7 @@ def solve_forward_kinematics(
 
     With ``q_guess`` the solve is warm-started from it (one Newton solve; if that fails, a
     continuation from it). Without, it continues from home in actuator steps of at most
-    ``max_step``, with a first-order predictor at each step.
+    ``max_step``. Each solve starts with a first-order predictor along the closure.
 
     Args:
         clm: the model.
@@ -272,28 +478,22 @@ def solve_forward_kinematics(
         ConvergenceError: the loops could not be closed to ``tol``.
         AssemblyModeError: the solution left the start's assembly mode.
     """
-    target = clm.check_actuators(actuators)
-    act = clm.actuated_idx
+    target = _actuators(clm, actuators)
     iterations = 0
     if q_guess is not None:
-        start = check_configuration(clm, q_guess)
-        q = start.copy()
-        q[act] = target
-        # det sign at the warm start (actuators moved) stands for the guess's: both are within
-        # one small step of each other, far from a singularity in a well-conditioned workspace
-        q_sol, err, iterations, sign0, sign = _newton_closure(clm, q, tol, 30)
+        start = _configuration(clm, q_guess)
+        q_sol, err, iterations, sign0, sign = _newton_closure(clm, start, target, tol, 30)
         if err <= tol:
             return _finish(clm, q_sol, err, iterations, sign0, sign, check_assembly_mode)
     else:
         start = clm.q_home
-    q = start.copy()
-    a_start = start[act]
+    q = start
+    a_start = start[clm._actuated_idx]
     n_steps = max(1, math.ceil(np.max(np.abs(target - a_start)) / max_step))
     err, sign0 = 0.0, None
     for k in range(1, n_steps + 1):
         a_k = a_start + (target - a_start) * (k / n_steps)
-        q = _predict(clm, q, a_k)
-        q, err, it, s0, sign = _newton_closure(clm, q, tol, 30)
+        q, err, it, s0, sign = _newton_closure(clm, q, a_k, tol, 30)
         sign0 = s0 if sign0 is None else sign0
         iterations += it
         if err > tol:
@@ -310,22 +510,7 @@ def solve_forward_kinematics(
 def _finish(clm, q, err, iterations, sign0, sign, check) -> ForwardKinematics:
     if check and sign0 != sign:
         raise AssemblyModeError(sign0, sign)
-    oMp = pin.SE3(clm.data.oMf[clm.measured_frame_id])
-    return ForwardKinematics(q, oMp, float(err), iterations)
-
-
-def _predict(clm: ClosedLoopModel, q: np.ndarray, actuators: np.ndarray) -> np.ndarray:
-    """First-order predictor: move the actuators and the passive joints along the closure."""
-    act, pas = clm.actuated_idx, clm.passive_idx
-    jac = _residual_and_jacobian(clm, q)[1]
-    da = actuators - q[act]
-    q_new = q.copy()
-    q_new[act] = actuators
-    try:
-        q_new[pas] -= np.linalg.solve(jac[:, pas], jac[:, act] @ da)
-    except np.linalg.LinAlgError:
-        pass  # singular start: Newton from the unpredicted point
-    return q_new
+    return ForwardKinematics(q, pin.SE3(_scratch(clm).measured), err, iterations)
 
 
 def pose_components(oMplatform: pin.SE3) -> np.ndarray:
@@ -358,14 +543,32 @@ def _task_indices(task: tuple[str, ...], n_act: int) -> list[int]:
     return [POSE_COMPONENTS.index(c) for c in task]
 
 
-def _task_residual_and_jacobian(clm, q, idx):
-    """Closure plus task residual and Jacobian at q (frames already updated by the call)."""
+#: Continuation step of inverse kinematics per pose component (x, y, z [m], rx, ry, rz [rad]):
+#: 5 mm / 10 mrad per step keeps Newton in its basin on this mechanism.
+_IK_STEP = np.array([0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
+
+
+def _task_residual(clm, closures, idx, goal, q) -> tuple[np.ndarray, float]:
+    """Closure then task residuals at q (one forward-kinematics pass) and their inf-norm."""
+    pin.framesForwardKinematics(clm.model, clm.data, q)
+    n = 6 * len(closures)
+    res = _log6_residual(closures, extra=len(idx))
+    res[n:] = pose_components(_scratch(clm).measured)[idx] - goal
+    return res, _inf_norm(res)
+
+
+def _task_linearize(clm, idx, goal, q):
+    """Residual (closure then task rows), its inf-norm, the square Jacobian and its LU factors
+    (``dgetrf`` of the transpose, as in :func:`_linearize`; None when exactly singular) at q."""
     res_c, jac_c = _residual_and_jacobian(clm, q)
-    oMp = clm.data.oMf[clm.measured_frame_id]
+    oMp = _scratch(clm).measured
     Jm = pin.getFrameJacobian(clm.model, clm.data, clm.measured_frame_id, LOCAL)
     # d(position)/dv = R Jv ; d(log3 R)/dv = Jlog3(R) Jw (right perturbation)
     jac_pose = np.vstack([oMp.rotation @ Jm[:3], pin.Jlog3(oMp.rotation) @ Jm[3:]])
-    return res_c, jac_c, pose_components(oMp)[idx], jac_pose[idx]
+    res = np.concatenate([res_c, pose_components(oMp)[idx] - goal])
+    jac = np.vstack([jac_c, jac_pose[idx]])
+    lu, piv, info = dgetrf(jac.T)
+    return res, _inf_norm(res), jac, (None if info > 0 else (lu, piv))
 
 
 def solve_inverse_kinematics(
@@ -404,19 +607,17 @@ def solve_inverse_kinematics(
     task = default_task(clm) if task is None else tuple(task)
     idx = _task_indices(task, len(clm.actuated_joints))
     goal = np.asarray(target, dtype=float).reshape(-1)
-    if goal.shape != (len(idx),) or not np.all(np.isfinite(goal)):
+    if goal.shape != (len(idx),) or not _all_finite(goal):
         raise InvalidValueError("target", goal.tolist(), f"{len(idx)} finite values for {task}")
-    q = clm.q_home.copy() if q_guess is None else check_configuration(clm, q_guess).copy()
+    q = clm.q_home.copy() if q_guess is None else _configuration(clm, q_guess).copy()
     pin.framesForwardKinematics(clm.model, clm.data, q)
-    start = pose_components(clm.data.oMf[clm.measured_frame_id])[idx]
-    # continuation: 5 mm / 10 mrad per step keeps Newton in its basin on this mechanism
-    scale = np.array([0.005 if POSE_COMPONENTS[i] in "xyz" else 0.01 for i in idx])
-    n_steps = max(1, math.ceil(np.max(np.abs(goal - start) / scale)))
+    start = pose_components(_scratch(clm).measured)[idx]
+    n_steps = max(1, math.ceil(_inf_norm((goal - start) / _IK_STEP[idx])))
     iterations = 0
     err = np.inf
     for k in range(1, n_steps + 1):
-        goal_k = start + (goal - start) * (k / n_steps)
         final = k == n_steps
+        goal_k = goal if final else start + (goal - start) * (k / n_steps)
         q, err, it = _newton_task(clm, q, idx, goal_k, tol if final else 1e-9, max_iter)
         iterations += it
         if not np.isfinite(err) or (err > (tol if final else 1e-9)):
@@ -428,40 +629,53 @@ def solve_inverse_kinematics(
                 hint=f"target {dict(zip(task, goal.tolist(), strict=True))} looks unreachable "
                 f"(stopped at step {k}/{n_steps})",
             )
-    actuators = q[clm.actuated_idx]
-    clm.check_actuators(actuators)
-    oMp = pin.SE3(clm.data.oMf[clm.measured_frame_id])
+    actuators = _actuators(clm, q[clm._actuated_idx])
+    oMp = pin.SE3(_scratch(clm).measured)
     return InverseKinematics(actuators, q, oMp, tuple(task), goal, float(err), iterations)
 
 
 def _newton_task(clm, q, idx, goal, tol, max_iter):
-    def evaluate(qq):
-        res_c, jac_c, val, jac_t = _task_residual_and_jacobian(clm, qq, idx)
-        return np.concatenate([res_c, val - goal]), np.vstack([jac_c, jac_t])
+    """Levenberg-Marquardt on closure plus task equations (a square system, all coordinates).
 
-    res, jac = evaluate(q)
-    err = np.max(np.abs(res))
-    lam = 0.0
-    it = 0
+    Undamped steps solve with the LU factors (least squares when exactly singular) and, as in
+    :func:`_newton_closure`, reuse them while the residual contracts fast (chord steps: a
+    forward-kinematics pass instead of a Jacobian); a failed chord step is retried with the
+    Jacobian at q before any damping. Leaves clm.data's frames at the returned q.
+    """
+    closures = _scratch(clm).closures
+    res, err, jac, lu = _task_linearize(clm, idx, goal, q)
+    lam, it, fresh, at_q = 0.0, 0, True, True  # fresh: jac and lu are at q
     while err > tol and it < max_iter:
         it += 1
-        if lam == 0.0:
-            step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+        if lam > 0.0:
+            step = np.linalg.solve(jac.T @ jac + lam * np.eye(jac.shape[1]), jac.T @ res)
+        elif lu is None:
+            step = np.linalg.lstsq(jac, res, rcond=None)[0]  # the minimum-norm step
         else:
-            step = np.linalg.solve(jac.T @ jac + lam * np.eye(jac.shape[1]), -jac.T @ res)
-        norm = np.max(np.abs(step))
+            step = dgetrs(*lu, res, trans=1)[0]
+        norm = _inf_norm(step)
         if norm > 0.2:
             step *= 0.2 / norm
-        res_new, jac_new = evaluate(q + step)
-        err_new = np.max(np.abs(res_new))
+        q_new = q - step  # the Newton step of a residual res is -J^-1 res
+        res_new, err_new = _task_residual(clm, closures, idx, goal, q_new)
+        at_q = False
         if err_new < err:
-            q, res, jac, err = q + step, res_new, jac_new, err_new
+            fast = err_new < _CHORD_CONTRACTION * err
+            q, res, err, at_q = q_new, res_new, err_new, True
             lam = 0.0 if lam < 1e-8 else lam / 10
+            fresh = False
+            if err > tol and (lam > 0.0 or not fast):
+                res, err, jac, lu = _task_linearize(clm, idx, goal, q)
+                fresh = True
+        elif not fresh:  # a chord step failed: first a Newton step with the Jacobian at q
+            res, err, jac, lu = _task_linearize(clm, idx, goal, q)
+            fresh = at_q = True
         else:
             lam = max(1e-6, 10 * lam)
             if lam > 1e6:
                 break
-    evaluate(q)  # leave clm.data at q
+    if not at_q:  # the last evaluation was a rejected trial
+        pin.framesForwardKinematics(clm.model, clm.data, q)
     return q, err, it
 
 
@@ -486,10 +700,10 @@ def platform_jacobian(
     frames = {"local": LOCAL, "world": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED}
     if reference not in frames:
         raise InvalidValueError("reference", reference, "'local' or 'world'")
-    q = check_configuration(clm, q)
+    q = _configuration(clm, q)
     jac_c = _residual_and_jacobian(clm, q)[1]
     Jm = pin.getFrameJacobian(clm.model, clm.data, clm.measured_frame_id, frames[reference])
-    act, pas = clm.actuated_idx, clm.passive_idx
+    act, pas = clm._actuated_idx, clm._passive_idx
     if not clm.closures:
         return Jm[:, act]
     dqp_dqa = -np.linalg.solve(jac_c[:, pas], jac_c[:, act])
@@ -506,17 +720,17 @@ def conditioning(
     """
     task = default_task(clm) if task is None else tuple(task)
     idx = _task_indices(task, len(clm.actuated_joints))
-    q = check_configuration(clm, q)
+    q = _configuration(clm, q)
     jac_c = _residual_and_jacobian(clm, q)[1]
     if clm.closures:
-        sv = np.linalg.svd(jac_c[:, clm.passive_idx], compute_uv=False)
+        sv = np.linalg.svd(jac_c[:, clm._passive_idx], compute_uv=False)
         closure_cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
     else:
         sv = np.array([math.inf])
         closure_cond = 1.0
     try:
         J = platform_jacobian(clm, q, reference="local")
-        oMp = clm.data.oMf[clm.measured_frame_id]
+        oMp = _scratch(clm).measured
         jac_pose = np.vstack([oMp.rotation @ J[:3], pin.Jlog3(oMp.rotation) @ J[3:]])
         st = np.linalg.svd(jac_pose[idx], compute_uv=False)
         task_cond = float(st[0] / st[-1]) if st[-1] > 0 else math.inf

@@ -533,7 +533,8 @@ def test_calibrate_degenerate_pose_data(clm, one_pose_30_times, registration):
     """30 noisy copies of one pose: the device frame is fixed by one pose, the robot is not."""
     sim = one_pose_30_times
     dMb = None if registration == "registered" else sim.device_M_base
-    name = r"(limb[123]_(p|r[1-4])|platform\w*)\.[vw][xyz]"
+    # the unseen directions are a basis of a null space: any unknown may lead them, the device's too
+    name = r"(limb[123]_(p|r[1-4])|platform\w*|device)\.[vw][xyz]"
     with pytest.raises(
         IdentifiabilityError,
         match=rf"identify only 6 of 60 parameter directions; unseen directions: "

@@ -680,3 +680,45 @@ def test_serial_arm_forward_and_inverse_kinematics_without_closures():
     # Newton on 6 pose equations from 0.05 rad away converges to rounding level
     assert np.allclose(ik.actuators, q, atol=1e-9)
     assert pp.platform_jacobian(ur5, q).shape == (6, 6)
+
+
+# --------------------------------------------------------------------------------------------
+# The solver keeps the last factorisation on the model: it must never change a result
+# --------------------------------------------------------------------------------------------
+def test_cached_warm_start_agrees_with_a_fresh_model(clm):
+    """A walk of warm starts (cache hits) gives the configurations of fresh, uncached solves."""
+    fresh = pp.load_model()
+    rng = np.random.default_rng(31)
+    q = clm.q_home.copy()
+    for _ in range(40):
+        a = np.clip(q[clm.actuated_idx] + rng.normal(0, 1e-3, 3), -0.09, 0.09)
+        warm = pp.solve_forward_kinematics(clm, a, q)
+        cold = pp.solve_forward_kinematics(fresh, a, q.copy())
+        # both close to 1e-12; the assembled configuration is unique near q
+        assert np.max(np.abs(warm.q - cold.q)) <= 1e-10
+        q = warm.q
+
+
+def test_guess_modified_in_place_after_a_solve_is_not_mistaken_for_the_cached_one(clm):
+    """The cache is keyed on the values of q: editing the returned array must not reuse it."""
+    fk = pp.solve_forward_kinematics(clm, np.array([0.01, 0.02, -0.01]))
+    guess = fk.q  # the array whose factors are cached
+    guess[clm.passive_idx] += 0.05  # the same object, other values
+    target = np.array([0.012, 0.018, -0.008])
+    warm = pp.solve_forward_kinematics(clm, target, guess)
+    reference = pp.solve_forward_kinematics(pp.load_model(), target)
+    assert np.max(np.abs(pp.closure_residual(clm, warm.q))) <= 1e-12
+    assert np.max(np.abs(warm.q - reference.q)) <= 1e-10  # same assembly mode, same solution
+
+
+def test_copied_model_solves_like_the_original(clm):
+    import copy
+
+    twin = copy.deepcopy(clm)
+    a = np.array([0.03, -0.02, 0.01])
+    assert (
+        np.max(
+            np.abs(pp.solve_forward_kinematics(twin, a).q - pp.solve_forward_kinematics(clm, a).q)
+        )
+        <= 1e-12
+    )
