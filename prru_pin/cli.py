@@ -31,7 +31,7 @@ from .kinematics import (
     solve_forward_kinematics,
     solve_inverse_kinematics,
 )
-from .model import ClosedLoopModel, load_model
+from .model import ClosedLoopModel, load_model, locate_urdf
 
 
 def _pose_json(oMp: pin.SE3) -> dict:
@@ -48,7 +48,12 @@ def _emit(args, payload: dict, text: str) -> None:
 
 
 def _load(args) -> ClosedLoopModel:
-    return load_model(args.urdf)
+    if args.params is None:
+        return load_model(args.urdf)
+    xacro_path = args.urdf or locate_urdf("prru.urdf.xacro")
+    if not str(xacro_path).endswith(".xacro"):
+        raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
+    return load_model(xacro_path, xacro_args={"params": str(Path(args.params).resolve())})
 
 
 def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
@@ -190,7 +195,7 @@ def identifiability_payload(
     removed_by_block: dict[str, list] = {}
     for r in minimal.removed:
         removed_by_block.setdefault(r.name.split(".")[0], []).append(
-            {"name": r.name, "step": r.step, "reason": r.reason}
+            {"name": r.name, "step": r.step, "joint": r.joint, "reason": r.reason}
         )
     kept_by_block: dict[str, list] = {}
     for n in minimal.names:
@@ -231,19 +236,28 @@ def cmd_identifiability(args) -> int:
     payload = identifiability_payload(clm, args.measure, args.poses, args.seed, args.reflector)
     rows = []
     for b in payload["blocks"]:
-        kept = ", ".join(n.split(".")[1] for n in b["kept"]) or "-"
-        removed = (
-            "; ".join(
-                f"{r['name'].split('.')[1]} (step {r['step']}: {r['reason']})" for r in b["removed"]
+        comp = [(r["name"].split(".")[1], r) for r in b["removed"]]
+        rows.append(
+            (
+                b["block"],
+                b["kind"],
+                ", ".join(n.split(".")[1] for n in b["kept"]) or "-",
+                ", ".join(c for c, r in comp if r["step"] == 1) or "-",
+                ", ".join(f"{c} ({r['joint']})" for c, r in comp if r["step"] == 2) or "-",
             )
-            or "-"
         )
-        rows.append((b["block"], b["kind"], kept, removed))
+    header = (
+        "block",
+        "kind",
+        "kept",
+        "removed, step 1 (commutes with the joint's twist)",
+        "removed, step 2 (absorbs the zero offset of passive joint)",
+    )
     sv = payload["singular_values"]
     k = payload["identifiable_numeric"]
     text = "\n".join(
         [
-            _table(rows, ("block", "kind", "kept", "removed (why)")),
+            _table(rows, header),
             "",
             f"measure: {payload['measure']}, {payload['poses']} workspace poses",
             f"parameters (complete model): {payload['parameters_full']}",
@@ -453,6 +467,12 @@ def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument(
         "--urdf", default=None, help="URDF or xacro of the robot (default: the shipped 3-PRRU)"
+    )
+    common.add_argument(
+        "--params",
+        default=None,
+        metavar="YAML",
+        help="geometry parameters for the xacro (default: the shipped prru_params.yaml)",
     )
     common.add_argument("--json", action="store_true", help="machine-readable output")
     refl = argparse.ArgumentParser(add_help=False)

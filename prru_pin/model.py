@@ -237,7 +237,7 @@ def _read_source(urdf: str | Path | None, xacro_args: dict[str, str] | None) -> 
         try:
             doc = xacro.process_file(str(path), mappings=dict(xacro_args or {}))
         except Exception as exc:  # xacro raises many types (XacroException, YAML, XML, OSError)
-            raise UrdfError(str(path), f"xacro failed: {exc}") from exc
+            raise UrdfError(str(path), "xacro failed: " + " ".join(str(exc).split())) from exc
         return str(path), doc.toprettyxml(indent="  ")
     return str(path), path.read_text()
 

@@ -221,6 +221,7 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
     # 6. identification Jacobian (analytic, 108 parameters) and its naive finite difference
     times, jacs = time_calls(lambda qk: pp.identification_jacobian(em, clm, qk), list(ws.q))
     add("id_jacobian", times, f"{em.n} parameters, per pose")
+    analytic_median = float(np.median(times))
     n_fd = max(2, repeat)
     fd_in = list(zip(ws.actuators[: n_fd + 1], ws.q[: n_fd + 1], strict=True))
     times, fds = time_calls(lambda p: fd_identification_jacobian(em, p[0], p[1]), fd_in, warmup=1)
@@ -228,7 +229,8 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
     add(
         "id_jacobian_fd",
         times[1:],
-        f"central FD, 2x{em.n} apply+FK; max |FD-analytic| {dev:.1e}",
+        f"central FD, 2x{em.n} apply+FK: {np.median(times[1:]) / analytic_median:.0f}x the "
+        f"analytic one; max |FD-analytic| {dev:.1e}",
         max_deviation=float(dev),
     )
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -245,15 +246,18 @@ def test_identifiability_json(capsys, measure, expected):
 def test_identifiability_table(capsys, clm):
     rc, out, err = run(capsys, "identifiability", "--poses", "50")
     assert rc == 0, err
-    header = out.splitlines()[0].split()
-    assert header[:3] == ["block", "kind", "kept"]
-    assert "removed" in header
-    rows = {line.split()[0]: line for line in out.splitlines()[2:] if line.strip()}
-    # every joint has a row saying what is kept and what is removed, and why
+    lines = out.splitlines()
+    assert lines[0].split()[:3] == ["block", "kind", "kept"]
+    assert "step 1 (commutes with the joint's twist)" in lines[0]
+    assert "step 2 (absorbs the zero offset of passive joint)" in lines[0]
+    rows = {line.split()[0]: line for line in lines[2:] if line.strip()}
+    # every joint has a row; R1's axis is its local y: step 1 removes exactly vy and wy
     for joint in (*clm.actuated_joints, *clm.passive_joints):
         assert joint in rows
-        assert "commutes with the joint twist" in rows[joint]
-    assert "step 1" in out and "step 2" in out
+    assert re.search(r"limb1_r1\s+revolute\s+vx, vz, wx, wz\s+vy, wy\s+-", rows["limb1_r1"])
+    assert re.search(r"limb2_p\s+prismatic\s+wx, wy\s+vz, wz, vy, vx\s+-", rows["limb2_p"])
+    # step 2 attributes each removal to its passive joint: R2's offset goes to R2's placement vx
+    assert rows["limb1_r2"].rstrip().endswith("vx (limb1_r2)")
     assert "formula 4r+2p+6 = 60" in out
     assert "numeric rank 60" in out
 
@@ -623,3 +627,22 @@ def test_negative_numbers_are_values_not_options(capsys, value):
     """The JSON output writes values such as -2.4e-10 (repr); they must read back as numbers."""
     d = run_json(capsys, "fk", value, "0", "0")
     assert d["actuators"] == [float(value), 0.0, 0.0]
+
+
+def test_params_option_changes_the_geometry_without_python(capsys, tmp_path):
+    """--params feeds a YAML to the shipped xacro: a wider rail circle moves the rails."""
+    yaml_text = pp.locate_urdf("prru_params.yaml").read_text()
+    mine = tmp_path / "wide.yaml"
+    mine.write_text(yaml_text.replace("rail_radius: 0.30", "rail_radius: 0.35"))
+    wide = run_json(capsys, "info", "--params", mine)
+    assert wide["nq"] == 15
+    clm_wide = pp.load_model(pp.locate_urdf("prru.urdf.xacro"), xacro_args={"params": str(mine)})
+    rail = clm_wide.model.jointPlacements[clm_wide.model.getJointId("limb1_p")].translation
+    assert abs(np.hypot(rail[0], rail[1]) - 0.35) <= 1e-12  # the YAML value, exactly
+
+
+def test_params_with_a_plain_urdf_is_refused(capsys, tmp_path):
+    rc, _, err = run(
+        capsys, "info", "--urdf", pp.locate_urdf("prru.urdf"), "--params", tmp_path / "x.yaml"
+    )
+    assert rc == 2 and "--params" in err and len(err.strip().splitlines()) == 1
