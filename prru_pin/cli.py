@@ -221,6 +221,7 @@ def identifiability_payload(
         "singular_value_gap_decades": st.gap_decades,
         "null_space_angle_rad": st.null_space_angle,
         "minimal_rank": st.minimal_rank,
+        "lost_directions": list(st.lost_directions),
         "minimal_condition_number": st.minimal_condition,
         "minimal_condition_scaling": "columns of the stacked minimal Jacobian scaled to unit norm",
         "revolute": st.revolute,
@@ -270,6 +271,7 @@ def cmd_identifiability(args) -> int:
             f"minimal model: rank {payload['minimal_rank']} of {len(payload['minimal_parameters'])}, "
             f"condition number {payload['minimal_condition_number']:.3e} (unit-norm columns)",
         ]
+        + [f"  unseen by these poses: {d}" for d in payload["lost_directions"]]
     )
     _emit(args, payload, text)
     return 0

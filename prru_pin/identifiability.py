@@ -239,6 +239,9 @@ class RankStudy:
             spaces (inf when their dimensions differ);
         minimal_rank: rank of the stacked minimal Jacobian (full when equal to n_min);
         minimal_condition: its condition number after scaling each column to unit norm.
+        revolute, prismatic: joint counts of the formula.
+        lost_directions: when the poses (or a special architecture) see fewer than the minimal
+            set, the unseen combinations of minimal parameters, dominant terms first.
     """
 
     n_full: int
@@ -252,6 +255,7 @@ class RankStudy:
     minimal_condition: float
     revolute: int
     prismatic: int
+    lost_directions: tuple[str, ...] = ()
 
 
 def _rank(sv: np.ndarray) -> int:
@@ -294,7 +298,11 @@ def rank_study(
         angle = np.inf
     Jm = J[:, minimal.indices]
     Jm_scaled = Jm / np.linalg.norm(Jm, axis=0)
-    svm = np.linalg.svd(Jm_scaled, compute_uv=False)
+    _, svm, Vtm = np.linalg.svd(Jm_scaled, full_matrices=True)
+    svm_full = np.zeros(minimal.n)
+    svm_full[: len(svm)] = svm
+    minimal_rank = _rank(svm_full)
+    lost = tuple(_describe(v, minimal.names) for v in Vtm[minimal_rank:])
     formula, r, p = formula_count(em)
     return RankStudy(
         n_full=em.n,
@@ -304,8 +312,9 @@ def rank_study(
         singular_values=sv_full,
         gap_decades=gap,
         null_space_angle=angle,
-        minimal_rank=_rank(svm),
-        minimal_condition=float(svm[0] / svm[-1]),
+        minimal_rank=minimal_rank,
+        minimal_condition=float(svm_full[0] / svm_full[-1]) if svm_full[-1] > 0 else np.inf,
+        lost_directions=lost,
         revolute=r,
         prismatic=p,
     )
@@ -334,11 +343,13 @@ def check_identifiable(jacobian: np.ndarray, names: tuple[str, ...]) -> None:
     rank = _rank(sv_full) if sv_full[0] > 0 else 0
     if rank == n:
         return
-    directions = []
-    for v in Vt[rank:]:
-        top = np.argsort(-np.abs(v))[:3]
-        directions.append(" ".join(f"{v[i]:+.2f} {names[i]}" for i in top if abs(v[i]) > 0.05))
-    raise IdentifiabilityError(rank, n, directions)
+    raise IdentifiabilityError(rank, n, [_describe(v, names) for v in Vt[rank:]])
+
+
+def _describe(v: np.ndarray, names: tuple[str, ...]) -> str:
+    """A unit direction in parameter space by its (up to 3) dominant terms."""
+    top = np.argsort(-np.abs(v))[:3]
+    return " ".join(f"{v[i]:+.2f} {names[i]}" for i in top if abs(v[i]) > 0.05)
 
 
 __all__ = [

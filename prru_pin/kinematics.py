@@ -781,8 +781,8 @@ def sample_workspace(
         The samples.
 
     Raises:
-        InvalidValueError: ``n`` < 1.
-        ConvergenceError: fewer than ``n`` good samples after ``20 n`` draws.
+        InvalidValueError: ``n`` < 1, or fewer than ``n`` good samples after ``20 n`` draws
+            (the message names the box).
     """
     if int(n) < 1:
         raise InvalidValueError("n", n, "an integer >= 1")
@@ -799,8 +799,11 @@ def sample_workspace(
     while len(qs) < n:
         draws += 1
         if draws > 20 * n:
-            raise ConvergenceError(
-                "workspace sampling", len(qs), draws, n, hint="too few assembled samples in the box"
+            raise InvalidValueError(
+                "workspace box",
+                f"half_range={half_range}, max_condition={max_condition}",
+                f"a box where assembled configurations exist: only {len(qs)} of {n} found in "
+                f"{draws - 1} draws (FK failed or the closure Jacobian was worse conditioned)",
             )
         a = rng.uniform(lo, hi)
         try:

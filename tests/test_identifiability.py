@@ -589,3 +589,15 @@ def test_serial_ur5_has_4r_plus_6_identifiable_parameters(ur5):
     # no closure solve between parameters and the tool frame: null singular values at rounding
     assert study.gap_decades >= 10
     assert study.null_space_angle <= 1e-9
+
+
+def test_rank_study_names_the_directions_too_few_poses_cannot_see(clm, workspace):
+    """5 poses give 30 rows for 60 minimal parameters: at least 30 combinations stay unseen."""
+    em = pp.build_error_model(clm)
+    study = pp.rank_study(em, workspace.q[:5])
+    assert study.numeric_rank <= 30 and study.minimal_rank <= 30
+    assert len(study.lost_directions) == 60 - study.minimal_rank
+    # each is written as its dominant minimal parameters, e.g. "+0.71 limb1_r1.vx -0.70 ..."
+    assert all(re.match(r"[+-]\d\.\d\d \w+\.\w+", d) for d in study.lost_directions)
+    full = pp.rank_study(em, workspace.q)
+    assert full.lost_directions == ()

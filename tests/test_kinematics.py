@@ -722,3 +722,11 @@ def test_copied_model_solves_like_the_original(clm):
         )
         <= 1e-12
     )
+
+
+def test_sample_workspace_names_a_box_without_good_configurations(clm):
+    # the closure condition number is >= 17 everywhere: a limit of 2 rejects every draw
+    with pytest.raises(
+        pp.InvalidValueError, match=r"workspace box .*only 0 of 3 found in 60 draws"
+    ):
+        pp.sample_workspace(clm, 3, seed=0, max_condition=2.0)
