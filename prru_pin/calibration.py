@@ -23,14 +23,15 @@ import numpy as np
 import pinocchio as pin
 import scipy.optimize
 
-from .error_model import ErrorModel, _chain_exp, build_error_model, identification_jacobian
-from .exceptions import InvalidValueError, MeasurementError, PrruError
+from .error_model import ErrorModel, build_error_model, chain_exp, identification_jacobian
+from .exceptions import InvalidValueError, MeasurementError
 from .identifiability import (
     MinimalParameters,
     RemovedParameter,
-    _carried_blocks,
+    base_frame_directions,
     check_identifiable,
     minimal_parameters,
+    remove_directions,
 )
 from .io import Measurements
 from .kinematics import (
@@ -96,48 +97,16 @@ def calibration_parameters(em: ErrorModel) -> CalibrationParameters:
     derivation.
     """
     minimal = minimal_parameters(em)
-    N = minimal.null_space
-    kept = list(minimal.indices)
-    carried = _carried_blocks(em, 0)
+    indices, removed = remove_directions(
+        minimal, base_frame_directions(em), "{label}: absorbed by the device registration"
+    )
     names = em.names
-    removed: list[RemovedParameter] = []
-    # complement coordinates of the null space: rows where N is pivoted (the removed parameters)
-    removed_rows = np.array(sorted(set(range(em.n)) - set(kept)))
-    reduced = []
-    for k in range(6):
-        c = np.zeros(6)
-        c[k] = 1.0
-        v = np.zeros(em.n)
-        for sl, mapping in carried:
-            v[sl] += mapping @ c
-        # represent v modulo span(N): zero on the removed rows
-        alpha = np.linalg.lstsq(N[removed_rows], v[removed_rows], rcond=None)[0]
-        r = v - N @ alpha
-        for idx_prev, prev in reduced:
-            r -= prev * (r[idx_prev] / prev[idx_prev])
-        mask = np.zeros(em.n, dtype=bool)
-        mask[kept] = True
-        r_kept = np.where(mask, r, 0.0)
-        idx = int(np.argmax(np.abs(r_kept)))
-        if abs(r_kept[idx]) < 1e-9:
-            raise PrruError(f"base-frame direction {_TWIST[k]} is already unidentifiable")
-        reduced.append((idx, r))
-        kept.remove(idx)
-        removed.append(
-            RemovedParameter(
-                names[idx],
-                "base",
-                3,
-                f"base-frame {_TWIST[k]}: absorbed by the device registration",
-            )
-        )
-    indices = np.array(sorted(kept))
     dev_names = tuple(f"{DEVICE_BLOCK}.{c}" for c in _TWIST)
     return CalibrationParameters(
         em=em,
         minimal=minimal,
         indices=indices,
-        removed_base=tuple(removed),
+        removed_base=removed,
         names=tuple(names[i] for i in indices) + dev_names,
         units=tuple(em.units[i] for i in indices) + ("m",) * 3 + ("rad",) * 3,
     )
@@ -401,7 +370,7 @@ class _Problem:
         self.n_jacobians += 1
         clm, full, xi, _, parts = self._evaluate(x)
         # d(placement)/d(params) at params != 0: one block-diagonal Jexp6 product for all poses
-        J_all = _chain_exp(
+        J_all = chain_exp(
             self.em,
             full,
             np.vstack([identification_jacobian(self.em, clm, fk.q) for fk, _, _ in parts]),

@@ -36,7 +36,7 @@ from .kinematics import (
     CLOSURE_TOL,
     LOCAL,
     ForwardKinematics,
-    _residual_and_jacobian,
+    linearize_closure,
     solve_closure,
     solve_forward_kinematics,
 )
@@ -216,8 +216,21 @@ def build_error_model(
     return ErrorModel(clm, measure, refl, tuple(blocks))
 
 
-def _chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.ndarray:
-    """Right-multiply Jacobian columns by Jexp6 of each 6-block (derivative at params != 0)."""
+def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.ndarray:
+    """Derivative with respect to the parameters themselves at ``params != 0``.
+
+    Pinocchio's regressors give derivatives with respect to a local twist at the current
+    placement ``M exp(d)``; ``exp(d + e) = exp(d) exp(Jexp6(d) e)`` turns them into derivatives
+    with respect to ``d``: each 6-column block is right-multiplied by ``Jexp6(d)``.
+
+    Args:
+        em: the error model.
+        params: (n,) [m, rad] the parameters the Jacobian was taken at (None: nominal, no-op).
+        jac: (rows, n) a Jacobian with respect to local twists.
+
+    Returns:
+        (rows, n) the Jacobian with respect to ``params``.
+    """
     if params is None:
         return jac
     out = jac.copy()
@@ -250,7 +263,7 @@ def identification_jacobian(
     """
     model, data = clm.model, clm.data
     if clm.closures:
-        _, G_q = _residual_and_jacobian(clm, q)  # also leaves joint Jacobians and frames at q
+        _, G_q = linearize_closure(clm, q)  # also leaves joint Jacobians and frames at q
     else:  # serial model: no closure equations, every joint is actuated
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
@@ -294,7 +307,7 @@ def identification_jacobian(
     if out_map is not None:
         J = out_map @ J
         J[:, last.slice] += oMf[fid].rotation
-    return _chain_exp(em, params, J)
+    return chain_exp(em, params, J)
 
 
 def stacked_jacobian(
@@ -335,6 +348,7 @@ __all__ = [
     "ErrorModel",
     "ParameterBlock",
     "build_error_model",
+    "chain_exp",
     "identification_jacobian",
     "simulate_measurement",
     "stacked_jacobian",

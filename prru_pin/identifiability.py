@@ -27,6 +27,8 @@ import scipy.linalg
 from .error_model import ErrorModel, stacked_jacobian
 from .exceptions import IdentifiabilityError
 
+#: A direction whose reduced pivot is below this fraction of its size depends on earlier ones.
+_DEPENDENT_TOL = 1e-9
 #: A singular value below this fraction of the largest counts as zero in rank decisions. The
 #: analytic Jacobian's null singular values sit near 1e-15 relative; identifiable ones above 1e-6.
 RANK_RTOL = 1e-9
@@ -159,6 +161,94 @@ def analytic_null_directions(em: ErrorModel) -> tuple[NullDirection, ...]:
     return tuple(out)
 
 
+def _pivot_out(
+    vectors: list[np.ndarray], null_space: np.ndarray, removed_rows: list[int], kept: list[int]
+) -> list[int | None]:
+    """Gaussian elimination of further null directions against a parameter selection.
+
+    Each vector is first represented modulo ``span(null_space)`` with zeros on ``removed_rows``
+    (the pivots of ``null_space``), then cleared of the earlier vectors' pivots, then pivoted on
+    its largest entry among the still-kept coordinates.
+
+    Returns:
+        The pivot index of each vector, or None when it depends on the directions before it.
+    """
+    removed_rows = list(removed_rows)
+    kept_mask = np.zeros(null_space.shape[0], dtype=bool)
+    kept_mask[kept] = True
+    basis = null_space[removed_rows]
+    reduced: list[tuple[int, np.ndarray]] = []
+    out: list[int | None] = []
+    for v in vectors:
+        r = v - null_space @ np.linalg.lstsq(basis, v[removed_rows], rcond=None)[0]
+        for idx_prev, prev in reduced:
+            r -= prev * (r[idx_prev] / prev[idx_prev])
+        r = np.where(kept_mask, r, 0.0)
+        idx = int(np.argmax(np.abs(r)))
+        if abs(r[idx]) <= _DEPENDENT_TOL * max(np.abs(v).max(), 1e-300):
+            out.append(None)
+            continue
+        reduced.append((idx, r))
+        kept_mask[idx] = False
+        out.append(idx)
+    return out
+
+
+def remove_directions(
+    minimal: MinimalParameters, directions: tuple[NullDirection, ...], reason: str
+) -> tuple[np.ndarray, tuple[RemovedParameter, ...]]:
+    """Pivot further unidentifiable directions out of a minimal set.
+
+    Used for the base frame when a device frame is identified with the parameters
+    (:func:`base_frame_directions`).
+
+    Args:
+        minimal: the minimal set.
+        directions: the extra directions (full parameter vectors).
+        reason: why they are unidentifiable, for the report (``{label}`` is replaced by each
+            direction's component).
+
+    Returns:
+        (kept indices into the full vector, the parameters removed with why).
+
+    Raises:
+        IdentifiabilityError: a direction is already unidentifiable (nothing left to remove).
+    """
+    n = minimal.null_space.shape[0]
+    removed_rows = sorted(set(range(n)) - set(minimal.indices.tolist()))
+    kept = list(minimal.indices)
+    pivots = _pivot_out([d.vector for d in directions], minimal.null_space, removed_rows, kept)
+    removed = []
+    names = dict(zip(minimal.indices.tolist(), minimal.names, strict=True))
+    for d, idx in zip(directions, pivots, strict=True):
+        if idx is None:
+            raise IdentifiabilityError(len(kept), minimal.n, [d.component])
+        kept.remove(idx)
+        removed.append(
+            RemovedParameter(names[idx], d.joint, d.step, reason.format(label=d.component))
+        )
+    return np.array(sorted(kept)), tuple(removed)
+
+
+def base_frame_directions(em: ErrorModel) -> tuple[NullDirection, ...]:
+    """The 6 parameter directions of a base-frame change, to be taken up by a device frame.
+
+    A left factor ``exp(c)`` (``c`` a twist in ``base``) of every root placement moves the whole
+    robot rigidly; when the measurements come from a device whose frame is identified too, these
+    6 directions duplicate the device's 6 parameters. Each vector is the compensation of ``c`` in
+    the placements carried by the root (``step`` 3).
+    """
+    out = []
+    for k, label in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
+        c = np.zeros(6)
+        c[k] = 1.0
+        v = np.zeros(em.n)
+        for sl, mapping in _carried_blocks(em, 0):
+            v[sl] += mapping @ c
+        out.append(NullDirection("base", 3, f"base-frame {label}", v))
+    return tuple(out)
+
+
 def minimal_parameters(em: ErrorModel) -> MinimalParameters:
     """Build the minimal parameter set from the derivation.
 
@@ -190,31 +280,21 @@ def minimal_parameters(em: ErrorModel) -> MinimalParameters:
                 names[idx], d.joint, 1, f"{d.component}: commutes with the joint twist"
             )
         )
-    N1 = np.column_stack([d.vector for d in step1])
-    rows1 = np.array(removed_idx)
-    # step 2: represent each offset direction modulo span(N1), zero on the step-1 rows
-    reps = []
-    for d in dirs:
-        if d.step != 2:
-            continue
-        alpha = np.linalg.solve(N1[rows1], d.vector[rows1])
-        reps.append((d, d.vector - N1 @ alpha))
-    basis_rows = list(removed_idx)
-    reduced = []
-    for d, r in reps:
-        r = r.copy()
-        for prev_idx, prev in reduced:  # eliminate earlier pivots
-            r -= prev * (r[prev_idx] / prev[prev_idx])
-        r[basis_rows] = 0.0
-        idx = int(np.argmax(np.abs(r)))
-        reduced.append((idx, r))
-        basis_rows.append(idx)
-        removed.append(
-            RemovedParameter(
-                names[idx], d.joint, 2, f"absorbs the zero offset of passive joint {d.joint}"
+    # step 2: each passive offset modulo the step-1 directions, pivoted on a kept parameter
+    step2 = [d for d in dirs if d.step == 2]
+    kept = [i for i in range(em.n) if i not in removed_idx]
+    pivots = _pivot_out(
+        [d.vector for d in step2], np.column_stack([d.vector for d in step1]), removed_idx, kept
+    )
+    for d, idx in zip(step2, pivots, strict=True):
+        if idx is not None:  # None: the offset is already a combination of step-1 directions
+            kept.remove(idx)
+            removed.append(
+                RemovedParameter(
+                    names[idx], d.joint, 2, f"absorbs the zero offset of passive joint {d.joint}"
+                )
             )
-        )
-    kept = np.array(sorted(set(range(em.n)) - set(basis_rows)))
+    kept = np.array(kept)
     return MinimalParameters(
         indices=kept,
         names=tuple(names[i] for i in kept),
@@ -359,8 +439,10 @@ __all__ = [
     "RankStudy",
     "RemovedParameter",
     "analytic_null_directions",
+    "base_frame_directions",
     "check_identifiable",
     "formula_count",
     "minimal_parameters",
     "rank_study",
+    "remove_directions",
 ]

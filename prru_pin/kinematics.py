@@ -127,6 +127,23 @@ def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
     return _residual_and_jacobian(clm, q)[1]
 
 
+def linearize_closure(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closure residual and its exact Jacobian in one pass, for code that builds on them.
+
+    Leaves ``clm.data`` with the joint Jacobians and frame placements at ``q``, so that frame
+    Jacobians and kinematic regressors can be read from it without another pass.
+
+    Args:
+        clm: the model.
+        q: (nq,) [m or rad].
+
+    Returns:
+        (6K,) residual [m, rad] and (6K, nv) Jacobian, as :func:`closure_residual` and
+        :func:`closure_jacobian`.
+    """
+    return _residual_and_jacobian(clm, _configuration(clm, q))
+
+
 # ------------------------------------------------------------------------------------------
 # Solver internals. A warm-started forward kinematics is a few Pinocchio calls of ~1 us each;
 # the rest of its ~40 us is Python overhead, so the inner loops avoid every call they can
@@ -832,6 +849,7 @@ __all__ = [
     "closure_residual",
     "conditioning",
     "default_task",
+    "linearize_closure",
     "platform_jacobian",
     "pose_components",
     "sample_workspace",
