@@ -417,7 +417,7 @@ def cmd_validate(args) -> int:
         "file": args.file,
         "poses": meas.n,
         "measure": meas.measure,
-        "device_frame": how,
+        "device_frame_source": how,
         "device_M_base": _pose_json(dMb),
         **s,
     }
@@ -568,7 +568,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", help="measurement CSV")
     p.add_argument(
-        "--device", default=None, help="calibration report JSON whose device frame to use"
+        "--device",
+        default=None,
+        help="calibration report JSON whose device frame to use (it belongs to the model "
+        "that calibration produced: with another model, leave it out to fit the frame)",
     )
     p.set_defaults(func=cmd_validate)
 

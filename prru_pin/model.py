@@ -277,6 +277,7 @@ def load_model_from_string(
         raise UrdfError(source, f"malformed XML: {exc}") from exc
     if root.tag != "robot":
         raise UrdfError(source, f"root element is <{root.tag}>, expected <robot>")
+    _check_tree(root, source)
     try:
         model = pin.buildModelFromXML(xml)
     except (RuntimeError, ValueError) as exc:
@@ -360,6 +361,21 @@ def load_model_from_string(
     if closures and np.max(np.abs(closure_residual(clm, clm.q_home))) > 1e-12:
         clm.q_home = solve_closure(clm, clm.q_home).q
     return clm
+
+
+def _check_tree(root: ET.Element, source: str) -> None:
+    """Joint parent and child links must exist (Pinocchio reports these only on stderr)."""
+    links = {el.get("name") for el in root.findall("link")}
+    for joint in root.findall("joint"):
+        for key in ("parent", "child"):
+            el = joint.find(key)
+            link = None if el is None else el.get("link")
+            if link not in links:
+                raise UrdfError(
+                    source,
+                    f"joint {joint.get('name')!r}: {key} link {link!r} does not exist; links: "
+                    f"{', '.join(sorted(n for n in links if n))}",
+                )
 
 
 def check_configuration(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:

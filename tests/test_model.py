@@ -436,7 +436,7 @@ BAD_URDFS = [
     (
         "joint-with-missing-parent-link",
         lambda t: _replace_once(t, '<parent link="limb1_carriage"/>', '<parent link="nowhere"/>'),
-        r"Pinocchio could not build the model",
+        r"joint 'limb1_r1': parent link 'nowhere' does not exist; links: base, ",
     ),
 ]
 
