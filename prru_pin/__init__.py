@@ -4,6 +4,14 @@ The flagship is a 3-PRRU parallel manipulator (Kong et al., RCIM 2021); every fu
 URDF that follows the package's declarations (transmissions, ``<loop_closure>``, measured frame).
 """
 
+from .calibration import (
+    CalibrationResult,
+    calibrate,
+    calibrate_conventional,
+    select_poses,
+    simulate,
+    validate,
+)
 from .error_model import (
     ErrorModel,
     build_error_model,
@@ -18,6 +26,7 @@ from .exceptions import (
     IdentifiabilityError,
     InvalidValueError,
     MeasurementError,
+    OutputExistsError,
     PrruError,
     UnknownNameError,
     UnreachablePoseError,
@@ -31,6 +40,7 @@ from .identifiability import (
     minimal_parameters,
     rank_study,
 )
+from .io import Measurements, read_measurements, write_measurements, write_urdf
 from .kinematics import (
     Conditioning,
     ForwardKinematics,
@@ -60,6 +70,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ActuatorLimitError",
     "AssemblyModeError",
+    "CalibrationResult",
     "ClosedLoopModel",
     "Conditioning",
     "ConvergenceError",
@@ -70,7 +81,9 @@ __all__ = [
     "InverseKinematics",
     "LoopClosure",
     "MeasurementError",
+    "Measurements",
     "MinimalParameters",
+    "OutputExistsError",
     "PrruError",
     "RankStudy",
     "UnknownNameError",
@@ -79,6 +92,8 @@ __all__ = [
     "WorkspaceSamples",
     "analytic_null_directions",
     "build_error_model",
+    "calibrate",
+    "calibrate_conventional",
     "check_identifiable",
     "closure_jacobian",
     "closure_residual",
@@ -92,10 +107,16 @@ __all__ = [
     "platform_jacobian",
     "pose_components",
     "rank_study",
+    "read_measurements",
     "sample_workspace",
+    "select_poses",
+    "simulate",
     "simulate_measurement",
     "solve_closure",
     "solve_forward_kinematics",
     "solve_inverse_kinematics",
     "stacked_jacobian",
+    "validate",
+    "write_measurements",
+    "write_urdf",
 ]

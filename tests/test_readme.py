@@ -16,9 +16,11 @@ def test_readme_has_a_python_snippet():
 
 
 @pytest.mark.parametrize("code", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
-def test_readme_snippet_runs(code):
+def test_readme_snippet_runs(code, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the snippet writes calibrated.urdf in the working folder
     namespace: dict = {}
     exec(compile(code, str(README), "exec"), namespace)
+    assert (tmp_path / "calibrated.urdf").is_file()
     # the snippet's own claims: 60 identifiable parameters, a calibration at the noise floor
     assert namespace["minimal"].n == 60
     assert namespace["result"].rms_position < 3e-5  # 10 um noise per axis: rms about 1e-5
