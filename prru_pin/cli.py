@@ -34,15 +34,6 @@ from .kinematics import (
 from .model import ClosedLoopModel, load_model, locate_urdf
 
 
-def _pose_json(oMp: pin.SE3) -> dict:
-    xyzq = pin.SE3ToXYZQUAT(oMp)
-    return {
-        "position": xyzq[:3].tolist(),
-        "quaternion_xyzw": xyzq[3:].tolist(),
-        "rotation_vector": pin.log3(oMp.rotation).tolist(),
-    }
-
-
 def _emit(args, payload: dict, text: str) -> None:
     print(to_json(payload) if args.json else text)
 
@@ -83,7 +74,7 @@ def cmd_info(args) -> int:
         "home": {
             "actuators": home[clm.actuated_idx].tolist(),
             "q": home.tolist(),
-            "platform": _pose_json(
+            "platform": cal.pose_payload(
                 solve_forward_kinematics(clm, home[clm.actuated_idx], home).oMplatform
             ),
             "closure_condition_number": cond.closure_condition,
@@ -127,7 +118,7 @@ def cmd_fk(args) -> int:
     cond = conditioning(clm, fk.q)
     payload = {
         "actuators": list(args.actuators),
-        "platform": _pose_json(fk.oMplatform),
+        "platform": cal.pose_payload(fk.oMplatform),
         "q": fk.q.tolist(),
         "joint_names": list(clm.model.names)[1:],
         "closure_residual": res,
@@ -161,7 +152,7 @@ def cmd_ik(args) -> int:
         "task": list(DEFAULT_TASK),
         "target": target.tolist(),
         "actuators": ik.actuators.tolist(),
-        "platform": _pose_json(ik.oMplatform),
+        "platform": cal.pose_payload(ik.oMplatform),
         "q": ik.q.tolist(),
         "residual": ik.residual,
         "iterations": ik.iterations,
@@ -418,7 +409,7 @@ def cmd_validate(args) -> int:
         "poses": meas.n,
         "measure": meas.measure,
         "device_frame_source": how,
-        "device_M_base": _pose_json(dMb),
+        "device_M_base": cal.pose_payload(dMb),
         **s,
     }
     text = "\n".join(
