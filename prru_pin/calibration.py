@@ -36,6 +36,7 @@ from .identifiability import (
 from .io import Measurements
 from .kinematics import (
     DEFAULT_TASK,
+    POSE_COMPONENTS,
     ForwardKinematics,
     pose_components,
     sample_workspace,
@@ -243,10 +244,7 @@ def simulate(
         actuators = sample_workspace(clm, n_poses, seed=seed + 1).actuators
     actuators = np.atleast_2d(np.asarray(actuators, dtype=float))
     qs, clean, pos, quat = [], [], [], []
-    q_prev = None
-    for a in actuators:
-        fk = solve_forward_kinematics(truth, a, q_prev)
-        q_prev = fk.q
+    for fk in forward_all(truth, actuators):
         qs.append(fk.q)
         dMm = dMb * fk.oMplatform
         if measure == "pose":
@@ -326,15 +324,12 @@ class _Problem:
         self.cp, self.em, self.meas = cp, cp.em, meas
         self.dMb0 = dMb0
         self.pose = meas.measure == "pose"
-        self.w = (
-            np.r_[np.full(3, 1 / sigma_p), np.full(3, 1 / sigma_o)]
-            if self.pose
-            else np.full(3, 1 / sigma_p)
-        )
+        self.w = _noise_weights(meas.measure, sigma_p, sigma_o)
         self.q = None
         self.n_jacobians = 0
         self.meas_dev = meas.poses() if self.pose else meas.positions
         self._cache_x = None
+        self._jac_x = self._jac = None
 
     def _evaluate(self, x: np.ndarray):
         if self._cache_x is not None and np.array_equal(x, self._cache_x):
@@ -367,6 +362,10 @@ class _Problem:
         return self._evaluate(x)[3]
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
+        if self._jac_x is not None and np.array_equal(x, self._jac_x):
+            # MINPACK's first request repeats calibrate's rank check at x0; a copy, because
+            # solvers may factor the returned array in place
+            return self._jac.copy()
         self.n_jacobians += 1
         clm, full, xi, _, parts = self._evaluate(x)
         # d(placement)/d(params) at params != 0: one block-diagonal Jexp6 product for all poses
@@ -390,7 +389,8 @@ class _Problem:
                 J_par = -J
                 J_dev = -np.hstack([np.eye(3), -pin.skew(meas_base)])
             rows.append(np.hstack([J_par, J_dev @ Jexp_dev]) * self.w[:, None])
-        return np.vstack(rows)
+        self._jac_x, self._jac = x.copy(), np.vstack(rows)
+        return self._jac.copy()
 
 
 #: Stop when the best cost (0.5 chi-square) improved by less than this over the last evaluations:
@@ -400,6 +400,8 @@ class _Problem:
 #: (measured: 6.4 um after 10 evaluations, 7.1 um after 222; see README).
 _COST_TOL = 0.5
 _COST_WINDOW = 4
+#: Relative difference of two costs that is rounding: 600 residuals summed in float64.
+_COST_ROUNDING = 1e-10
 
 
 class _StatisticalStopError(Exception):
@@ -421,14 +423,23 @@ class _CostTracker:
         r = self.fun(x)
         self.calls += 1
         cost = 0.5 * float(r @ r)
-        if cost < self.best_cost:
-            self.best_cost, self.best_x = cost, x.copy()
+        # costs equal to rounding are ties and the later point wins: otherwise which of two
+        # equally good points is returned depends on the rounding of the data (e.g. its frame)
+        if cost <= self.best_cost * (1 + _COST_ROUNDING):
+            self.best_x = x.copy()
+            self.best_cost = min(cost, self.best_cost)
         self.history.append(self.best_cost)
         h = self.history
         stalled = len(h) > _COST_WINDOW + 1 and h[-_COST_WINDOW - 1] - h[-1] < _COST_TOL
         if stalled and self.best_cost > self.floor:
             raise _StatisticalStopError
         return r
+
+
+def _noise_weights(measure: str, sigma_position: float, sigma_orientation: float) -> np.ndarray:
+    """(6,) or (3,) residual weights 1/sigma of one pose or point [1/m, 1/rad]."""
+    w = np.r_[np.full(3, 1 / sigma_position), np.full(3, 1 / sigma_orientation)]
+    return w if measure == "pose" else w[:3]
 
 
 def min_poses(n_unknowns: int, measure: str) -> int:
@@ -582,7 +593,7 @@ def initial_registration(
         dMb = register_points(points, meas.positions)
     except MeasurementError:
         dMb = poses[0] * fks[0].oMplatform.inverse()
-    w = np.r_[np.full(3, 1 / noise_position), np.full(3, 1 / noise_orientation)]
+    w = _noise_weights("pose", noise_position, noise_orientation)
     for _ in range(20):
         bMd = dMb.inverse()
         res, jac = [], []
@@ -857,7 +868,7 @@ def compensate(
         device_M_truth: the true robot's base in the device frame.
         task: task component names.
     """
-    idx = [("x", "y", "z", "rx", "ry", "rz").index(c) for c in task]
+    idx = [POSE_COMPONENTS.index(c) for c in task]
     mMt = device_M_model.inverse() * device_M_truth
     cmds, errs, perr = [], [], []
     q_model = q_truth = None
@@ -909,7 +920,7 @@ def select_poses(
         raise InvalidValueError("n", n, f"1 .. {len(pool_q)} (pool size)")
     em = build_error_model(clm, measure, reflector=reflector)
     cp = calibration_parameters(em)
-    w = np.r_[np.full(3, 1 / noise_position), np.full(3, 1 / noise_orientation)][: em.n_measure]
+    w = _noise_weights(measure, noise_position, noise_orientation)
     blocks = []
     for q in pool_q:
         J = identification_jacobian(em, clm, q)[:, cp.indices]

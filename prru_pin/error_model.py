@@ -262,11 +262,8 @@ def identification_jacobian(
         Actuated coordinates are held; passive ones follow the closure.
     """
     model, data = clm.model, clm.data
-    if clm.closures:
-        _, G_q = linearize_closure(clm, q)  # also leaves joint Jacobians and frames at q
-    else:  # serial model: no closure equations, every joint is actuated
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
+    # also leaves joint Jacobians and frames at q (G_q has no rows on a closure-free model)
+    _, G_q = linearize_closure(clm, q)
     pas = clm.passive_idx
     n_joint_params = 6 * (model.njoints - 1)
     G_p = np.zeros((clm.n_constraints, em.n))
@@ -287,14 +284,10 @@ def identification_jacobian(
     last = em.blocks[-1]
     if em.measure == "pose":
         Y_p[:, last.slice] = np.eye(6)
-        Y_q = Jm
         out_map = None
     else:
-        point = em.reflector
-        R = oMf[fid].rotation
         # point in base = oMf * point: d = R (v + w x point) for a local twist (v, w)
-        out_map = R @ np.hstack([np.eye(3), -pin.skew(point)])
-        Y_q = Jm
+        out_map = oMf[fid].rotation @ np.hstack([np.eye(3), -pin.skew(em.reflector)])
     J = Y_p
     if len(pas):
         # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp
@@ -303,7 +296,7 @@ def identification_jacobian(
             raise InvalidValueError(
                 "configuration", "singular closure", "a non-singular configuration"
             )
-        J = Y_p + Y_q[:, pas] @ dqp_dp
+        J = Y_p + Jm[:, pas] @ dqp_dp
     if out_map is not None:
         J = out_map @ J
         J[:, last.slice] += oMf[fid].rotation

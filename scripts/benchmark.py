@@ -239,30 +239,23 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
     sims = [simulate(clm, 100, seed=s) for s in seeds]
     sims_pos = [simulate(clm, 100, seed=s, measure="position", reflector=REFLECTOR) for s in seeds]
     calibrate(clm, sims[0].measurements)  # warm-up
-    times, res = time_calls(lambda s: calibrate(clm, s.measurements), sims, warmup=0)
-    it = [r.iterations for r in res]
-    add(
-        "calibrate_pose",
-        times,
-        f"{res[0].unknowns.n} unknowns, 100 poses; LM jac evals {min(it)}-{max(it)}, "
-        f"nfev {min(r.nfev for r in res)}-{max(r.nfev for r in res)}",
-        iterations=it,
-        nfev=[r.nfev for r in res],
-        n_unknowns=res[0].unknowns.n,
-    )
-    times, res = time_calls(
-        lambda s: calibrate(clm, s.measurements, reflector=REFLECTOR), sims_pos, warmup=0
-    )
-    it = [r.iterations for r in res]
-    add(
-        "calibrate_position",
-        times,
-        f"{res[0].unknowns.n} unknowns, 100 points; LM jac evals {min(it)}-{max(it)}, "
-        f"nfev {min(r.nfev for r in res)}-{max(r.nfev for r in res)}",
-        iterations=it,
-        nfev=[r.nfev for r in res],
-        n_unknowns=res[0].unknowns.n,
-    )
+    for name, data, reflector, what in (
+        ("calibrate_pose", sims, None, "poses"),
+        ("calibrate_position", sims_pos, REFLECTOR, "points"),
+    ):
+        times, res = time_calls(
+            lambda s, r=reflector: calibrate(clm, s.measurements, reflector=r), data, warmup=0
+        )
+        it = [r.iterations for r in res]
+        add(
+            name,
+            times,
+            f"{res[0].unknowns.n} unknowns, 100 {what}; LM jac evals {min(it)}-{max(it)}, "
+            f"nfev {min(r.nfev for r in res)}-{max(r.nfev for r in res)}",
+            iterations=it,
+            nfev=[r.nfev for r in res],
+            n_unknowns=res[0].unknowns.n,
+        )
     try:
         calibrate_conventional(clm, sims[0].measurements, max_nfev=3)  # warm-up (imports, caches)
         times, res = time_calls(
