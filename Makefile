@@ -4,36 +4,41 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint format benchmark urdf clean
+.PHONY: demo test lint typecheck format benchmark urdf clean
 
-$(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test]"
-	touch $(STAMP)
 
-demo: $(STAMP)
+# one stamp per extra: `make demo` installs what the demo needs, `make test` the test tools too
+$(VENV)/.installed-%: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[$*]"
+	touch $@
+
+demo: $(VENV)/.installed-demo
 	$(BIN)/prru-pin demo --out demo_out --force
 
-test: $(STAMP)
+test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
 
-lint: $(STAMP)
+lint: $(VENV)/.installed-test
 	$(BIN)/ruff check prru_pin tests scripts
 	$(BIN)/ruff format --check prru_pin tests scripts
 
-format: $(STAMP)
+typecheck: $(VENV)/.installed-test
+	$(BIN)/mypy
+
+format: $(VENV)/.installed-test
 	$(BIN)/ruff format prru_pin tests scripts
 	$(BIN)/ruff check --fix prru_pin tests scripts
 
-benchmark: $(STAMP)
+benchmark: $(VENV)/.installed-test
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python scripts/benchmark.py
 
 # regenerate the committed URDF from its xacro source (tests check they agree)
-urdf: $(STAMP)
+urdf: $(VENV)/.installed-test
 	cd urdf && ../$(BIN)/xacro prru.urdf.xacro -o prru.urdf
 
 clean:
-	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache .mypy_cache *.egg-info

@@ -5,6 +5,8 @@ URDF that follows the package's declarations (transmissions, ``<loop_closure>``,
 """
 
 from .calibration import (
+    CalibrationProblem,
+    CalibrationReport,
     CalibrationResult,
     calibrate,
     calibrate_conventional,
@@ -12,6 +14,7 @@ from .calibration import (
     simulate,
     validate,
 )
+from .closures import Closure6D, LoopClosure, register_closure
 from .error_model import (
     ErrorModel,
     build_error_model,
@@ -32,6 +35,7 @@ from .exceptions import (
     UnreachablePoseError,
     UrdfError,
 )
+from .gauge import HeightMeasurement
 from .identifiability import (
     MinimalParameters,
     RankStudy,
@@ -40,7 +44,7 @@ from .identifiability import (
     minimal_parameters,
     rank_study,
 )
-from .io import Measurements, read_measurements, write_measurements, write_urdf
+from .io import read_measurements, write_measurements, write_urdf
 from .kinematics import (
     Conditioning,
     ForwardKinematics,
@@ -54,36 +58,48 @@ from .kinematics import (
     sample_workspace,
     solve_closure,
     solve_forward_kinematics,
+    solve_forward_kinematics_batch,
     solve_inverse_kinematics,
 )
-from .model import (
-    ClosedLoopModel,
-    LoopClosure,
-    load_model,
-    load_model_from_string,
-    locate_example_robot,
-    locate_urdf,
+from .loading import load_model, load_model_from_string
+from .measures import (
+    MeasurementKind,
+    Measurements,
+    PointMeasurement,
+    PoseMeasurement,
+    measurement_kind,
+    register_measurement,
 )
+from .model import ClosedLoopModel, locate_example_robot, locate_urdf
+from .results import FitSummary
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ActuatorLimitError",
     "AssemblyModeError",
+    "CalibrationProblem",
+    "CalibrationReport",
     "CalibrationResult",
     "ClosedLoopModel",
+    "Closure6D",
     "Conditioning",
     "ConvergenceError",
     "ErrorModel",
+    "FitSummary",
     "ForwardKinematics",
+    "HeightMeasurement",
     "IdentifiabilityError",
     "InvalidValueError",
     "InverseKinematics",
     "LoopClosure",
     "MeasurementError",
+    "MeasurementKind",
     "Measurements",
     "MinimalParameters",
     "OutputExistsError",
+    "PointMeasurement",
+    "PoseMeasurement",
     "PrruError",
     "RankStudy",
     "UnknownNameError",
@@ -103,17 +119,21 @@ __all__ = [
     "load_model_from_string",
     "locate_example_robot",
     "locate_urdf",
+    "measurement_kind",
     "minimal_parameters",
     "platform_jacobian",
     "pose_components",
     "rank_study",
     "read_measurements",
+    "register_closure",
+    "register_measurement",
     "sample_workspace",
     "select_poses",
     "simulate",
     "simulate_measurement",
     "solve_closure",
     "solve_forward_kinematics",
+    "solve_forward_kinematics_batch",
     "solve_inverse_kinematics",
     "stacked_jacobian",
     "validate",

@@ -19,10 +19,11 @@ import numpy as np
 import pinocchio as pin
 
 from . import calibration as cal
-from .error_model import build_error_model
+from ._json import to_json
+from .error_model import Placement, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError
 from .identifiability import minimal_parameters, rank_study
-from .io import read_measurements, to_json, write_json, write_measurements, write_urdf
+from .io import read_measurements, write_json, write_measurements, write_urdf
 from .kinematics import (
     DEFAULT_TASK,
     closure_residual,
@@ -31,7 +32,9 @@ from .kinematics import (
     solve_forward_kinematics,
     solve_inverse_kinematics,
 )
-from .model import ClosedLoopModel, load_model, locate_urdf
+from .loading import load_model
+from .measures import NOISE_ORIENTATION, NOISE_POSITION, measurement_kinds
+from .model import ClosedLoopModel, locate_urdf
 
 
 def _emit(args, payload: dict, text: str) -> None:
@@ -179,6 +182,7 @@ def identifiability_payload(
 ) -> dict:
     """The identifiability study as plain data (shared by the CLI and the demo)."""
     em = build_error_model(clm, measure, reflector=reflector)
+    measure = em.kind.name
     minimal = minimal_parameters(em)
     ws = sample_workspace(clm, poses, seed=seed)
     st = rank_study(em, ws.q, minimal)
@@ -192,7 +196,7 @@ def identifiability_payload(
     for n in minimal.names:
         kept_by_block.setdefault(n.split(".")[0], []).append(n)
     for b in em.blocks:
-        kind = clm.joint_kind(b.name) if b.kind == "joint" else b.kind
+        kind = clm.joint_kind(b.name) if b.placement is Placement.JOINT else "frame"
         joints.append(
             {
                 "block": b.name,
@@ -215,6 +219,7 @@ def identifiability_payload(
         "lost_directions": list(st.lost_directions),
         "minimal_condition_number": st.minimal_condition,
         "minimal_condition_scaling": "columns of the stacked minimal Jacobian scaled to unit norm",
+        "measured_block_size": em.measured_block.size,
         "revolute": st.revolute,
         "prismatic": st.prismatic,
         "singular_values": st.singular_values.tolist(),
@@ -253,7 +258,7 @@ def cmd_identifiability(args) -> int:
             "",
             f"measure: {payload['measure']}, {payload['poses']} workspace poses",
             f"parameters (complete model): {payload['parameters_full']}",
-            f"identifiable: formula 4r+2p+{6 if args.measure == 'pose' else 3} = {payload['identifiable_formula']} "
+            f"identifiable: formula 4r+2p+{payload['measured_block_size']} = {payload['identifiable_formula']} "
             f"(r = {payload['revolute']}, p = {payload['prismatic']}), analytic {payload['identifiable_analytic']}, "
             f"numeric rank {k}",
             f"singular values around the rank: s{k} = {sv[k - 1]:.3e}, s{k + 1} = "
@@ -271,7 +276,7 @@ def cmd_identifiability(args) -> int:
 # ------------------------------------------------------------------------------------- simulate
 def cmd_simulate(args) -> int:
     clm = _load(args)
-    measure = "position" if args.position_only else "pose"
+    measure = "position" if args.position_only else args.measure
     out = Path(args.out)
     truth_path = Path(args.truth) if args.truth else None
     for p in (out, truth_path):
@@ -289,31 +294,24 @@ def cmd_simulate(args) -> int:
         reflector=args.reflector,
     )
     write_measurements(out, sim.measurements, force=args.force)
-    truth = cal.truth_payload(sim)
     if truth_path is not None:
-        write_json(truth_path, truth, force=args.force)
-    nominal = cal.pose_errors(
-        clm,
-        sim.measurements.actuators,
-        sim.poses_true_device,
-        sim.device_M_base,
-        reflector=sim.em.reflector,
-    )
+        write_json(truth_path, cal.TruthReport.of(sim).to_dict(), force=args.force)
+    measure = sim.em.kind.name
+    s = cal.pose_errors(clm, sim.truth_measurements, sim.device_M_base).summary().to_dict()
     payload = {
         "out": str(out),
         "truth": str(truth_path) if truth_path else None,
         "poses": args.poses,
         "measure": measure,
-        "uncalibrated_errors_true_device_frame": nominal.summary(),
+        "uncalibrated_errors_true_device_frame": s,
     }
-    s = nominal.summary()
     text = (
         f"wrote {args.poses} {measure} measurements to {out}"
         + (f" and the truth to {truth_path}" if truth_path else "")
         + f"\nuncalibrated (nominal model, true device frame): mean position error {s['mean_position'] * 1e3:.3f} mm"
         + (
             f", mean orientation error {s['mean_orientation'] * 1e3:.3f} mrad"
-            if measure == "pose"
+            if np.isfinite(s["mean_orientation"])
             else ""
         )
     )
@@ -335,30 +333,27 @@ def cmd_calibrate(args) -> int:
             reflector=args.reflector,
             noise_position=args.noise_position,
             noise_orientation=args.noise_orientation,
+            solver=args.solver,
         )
-        report = cal.report_payload(result, meas)
-        model = result.model
+        report = cal.cmc_report(result, meas)
     else:
-        result = cal.calibrate_conventional(clm, meas)
-        report = cal.conventional_report_payload(result, meas)
-        model = result.model
-    write_urdf(model, args.out, force=args.force)
-    report["urdf_out"] = str(args.out)
-    if args.model == "cmc":
-        report["reflector"] = result.unknowns.em.reflector.tolist()
+        result = cal.calibrate_conventional(clm, meas)  # type: ignore[assignment]
+        report = cal.conventional_report(result, meas)  # type: ignore[arg-type]
+    write_urdf(result.model, args.out, force=args.force)
+    payload = {**report.to_dict(), "urdf_out": str(args.out)}
     if args.report:
-        write_json(args.report, report, force=args.force)
-    tr = report["training_errors"]
-    dev = report["device_frame"]["base_in_device"]
+        write_json(args.report, payload, force=args.force)
+    tr, fit = report.training_errors, report.fit
+    dev = payload["device_frame"]["base_in_device"]  # type: ignore[index]
     text = "\n".join(
         [
-            f"{args.model} calibration from {meas.n} {meas.measure} measurements ({args.file})",
-            f"  unknowns: {report['n_unknowns']}, iterations: {report['iterations']}, "
-            f"cost {report['cost_initial']:.4g} -> {report['cost_final']:.4g}, {report['seconds']:.2f} s",
-            f"  training errors: mean position {tr['mean_position'] * 1e6:.2f} um, max {tr['max_position'] * 1e6:.2f} um"
+            f"{args.model} calibration from {meas.n} {report.measure} measurements ({args.file})",
+            f"  unknowns: {len(report.parameters)}, iterations: {fit.iterations}, "
+            f"cost {fit.cost_initial:.4g} -> {fit.cost_final:.4g}, {fit.seconds:.2f} s",
+            f"  training errors: mean position {tr.mean_position * 1e6:.2f} um, max {tr.max_position * 1e6:.2f} um"
             + (
-                f"; mean orientation {tr['mean_orientation'] * 1e6:.2f} urad"
-                if meas.measure == "pose"
+                f"; mean orientation {tr.mean_orientation * 1e6:.2f} urad"
+                if np.isfinite(tr.mean_orientation)
                 else ""
             ),
             f"  device frame: base at {np.round(dev['position'], 6).tolist()} m, rpy "
@@ -366,7 +361,7 @@ def cmd_calibrate(args) -> int:
             f"  wrote {args.out}" + (f" and {args.report}" if args.report else ""),
         ]
     )
-    _emit(args, report, text)
+    _emit(args, payload, text)
     return 0
 
 
@@ -402,26 +397,26 @@ def cmd_validate(args) -> int:
             reflector = stored_reflector  # the point the report was calibrated with
         how = f"from {args.device}"
     errors, dMb = cal.validate(clm, meas, device_M_base=dMb, reflector=reflector)
-    s = errors.summary()
+    s = errors.summary().to_dict()
     payload = {
         "urdf": clm.source,
         "file": args.file,
         "poses": meas.n,
-        "measure": meas.measure,
+        "measure": meas.kind.name,
         "device_frame_source": how,
         "device_M_base": cal.pose_payload(dMb),
         **s,
     }
     text = "\n".join(
         [
-            f"{clm.source} against {args.file} ({meas.n} {meas.measure} measurements; device frame {how})",
+            f"{clm.source} against {args.file} ({meas.n} {meas.kind.name} measurements; device frame {how})",
             f"  position error    mean {s['mean_position'] * 1e6:10.2f} um   max {s['max_position'] * 1e6:10.2f} um",
         ]
         + (
             [
                 f"  orientation error mean {s['mean_orientation'] * 1e6:10.2f} urad max {s['max_orientation'] * 1e6:10.2f} urad"
             ]
-            if meas.measure == "pose"
+            if np.isfinite(s["mean_orientation"])
             else []
         )
     )
@@ -456,7 +451,8 @@ def _accept_negative_exponents(parsers) -> None:
             p._negative_number_matcher = _NEGATIVE_NUMBER
 
 
-def _parser() -> argparse.ArgumentParser:
+def _shared_options() -> dict[str, argparse.ArgumentParser]:
+    """Parent parsers of options that several subcommands share."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument(
         "--urdf", default=None, help="URDF or xacro of the robot (default: the shipped 3-PRRU)"
@@ -481,21 +477,25 @@ def _parser() -> argparse.ArgumentParser:
     noise.add_argument(
         "--noise-position",
         type=float,
-        default=cal.NOISE_POSITION,
+        default=NOISE_POSITION,
         metavar="M",
         help="position noise std per axis [m] (default %(default)g)",
     )
     noise.add_argument(
         "--noise-orientation",
         type=float,
-        default=cal.NOISE_ORIENTATION,
+        default=NOISE_ORIENTATION,
         metavar="RAD",
         help="orientation noise std per axis [rad] (default %(default)g)",
     )
+    force = argparse.ArgumentParser(add_help=False)
+    force.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    return {"common": common, "reflector": refl, "noise": noise, "force": force}
 
-    parser = argparse.ArgumentParser(prog="prru-pin", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
 
+def _add_model_commands(sub, parents) -> None:
+    """``info``, ``fk``, ``ik``, ``identifiability``."""
+    common = parents["common"]
     p = sub.add_parser("info", parents=[common], help="joints, closures, home, limits")
     p.set_defaults(func=cmd_info)
 
@@ -512,15 +512,21 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_ik)
 
     p = sub.add_parser(
-        "identifiability", parents=[common, refl], help="the identifiable parameters"
+        "identifiability",
+        parents=[common, parents["reflector"]],
+        help="the identifiable parameters",
     )
-    p.add_argument("--measure", choices=("pose", "position"), default="pose")
+    p.add_argument("--measure", choices=measurement_kinds(), default="pose")
     p.add_argument("--poses", type=int, default=60, help="workspace poses of the rank study")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_identifiability)
 
+
+def _add_calibration_commands(sub, parents) -> None:
+    """``simulate``, ``calibrate``, ``validate``, ``demo``."""
+    common, refl, noise, force = (parents[k] for k in ("common", "reflector", "noise", "force"))
     p = sub.add_parser(
-        "simulate", parents=[common, refl, noise], help="simulate a measurement file"
+        "simulate", parents=[common, refl, noise, force], help="simulate a measurement file"
     )
     p.add_argument("--out", required=True, help="CSV to write")
     p.add_argument("--poses", type=int, default=100)
@@ -540,18 +546,18 @@ def _parser() -> argparse.ArgumentParser:
         metavar="RAD",
         help="std of every angular placement error [rad] (default %(default)g)",
     )
-    p.add_argument("--position-only", action="store_true", help="measure a point, not the pose")
-    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.add_argument("--measure", choices=measurement_kinds(), default="pose")
+    p.add_argument("--position-only", action="store_true", help="the same as --measure position")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
-        "calibrate", parents=[common, refl, noise], help="calibrate from a measurement file"
+        "calibrate", parents=[common, refl, noise, force], help="calibrate from a measurement file"
     )
     p.add_argument("file", help="measurement CSV")
     p.add_argument("--out", required=True, help="calibrated URDF to write")
     p.add_argument("--report", default=None, help="JSON report to write")
     p.add_argument("--model", choices=("cmc", "conventional"), default="cmc")
-    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.add_argument("--solver", choices=tuple(cal.SOLVERS), default="lm")
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser(
@@ -567,13 +573,20 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser(
-        "demo", parents=[common], help="the whole calibration, simulated, with plots"
+        "demo", parents=[common, force], help="the whole calibration, simulated, with plots"
     )
     p.add_argument("--out", default="demo_out", help="folder for plots, URDF, CSV and report")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--trials", type=int, default=20, help="Monte Carlo trials (random true robots)")
-    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_demo)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="prru-pin", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    parents = _shared_options()
+    _add_model_commands(sub, parents)
+    _add_calibration_commands(sub, parents)
     _accept_negative_exponents([parser, *sub.choices.values()])
     return parser
 

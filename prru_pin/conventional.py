@@ -51,14 +51,33 @@ name               unit  meaning
 
 The rotations are exponential coordinates of a rotation perpendicular to the nominal direction
 (``u = exp3(u_rot_r r0 + u_rot_t t0) u0``), so every angle is 0 on the nominal robot. Design
-constants (not identified): the design tangent ``t0`` (hence ``w``), ``beta``, the branches.
+constants (not identified): the design tangent ``t0`` (hence ``w``), ``beta``, the branches. The
+device registration adds the 6 unknowns :data:`~prru_pin.conventions.DEVICE_PARAMETERS`
+(``device.vx`` .. ``device.wz``): ``device_M_base = device_M_base_initial * exp6(xi)``.
 
 Why the constraint rows matter (see :func:`identify_conventional`): a slide of a rail along its R1
 axis (``b`` along ``w``) leaves the actuation equation unchanged but moves the limb's plane, hence
 the platform's constrained (parasitic) motion. Only the constraint ``g`` sees it: an actuator-only
-fit (``constraint_residuals=False``) keeps those three limb-plane offsets at nominal, so its
-actuator residual is tiny while its forward-kinematics poses stay millimetres off in the
-constrained directions.
+fit (``constraint_residuals=False``) keeps the limb-plane offsets (one per limb) at nominal, so its
+actuator residual is tiny while its forward-kinematics poses stay off in the constrained
+directions.
+
+Weighting of the identification (:func:`identify_conventional`): none. Both rows are in metres
+and of the same sensitivity to the measured pose (``g`` moves one to one with the U centre along
+``w``, the actuation through the O(1) IK Jacobian), and the fit is governed by the ideal-joint
+model's structural floor rather than by the noise, so a noise-based weighting has nothing to gain.
+
+Redundancies, resolved by the identifiable subset (the :data:`PIVOT_GROUPS` make the offsets and
+rail base points carry them): each ``q0`` with ``b`` along its rail (exact: ``g`` depends on
+neither since ``w _|_ u``); the base translation with the registration (exact); base rotations with
+the rail tilts and base points (with vertical rails the two horizontal ones, exact to first order
+only: the design tangent ``w`` breaks them at second order, far too weakly to identify them).
+``b`` along ``w`` enters ``g`` directly and is identified with the constraint rows; without them
+it is invisible (one more exact redundancy per limb). ``rank_tol`` must sit between the smallest
+``|R_kk|`` of the kept columns and the finite-difference noise of the exact redundancies.
+
+What these choices give on the shipped 3-PRRU (redundancies found, residual levels, margins of
+the rank decision) is measured in the README, "The conventional model".
 """
 
 from __future__ import annotations
@@ -72,7 +91,9 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import ArrayLike
 
+from .conventions import DEVICE_BLOCK, DEVICE_PARAMETERS
 from .exceptions import (
     IdentifiabilityError,
     InvalidValueError,
@@ -81,7 +102,9 @@ from .exceptions import (
     UnreachablePoseError,
 )
 from .kinematics import solve_closure
+from .measures import measurement_kind
 from .model import ClosedLoopModel
+from .results import FitSummary
 
 #: Parameter names of one limb, in order (see the module doc).
 LIMB_PARAMETERS = (
@@ -101,8 +124,6 @@ LIMB_PARAMETERS = (
 )
 _LIMB_UNITS = ("m", "m", "m", "rad", "rad", "m", "m", "m", "m", "m", "m", "rad", "rad")
 _NP = len(LIMB_PARAMETERS)
-#: Names of the device-registration perturbation ``xi`` (``device_M_base0 * exp6(xi)``).
-REGISTRATION_PARAMETERS = tuple(f"registration.{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz"))
 #: Relative tolerance of the ideal-joint checks on the nominal model (parallel, perpendicular,
 #: intersecting axes) [m / m and rad].
 _DESIGN_TOL = 1e-9
@@ -116,8 +137,8 @@ RANK_TOL = 1e-6
 #: Pivoting groups of the identifiable-subset QR, most preferred first: the pivoting stays inside
 #: a group until the group is exhausted, so the redundancies are resolved by fixing the least
 #: preferred parameters (the actuator offsets, then the rail base points, which carry the base
-#: frame's gauge); the registration is always kept (its first guess is rough).
-PIVOT_GROUPS = ("registration", "links and platform", "rail tilts", "rail base points", "offsets")
+#: frame's gauge); the device registration is always kept (its first guess is rough).
+PIVOT_GROUPS = ("device", "links and platform", "rail tilts", "rail base points", "offsets")
 _GROUP_OF = {
     p: PIVOT_GROUPS.index(g)
     for p, g in zip(
@@ -206,7 +227,7 @@ class ConventionalModel:
             raise UnknownNameError("conventional parameter", name, self.names)
         return self.names.index(name)
 
-    def check_parameters(self, theta: np.ndarray) -> np.ndarray:
+    def check_parameters(self, theta: ArrayLike) -> np.ndarray:
         """Validate a parameter vector: (n,) finite, lengths ``L1, L2`` positive.
 
         Raises:
@@ -225,55 +246,73 @@ class ConventionalModel:
 class ConventionalResult:
     """Result of :func:`identify_conventional`.
 
+    Shares with the CMC result ``unknown_names``, ``x``, ``std``, ``fit``, ``model``,
+    ``device_M_base`` and ``device_M_base_initial``.
+
     Attributes:
         theta: (n,) [m, rad] identified conventional parameters (fixed ones at nominal).
         names: (n,) their names (``cm.names``).
         device_M_base: identified registration (``base`` in the device frame).
-        xi: (6,) [m, rad] its right perturbation of ``device_M_base0``.
-        identified: names of the identified unknowns (``limb{i}.*`` and ``registration.*``).
+        device_M_base_initial: the registration the fit started from.
+        xi: (6,) [m, rad] the right perturbation of ``device_M_base_initial``:
+            ``device_M_base = device_M_base_initial * exp6(xi)``.
+        identified: names of the identified unknowns (``limb{i}.*`` and ``device.*``), in
+            parameter order (``cm.names`` then ``DEVICE_PARAMETERS``).
         fixed: names held at nominal (unidentifiable at the start), group by group in parameter
             order.
         rank: numerical rank of the scaled start Jacobian (= ``len(identified)``).
         pivot_order: (n + 6,) names in the QR's column order: the identified ones as pivoted,
             then ``fixed``.
         r_diagonal: (n + 6,) ``|R_kk|`` of the unit-scaled start Jacobian in ``pivot_order``.
-        iterations: Jacobian evaluations of the solver (= its iterations).
-        function_evaluations: residual evaluations of the solver.
-        initial_cost, final_cost: ``0.5 * sum(residual^2)`` of the fitted residual vector (actuator
-            and, with ``constraint_residuals``, constraint rows) at start and end [m^2].
+        std: (len(identified),) standard deviations of the identified unknowns, in the order of
+            ``identified`` and in their units ([m] or [rad]): ``sqrt(diag(s2 inv(J^T J)))`` with
+            ``J`` the Jacobian of the identified columns at the solution and ``s2 = r.r /
+            max(rows - k, 1)`` the variance of the fitted residual ``r`` (unweighted, [m]; ``rows``
+            its length, ``k = len(identified)``). When the residual is mostly the ideal-joint
+            model's structural floor rather than noise (non-ideal joints), they are a scale of the
+            local conditioning, not confidence intervals.
+        fit: how the solver went (iterations, evaluations, costs ``0.5 * sum(r^2)`` [m^2] of the
+            fitted residual at start and end, convergence, wall time of
+            :func:`identify_conventional` from validation to the built model [s]).
         rms_residual: root mean square actuator residual at the end [m].
         residuals: (m, n_act) [m] final ``q_measured - conventional_ik``.
         rms_constraint: root mean square of ``constraints`` [m].
         constraints: (m, n_act) [m] final limb-plane constraints ``g_i`` of the measured poses
             (:func:`conventional_constraints`; computed even when they were not fitted).
         constraint_residuals: whether the constraint rows were in the fitted residual.
-        success: the solver's convergence flag; ``message`` its reason.
-        seconds: wall time of :func:`identify_conventional` [s] (validation to the built model).
         model: :func:`conventional_to_model` of ``theta`` (FK poses in the identified ``base``).
     """
 
     theta: np.ndarray
     names: tuple[str, ...]
     device_M_base: pin.SE3
+    device_M_base_initial: pin.SE3
     xi: np.ndarray
     identified: tuple[str, ...]
     fixed: tuple[str, ...]
     rank: int
     pivot_order: tuple[str, ...]
     r_diagonal: np.ndarray
-    iterations: int
-    function_evaluations: int
-    initial_cost: float
-    final_cost: float
+    std: np.ndarray
+    fit: FitSummary
     rms_residual: float
     residuals: np.ndarray
     rms_constraint: float
     constraints: np.ndarray
     constraint_residuals: bool
-    success: bool
-    message: str
-    seconds: float
     model: ClosedLoopModel = field(repr=False)
+
+    @property
+    def unknown_names(self) -> tuple[str, ...]:
+        """Names of the identified unknowns (``identified``)."""
+        return self.identified
+
+    @property
+    def x(self) -> np.ndarray:
+        """(len(identified),) [m, rad] identified values, in the order of ``identified``."""
+        names = self.names + DEVICE_PARAMETERS
+        values = np.concatenate([self.theta, self.xi])
+        return values[[names.index(name) for name in self.identified]]
 
 
 # --------------------------------------------------------------------------------------------
@@ -313,7 +352,157 @@ def _limb_chain(clm: ClosedLoopModel, actuator: str) -> tuple[int, int, int, int
         chain.append(children[0])
     if any(parents[k] == chain[-1] for k in range(1, model.njoints)):
         raise InvalidValueError("limb topology", actuator, topology)
-    return tuple(chain)
+    return (chain[0], chain[1], chain[2], chain[3], chain[4])
+
+
+def _find_carrier_and_closures(
+    clm: ClosedLoopModel, chains: Sequence[tuple[int, ...]]
+) -> tuple[int, dict[int, tuple[int, int]]]:
+    """The limb carrying the measured frame, and the closure frames of every other limb.
+
+    The carrier is the one limb whose R4 joint holds the measured frame. Each closure must join
+    the R4 joint of another limb (its end frame) to the carrier's R4 joint (its anchor frame, on
+    the platform), in either order of ``frame_a``/``frame_b``; every limb but the carrier needs
+    exactly one.
+
+    Returns:
+        (carrier index, ``{limb index: (end frame id, anchor frame id)}``).
+
+    Raises:
+        InvalidValueError: the measured frame or the closures do not follow that layout.
+    """
+    model = clm.model
+    meas_parent = model.frames[clm.measured_frame_id].parentJoint
+    carriers = [k for k, ch in enumerate(chains) if ch[4] == meas_parent]
+    if len(carriers) != 1:
+        raise InvalidValueError(
+            "measured frame", clm.measured_frame, "a frame on the last (R4) joint of one limb"
+        )
+    carrier = carriers[0]
+    closure_of: dict[int, tuple[int, int]] = {}
+    for c in clm.closures:
+        pa, pb = (model.frames[f].parentJoint for f in (c.frame_a_id, c.frame_b_id))
+        for end, anchor, p_end, p_anchor in (
+            (c.frame_a_id, c.frame_b_id, pa, pb),
+            (c.frame_b_id, c.frame_a_id, pb, pa),
+        ):
+            limbs = [k for k, ch in enumerate(chains) if ch[4] == p_end and k != carrier]
+            if p_anchor == meas_parent and limbs:
+                closure_of[limbs[0]] = (end, anchor)
+                break
+        else:
+            raise InvalidValueError(
+                "closure", c.name, "a closure between a limb's last joint and the platform"
+            )
+    if sorted(closure_of) != [k for k in range(len(chains)) if k != carrier]:
+        raise InvalidValueError(
+            "closures", [c.name for c in clm.closures], "one closure per limb but the carrier"
+        )
+    return carrier, closure_of
+
+
+def _check_ideal_limb(
+    actuator: str, axes: Sequence[np.ndarray], points: Sequence[np.ndarray], t4: np.ndarray
+) -> None:
+    """Check the ideal-joint design of a limb at home (raises :func:`_design_error`).
+
+    Args:
+        actuator: the limb's actuated joint (for the messages).
+        axes: world axes of P, R1, R2, R3, R4 (the last two unit).
+        points: world origins of R1, R2 and R4 (``p1``, ``p2``, the U centre).
+        t4: translation of the R4 joint placement (R3 -> R4 offset).
+    """
+    u0, t0 = _unit(axes[0]), _unit(axes[1])
+    p1, p2, c_w = points
+    _check_small(f"{actuator}: rail . R1 axis", float(u0 @ t0))
+    _check_small(f"{actuator}: |R1 x R2 axes|", float(np.linalg.norm(np.cross(t0, axes[2]))))
+    _check_small(f"{actuator}: link 1 along the R1 axis", float(t0 @ (p2 - p1)), 1.0)
+    _check_small(f"{actuator}: link 2 along the R2 axis", float(t0 @ (c_w - p2)), 1.0)
+    _check_small(f"{actuator}: R3 axis . R2 axis", float(axes[3] @ t0))
+    _check_small(f"{actuator}: R4 axis . R3 axis", float(axes[3] @ axes[4]))
+    _check_small(f"{actuator}: R3-R4 offset", float(np.linalg.norm(t4)), 1.0)
+
+
+def _carriage_branch(
+    actuator: str, b: np.ndarray, u0: np.ndarray, p2: np.ndarray, L1: float, q_home: float
+) -> float:
+    """+1 or -1: the root of the carriage quadratic nearest the home actuator value."""
+    d = p2 - b
+    ud = float(u0 @ d)
+    disc = ud**2 - float(d @ d) + L1**2
+    if disc <= 0:
+        raise _design_error(f"{actuator}: carriage discriminant", disc)
+    roots = ud + np.array([1.0, -1.0]) * np.sqrt(disc)
+    return 1.0 if abs(roots[0] - q_home) <= abs(roots[1] - q_home) else -1.0
+
+
+def _limb_end(
+    model: pin.Model, closure: tuple[int, int] | None, pMj1: pin.SE3
+) -> tuple[pin.SE3, int | None, int | None, pin.SE3]:
+    """(platform_M_U, end frame, anchor frame, R4 -> end placement) of a limb at home.
+
+    ``closure`` is None for the carrier (its U frame is the R4 joint holding the platform).
+    """
+    if closure is None:
+        return pMj1, None, None, pin.SE3.Identity()
+    end_frame, anchor_frame = closure
+    end_placement = pin.SE3(model.frames[end_frame].placement)
+    pMu = pMj1 * model.frames[anchor_frame].placement * end_placement.inverse()
+    return pMu, end_frame, anchor_frame, end_placement
+
+
+def _limb_design(
+    clm: ClosedLoopModel,
+    data: pin.Data,
+    k: int,
+    chain: tuple[int, int, int, int, int],
+    closure: tuple[int, int] | None,
+) -> tuple[LimbDesign, np.ndarray]:
+    """Design constants and nominal parameter values of limb ``k`` (``data`` at home).
+
+    Returns:
+        (the limb's design, its 13 nominal parameter values in :data:`LIMB_PARAMETERS` order).
+    """
+    model, actuator = clm.model, clm.actuated_joints[k]
+    _, j1, j2, j3, j4 = chain
+    oMi = [data.oMi[j] for j in chain]
+    axes = [oMi[i].rotation @ clm.joint_axis(model.names[j]) for i, j in enumerate(chain)]
+    axes[3], axes[4] = _unit(axes[3]), _unit(axes[4])
+    p1, p2, c_w = oMi[1].translation, oMi[2].translation, oMi[4].translation
+    _check_ideal_limb(actuator, axes, (p1, p2, c_w), model.jointPlacements[j4].translation)
+    u0, t0, s0, n_w = _unit(axes[0]), _unit(axes[1]), axes[3], axes[4]
+    # link directions in the joint placements: the conventional lengths scale them
+    L1 = float(np.linalg.norm(p2 - p1))
+    L2 = float(np.linalg.norm(c_w - p2))
+    e2 = (c_w - p2) / L2
+    q_home = float(clm.q_home[clm.actuated_idx][k])
+    b = p1 - q_home * u0
+    pMj1 = model.frames[clm.measured_frame_id].placement.inverse()  # platform <- carrier R4
+    pMu, end_frame, anchor_frame, end_placement = _limb_end(model, closure, pMj1)
+    n0 = _unit(pMu.rotation @ clm.joint_axis(model.names[j4]))
+    s0_p = data.oMf[clm.measured_frame_id].rotation.T @ s0
+    s0_p = _unit(s0_p - (s0_p @ n0) * n0)
+    design = LimbDesign(
+        name=f"limb{k + 1}",
+        actuator=actuator,
+        joints=chain,
+        u0=u0,
+        t0=t0,
+        rail_axes=np.column_stack([np.cross(t0, u0), t0]),
+        beta=float(np.arctan2(t0 @ np.cross(s0, e2), s0 @ e2)),
+        s_sign=1.0 if s0 @ np.cross(t0, n_w) > 0 else -1.0,
+        branch=_carriage_branch(actuator, b, u0, p2, L1, q_home),
+        n_axes=np.column_stack([s0_p, np.cross(n0, s0_p)]),
+        n0=n0,
+        pRu0=pMu.rotation.copy(),
+        link1_dir=_unit(model.jointPlacements[j2].translation),
+        link2_dir=_unit(model.jointPlacements[j3].translation),
+        r1_offset=model.jointPlacements[j1].translation.copy(),
+        end_frame=end_frame,
+        anchor_frame=anchor_frame,
+        end_placement=end_placement,
+    )
+    return design, np.concatenate([b, [0.0, 0.0, 0.0, L1, L2], pMu.translation, [0.0, 0.0]])
 
 
 def build_conventional_model(clm: ClosedLoopModel) -> ConventionalModel:
@@ -334,116 +523,26 @@ def build_conventional_model(clm: ClosedLoopModel) -> ConventionalModel:
     Raises:
         InvalidValueError: the topology or the nominal placements are not an ideal PRRU design.
     """
-    model = clm.model
-    data = model.createData()
-    q = clm.q_home
-    pin.framesForwardKinematics(model, data, q)
-    oMp = pin.SE3(data.oMf[clm.measured_frame_id])
-    meas_parent = model.frames[clm.measured_frame_id].parentJoint
-    pMj1 = model.frames[clm.measured_frame_id].placement.inverse()  # platform <- carrier R4
-
+    data = clm.model.createData()
+    pin.framesForwardKinematics(clm.model, data, clm.q_home)
     chains = [_limb_chain(clm, a) for a in clm.actuated_joints]
-    carriers = [k for k, ch in enumerate(chains) if ch[4] == meas_parent]
-    if len(carriers) != 1:
-        raise InvalidValueError(
-            "measured frame", clm.measured_frame, "a frame on the last (R4) joint of one limb"
-        )
-    carrier = carriers[0]
-    closure_of: dict[int, tuple[int, int]] = {}  # limb -> (end frame id, anchor frame id)
-    for c in clm.closures:
-        pa, pb = (model.frames[f].parentJoint for f in (c.frame_a_id, c.frame_b_id))
-        for end, anchor, p_end, p_anchor in (
-            (c.frame_a_id, c.frame_b_id, pa, pb),
-            (c.frame_b_id, c.frame_a_id, pb, pa),
-        ):
-            limbs = [k for k, ch in enumerate(chains) if ch[4] == p_end and k != carrier]
-            if p_anchor == meas_parent and limbs:
-                closure_of[limbs[0]] = (end, anchor)
-                break
-        else:
-            raise InvalidValueError(
-                "closure", c.name, "a closure between a limb's last joint and the platform"
-            )
-    if sorted(closure_of) != [k for k in range(len(chains)) if k != carrier]:
-        raise InvalidValueError(
-            "closures", [c.name for c in clm.closures], "one closure per limb but the carrier"
-        )
-
-    limbs, values = [], []
-    act_home = q[clm.actuated_idx]
-    for k, (actuator, chain) in enumerate(zip(clm.actuated_joints, chains, strict=True)):
-        _, j1, j2, j3, j4 = chain
-        oMi = [data.oMi[j] for j in chain]
-        axes = [oMi[i].rotation @ clm.joint_axis(model.names[j]) for i, j in enumerate(chain)]
-        u0, t0 = _unit(axes[0]), _unit(axes[1])
-        _check_small(f"{actuator}: rail . R1 axis", float(u0 @ t0))
-        _check_small(f"{actuator}: |R1 x R2 axes|", float(np.linalg.norm(np.cross(t0, axes[2]))))
-        p1, p2 = oMi[1].translation, oMi[2].translation
-        c_w = oMi[4].translation
-        _check_small(f"{actuator}: link 1 along the R1 axis", float(t0 @ (p2 - p1)), 1.0)
-        _check_small(f"{actuator}: link 2 along the R2 axis", float(t0 @ (c_w - p2)), 1.0)
-        s0, n_w = _unit(axes[3]), _unit(axes[4])
-        _check_small(f"{actuator}: R3 axis . R2 axis", float(s0 @ t0))
-        _check_small(f"{actuator}: R4 axis . R3 axis", float(s0 @ n_w))
-        t4 = model.jointPlacements[j4].translation
-        _check_small(f"{actuator}: R3-R4 offset", float(np.linalg.norm(t4)), 1.0)
-        # link directions in the joint placements: the conventional lengths scale them
-        L1 = float(np.linalg.norm(p2 - p1))
-        L2 = float(np.linalg.norm(c_w - p2))
-        e2 = (c_w - p2) / L2
-        beta = float(np.arctan2(t0 @ np.cross(s0, e2), s0 @ e2))
-        s_sign = 1.0 if s0 @ np.cross(t0, n_w) > 0 else -1.0
-        b = p1 - act_home[k] * u0
-        d = p2 - b
-        ud = float(u0 @ d)
-        disc = ud**2 - float(d @ d) + L1**2
-        if disc <= 0:
-            raise _design_error(f"{actuator}: carriage discriminant", disc)
-        roots = ud + np.array([1.0, -1.0]) * np.sqrt(disc)
-        branch = 1.0 if abs(roots[0] - act_home[k]) <= abs(roots[1] - act_home[k]) else -1.0
-        if k == carrier:
-            pMu = pMj1
-            end_frame = anchor_frame = None
-            end_placement = pin.SE3.Identity()
-        else:
-            end_frame, anchor_frame = closure_of[k]
-            end_placement = pin.SE3(model.frames[end_frame].placement)
-            pMu = pMj1 * model.frames[anchor_frame].placement * end_placement.inverse()
-        n0 = _unit(pMu.rotation @ clm.joint_axis(model.names[j4]))
-        s0_p = oMp.rotation.T @ s0
-        s0_p = _unit(s0_p - (s0_p @ n0) * n0)
-        limbs.append(
-            LimbDesign(
-                name=f"limb{k + 1}",
-                actuator=actuator,
-                joints=chain,
-                u0=u0,
-                t0=t0,
-                rail_axes=np.column_stack([np.cross(t0, u0), t0]),
-                beta=beta,
-                s_sign=s_sign,
-                branch=branch,
-                n_axes=np.column_stack([s0_p, np.cross(n0, s0_p)]),
-                n0=n0,
-                pRu0=pMu.rotation.copy(),
-                link1_dir=_unit(model.jointPlacements[j2].translation),
-                link2_dir=_unit(model.jointPlacements[j3].translation),
-                r1_offset=model.jointPlacements[j1].translation.copy(),
-                end_frame=end_frame,
-                anchor_frame=anchor_frame,
-                end_placement=end_placement,
-            )
-        )
-        values.append(np.concatenate([b, [0.0, 0.0, 0.0, L1, L2], pMu.translation, [0.0, 0.0]]))
+    carrier, closure_of = _find_carrier_and_closures(clm, chains)
+    designs = [
+        _limb_design(clm, data, k, chain, closure_of.get(k)) for k, chain in enumerate(chains)
+    ]
+    limbs = tuple(design for design, _ in designs)
     names = tuple(f"{lb.name}.{p}" for lb in limbs for p in LIMB_PARAMETERS)
     units = _LIMB_UNITS * len(limbs)
-    return ConventionalModel(clm, names, units, np.concatenate(values), tuple(limbs), carrier)
+    values0 = np.concatenate([values for _, values in designs])
+    return ConventionalModel(clm, names, units, values0, limbs, carrier)
 
 
 # --------------------------------------------------------------------------------------------
 # Inverse kinematics
 # --------------------------------------------------------------------------------------------
-def _limb_geometry(lb: LimbDesign, th: np.ndarray):
+def _limb_geometry(
+    lb: LimbDesign, th: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float, np.ndarray, np.ndarray]:
     """(b, u, w, q0, L1, L2, c_p, n_p) of one limb from its 13 parameters."""
     u = pin.exp3(lb.rail_axes @ th[3:5]) @ lb.u0
     w = _unit(lb.t0 - (lb.t0 @ u) * u)
@@ -507,7 +606,7 @@ def _as_se3(value: object, name: str) -> pin.SE3:
 
 
 def conventional_constraints(
-    cm: ConventionalModel, theta: np.ndarray, oMplatform: pin.SE3
+    cm: ConventionalModel, theta: ArrayLike, oMplatform: pin.SE3
 ) -> np.ndarray:
     """Ideal-joint constraint equations of a platform pose (the limb planes).
 
@@ -534,7 +633,7 @@ def conventional_constraints(
     return _constraint_batch(cm, th, M.rotation[None], M.translation[None])[0]
 
 
-def conventional_ik(cm: ConventionalModel, theta: np.ndarray, oMplatform: pin.SE3) -> np.ndarray:
+def conventional_ik(cm: ConventionalModel, theta: ArrayLike, oMplatform: pin.SE3) -> np.ndarray:
     """Ideal-joint inverse kinematics of a platform pose.
 
     Args:
@@ -563,7 +662,7 @@ def _frame_on(u: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.column_stack([u, t, np.cross(u, t)])
 
 
-def conventional_to_model(cm: ConventionalModel, theta: np.ndarray) -> ClosedLoopModel:
+def conventional_to_model(cm: ConventionalModel, theta: ArrayLike) -> ClosedLoopModel:
     """An ideal-joint Pinocchio model whose placements realise ``theta``.
 
     A copy of the nominal model gets, per limb: the rail placement from ``b, u, q0`` (its rotation
@@ -606,10 +705,9 @@ def conventional_to_model(cm: ConventionalModel, theta: np.ndarray) -> ClosedLoo
     for k, lb in enumerate(cm.limbs):
         if lb.anchor_frame is not None:
             _set_frame(model, lb.anchor_frame, j1Mp * pMu[k] * lb.end_placement)
-    clm = dataclasses.replace(nominal, model=model, q_home=nominal.q_home.copy())
-    if clm.closures:
-        clm.q_home = solve_closure(clm, nominal.q_home).q
-    return clm
+    clm = dataclasses.replace(nominal, model=model)
+    q_home = solve_closure(clm, nominal.q_home).q if clm.closures else nominal.q_home.copy()
+    return dataclasses.replace(clm, q_home=q_home)
 
 
 def _set_frame(model: pin.Model, fid: int, placement: pin.SE3) -> None:
@@ -622,7 +720,12 @@ def _set_frame(model: pin.Model, fid: int, placement: pin.SE3) -> None:
 # Identification
 # --------------------------------------------------------------------------------------------
 def _poses_arrays(poses: object, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """(R (m, 3, 3), p (m, 3)) from SE3 poses, (m, 7) xyz+quaternion xyzw or (m, 4, 4)."""
+    """(R (m, 3, 3), p (m, 3)) from SE3 poses, (m, 7) xyz+quaternion xyzw or (m, 4, 4).
+
+    The array widths are those of the ``"pose"`` and ``"position"`` measurement kinds
+    (:mod:`prru_pin.measures`); position-only data is refused with a :class:`MeasurementError`.
+    """
+    pose_kind, point_kind = measurement_kind("pose"), measurement_kind("position")
     position_only = MeasurementError(
         "poses_device",
         "position-only measurements are not supported by the conventional model: its residual "
@@ -638,10 +741,10 @@ def _poses_arrays(poses: object, m: int) -> tuple[np.ndarray, np.ndarray]:
             arr = np.asarray(poses, dtype=float)
         except (TypeError, ValueError) as exc:
             raise InvalidValueError("poses_device", "not numeric", "pinocchio.SE3 poses") from exc
-        if (arr.ndim == 2 and arr.shape[1] == 3) or arr.shape == (3,):
+        if (arr.ndim == 2 and arr.shape[1] == point_kind.width) or arr.shape == (point_kind.width,):
             raise position_only
-        if arr.ndim == 2 and arr.shape[1] == 7:
-            poses = [pin.XYZQUATToSE3(row) for row in arr]
+        if arr.ndim == 2 and arr.shape[1] == pose_kind.width:
+            poses = [pose_kind.measured_frame(row) for row in arr]
         elif arr.ndim == 3 and arr.shape[1:] == (4, 4):
             poses = [pin.SE3(a[:3, :3], a[:3, 3]) for a in arr]
         else:
@@ -660,9 +763,9 @@ def _poses_arrays(poses: object, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _group(name: str) -> int:
-    """Index in :data:`PIVOT_GROUPS` of a parameter name."""
+    """Index in :data:`PIVOT_GROUPS` of an unknown's name (``limb{i}.*`` or ``device.*``)."""
     head, comp = name.split(".")
-    return 0 if head == "registration" else _GROUP_OF[comp]
+    return PIVOT_GROUPS.index(DEVICE_BLOCK) if head == DEVICE_BLOCK else _GROUP_OF[comp]
 
 
 def _select_columns(
@@ -709,11 +812,266 @@ def _select_columns(
     return np.array(kept, dtype=int), np.array(fixed, dtype=int), r_diag
 
 
+@dataclass(frozen=True)
+class _ConventionalProblem:
+    """The fitted residual of the identification and its Jacobian, over ``x = [theta, xi]``.
+
+    ``x`` holds the ``cm.n`` conventional parameters then the 6 registration unknowns ``xi``
+    (``device_M_base = device_M_base_initial * exp6(xi)``, so ``base_M_device = exp6(-xi) *
+    base_M_device_initial``). The residual, in metres and unweighted, is per pose and limb
+    ``[q_measured - q_IK(X), g(X)]`` (``[q_measured - q_IK(X)]`` alone without the constraint
+    rows), ``X`` the measured pose in ``base``.
+
+    Attributes:
+        cm: the conventional model.
+        actuators: (m, n_act) [m] measured actuator positions.
+        R0: (m, 3, 3) measured platform orientations in ``base`` of the initial registration.
+        p0: (m, 3) [m] measured platform positions in ``base`` of the initial registration.
+        constraint_residuals: whether the limb-plane constraint rows are in the residual.
+    """
+
+    cm: ConventionalModel
+    actuators: np.ndarray
+    R0: np.ndarray
+    p0: np.ndarray
+    constraint_residuals: bool
+
+    @property
+    def rows(self) -> int:
+        """Length of the residual vector."""
+        return self.actuators.size * (2 if self.constraint_residuals else 1)
+
+    def poses(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R (m, 3, 3), p (m, 3)): the measured poses in ``base`` of the registration ``xi``."""
+        E = pin.exp6(-xi)  # base_M_device = exp6(-xi) * base_M_device_initial
+        return E.rotation @ self.R0, self.p0 @ E.rotation.T + E.translation
+
+    def actuator_residuals(self, x: np.ndarray) -> np.ndarray:
+        """(m, n_act) [m] ``q_measured - q_IK`` (negative discriminants clipped)."""
+        n = self.cm.n
+        R, p = self.poses(x[n:])
+        return self.actuators - _ik_batch(self.cm, x[:n], R, p, strict=False)
+
+    def constraints(self, x: np.ndarray) -> np.ndarray:
+        """(m, n_act) [m] limb-plane constraints ``g`` of the measured poses."""
+        n = self.cm.n
+        R, p = self.poses(x[n:])
+        return _constraint_batch(self.cm, x[:n], R, p)
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """(rows,) [m] the fitted residual, pose after pose, limb after limb."""
+        r_act = self.actuator_residuals(x)
+        if not self.constraint_residuals:
+            return r_act.ravel()
+        return np.stack([r_act, self.constraints(x)], axis=-1).ravel()
+
+    def jacobian(self, x: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """(rows, len(cols)) central finite difference of :meth:`residual` in ``x[cols]``."""
+        J = np.empty((self.rows, cols.size))
+        for k, col in enumerate(cols):
+            xp, xm = x.copy(), x.copy()
+            xp[col] += _FD_STEP
+            xm[col] -= _FD_STEP
+            J[:, k] = (self.residual(xp) - self.residual(xm)) / (2 * _FD_STEP)
+        return J
+
+    def subset_residual(self, z: np.ndarray, x_start: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """:meth:`residual` with ``x[free] = z``, the other unknowns at ``x_start``."""
+        return self.residual(_embed(x_start, free, z))
+
+    def subset_jacobian(self, z: np.ndarray, x_start: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """:meth:`jacobian` of the ``free`` columns with ``x[free] = z``."""
+        return self.jacobian(_embed(x_start, free, z), free)
+
+
+def _embed(x_start: np.ndarray, free: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A copy of ``x_start`` with ``x[free] = z``."""
+    x = x_start.copy()
+    x[free] = z
+    return x
+
+
+@dataclass(frozen=True)
+class _Subset:
+    """The identifiable subset chosen at the start (indices into ``x``).
+
+    Attributes:
+        kept: identified columns, in pivot order.
+        fixed: columns held at nominal, group by group in column order.
+        r_diagonal: ``|R_kk|`` of the unit-scaled start Jacobian in the order kept-then-fixed.
+    """
+
+    kept: np.ndarray
+    fixed: np.ndarray
+    r_diagonal: np.ndarray
+
+    @property
+    def free(self) -> np.ndarray:
+        """The identified columns in parameter order."""
+        return np.sort(self.kept)
+
+
+def _validated_problem(
+    cm: ConventionalModel,
+    actuators: ArrayLike,
+    poses_device: object,
+    device_M_base_initial: object,
+    constraint_residuals: bool,
+) -> tuple[_ConventionalProblem, pin.SE3]:
+    """Check the measurements and express the measured poses in the initial ``base``.
+
+    Returns:
+        (the problem, ``device_M_base_initial``).
+
+    Raises:
+        InvalidValueError: wrong shapes, non-finite values, a registration that is not an SE3.
+        MeasurementError: position-only data.
+    """
+    n_act = len(cm.limbs)
+    a = np.asarray(actuators, dtype=float)
+    if a.ndim != 2 or a.shape[1] != n_act or a.shape[0] < 1 or not np.isfinite(a).all():
+        raise InvalidValueError(
+            "actuators", f"shape {a.shape}", f"(m, {n_act}) finite values, m >= 1 [m]"
+        )
+    R_d, p_d = _poses_arrays(poses_device, a.shape[0])
+    M0 = _as_se3(device_M_base_initial, "device_M_base_initial")
+    bMd0 = M0.inverse()
+    R0 = bMd0.rotation @ R_d  # base_M_device_initial * device_M_platform
+    p0 = p_d @ bMd0.rotation.T + bMd0.translation
+    return _ConventionalProblem(cm, a, R0, p0, bool(constraint_residuals)), M0
+
+
+def _check_solver_options(method: str, max_nfev: int, rank_tol: float) -> None:
+    """Raise :class:`InvalidValueError` on an unknown method or an out-of-range limit."""
+    if method not in ("lm", "trf"):
+        raise InvalidValueError("method", method, "'lm' or 'trf'")
+    if not (int(max_nfev) >= 1 and 0 < rank_tol < 1):
+        raise InvalidValueError("max_nfev / rank_tol", (max_nfev, rank_tol), ">= 1 / in (0, 1)")
+
+
+def _select_identifiable(
+    problem: _ConventionalProblem, x_start: np.ndarray, names: tuple[str, ...], rank_tol: float
+) -> _Subset:
+    """The identifiable subset at ``x_start``: group-restricted pivoted QR of the Jacobian.
+
+    Pivoting within the :data:`PIVOT_GROUPS` (device, then L1/L2/c/n, rail tilts, rail base
+    points, offsets); see :func:`_select_columns`.
+
+    Raises:
+        IdentifiabilityError: nothing is identifiable (rank 0).
+    """
+    J0 = problem.jacobian(x_start, np.arange(x_start.size))
+    kept, fixed, r_diag = _select_columns(J0, [_group(nm) for nm in names], rank_tol)
+    if kept.size == 0:
+        raise IdentifiabilityError(0, x_start.size, ["every conventional parameter"])
+    return _Subset(kept, fixed, r_diag)
+
+
+def _solve(
+    problem: _ConventionalProblem,
+    x_start: np.ndarray,
+    free: np.ndarray,
+    method: str,
+    max_nfev: int,
+) -> tuple[np.ndarray, scipy.optimize.OptimizeResult]:
+    """Least squares over ``x[free]`` from ``x_start``: (the solution ``x``, the solver's report).
+
+    ``scipy.optimize.least_squares`` with the finite-difference Jacobian, ``x_scale="jac"`` and
+    tolerances at 1e-15 (the evaluation limit or the stagnation of rounding stops it).
+    """
+    kwargs = {"x_scale": "jac"} if method == "lm" else {"x_scale": "jac", "tr_solver": "exact"}
+    sol = scipy.optimize.least_squares(
+        problem.subset_residual,
+        x_start[free],
+        jac=problem.subset_jacobian,
+        args=(x_start, free),
+        method=method,
+        max_nfev=max_nfev,
+        ftol=1e-15,
+        xtol=1e-15,
+        gtol=1e-15,
+        **kwargs,
+    )
+    return _embed(x_start, free, sol.x), sol
+
+
+def _standard_deviations(
+    problem: _ConventionalProblem, x: np.ndarray, free: np.ndarray
+) -> np.ndarray:
+    """(len(free),) standard deviations of ``x[free]`` from the covariance at ``x``.
+
+    ``sqrt(diag(s2 inv(J^T J)))`` with ``J`` the Jacobian of the ``free`` columns at ``x`` and
+    ``s2 = r.r / max(rows - k, 1)``; ``inv(J^T J)`` is evaluated from the triangular factor of the
+    column-scaled ``J`` (no squared condition number). A singular ``J`` gives ``inf``.
+    """
+    r = problem.residual(x)
+    J = problem.jacobian(x, free)
+    s2 = float(r @ r) / max(J.shape[0] - J.shape[1], 1)
+    norms = np.linalg.norm(J, axis=0)
+    scale = np.where(norms > 0, norms, 1.0)
+    R = scipy.linalg.qr(J / scale, mode="r")[0][: J.shape[1]]
+    try:
+        R_inv = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]))
+    except np.linalg.LinAlgError:
+        return np.full(free.size, np.inf)
+    return np.sqrt(s2 * np.sum(R_inv**2, axis=1)) / scale
+
+
+def _assemble_result(
+    problem: _ConventionalProblem,
+    x: np.ndarray,
+    sol: scipy.optimize.OptimizeResult,
+    subset: _Subset,
+    device_M_base_initial: pin.SE3,
+    cost_initial: float,
+    t_start: float,
+) -> ConventionalResult:
+    """The :class:`ConventionalResult` of the solution ``x`` (builds its Pinocchio model)."""
+    cm = problem.cm
+    names = cm.names + DEVICE_PARAMETERS
+    free = subset.free
+    res = problem.residual(x)
+    r_act = problem.actuator_residuals(x)
+    g = problem.constraints(x)
+    theta, xi = x[: cm.n], x[cm.n :].copy()
+    std = _standard_deviations(problem, x, free)
+    model = conventional_to_model(cm, theta)
+    fit = FitSummary(
+        iterations=int(sol.njev or 0),
+        nfev=int(sol.nfev),
+        cost_initial=cost_initial,
+        cost_final=float(0.5 * res @ res),
+        converged=bool(sol.success),
+        message=str(sol.message),
+        seconds=time.perf_counter() - t_start,
+    )
+    return ConventionalResult(
+        theta=theta,
+        names=cm.names,
+        device_M_base=device_M_base_initial * pin.exp6(xi),
+        device_M_base_initial=device_M_base_initial,
+        xi=xi,
+        identified=tuple(names[k] for k in free),
+        fixed=tuple(names[k] for k in subset.fixed),
+        rank=int(free.size),
+        pivot_order=tuple(names[k] for k in np.concatenate([subset.kept, subset.fixed])),
+        r_diagonal=subset.r_diagonal,
+        std=std,
+        fit=fit,
+        rms_residual=float(np.sqrt(np.mean(r_act**2))),
+        residuals=r_act,
+        rms_constraint=float(np.sqrt(np.mean(g**2))),
+        constraints=g,
+        constraint_residuals=problem.constraint_residuals,
+        model=model,
+    )
+
+
 def identify_conventional(
     cm: ConventionalModel,
-    actuators: np.ndarray,
-    poses_device: Sequence[pin.SE3] | np.ndarray,
-    device_M_base0: pin.SE3,
+    actuators: ArrayLike,
+    poses_device: Sequence[pin.SE3] | ArrayLike,
+    device_M_base_initial: pin.SE3,
     *,
     max_nfev: int = 200,
     rank_tol: float = RANK_TOL,
@@ -722,54 +1080,34 @@ def identify_conventional(
 ) -> ConventionalResult:
     """Identify the conventional parameters and the device registration from measured poses.
 
-    Unknowns: ``theta`` (``cm.n``) and the right perturbation ``xi`` (6) of the registration,
-    ``device_M_base = device_M_base0 * exp6(xi)``. Residual ([m]), with ``X = base_M_device *
-    pose_device`` the measured pose in ``base``: per pose and limb, ``[q_measured - q_IK(X),
-    g(X)]`` (actuation, :func:`conventional_ik`, and limb-plane constraint,
-    :func:`conventional_constraints`), ``2 m n_act`` rows; with ``constraint_residuals=False`` the
-    actuation rows alone (``m n_act``; the previous, actuator-only conventional model).
-
-    Weighting: none. Both rows are in metres and of the same sensitivity to the measured pose
-    (``g`` moves one to one with the U centre along ``w``, the actuation through the O(1) IK
-    Jacobian), and the fit is governed by the ideal-joint model's structural floor rather than by
-    the noise (noise-free, 1 mm / 1 mrad general errors: rms ~1-4 um on the actuator rows and
-    ~20-60 um on ``g``; 10 um / 20 urad pose noise adds ~15 um rms to the actuator rows), so a
-    noise-based weighting has nothing to gain. Scaling the constraint rows by 0.1 or 10 changed
-    the held-out pose error by < 6 % (measured 45.5, 45.3, 47.8 um mean over 5 general-error
-    robots, 100 noisy training poses, for weights 0.1, 1, 10).
+    Unknowns: ``theta`` (``cm.n``) and the right perturbation ``xi`` (6, named
+    :data:`~prru_pin.conventions.DEVICE_PARAMETERS`) of the registration, ``device_M_base =
+    device_M_base_initial * exp6(xi)``. Residual ([m]), with ``X = base_M_device * pose_device``
+    the measured pose in ``base``: per pose and limb, ``[q_measured - q_IK(X), g(X)]`` (actuation,
+    :func:`conventional_ik`, and limb-plane constraint, :func:`conventional_constraints`),
+    ``2 m n_act`` rows; with ``constraint_residuals=False`` the actuation rows alone (``m n_act``;
+    the previous, actuator-only conventional model).
 
     Identifiable subset (chosen once, at the start ``theta = values0``, ``xi = 0``): the columns of
     the Jacobian are scaled to unit norm and selected by a column-pivoted QR
     (``scipy.linalg.qr(pivoting=True)``) whose pivoting stays inside the :data:`PIVOT_GROUPS`,
-    most preferred first (registration; L1, L2, c, n; rail tilts; rail base points; offsets): each
-    group's columns are projected perpendicular to the columns already kept and a pivot is kept
-    while ``|R_kk| > rank_tol``, i.e. while its distance from the span of the kept columns exceeds
-    ``rank_tol`` times its own norm. The rest are fixed at nominal and reported.
+    most preferred first (device registration; L1, L2, c, n; rail tilts; rail base points;
+    offsets): each group's columns are projected perpendicular to the columns already kept and a
+    pivot is kept while ``|R_kk| > rank_tol``, i.e. while its distance from the span of the kept
+    columns exceeds ``rank_tol`` times its own norm. The rest are fixed at nominal and reported.
+    Weighting (none) and the redundancies the subset resolves: see the module doc.
 
-    On the 3-PRRU (vertical rails) with the constraint rows, 8 redundancies, 37 of 45 identified:
-    each ``q0`` with ``b`` along its rail (3, exact: ``g`` does not depend on either since
-    ``w _|_ u``); the base translation with the registration (3, exact); the two horizontal base
-    rotations with the rail tilts and heights (2, exact to first order only: the design tangent
-    ``w`` breaks them at second order, far too weakly to identify them). The grouping makes the
-    offsets and rail base points carry them: the 3 ``q0``, the 3 rail heights ``b_z`` (the
-    vertical translation and the two horizontal rotations) and 2 horizontal ``b`` components (the
-    horizontal translation) are fixed. ``b`` along ``w`` is identified: it enters ``g``
-    directly. Without the constraint rows ``b`` along ``w`` is invisible (3 more exact
-    redundancies: 34 identified, 11 fixed, 8 of the 9 ``b``). With unit columns and 40 poses over
-    the actuator box the smallest kept ``|R_kk|`` is 1.4e-3 with the constraint rows (9e-5
-    without) and the redundant ones sit at the finite-difference noise (<= 1.1e-10): the default
-    ``rank_tol = 1e-6`` has over two decades of margin on one side and four on the other.
-
-    The Jacobian is a central finite difference (step 1e-6 m / rad, accuracy ~1e-10 relative; the
-    closed-form IK and constraints are cheap, vectorised over the poses); the solver is
-    ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default).
+    The Jacobian is a central finite difference (step 1e-6 m / rad; the closed-form IK and
+    constraints are cheap, vectorised over the poses); the solver is
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default). ``std`` comes from the
+    covariance ``s2 inv(J^T J)`` at the solution (see :class:`ConventionalResult`).
 
     Args:
         cm: the conventional model.
         actuators: (m, n_act) [m] measured actuator positions.
         poses_device: m measured poses of the measured frame in the device frame:
             ``pinocchio.SE3`` list, (m, 7) ``xyz`` + quaternion ``xyzw``, or (m, 4, 4).
-        device_M_base0: first guess of the registration (``base`` in the device frame).
+        device_M_base_initial: first guess of the registration (``base`` in the device frame).
         max_nfev: limit of residual evaluations of the solver.
         rank_tol: relative threshold of the rank decision (see above).
         method: ``"lm"`` or ``"trf"`` (``scipy.optimize.least_squares``).
@@ -777,7 +1115,7 @@ def identify_conventional(
             actuator residual alone.
 
     Returns:
-        The identified parameters, registration, subset, residuals and wall time.
+        The identified parameters, registration, subset, standard deviations, residuals and fit.
 
     Raises:
         InvalidValueError: wrong shapes, non-finite values, or bad options.
@@ -785,120 +1123,20 @@ def identify_conventional(
         IdentifiabilityError: the data identify nothing (rank 0).
     """
     t_start = time.perf_counter()
-    n_act = len(cm.limbs)
-    a = np.asarray(actuators, dtype=float)
-    if a.ndim != 2 or a.shape[1] != n_act or a.shape[0] < 1 or not np.isfinite(a).all():
-        raise InvalidValueError(
-            "actuators", f"shape {a.shape}", f"(m, {n_act}) finite values, m >= 1 [m]"
-        )
-    R_d, p_d = _poses_arrays(poses_device, a.shape[0])
-    M0 = _as_se3(device_M_base0, "device_M_base0")
-    if method not in ("lm", "trf"):
-        raise InvalidValueError("method", method, "'lm' or 'trf'")
-    if not (int(max_nfev) >= 1 and 0 < rank_tol < 1):
-        raise InvalidValueError("max_nfev / rank_tol", (max_nfev, rank_tol), ">= 1 / in (0, 1)")
-    bMd0 = M0.inverse()
-    R0 = bMd0.rotation @ R_d  # base_M_device0 * device_M_platform
-    p0 = p_d @ bMd0.rotation.T + bMd0.translation
-    n = cm.n
+    problem, M0 = _validated_problem(
+        cm, actuators, poses_device, device_M_base_initial, constraint_residuals
+    )
+    _check_solver_options(method, max_nfev, rank_tol)
     x_start = np.concatenate([cm.values0, np.zeros(6)])
-    names = cm.names + REGISTRATION_PARAMETERS
-    rows_per_limb = 2 if constraint_residuals else 1
-
-    def parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """(m, n_act) actuator residuals and (m, n_act) constraints (None when not used)."""
-        E = pin.exp6(-x[n:])  # base_M_device = exp6(-xi) * base_M_device0
-        R = E.rotation @ R0
-        p = p0 @ E.rotation.T + E.translation
-        r_act = a - _ik_batch(cm, x[:n], R, p, strict=False)
-        return r_act, (_constraint_batch(cm, x[:n], R, p) if constraint_residuals else None)
-
-    def residual_full(x: np.ndarray) -> np.ndarray:
-        r_act, g = parts(x)
-        # per pose and limb: [q_measured - q_IK, g] (or [q_measured - q_IK] alone), in metres
-        return r_act.ravel() if g is None else np.stack([r_act, g], axis=-1).ravel()
-
-    def jacobian_full(x: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        J = np.empty((a.size * rows_per_limb, cols.size))
-        for k, col in enumerate(cols):
-            xp, xm = x.copy(), x.copy()
-            xp[col] += _FD_STEP
-            xm[col] -= _FD_STEP
-            J[:, k] = (residual_full(xp) - residual_full(xm)) / (2 * _FD_STEP)
-        return J
-
-    # identifiable subset at the start: pivoted QR of the unit-scaled Jacobian, pivoting within
-    # priority groups (registration, then L1/L2/c/n, rail tilts, rail base points, offsets)
-    J0 = jacobian_full(x_start, np.arange(n + 6))
-    kept_idx, fixed_idx, r_diag = _select_columns(J0, [_group(nm) for nm in names], rank_tol)
-    free = np.sort(kept_idx)
-    rank = free.size
-    if rank == 0:
-        raise IdentifiabilityError(0, n + 6, ["every conventional parameter"])
-    fixed = tuple(names[k] for k in fixed_idx)
-
-    def fun(z: np.ndarray) -> np.ndarray:
-        x = x_start.copy()
-        x[free] = z
-        return residual_full(x)
-
-    def jac(z: np.ndarray) -> np.ndarray:
-        x = x_start.copy()
-        x[free] = z
-        return jacobian_full(x, free)
-
-    r0 = residual_full(x_start)
-    kwargs = {"x_scale": "jac"} if method == "lm" else {"x_scale": "jac", "tr_solver": "exact"}
-    sol = scipy.optimize.least_squares(
-        fun,
-        x_start[free],
-        jac=jac,
-        method=method,
-        max_nfev=int(max_nfev),
-        ftol=1e-15,
-        xtol=1e-15,
-        gtol=1e-15,
-        **kwargs,
-    )
-    x = x_start.copy()
-    x[free] = sol.x
-    res = residual_full(x)
-    r_act = res.reshape(a.shape[0], n_act, rows_per_limb)[:, :, 0]
-    theta = x[:n]
-    xi = x[n:].copy()
-    E = pin.exp6(-xi)
-    g = _constraint_batch(cm, theta, E.rotation @ R0, p0 @ E.rotation.T + E.translation)
-    model = conventional_to_model(cm, theta)
-    return ConventionalResult(
-        theta=theta,
-        names=cm.names,
-        device_M_base=M0 * pin.exp6(xi),
-        xi=xi,
-        identified=tuple(names[k] for k in free),
-        fixed=fixed,
-        rank=rank,
-        pivot_order=tuple(names[k] for k in np.concatenate([kept_idx, fixed_idx])),
-        r_diagonal=r_diag,
-        iterations=int(sol.njev or 0),
-        function_evaluations=int(sol.nfev),
-        initial_cost=float(0.5 * r0 @ r0),
-        final_cost=float(0.5 * res @ res),
-        rms_residual=float(np.sqrt(np.mean(r_act**2))),
-        residuals=r_act,
-        rms_constraint=float(np.sqrt(np.mean(g**2))),
-        constraints=g,
-        constraint_residuals=bool(constraint_residuals),
-        success=bool(sol.success),
-        message=str(sol.message),
-        seconds=time.perf_counter() - t_start,
-        model=model,
-    )
+    subset = _select_identifiable(problem, x_start, cm.names + DEVICE_PARAMETERS, rank_tol)
+    r0 = problem.residual(x_start)
+    x, sol = _solve(problem, x_start, subset.free, method, int(max_nfev))
+    return _assemble_result(problem, x, sol, subset, M0, float(0.5 * r0 @ r0), t_start)
 
 
 __all__ = [
     "LIMB_PARAMETERS",
     "RANK_TOL",
-    "REGISTRATION_PARAMETERS",
     "ConventionalModel",
     "ConventionalResult",
     "LimbDesign",

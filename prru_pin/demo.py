@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +24,15 @@ from .error_model import build_error_model, stacked_jacobian
 from .exceptions import OutputExistsError
 from .identifiability import minimal_parameters
 from .io import write_json, write_measurements, write_urdf
-from .kinematics import pose_components, sample_workspace
-from .model import load_model
+from .kinematics import (
+    WorkspaceSamples,
+    pose_components,
+    sample_workspace,
+    solve_forward_kinematics_batch,
+)
+from .loading import load_model
+from .measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements
+from .model import ClosedLoopModel
 
 #: Reflector of the position-only run, in the platform frame [m]: off-centre so that platform
 #: tilts move it sideways (a reflector at the centre moves almost on a vertical line).
@@ -42,13 +50,108 @@ _OUTPUTS = (
 
 
 def _progress(enabled: bool, total: int, desc: str):
-    from tqdm import tqdm
+    from tqdm import tqdm  # type: ignore[import-untyped]  # the [demo] extra, on demand
 
     return tqdm(total=total, desc=desc, disable=not enabled, file=sys.stderr, leave=False)
 
 
 def _row(name: str, errors: cal.PoseErrors) -> dict:
-    return {"model": name, **errors.summary()}
+    return {"model": name, **errors.summary().to_dict()}
+
+
+def _check_outputs(out: Path, force: bool) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    if not force:
+        existing = [str(out / f) for f in _OUTPUTS if (out / f).exists()]
+        if existing:
+            raise OutputExistsError(existing[0])
+
+
+@dataclass(frozen=True)
+class _Experiment:
+    """The simulated experiment: pools, truth, training and held-out rows."""
+
+    ws: WorkspaceSamples
+    sim: cal.Simulation
+    train_idx: np.ndarray
+    test_idx: np.ndarray
+
+    @property
+    def train(self) -> Measurements:
+        return self.sim.measurements.subset(self.train_idx)
+
+    @property
+    def test_truth(self) -> Measurements:
+        """The held-out rows without noise (the validation reference)."""
+        return self.sim.truth_measurements.subset(self.test_idx)
+
+
+def _experiment(clm: ClosedLoopModel, seed: int, n_train: int, n_test: int, pool: int):
+    ws = sample_workspace(clm, pool + n_test, seed=seed)
+    sim = cal.simulate(clm, seed=seed, actuators=ws.actuators)
+    train_idx = cal.select_poses(clm, ws.q[:pool], n_train)
+    return _Experiment(ws, sim, train_idx, np.arange(pool, pool + n_test))
+
+
+def _position_only(clm: ClosedLoopModel, ex: _Experiment, seed: int):
+    """CMC calibration from one reflector's positions on the same robot and poses."""
+    sim_pos = cal.simulate(
+        clm,
+        seed=seed + 1000,
+        actuators=ex.ws.actuators,
+        measure="position",
+        reflector=DEMO_REFLECTOR,
+        truth=ex.sim.truth,
+        device_M_base=ex.sim.device_M_base,
+    )
+    result = cal.calibrate(clm, sim_pos.measurements.subset(ex.train_idx))
+    return result, sim_pos.truth_measurements.subset(ex.test_idx)
+
+
+def _compensation(clm, ex: _Experiment, models) -> tuple[int, dict]:
+    """Task targets reachable by the nominal model, commanded by each model on the truth.
+
+    The held-out actuators are pulled 20 % towards home first: a target reached by the nominal
+    model at an actuator limit can need a command beyond it on the true or a calibrated robot.
+    """
+    home = clm.q_home[clm.actuated_idx]
+    comp_act = home + 0.8 * (ex.test_truth.actuators[:30] - home)
+    targets = np.array(
+        [
+            pose_components(f.oMplatform)[[2, 3, 4]]
+            for f in solve_forward_kinematics_batch(clm, comp_act)
+        ]
+    )
+    comp = {}
+    for name, model, dMb in models:
+        c = cal.compensate(
+            model, ex.sim.truth, targets, device_M_model=dMb, device_M_truth=ex.sim.device_M_base
+        )
+        tilt = np.linalg.norm(c.task_errors[:, 1:], axis=1)
+        comp[name] = {
+            "mean_abs_z": float(np.mean(np.abs(c.task_errors[:, 0]))),
+            "max_abs_z": float(np.max(np.abs(c.task_errors[:, 0]))),
+            "mean_abs_tilt": float(np.mean(tilt)),
+            "max_abs_tilt": float(np.max(tilt)),
+        }
+    return len(targets), comp
+
+
+def _write_outputs(out: Path, clm, ex: _Experiment, cmc, conv, errors) -> list[str]:
+    """The demo's files but the report and the Monte Carlo plot; returns their names."""
+    write_measurements(out / "measurements.csv", ex.sim.measurements, force=True)
+    write_json(out / "truth.json", cal.TruthReport.of(ex.sim).to_dict(), force=True)
+    write_urdf(cmc.model, out / "calibrated_cmc.urdf", force=True)
+    write_urdf(conv.model, out / "calibrated_conventional.urdf", force=True)
+    em = build_error_model(clm)
+    sv = np.linalg.svd(stacked_jacobian(em, ex.ws.q[ex.train_idx]), compute_uv=False)
+    _plot_errors(out / "errors_per_pose.png", *errors)
+    _plot_singular_values(out / "singular_values.png", sv, em.n, minimal_parameters(em).n)
+    return [f for f in _OUTPUTS if f not in ("monte_carlo.png", "report.json")]
+
+
+def _report_without_parameters(report: cal.CalibrationReport) -> dict:
+    return {k: v for k, v in report.to_dict().items() if k != "parameters"}
 
 
 def run_demo(
@@ -69,102 +172,45 @@ def run_demo(
     this run wrote (``report.json`` included).
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    if not force:
-        existing = [str(out / f) for f in _OUTPUTS if (out / f).exists()]
-        if existing:
-            raise OutputExistsError(existing[0])
+    _check_outputs(out, force)
     t_start = time.perf_counter()
     clm = load_model(urdf)
-    steps = _progress(progress, 8, "demo")
-
-    # 1-2. truth, measurements, pose selection
-    ws = sample_workspace(clm, pool + n_test, seed=seed)
-    sim = cal.simulate(clm, seed=seed, actuators=ws.actuators)
+    steps = _progress(progress, 5, "demo")
+    ex = _experiment(clm, seed, n_train, n_test, pool)
     steps.update()
-    train_idx = cal.select_poses(clm, ws.q[:pool], n_train)
-    test_idx = np.arange(pool, pool + n_test)
-    train, test = sim.measurements.subset(train_idx), sim.measurements.subset(test_idx)
-    truth_test = sim.poses_true_device[test_idx]
+    cmc = cal.calibrate(clm, ex.train)
+    conv = cal.calibrate_conventional(clm, ex.train)
+    cmc_pos, truth_pos = _position_only(clm, ex, seed)
     steps.update()
-
-    # 3. calibrations
-    cmc = cal.calibrate(clm, train)
-    steps.update()
-    conv = cal.calibrate_conventional(clm, train)
-    steps.update()
-    sim_pos = cal.simulate(
-        clm,
-        seed=seed + 1000,
-        actuators=ws.actuators,
-        measure="position",
-        reflector=DEMO_REFLECTOR,
-        truth=sim.truth,
-        device_M_base=sim.device_M_base,
-    )
-    cmc_pos = cal.calibrate(clm, sim_pos.measurements.subset(train_idx), reflector=DEMO_REFLECTOR)
-    steps.update()
-
     # validation on held-out poses against the noise-free truth (device frame)
-    nominal_known = cal.pose_errors(clm, test.actuators, truth_test, sim.device_M_base)
-    dMb_nominal = cal.initial_registration(clm, train)
-    nominal_fitted = cal.pose_errors(clm, test.actuators, truth_test, dMb_nominal)
-    conv_err = cal.pose_errors(conv.model, test.actuators, truth_test, conv.device_M_base)
-    cmc_err = cal.pose_errors(cmc.model, test.actuators, truth_test, cmc.device_M_base)
-    cmc_pos_err = cal.pose_errors(
-        cmc_pos.model,
-        test.actuators,
-        sim_pos.poses_true_device[test_idx],
-        cmc_pos.device_M_base,
-        reflector=DEMO_REFLECTOR,
-    )
-    cmc_vs_meas = cal.pose_errors(
-        cmc.model, test.actuators, cal.measured_array(test), cmc.device_M_base
-    )
+    truth = ex.test_truth
+    nominal_known = cal.pose_errors(clm, truth, ex.sim.device_M_base)
+    nominal_fitted = cal.pose_errors(clm, truth, cal.initial_registration(clm, ex.train))
+    conv_err = cal.pose_errors(conv.model, truth, conv.device_M_base)
+    cmc_err = cal.pose_errors(cmc.model, truth, cmc.device_M_base)
     rows = [
         _row("nominal (true device frame)", nominal_known),
         _row("nominal (registration fitted)", nominal_fitted),
         _row("conventional", conv_err),
         _row("CMC", cmc_err),
-        _row("CMC, position only", cmc_pos_err),
+        _row(
+            "CMC, position only", cal.pose_errors(cmc_pos.model, truth_pos, cmc_pos.device_M_base)
+        ),
     ]
+    held_out = ex.sim.measurements.subset(ex.test_idx)
+    cmc_vs_meas = cal.pose_errors(cmc.model, held_out, cmc.device_M_base)
     steps.update()
-
-    # compensation: task targets reachable by the nominal model, commanded by each model. The
-    # held-out actuators are pulled 20 % towards home first: a target reached by the nominal model
-    # at an actuator limit can need a command beyond it on the true or a calibrated robot.
-    home = clm.q_home[clm.actuated_idx]
-    comp_act = home + 0.8 * (test.actuators[:30] - home)
-    targets = np.array(
-        [pose_components(f.oMplatform)[[2, 3, 4]] for f in cal.forward_all(clm, comp_act)]
+    n_targets, comp = _compensation(
+        clm,
+        ex,
+        (
+            ("nominal", clm, cmc.device_M_base),
+            ("conventional", conv.model, conv.device_M_base),
+            ("CMC", cmc.model, cmc.device_M_base),
+        ),
     )
-    comp = {}
-    for name, model, dMb in (
-        ("nominal", clm, cmc.device_M_base),
-        ("conventional", conv.model, conv.device_M_base),
-        ("CMC", cmc.model, cmc.device_M_base),
-    ):
-        c = cal.compensate(
-            model, sim.truth, targets, device_M_model=dMb, device_M_truth=sim.device_M_base
-        )
-        comp[name] = {
-            "mean_abs_z": float(np.mean(np.abs(c.task_errors[:, 0]))),
-            "max_abs_z": float(np.max(np.abs(c.task_errors[:, 0]))),
-            "mean_abs_tilt": float(np.mean(np.linalg.norm(c.task_errors[:, 1:], axis=1))),
-            "max_abs_tilt": float(np.max(np.linalg.norm(c.task_errors[:, 1:], axis=1))),
-        }
     steps.update()
-
-    # outputs
-    write_measurements(out / "measurements.csv", sim.measurements, force=True)
-    write_json(out / "truth.json", cal.truth_payload(sim), force=True)
-    write_urdf(cmc.model, out / "calibrated_cmc.urdf", force=True)
-    write_urdf(conv.model, out / "calibrated_conventional.urdf", force=True)
-    em = build_error_model(clm)
-    sv = np.linalg.svd(stacked_jacobian(em, ws.q[train_idx]), compute_uv=False)
-    _plot_errors(out / "errors_per_pose.png", nominal_known, conv_err, cmc_err)
-    _plot_singular_values(out / "singular_values.png", sv, em.n, minimal_parameters(em).n)
-    written = [f for f in _OUTPUTS if f not in ("monte_carlo.png", "report.json")]
+    written = _write_outputs(out, clm, ex, cmc, conv, (nominal_known, conv_err, cmc_err))
     steps.update()
     steps.close()
 
@@ -172,25 +218,19 @@ def run_demo(
     if mc:
         _plot_monte_carlo(out / "monte_carlo.png", mc)
         written.append("monte_carlo.png")
-    mc_summary = _summarise_monte_carlo(mc)
-
     payload = {
         "seed": seed,
         "train_poses": n_train,
         "test_poses": n_test,
-        "noise": {"position": cal.NOISE_POSITION, "orientation": cal.NOISE_ORIENTATION},
+        "noise": {"position": NOISE_POSITION, "orientation": NOISE_ORIENTATION},
         "errors": {"position": cal.ERROR_POSITION, "orientation": cal.ERROR_ORIENTATION},
         "held_out_vs_truth": rows,
-        "cmc_vs_measured": cmc_vs_meas.summary(),
-        "cmc": {k: v for k, v in cal.report_payload(cmc, train).items() if k != "parameters"},
-        "conventional": {
-            k: v
-            for k, v in cal.conventional_report_payload(conv, train).items()
-            if k != "parameters"
-        },
-        "compensation_targets": len(targets),
+        "cmc_vs_measured": cmc_vs_meas.summary().to_dict(),
+        "cmc": _report_without_parameters(cal.cmc_report(cmc, ex.train)),
+        "conventional": _report_without_parameters(cal.conventional_report(conv, ex.train)),
+        "compensation_targets": n_targets,
         "compensation_task_errors": comp,
-        "monte_carlo": mc_summary,
+        "monte_carlo": _summarise_monte_carlo(mc),
         "paper": {
             "uncalibrated_mean_position": 4.60e-3,
             "calibrated_mean_position": 1.93e-5,
@@ -253,9 +293,10 @@ def format_report(p: dict) -> str:
         "",
         "Paper (Kong et al. 2021, experiment): mean position 4.60 mm -> 0.0193 mm, "
         "mean orientation 11.8 mrad -> (not in our copy).",
-        f"CMC: {p['cmc']['n_unknowns']} unknowns, {p['cmc']['iterations']} LM iterations, "
-        f"{p['cmc']['seconds']:.2f} s; conventional: {p['conventional']['n_unknowns']} unknowns, "
-        f"actuator residual rms {p['conventional']['rms_actuator_residual'] * 1e6:.2f} um.",
+        f"CMC: {p['cmc']['n_unknowns']} unknowns, {p['cmc']['fit']['iterations']} LM iterations, "
+        f"{p['cmc']['fit']['seconds']:.2f} s; conventional: {p['conventional']['n_unknowns']} "
+        f"unknowns, actuator residual rms "
+        f"{p['conventional']['details']['rms_actuator_residual'] * 1e6:.2f} um.",
         "",
         f"Compensation on the true robot ({p['compensation_targets']} task targets z, rx, ry): "
         "achieved minus target",
@@ -304,21 +345,18 @@ def monte_carlo(
         ws = sample_workspace(clm, n_train + n_test, seed=s)
         sim = cal.simulate(clm, seed=s, actuators=ws.actuators)
         train = sim.measurements.subset(np.arange(n_train))
-        test = sim.measurements.subset(np.arange(n_train, n_train + n_test))
-        truth = sim.poses_true_device[n_train:]
+        truth = sim.truth_measurements.subset(np.arange(n_train, n_train + n_test))
         cmc = cal.calibrate(clm, train)
         conv = cal.calibrate_conventional(clm, train)
         results.append(
             {
                 "seed": s,
-                "nominal": cal.pose_errors(clm, test.actuators, truth, sim.device_M_base).summary(),
-                "conventional": cal.pose_errors(
-                    conv.model, test.actuators, truth, conv.device_M_base
-                ).summary(),
-                "CMC": cal.pose_errors(
-                    cmc.model, test.actuators, truth, cmc.device_M_base
-                ).summary(),
-                "cmc_seconds": cmc.seconds,
+                "nominal": cal.pose_errors(clm, truth, sim.device_M_base).summary().to_dict(),
+                "conventional": cal.pose_errors(conv.model, truth, conv.device_M_base)
+                .summary()
+                .to_dict(),
+                "CMC": cal.pose_errors(cmc.model, truth, cmc.device_M_base).summary().to_dict(),
+                "cmc_seconds": cmc.fit.seconds,
             }
         )
         bar.update()
@@ -329,7 +367,7 @@ def monte_carlo(
 def _summarise_monte_carlo(mc: list[dict]) -> dict:
     if not mc:
         return {}
-    out = {"trials": len(mc), "mean_position": {}, "mean_orientation": {}}
+    out: dict = {"trials": len(mc), "mean_position": {}, "mean_orientation": {}}
     for name in ("nominal", "conventional", "CMC"):
         for key in ("mean_position", "mean_orientation"):
             v = np.array([r[name][key] for r in mc])

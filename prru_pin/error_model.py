@@ -5,88 +5,124 @@ Error parameters (see README, "Error model"):
 - every joint placement ``M_j = model.jointPlacements[j]`` (the URDF joint origin after fixed joints
   are merged) is perturbed on the right: ``M_j -> M_j exp(d_j)``, ``d_j`` a twist in the placement's
   local frame, 6 numbers ``vx, vy, vz`` [m] then ``wx, wy, wz`` [rad];
-- each closure's ``frame_b`` gets its own 6-vector (``parent_M_b -> parent_M_b exp(d_b)``). The
+- each closure's ``frame_b`` gets its own error twist, restricted to the components its closure
+  type sees (:attr:`prru_pin.closures.LoopClosure.anchor_components`: all six for ``6d``). The
   error of ``frame_a`` is absorbed by it: only ``aMb`` enters the closure, so perturbing a by
   ``exp(x)`` equals perturbing b by ``exp(-x)``;
-- the measured frame: for pose measurements its own 6-vector; for position measurements a
-  3-vector ``x, y, z`` [m], the error of the reflector point in the measured frame (a point has no
-  orientation, so the 3 rotations of the frame are absorbed by the point).
+- the measured frame gets the components its measurement kind sees
+  (:attr:`prru_pin.measures.MeasurementKind.block_components`): a pose all six; a point its three
+  translations ``x, y, z`` [m], which move the reflector point (a point has no orientation, so the
+  frame's rotations about it are invisible).
 
-The base frame is absorbed by the first joint placement of each chain: a base-frame error is a
-common left factor of those placements. Parameter order: joints in Pinocchio order, then closure
-anchors in closure order, then the measured frame.
+Every block is thus a subset of a twist of its placement, applied as ``exp6``. The base frame is
+absorbed by the first joint placement of each chain: a base-frame error is a common left factor of
+those placements. Parameter order: joints in Pinocchio order, then closure anchors in closure
+order, then the measured frame.
 
-Jacobians: at an assembled configuration, the measurement's variation follows from the closure
+Jacobians: at an assembled configuration, the measured frame's variation follows from the closure
 equations (implicit function theorem) with the actuated coordinates held:
-``dy/dp = Y_p - Y_q[:, passive] G_q[:, passive]^-1 G_p`` with ``G`` the closure and ``Y`` the
-measurement derivatives; parameter derivatives come from Pinocchio's kinematic regressors.
+``dX/dp = Y_p - Y_q[:, passive] G_q[:, passive]^-1 G_p`` with ``G`` the closure and ``Y`` the
+measured frame's derivatives; parameter derivatives come from Pinocchio's kinematic regressors.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesv
 
+from .conventions import TWIST_LABELS, TWIST_UNITS
 from .exceptions import InvalidValueError, UnknownNameError
 from .kinematics import (
     CLOSURE_TOL,
     LOCAL,
     ForwardKinematics,
+    assemble_home,
     linearize_closure,
-    solve_closure,
     solve_forward_kinematics,
+    workspace,
 )
+from .measures import MeasurementKind, measurement_kind
 from .model import ClosedLoopModel
 
-#: Measurement kinds.
-MEASURES = ("pose", "position")
-_TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
-_POINT = ("x", "y", "z")
+_ALL = (0, 1, 2, 3, 4, 5)
+
+
+class Placement(enum.Enum):
+    """What a parameter block perturbs."""
+
+    JOINT = "joint"  #: a joint placement ``model.jointPlacements[index]``
+    FRAME = "frame"  #: a frame placement ``model.frames[index].placement``
 
 
 @dataclass(frozen=True)
 class ParameterBlock:
-    """One placement's error parameters.
+    """One placement's error parameters: some components of a twist of that placement.
 
     Attributes:
         name: joint or frame (link) name.
-        kind: ``"joint"`` (joint placement), ``"frame"`` (frame placement, 6-D) or ``"point"``
-            (reflector point of the measured frame, 3-D).
+        placement: what it perturbs (a joint or a frame placement).
         index: Pinocchio joint id or frame id.
         start: index of the block's first entry in the parameter vector.
-        size: 6 or 3.
+        components: indices into ``vx, vy, vz, wx, wy, wz`` of its entries.
+        labels: the entries' labels (``vx`` .. or ``x, y, z`` for a reflector point).
     """
 
     name: str
-    kind: str
+    placement: Placement
     index: int
     start: int
-    size: int
+    components: tuple[int, ...]
+    labels: tuple[str, ...]
+
+    @property
+    def size(self) -> int:
+        """Number of entries."""
+        return len(self.components)
 
     @property
     def slice(self) -> slice:
         """The block's entries in a parameter vector."""
         return slice(self.start, self.start + self.size)
 
+    @property
+    def units(self) -> tuple[str, ...]:
+        """Unit of each entry."""
+        return tuple(TWIST_UNITS[c] for c in self.components)
 
-@dataclass
+    def twist(self, values: np.ndarray) -> np.ndarray:
+        """(6,) the placement twist of the block's entries (zeros elsewhere)."""
+        full = np.zeros(6)
+        full[list(self.components)] = values
+        return full
+
+    def error(self, values: np.ndarray) -> pin.SE3:
+        """``exp6`` of the block's twist (an exact translation when it has no rotation)."""
+        if len(self.components) == 6:  # the common case, on the hot path of every LM step
+            return pin.exp6(values)
+        if max(self.components) < 3:
+            return pin.SE3(np.eye(3), self.twist(values)[:3])
+        return pin.exp6(self.twist(values))
+
+
+@dataclass(frozen=True, eq=False)
 class ErrorModel:
     """The complete error model of a closed-loop robot and one measurement kind.
 
     Attributes:
         clm: the nominal model (never mutated).
-        measure: ``"pose"`` or ``"position"``.
-        reflector: (3,) [m] nominal reflector point in the measured frame (position measure).
+        kind: the measurement kind (its block of the measured frame, its residual).
         blocks: the parameter blocks, in parameter order.
     """
 
     clm: ClosedLoopModel
-    measure: str
-    reflector: np.ndarray
+    kind: MeasurementKind
     blocks: tuple[ParameterBlock, ...]
 
     @property
@@ -95,26 +131,19 @@ class ErrorModel:
         return self.blocks[-1].start + self.blocks[-1].size
 
     @property
-    def n_measure(self) -> int:
-        """Rows per pose of a measurement: 6 (pose) or 3 (position)."""
-        return 6 if self.measure == "pose" else 3
+    def measured_block(self) -> ParameterBlock:
+        """The block of the measured frame (the last one)."""
+        return self.blocks[-1]
 
     @property
     def names(self) -> tuple[str, ...]:
         """Parameter names, ``"limb2_r3.wy"`` style."""
-        out = []
-        for b in self.blocks:
-            comps = _POINT if b.kind == "point" else _TWIST
-            out += [f"{b.name}.{c}" for c in comps]
-        return tuple(out)
+        return tuple(f"{b.name}.{label}" for b in self.blocks for label in b.labels)
 
     @property
     def units(self) -> tuple[str, ...]:
         """Unit of each parameter (``"m"`` or ``"rad"``)."""
-        out = []
-        for b in self.blocks:
-            out += ["m"] * 3 if b.kind == "point" else ["m"] * 3 + ["rad"] * 3
-        return tuple(out)
+        return tuple(u for b in self.blocks for u in b.units)
 
     def block(self, name: str) -> ParameterBlock:
         """The block of a joint or frame name."""
@@ -130,14 +159,14 @@ class ErrorModel:
             raise UnknownNameError("parameter", name, names)
         return names.index(name)
 
-    def check_parameters(self, params: np.ndarray) -> np.ndarray:
+    def check_parameters(self, params: ArrayLike) -> np.ndarray:
         """Validate a full parameter vector: (n,) finite."""
         p = np.asarray(params, dtype=float).reshape(-1)
         if p.shape != (self.n,) or not np.isfinite(p).all():
             raise InvalidValueError("parameters", f"shape {p.shape}", f"{self.n} finite values")
         return p
 
-    def apply(self, params: np.ndarray) -> ClosedLoopModel:
+    def apply(self, params: ArrayLike) -> ClosedLoopModel:
         """A new closed-loop model with the error parameters applied (the nominal one is kept).
 
         A point block (position measure) moves the measured frame by ``(x, y, z)`` in its own axes,
@@ -153,67 +182,59 @@ class ErrorModel:
         p = self.check_parameters(params)
         model = pin.Model(self.clm.model)
         for b in self.blocks:
-            if b.kind == "joint":
-                model.jointPlacements[b.index] = model.jointPlacements[b.index] * pin.exp6(
-                    p[b.slice]
-                )
-                continue
-            frame = model.frames[b.index]
-            if b.kind == "frame":
-                frame.placement = frame.placement * pin.exp6(p[b.slice])
+            error = b.error(p[b.slice])
+            if b.placement is Placement.JOINT:
+                model.jointPlacements[b.index] = model.jointPlacements[b.index] * error
             else:
-                frame.placement = frame.placement * pin.SE3(np.eye(3), p[b.slice])
-            model.frames[b.index] = frame
-        clm = dataclasses.replace(self.clm, model=model, q_home=self.clm.q_home.copy())
-        if clm.closures:  # a serial (closure-free) model has nothing to close
-            clm.q_home = solve_closure(clm, self.clm.q_home).q
-        return clm
-
-    def measure_pose(self, fk: ForwardKinematics) -> np.ndarray:
-        """Predicted measurement of an assembled configuration, in ``base``.
-
-        Returns:
-            pose measure: (7,) position [m] and quaternion ``xyzw`` of the measured frame;
-            position measure: (3,) [m] the reflector point.
-        """
-        if self.measure == "pose":
-            return pin.SE3ToXYZQUAT(fk.oMplatform)
-        return fk.oMplatform.act(self.reflector)
+                frame = model.frames[b.index]
+                frame.placement = frame.placement * error
+                model.frames[b.index] = frame
+        return assemble_home(dataclasses.replace(self.clm, model=model), self.clm.q_home)
 
 
 def build_error_model(
-    clm: ClosedLoopModel, measure: str = "pose", *, reflector: np.ndarray | None = None
+    clm: ClosedLoopModel,
+    measure: str | MeasurementKind = "pose",
+    *,
+    reflector: ArrayLike | None = None,
 ) -> ErrorModel:
     """The complete error model of a model: every joint placement, closure anchor, measured frame.
 
     Args:
         clm: the nominal model.
-        measure: ``"pose"`` (6-D pose of the measured frame) or ``"position"`` (one point).
-        reflector: (3,) [m] nominal reflector point in the measured frame (position measure);
+        measure: a measurement kind or its name (:func:`prru_pin.measures.measurement_kinds`).
+        reflector: (3,) [m] nominal reflector point in the measured frame (kinds of a point);
             default the frame's origin.
 
     Returns:
         The error model.
 
     Raises:
-        InvalidValueError: unknown measure or bad reflector.
+        UnknownNameError: unknown measurement kind.
+        InvalidValueError: bad reflector.
     """
-    if measure not in MEASURES:
-        raise InvalidValueError("measure", measure, " or ".join(MEASURES))
-    refl = np.zeros(3) if reflector is None else np.asarray(reflector, dtype=float).reshape(-1)
-    if refl.shape != (3,) or not np.isfinite(refl).all():
-        raise InvalidValueError("reflector", refl.tolist(), "3 finite values [m]")
+    kind = measurement_kind(measure, reflector=reflector)
     model = clm.model
     blocks, start = [], 0
+
+    def add(name: str, placement: Placement, index: int, comps, labels) -> None:
+        nonlocal start
+        blocks.append(ParameterBlock(name, placement, index, start, tuple(comps), tuple(labels)))
+        start += len(comps)
+
     for jid in range(1, model.njoints):
-        blocks.append(ParameterBlock(model.names[jid], "joint", jid, start, 6))
-        start += 6
+        add(model.names[jid], Placement.JOINT, jid, _ALL, TWIST_LABELS)
     for c in clm.closures:
-        blocks.append(ParameterBlock(c.frame_b, "frame", c.frame_b_id, start, 6))
-        start += 6
-    kind, size = ("frame", 6) if measure == "pose" else ("point", 3)
-    blocks.append(ParameterBlock(clm.measured_frame, kind, clm.measured_frame_id, start, size))
-    return ErrorModel(clm, measure, refl, tuple(blocks))
+        comps = c.anchor_components
+        add(c.frame_b, Placement.FRAME, c.frame_b_id, comps, [TWIST_LABELS[i] for i in comps])
+    add(
+        clm.measured_frame,
+        Placement.FRAME,
+        clm.measured_frame_id,
+        kind.block_components,
+        kind.block_labels,
+    )
+    return ErrorModel(clm, kind, tuple(blocks))
 
 
 def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.ndarray:
@@ -221,7 +242,8 @@ def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.
 
     Pinocchio's regressors give derivatives with respect to a local twist at the current
     placement ``M exp(d)``; ``exp(d + e) = exp(d) exp(Jexp6(d) e)`` turns them into derivatives
-    with respect to ``d``: each 6-column block is right-multiplied by ``Jexp6(d)``.
+    with respect to ``d``: each block's columns are right-multiplied by the block's columns of
+    ``Jexp6(d)`` (an identity for blocks without rotation: translations commute).
 
     Args:
         em: the error model.
@@ -235,18 +257,16 @@ def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.
         return jac
     out = jac.copy()
     for b in em.blocks:
-        if b.size == 6 and np.any(params[b.slice]):
-            out[:, b.slice] = jac[:, b.slice] @ pin.Jexp6(params[b.slice])
+        values = params[b.slice]
+        if max(b.components) >= 3 and np.any(values):
+            out[:, b.slice] = jac[:, b.slice] @ pin.Jexp6(b.twist(values))[:, list(b.components)]
     return out
 
 
-def identification_jacobian(
-    em: ErrorModel,
-    clm: ClosedLoopModel,
-    q: np.ndarray,
-    params: np.ndarray | None = None,
+def twist_jacobian(
+    em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray, params: np.ndarray | None = None
 ) -> np.ndarray:
-    """Analytic identification Jacobian at an assembled configuration.
+    """Analytic Jacobian of the measured frame's local twist at an assembled configuration.
 
     Args:
         em: the error model.
@@ -257,69 +277,76 @@ def identification_jacobian(
             differentiate ``exp(d_j)`` exactly at ``d_j != 0``.
 
     Returns:
-        pose measure: (6, n) d(local twist of the measured frame)/d(params), linear rows first,
-        in the measured frame; position measure: (3, n) d(reflector point in ``base``)/d(params).
-        Actuated coordinates are held; passive ones follow the closure.
+        (6, n) d(local twist of the measured frame, in the measured frame) / d(params), linear
+        rows first. Actuated coordinates are held; passive ones follow the closures.
     """
-    model, data = clm.model, clm.data
     # also leaves joint Jacobians and frames at q (G_q has no rows on a closure-free model)
     _, G_q = linearize_closure(clm, q)
-    pas = clm.passive_idx
+    model, data = clm.model, workspace(clm).data
     n_joint_params = 6 * (model.njoints - 1)
+    anchors = em.blocks[model.njoints - 1 : model.njoints - 1 + len(clm.closures)]
     G_p = np.zeros((clm.n_constraints, em.n))
     oMf = data.oMf
-    for k, c in enumerate(clm.closures):
+    for rows, c, anchor in zip(clm.constraint_rows, clm.closures, anchors, strict=True):
         aMb = oMf[c.frame_a_id].actInv(oMf[c.frame_b_id])
         Ra = pin.computeFrameKinematicRegressor(model, data, c.frame_a_id, LOCAL)
         Rb = pin.computeFrameKinematicRegressor(model, data, c.frame_b_id, LOCAL)
-        rows = slice(6 * k, 6 * k + 6)
-        Jl = pin.Jlog6(aMb)
-        G_p[rows, :n_joint_params] = Jl @ (Rb - aMb.inverse().action @ Ra)
-        G_p[rows, em.blocks[model.njoints - 1 + k].slice] += Jl
+        D = c.jacobian(aMb)
+        G_p[rows, :n_joint_params] = D @ (Rb - aMb.inverse().action @ Ra)
+        G_p[rows, anchor.slice] += D[:, list(anchor.components)]
     fid = clm.measured_frame_id
-    Jm = pin.getFrameJacobian(model, data, fid, LOCAL)
-    Rm = pin.computeFrameKinematicRegressor(model, data, fid, LOCAL)
     Y_p = np.zeros((6, em.n))
-    Y_p[:, :n_joint_params] = Rm
-    last = em.blocks[-1]
-    if em.measure == "pose":
-        Y_p[:, last.slice] = np.eye(6)
-        out_map = None
-    else:
-        # point in base = oMf * point: d = R (v + w x point) for a local twist (v, w)
-        out_map = oMf[fid].rotation @ np.hstack([np.eye(3), -pin.skew(em.reflector)])
-    J = Y_p
-    if len(pas):
-        # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp
-        _, _, dqp_dp, info = dgesv(G_q[:, pas], -G_p)
-        if info != 0:
-            raise InvalidValueError(
-                "configuration", "singular closure", "a non-singular configuration"
-            )
-        J = Y_p + Jm[:, pas] @ dqp_dp
-    if out_map is not None:
-        J = out_map @ J
-        J[:, last.slice] += oMf[fid].rotation
-    return chain_exp(em, params, J)
+    Y_p[:, :n_joint_params] = pin.computeFrameKinematicRegressor(model, data, fid, LOCAL)
+    measured = em.measured_block
+    Y_p[:, measured.slice] = np.eye(6)[:, list(measured.components)]
+    pas = clm.passive_idx
+    if not len(pas):
+        return chain_exp(em, params, Y_p)
+    # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp
+    _, _, dqp_dp, info = dgesv(G_q[:, pas], -G_p)
+    if info != 0:
+        raise InvalidValueError("configuration", "singular closure", "a non-singular configuration")
+    Jm = pin.getFrameJacobian(model, data, fid, LOCAL)
+    return chain_exp(em, params, Y_p + Jm[:, pas] @ dqp_dp)
+
+
+def identification_jacobian(
+    em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray, params: np.ndarray | None = None
+) -> np.ndarray:
+    """Analytic identification Jacobian: d(predicted reading) / d(params), device = ``base``.
+
+    The derivative of ``em.kind``'s reading of the measured frame (a local twist for a pose, the
+    reflector point in ``base`` for a point) with the actuators held; see :func:`twist_jacobian`
+    for the arguments.
+
+    Returns:
+        (kind.dim, n): pose: d(local twist of the measured frame)/d(params), linear rows first;
+        point: d(reflector point in ``base``)/d(params) [m per m or rad].
+    """
+    J = twist_jacobian(em, clm, q, params)
+    return em.kind.reading_jacobian(pin.SE3(workspace(clm).measured)) @ J
 
 
 def stacked_jacobian(
-    em: ErrorModel, configurations: np.ndarray, clm: ClosedLoopModel | None = None, params=None
+    em: ErrorModel,
+    configurations: Sequence[np.ndarray] | np.ndarray,
+    clm: ClosedLoopModel | None = None,
+    params: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Identification Jacobians of several configurations stacked: (m * n_measure, n)."""
+    """Identification Jacobians of several configurations stacked: (m * kind.dim, n)."""
     clm = em.clm if clm is None else clm
     return np.vstack([identification_jacobian(em, clm, q, params) for q in configurations])
 
 
 def simulate_measurement(
     em: ErrorModel,
-    params: np.ndarray,
-    actuators: np.ndarray,
+    params: ArrayLike,
+    actuators: ArrayLike,
     *,
     clm: ClosedLoopModel | None = None,
     q_guess: np.ndarray | None = None,
 ) -> tuple[np.ndarray, ForwardKinematics]:
-    """Noise-free measurement of the robot ``nominal + params`` at given actuator positions.
+    """Noise-free reading of the robot ``nominal + params`` at given actuator positions.
 
     Args:
         em: the error model.
@@ -329,20 +356,21 @@ def simulate_measurement(
         q_guess: warm start for the forward kinematics.
 
     Returns:
-        (measurement, forward kinematics): the measurement as :meth:`ErrorModel.measure_pose`.
+        (reading in ``base`` as ``em.kind.predict``, forward kinematics).
     """
     clm = em.apply(params) if clm is None else clm
-    fk = solve_forward_kinematics(clm, actuators, q_guess, tol=CLOSURE_TOL)
-    return em.measure_pose(fk), fk
+    fk = solve_forward_kinematics(clm, np.asarray(actuators, dtype=float), q_guess, tol=CLOSURE_TOL)
+    return em.kind.predict(fk.oMplatform), fk
 
 
 __all__ = [
-    "MEASURES",
     "ErrorModel",
     "ParameterBlock",
+    "Placement",
     "build_error_model",
     "chain_exp",
     "identification_jacobian",
     "simulate_measurement",
     "stacked_jacobian",
+    "twist_jacobian",
 ]

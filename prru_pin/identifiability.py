@@ -21,10 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 import scipy.linalg
 
-from .error_model import ErrorModel, stacked_jacobian
+from .conventions import TWIST_LABELS
+from .error_model import ErrorModel, ParameterBlock, Placement, stacked_jacobian
 from .exceptions import IdentifiabilityError
 
 #: A direction whose reduced pivot is below this fraction of its size depends on earlier ones.
@@ -112,6 +112,13 @@ def _commuting_basis(kind: str, axis: np.ndarray) -> list[tuple[str, np.ndarray]
     return out
 
 
+def _visible_map(em: ErrorModel, block: ParameterBlock) -> np.ndarray:
+    """(size, 6) the block's entries equivalent to a local twist of its frame."""
+    if block is em.measured_block:
+        return em.kind.block_map()
+    return np.eye(6)[list(block.components)]
+
+
 def _carried_blocks(em: ErrorModel, jid: int):
     """Parametrised placements carried directly by joint jid, with how a left factor exp(c) in
     joint jid's frame maps into each one's parameters: list of (slice, (size, 6) matrix)."""
@@ -119,21 +126,19 @@ def _carried_blocks(em: ErrorModel, jid: int):
     out = []
     closure_a = {c.frame_a_id: em.block(c.frame_b) for c in em.clm.closures}
     for b in em.blocks:
-        if b.kind == "joint" and model.parents[b.index] == jid:
+        if b.placement is Placement.JOINT and model.parents[b.index] == jid:
             # exp(c) M_k = M_k exp(Ad(M_k^-1) c): cancel with d_k = -Ad(M_k^-1) c
             out.append((b.slice, -model.jointPlacements[b.index].inverse().action))
-        elif b.kind in ("frame", "point") and model.frames[b.index].parentJoint == jid:
+        elif b.placement is Placement.FRAME and model.frames[b.index].parentJoint == jid:
+            # exp(c) jMf = jMf exp(Ad(fMj) c): cancel what the block sees of that twist
             jMf = model.frames[b.index].placement
-            if b.kind == "frame":
-                out.append((b.slice, -jMf.inverse().action))
-            else:
-                p = jMf.act(em.reflector)
-                # the point moves by v + w x p in joint axes; cancel in the frame's axes
-                out.append((b.slice, -jMf.rotation.T @ np.hstack([np.eye(3), -pin.skew(p)])))
+            out.append((b.slice, -_visible_map(em, b) @ jMf.inverse().action))
     for fid, bblock in closure_a.items():
         if model.frames[fid].parentJoint == jid:
-            # a moved by exp(-x) (x = Ad(jMa^-1) c) equals b moved by exp(+x)
-            out.append((bblock.slice, model.frames[fid].placement.inverse().action))
+            # a moved by exp(-x) (x = Ad(jMa^-1) c) equals b moved by exp(+x) (6-D closures,
+            # assembled: aMb = identity)
+            rows = list(bblock.components)
+            out.append((bblock.slice, model.frames[fid].placement.inverse().action[rows]))
     return out
 
 
@@ -143,7 +148,7 @@ def analytic_null_directions(em: ErrorModel) -> tuple[NullDirection, ...]:
     passive = set(clm.passive_joints)
     out = []
     for b in em.blocks:
-        if b.kind != "joint":
+        if b.placement is not Placement.JOINT:
             continue
         kind, axis = clm.joint_kind(b.name), clm.joint_axis(b.name)
         carried = _carried_blocks(em, b.index)
@@ -239,7 +244,7 @@ def base_frame_directions(em: ErrorModel) -> tuple[NullDirection, ...]:
     the placements carried by the root (``step`` 3).
     """
     out = []
-    for k, label in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
+    for k, label in enumerate(TWIST_LABELS):
         c = np.zeros(6)
         c[k] = 1.0
         v = np.zeros(em.n)
@@ -294,9 +299,9 @@ def minimal_parameters(em: ErrorModel) -> MinimalParameters:
                     names[idx], d.joint, 2, f"absorbs the zero offset of passive joint {d.joint}"
                 )
             )
-    kept = np.array(kept)
+    indices = np.array(kept)
     return MinimalParameters(
-        indices=kept,
+        indices=indices,
         names=tuple(names[i] for i in kept),
         units=tuple(em.units[i] for i in kept),
         removed=tuple(removed),
@@ -339,14 +344,39 @@ class RankStudy:
 
 
 def _rank(sv: np.ndarray) -> int:
-    return int(np.sum(sv > RANK_RTOL * sv[0]))
+    return int(np.sum(sv > RANK_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
+
+
+def unit_columns(jacobian: np.ndarray) -> np.ndarray:
+    """The Jacobian with every column scaled to unit norm, rounding-level columns set to zero.
+
+    A column whose norm is below :data:`RANK_RTOL` times the largest (e.g. a passive revolute's
+    rotation about its own axis, ~1e-15) is noise: scaling it to unit norm would turn rounding
+    into a fake identifiable direction. Every rank and condition figure of the package scales
+    columns with this one rule.
+    """
+    norms = np.linalg.norm(jacobian, axis=0)
+    zero = norms <= RANK_RTOL * norms.max(initial=0.0)  # all columns when the matrix is zero
+    return jacobian / np.where(zero, np.inf, norms)
+
+
+def _svd(jacobian: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) singular values (zero-padded) and the (n, n) right singular vectors of a matrix.
+
+    The thin SVD when rows >= n (memory O(rows n), never O(rows^2)); the full one otherwise, to
+    get the whole null space.
+    """
+    _, sv, Vt = np.linalg.svd(jacobian, full_matrices=jacobian.shape[0] < n)
+    sv_full = np.zeros(n)
+    sv_full[: len(sv)] = sv
+    return sv_full, Vt
 
 
 def formula_count(em: ErrorModel) -> tuple[int, int, int]:
-    """(4r + 2p + 6 or + 3 for position, r, p) over all joints of the model."""
-    kinds = [em.clm.joint_kind(b.name) for b in em.blocks if b.kind == "joint"]
+    """(4r + 2p + k, r, p) over all joints, k the measured frame's block size (6 pose, 3 point)."""
+    kinds = [em.clm.joint_kind(b.name) for b in em.blocks if b.placement is Placement.JOINT]
     r, p = kinds.count("revolute"), kinds.count("prismatic")
-    return 4 * r + 2 * p + (6 if em.measure == "pose" else 3), r, p
+    return 4 * r + 2 * p + em.measured_block.size, r, p
 
 
 def rank_study(
@@ -364,9 +394,7 @@ def rank_study(
     """
     minimal = minimal_parameters(em) if minimal is None else minimal
     J = stacked_jacobian(em, configurations)
-    _, sv, Vt = np.linalg.svd(J, full_matrices=True)
-    sv_full = np.zeros(em.n)
-    sv_full[: len(sv)] = sv
+    sv_full, Vt = _svd(J, em.n)
     rank = _rank(sv_full)
     gap = float(np.log10(sv_full[rank - 1] / max(sv_full[rank], 1e-300))) if rank < em.n else np.inf
     null_num = Vt[rank:].T
@@ -376,11 +404,7 @@ def rank_study(
         angle = float(np.max(scipy.linalg.subspace_angles(null_num, N))) if null_num.size else 0.0
     else:
         angle = np.inf
-    Jm = J[:, minimal.indices]
-    Jm_scaled = Jm / np.linalg.norm(Jm, axis=0)
-    _, svm, Vtm = np.linalg.svd(Jm_scaled, full_matrices=True)
-    svm_full = np.zeros(minimal.n)
-    svm_full[: len(svm)] = svm
+    svm_full, Vtm = _svd(unit_columns(J[:, minimal.indices]), minimal.n)
     minimal_rank = _rank(svm_full)
     lost = tuple(_describe(v, minimal.names) for v in Vtm[minimal_rank:])
     formula, r, p = formula_count(em)
@@ -411,19 +435,58 @@ def check_identifiable(jacobian: np.ndarray, names: tuple[str, ...]) -> None:
         IdentifiabilityError: numerical rank below n; the message lists, for each null direction,
             its dominant parameters.
     """
-    norms = np.linalg.norm(jacobian, axis=0)
-    # columns at rounding level (e.g. a passive revolute's rotation about its own axis) are zero:
-    # scaling them to unit norm would turn rounding noise into fake identifiable directions
-    zero = norms <= RANK_RTOL * norms.max(initial=0.0)  # all columns when the matrix is zero
-    scaled = jacobian / np.where(zero, np.inf, norms)
-    _, sv, Vt = np.linalg.svd(scaled, full_matrices=True)
     n = jacobian.shape[1]
-    sv_full = np.zeros(n)
-    sv_full[: len(sv)] = sv
-    rank = _rank(sv_full) if sv_full[0] > 0 else 0
+    sv_full, Vt = _svd(unit_columns(jacobian), n)
+    rank = _rank(sv_full)
     if rank == n:
         return
     raise IdentifiabilityError(rank, n, [_describe(v, names) for v in Vt[rank:]])
+
+
+def identifiable_columns(
+    jacobian: np.ndarray, names: tuple[str, ...], *, required: tuple[int, ...] = ()
+) -> np.ndarray:
+    """A largest set of columns the Jacobian identifies: column-pivoted QR of unit columns.
+
+    The ``required`` columns come first; each other column is kept while its distance from the
+    span of the kept ones, relative to its own norm, exceeds :data:`RANK_RTOL` (the pivoted QR's
+    ``|R_kk|`` after projecting out the required columns). Rounding-level columns are never kept
+    (:func:`unit_columns`).
+
+    Args:
+        jacobian: (rows, n) stacked Jacobian of the candidate parameters.
+        names: (n,) their names, for the error message.
+        required: indices of columns that must be identified (e.g. the device frame).
+
+    Returns:
+        Sorted indices of the kept columns (the required ones included).
+
+    Raises:
+        IdentifiabilityError: the required columns are not independent.
+    """
+    Js = unit_columns(jacobian)
+    req = list(required)
+    check_identifiable(jacobian[:, req], tuple(names[i] for i in req))
+    Q = np.linalg.qr(Js[:, req])[0] if req else np.zeros((Js.shape[0], 0))
+    others = [i for i in range(Js.shape[1]) if i not in set(req)]
+    rest = Js[:, others] - Q @ (Q.T @ Js[:, others])
+    if not others:
+        return np.array(sorted(req), dtype=int)
+    _, R, piv = scipy.linalg.qr(rest, mode="economic", pivoting=True)
+    diag = np.zeros(len(others))
+    diag[: min(R.shape)] = np.abs(np.diag(R))
+    # pivoted-QR diagonals do not increase: keep the pivots before the first one at rounding level
+    small = np.flatnonzero(diag <= RANK_RTOL)
+    k = int(small[0]) if small.size else len(others)
+    # |R_kk| bounds the smallest singular value only loosely: drop the last pivots until the
+    # rank rule of every other figure (singular values, :func:`check_identifiable`) holds
+    while k > 0:
+        kept = sorted(req + [others[i] for i in piv[:k]])
+        sv = np.linalg.svd(Js[:, kept], compute_uv=False)
+        if _rank(sv) == len(kept):
+            return np.array(kept, dtype=int)
+        k -= 1
+    return np.array(sorted(req), dtype=int)
 
 
 def _describe(v: np.ndarray, names: tuple[str, ...]) -> str:
@@ -442,7 +505,9 @@ __all__ = [
     "base_frame_directions",
     "check_identifiable",
     "formula_count",
+    "identifiable_columns",
     "minimal_parameters",
     "rank_study",
     "remove_directions",
+    "unit_columns",
 ]

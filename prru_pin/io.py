@@ -1,13 +1,14 @@
 """Measurement files (CSV) and URDF export of a nominal or calibrated model.
 
-Measurement CSV: a header row of named columns, then one data row per measured pose. Column order
+Measurement CSV: a header row of named columns, then one data row per measurement. Column order
 is free and other columns are ignored.
 
 - ``q1`` .. ``q{n_act}``: actuator positions [m or rad], in the order of
   ``ClosedLoopModel.actuated_joints``;
-- ``x``, ``y``, ``z``: measured position of the measured frame (or reflector) [m], device frame;
-- optionally all four of ``qx``, ``qy``, ``qz``, ``qw``: measured orientation as a unit quaternion
-  (scalar last), device frame. Without them the file holds position measurements.
+- the columns of one measurement kind (:mod:`prru_pin.measures`), in the device frame: ``x, y, z``
+  [m] for one point (``position``); ``x, y, z, qx, qy, qz, qw`` for a pose (unit quaternion,
+  scalar last). The kind is the registered one whose columns are all present (the most columns
+  wins); a kind whose columns are only partly present is refused.
 
 URDF export: the model's URDF text is the template; every ``<joint>``'s ``<origin>`` is rewritten
 from the Pinocchio model (so a calibrated model is exported with its identified geometry), every
@@ -22,155 +23,36 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import os
 import re
 import uuid
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from ._json import to_json
 from .exceptions import InvalidValueError, MeasurementError, OutputExistsError, UrdfError
+from .measures import (
+    MeasurementKind,
+    Measurements,
+    detect_kind,
+    kinds_description,
+    measurement_kind,
+    measurement_kinds,
+    missing_columns,
+)
 from .model import ClosedLoopModel
 
-#: Position columns of a measurement file [m].
-POSITION_COLUMNS = ("x", "y", "z")
-#: Quaternion columns of a measurement file (unit quaternion, scalar last).
-QUATERNION_COLUMNS = ("qx", "qy", "qz", "qw")
 _ACTUATOR_COLUMN = re.compile(r"q(\d+)")
-# A quaternion within this many units of 1 in its norm is left as read: normalising it again
-# could change its last bits, and write -> read must return the exact values written.
-_UNIT_SLACK = 8 * np.finfo(float).eps
 # A link's Pinocchio frame that is offset from its parent joint by more than this [m, rad] cannot
 # be written: in a URDF, a link's frame is its parent joint's frame.
 _FRAME_TOL = 1e-14
 # The exported URDF must rebuild the model's placements to this [m, rad] (repr precision gives
 # about 1e-16; rpy near pitch = +-pi/2 loses some digits).
 _EXPORT_TOL = 1e-9
-
-
-@dataclass(frozen=True, eq=False)
-class Measurements:
-    """Measured poses or positions of the measured frame, with the actuator positions.
-
-    The arrays are copied to float arrays and made read-only. ``eq=False``: two instances compare
-    by identity (an element-wise array comparison has no single truth value).
-
-    Attributes:
-        actuators: (m, n_act) [m or rad] actuator positions, in ``clm.actuated_joints`` order.
-        positions: (m, 3) [m] measured positions, device frame.
-        quaternions: (m, 4) unit quaternions ``x, y, z, w`` (device frame), or None for position
-            measurements.
-        source: where the measurements come from (a file path, or ``"<array>"``).
-
-    Raises:
-        MeasurementError: arrays of inconsistent shapes, no rows, or non-finite values.
-    """
-
-    actuators: np.ndarray
-    positions: np.ndarray
-    quaternions: np.ndarray | None
-    source: str = "<array>"
-
-    def __post_init__(self) -> None:
-        src = str(self.source)
-        act = _matrix(self.actuators, "actuators", None, None, src)
-        m = act.shape[0]
-        pos = _matrix(self.positions, "positions", m, 3, src)
-        quat = (
-            None
-            if self.quaternions is None
-            else _matrix(self.quaternions, "quaternions", m, 4, src)
-        )
-        # frozen dataclass: object.__setattr__ is the documented way to normalise fields
-        object.__setattr__(self, "source", src)
-        object.__setattr__(self, "actuators", act)
-        object.__setattr__(self, "positions", pos)
-        object.__setattr__(self, "quaternions", quat)
-
-    @property
-    def measure(self) -> str:
-        """``"pose"`` if orientations were measured, else ``"position"``."""
-        return "pose" if self.quaternions is not None else "position"
-
-    @property
-    def n(self) -> int:
-        """Number of measurements (rows)."""
-        return self.actuators.shape[0]
-
-    @property
-    def n_actuators(self) -> int:
-        """Number of actuators per row."""
-        return self.actuators.shape[1]
-
-    def subset(self, idx: int | slice | Sequence[int] | np.ndarray) -> Measurements:
-        """The measurements of some rows (same source).
-
-        Args:
-            idx: row indices (0-based), a slice, or an (m,) boolean mask.
-
-        Returns:
-            A new Measurements with the selected rows, in the order given.
-
-        Raises:
-            InvalidValueError: indices out of range, a mask of the wrong length, or no row selected.
-        """
-        valid = (
-            f"row indices in [0, {self.n}) or a boolean mask of {self.n} values, selecting >= 1 row"
-        )
-        try:
-            rows = np.atleast_1d(np.arange(self.n)[idx])
-        except (IndexError, TypeError, ValueError) as exc:
-            raise InvalidValueError("idx", idx, valid) from exc
-        if rows.size == 0:
-            raise InvalidValueError("idx", idx, valid)
-        quat = None if self.quaternions is None else self.quaternions[rows]
-        return Measurements(self.actuators[rows], self.positions[rows], quat, self.source)
-
-    def poses(self) -> list[pin.SE3]:
-        """The measured poses ``device_M_measured`` (pose measurements only).
-
-        Returns:
-            m poses, position [m] and orientation of the measured frame in the device frame.
-
-        Raises:
-            MeasurementError: position-only measurements (no quaternion columns).
-        """
-        if self.quaternions is None:
-            raise MeasurementError(
-                self.source,
-                "position-only measurements have no orientation; poses() needs the quaternion "
-                f"columns {', '.join(QUATERNION_COLUMNS)}",
-            )
-        xyzquat = np.hstack([self.positions, self.quaternions])
-        return [pin.XYZQUATToSE3(row) for row in xyzquat]
-
-
-def _matrix(value, name: str, rows: int | None, cols: int | None, source: str) -> np.ndarray:
-    """A read-only float copy of a 2-D array of the given shape (None: any, >= 1), all finite."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise MeasurementError(source, f"{name} is not a numeric array: {exc}") from exc
-    want = f"({'m' if rows is None else rows}, {'k' if cols is None else cols})"
-    if (
-        arr.ndim != 2
-        or arr.shape[0] == 0
-        or arr.shape[1] == 0
-        or (rows is not None and arr.shape[0] != rows)
-        or (cols is not None and arr.shape[1] != cols)
-    ):
-        raise MeasurementError(source, f"{name} has shape {arr.shape}; expected {want}, non-empty")
-    if not np.isfinite(arr).all():
-        r, c = np.argwhere(~np.isfinite(arr))[0]
-        raise MeasurementError(source, f"{name}[{r}, {c}] = {float(arr[r, c])!r} is not finite")
-    arr.setflags(write=False)
-    return arr
 
 
 def _where(k: int, line: int) -> str:
@@ -188,11 +70,10 @@ def _read_rows(path: Path, source: str) -> list[tuple[int, list[str]]]:
         raise MeasurementError(source, f"cannot read the file as UTF-8 CSV: {exc}") from exc
 
 
-def _column_index(header: list[str], clm: ClosedLoopModel, source: str) -> dict[str, int]:
-    """Map of used column names to their position; validates the header."""
-    names = [c.strip() for c in header]
+def _header_index(header: list[str], source: str) -> dict[str, int]:
+    """Column name -> position, refusing a name that appears twice."""
     index: dict[str, int] = {}
-    for k, name in enumerate(names):
+    for k, name in enumerate(c.strip() for c in header):
         if not name:
             continue
         if name in index:
@@ -202,6 +83,15 @@ def _column_index(header: list[str], clm: ClosedLoopModel, source: str) -> dict[
                 f"and {k + 1}, 1-based)",
             )
         index[name] = k
+    return index
+
+
+def _columns(
+    header: list[str], clm: ClosedLoopModel, source: str
+) -> tuple[dict[str, int], MeasurementKind]:
+    """Map of used column names to their position, and the kind the file holds."""
+    names = [c.strip() for c in header]
+    index = _header_index(header, source)
     n_act = len(clm.actuated_joints)
     for name in index:
         match = _ACTUATOR_COLUMN.fullmatch(name)
@@ -211,27 +101,22 @@ def _column_index(header: list[str], clm: ClosedLoopModel, source: str) -> dict[
                 f"column {name!r} has no actuator: the model has {n_act} actuated joints "
                 f"(q1..q{n_act} = {', '.join(clm.actuated_joints)})",
             )
-    required = [f"q{i}" for i in range(1, n_act + 1)] + list(POSITION_COLUMNS)
-    missing = [c for c in required if c not in index]
-    if missing:
+    actuators = [f"q{i}" for i in range(1, n_act + 1)]
+    kind = detect_kind(list(index), source)
+    missing = [c for c in actuators if c not in index]
+    if kind is None:
+        missing += missing_columns(list(index))
+    if missing or kind is None:
         hint = ""
         if len(names) == 1 and any(sep in names[0] for sep in ";\t|"):
             hint = "; the header is a single column: the file must be comma-separated"
         raise MeasurementError(
             source,
             f"missing column(s) {', '.join(missing)}; the header has {names}; required: "
-            f"{', '.join(required)} (q1..q{n_act}: actuators {', '.join(clm.actuated_joints)} "
-            f"[m or rad]; x, y, z [m]), optional: all of {', '.join(QUATERNION_COLUMNS)}{hint}",
+            f"{', '.join(actuators)} (actuators {', '.join(clm.actuated_joints)} [m or rad]) "
+            f"and the columns of one measurement kind ({kinds_description()}){hint}",
         )
-    quat = [c for c in QUATERNION_COLUMNS if c in index]
-    if 0 < len(quat) < len(QUATERNION_COLUMNS):
-        absent = [c for c in QUATERNION_COLUMNS if c not in index]
-        raise MeasurementError(
-            source,
-            f"only some quaternion columns: has {', '.join(quat)}, missing {', '.join(absent)}; "
-            f"give all of {', '.join(QUATERNION_COLUMNS)} (pose measurements) or none (positions)",
-        )
-    return {c: index[c] for c in required + quat}
+    return {c: index[c] for c in actuators + list(kind.columns)}, kind
 
 
 def _parse_row(
@@ -259,6 +144,63 @@ def _parse_row(
     return values
 
 
+def _check_options(min_poses: object, quaternion_tol: object, n_parameters: object) -> None:
+    if isinstance(min_poses, bool) or not isinstance(min_poses, (int, np.integer)) or min_poses < 1:
+        raise InvalidValueError("min_poses", min_poses, "an integer >= 1")
+    if not (isinstance(quaternion_tol, (int, float)) and 0 <= quaternion_tol < 1):
+        raise InvalidValueError("quaternion_tol", quaternion_tol, "a number in [0, 1)")
+    if n_parameters is not None and (
+        isinstance(n_parameters, bool)
+        or not isinstance(n_parameters, (int, np.integer))
+        or n_parameters < 0
+    ):
+        raise InvalidValueError("n_parameters", n_parameters, "an integer >= 0 or None")
+
+
+def _parse_data(
+    data: list[tuple[int, list[str]]],
+    columns: dict[str, int],
+    n_fields: int,
+    clm: ClosedLoopModel,
+    kind: MeasurementKind,
+    quaternion_tol: float,
+    source: str,
+) -> np.ndarray:
+    """(m, n_act + kind.width) values of the data rows, validated row by row."""
+    n_act = len(clm.actuated_joints)
+    limits = clm.actuator_limits.tolist()
+    values = np.empty((len(data), len(columns)))
+    seen: dict[tuple[float, ...], int] = {}
+    for k, (line, row) in enumerate(data, start=1):
+        where = _where(k, line)
+        v = _parse_row(row, columns, n_fields, where, source)
+        for j, (lower, upper) in enumerate(limits):
+            value = float(v[j])
+            if not lower <= value <= upper:
+                raise MeasurementError(
+                    source,
+                    f"{where}, column 'q{j + 1}' (actuator {clm.actuated_joints[j]}): "
+                    f"{value!r} is outside its limits [{lower!r}, {upper!r}]",
+                )
+        reading, problem = kind.check_row(v[n_act:], quaternion_tol)
+        if problem is not None:
+            raise MeasurementError(source, f"{where}: {problem}")
+        # a real repeat of one actuator setting differs by its measurement noise; identical
+        # values in every used column are a row copied twice
+        key = tuple(v.tolist())
+        if key in seen:
+            raise MeasurementError(
+                source,
+                f"data rows {seen[key]} and {k} (1-based, header not counted; file lines "
+                f"{data[seen[key] - 1][0]} and {line}) are identical in every used column "
+                f"({', '.join(columns)})",
+            )
+        seen[key] = k
+        values[k - 1, :n_act] = v[:n_act]
+        values[k - 1, n_act:] = reading
+    return values
+
+
 def read_measurements(
     path: str | Path,
     clm: ClosedLoopModel,
@@ -276,101 +218,48 @@ def read_measurements(
         quaternion_tol: largest accepted ``| |q| - 1 |`` of a quaternion; within it, the
             quaternion is normalised.
         n_parameters: number of parameters the measurements will identify, or None; raises the
-            required row count to ``ceil(n_parameters / e)`` (``e`` = 6 equations per pose, 3 per
-            position) and explains the requirement in the error message.
+            required row count to ``ceil(n_parameters / e)`` (``e`` = the kind's residual rows per
+            measurement) and explains the requirement in the error message.
 
     Returns:
-        The measurements, ``source`` the path; quaternions present iff the file has them.
+        The measurements, ``source`` the path, their kind from the columns.
 
     Raises:
         MeasurementError: missing, unreadable or empty file, no data rows, missing columns, only
-            some quaternion columns, a non-numeric, empty, NaN or inf value, a non-unit quaternion,
-            an actuator outside its limits, two identical rows, or too few rows. Row numbers in the
-            messages count data rows from 1 (header not counted).
+            some of a kind's columns, a non-numeric, empty, NaN or inf value, a non-unit
+            quaternion, an actuator outside its limits, two identical rows, or too few rows. Row
+            numbers in the messages count data rows from 1 (header not counted).
         InvalidValueError: bad ``min_poses``, ``quaternion_tol`` or ``n_parameters``.
     """
-    if isinstance(min_poses, bool) or not isinstance(min_poses, (int, np.integer)) or min_poses < 1:
-        raise InvalidValueError("min_poses", min_poses, "an integer >= 1")
-    if not (isinstance(quaternion_tol, (int, float)) and 0 <= quaternion_tol < 1):
-        raise InvalidValueError("quaternion_tol", quaternion_tol, "a number in [0, 1)")
-    if n_parameters is not None and (
-        isinstance(n_parameters, bool)
-        or not isinstance(n_parameters, (int, np.integer))
-        or n_parameters < 0
-    ):
-        raise InvalidValueError("n_parameters", n_parameters, "an integer >= 0 or None")
+    _check_options(min_poses, quaternion_tol, n_parameters)
     path = Path(path)
     source = str(path)
     if not path.exists():
         raise MeasurementError(source, "no such file")
     if not path.is_file():
         raise MeasurementError(source, "not a regular file")
-
     rows = _read_rows(path, source)
     if not rows:
         raise MeasurementError(source, "the file is empty (no header row)")
     (_, header), data = rows[0], rows[1:]
-    columns = _column_index(header, clm, source)
+    columns, kind = _columns(header, clm, source)
     if not data:
         raise MeasurementError(
             source, f"no data rows after the header {[c.strip() for c in header]}"
         )
-
-    n_act = len(clm.actuated_joints)
-    has_quat = len(columns) == n_act + 3 + 4
-    limits = clm.actuator_limits
-    values = np.empty((len(data), len(columns)))
-    seen: dict[tuple[float, ...], int] = {}
-    for k, (line, row) in enumerate(data, start=1):
-        where = _where(k, line)
-        v = _parse_row(row, columns, len(header), where, source)
-        for j, (lower, upper) in enumerate(limits.tolist()):
-            value = float(v[j])
-            if not lower <= value <= upper:
-                raise MeasurementError(
-                    source,
-                    f"{where}, column 'q{j + 1}' (actuator {clm.actuated_joints[j]}): "
-                    f"{value!r} is outside its limits [{lower!r}, {upper!r}]",
-                )
-        if has_quat:
-            quat = v[n_act + 3 :]
-            norm = float(np.linalg.norm(quat))
-            if abs(norm - 1.0) > quaternion_tol:
-                raise MeasurementError(
-                    source,
-                    f"{where}: quaternion (qx, qy, qz, qw) = {tuple(quat.tolist())} has norm "
-                    f"{norm!r}; expected a unit quaternion (| norm - 1 | <= {quaternion_tol:g})",
-                )
-        # a real repeat of one actuator setting differs by its measurement noise; identical
-        # values in every used column are a row copied twice
-        key = tuple(v.tolist())
-        if key in seen:
-            raise MeasurementError(
-                source,
-                f"data rows {seen[key]} and {k} (1-based, header not counted; file lines "
-                f"{data[seen[key] - 1][0]} and {line}) are identical in every used column "
-                f"({', '.join(columns)})",
-            )
-        seen[key] = k
-        if has_quat and abs(norm - 1.0) > _UNIT_SLACK:
-            v[n_act + 3 :] = quat / norm
-        values[k - 1] = v
-
+    values = _parse_data(data, columns, len(header), clm, kind, quaternion_tol, source)
     required, why = min_poses, f"at least {min_poses} poses are required (min_poses={min_poses})"
     if n_parameters is not None:
-        per = 6 if has_quat else 3
-        needed = math.ceil(n_parameters / per)
-        if needed > required:
-            required = needed
+        needed = math.ceil(n_parameters / kind.dim)
+        required = max(required, needed)
         why = (
             f"{n_parameters} parameters need at least {required} poses "
-            f"({per} equations per {'pose' if has_quat else 'position'} measurement)"
+            f"({kind.dim} equations per {kind.name} measurement)"
         )
     if len(data) < required:
         raise MeasurementError(source, f"the file has {len(data)} data row(s); {why}")
-
-    quats = values[:, n_act + 3 :] if has_quat else None
-    return Measurements(values[:, :n_act], values[:, n_act : n_act + 3], quats, source)
+    n_act = len(clm.actuated_joints)
+    return Measurements(values[:, :n_act], values[:, n_act:], kind, source)
 
 
 def _format_float(value: float) -> str:
@@ -393,7 +282,7 @@ def write_measurements(
         force: overwrite an existing file.
         extra_columns: more columns, after the standard ones: name -> (m,) values (numbers are
             written with full precision, other values with ``str``). Names must not be standard
-            column names (``q<k>``, ``x``, ``y``, ``z``, ``qx``.. ``qw``).
+            column names (``q<k>`` or a measurement kind's columns).
 
     Returns:
         The path written.
@@ -404,25 +293,22 @@ def write_measurements(
     """
     if not isinstance(meas, Measurements):
         raise InvalidValueError("meas", type(meas).__name__, "a Measurements instance")
-    header = [f"q{i}" for i in range(1, meas.n_actuators + 1)] + list(POSITION_COLUMNS)
-    blocks = [meas.actuators, meas.positions]
-    if meas.quaternions is not None:
-        header += list(QUATERNION_COLUMNS)
-        blocks.append(meas.quaternions)
-    cells = [[_format_float(v) for v in row] for row in np.hstack(blocks)]
+    header = [f"q{i}" for i in range(1, meas.n_actuators + 1)] + list(meas.kind.columns)
+    cells = [[_format_float(v) for v in row] for row in np.hstack([meas.actuators, meas.values])]
+    reserved = {c for k in measurement_kinds() for c in measurement_kind(k).columns}
     for name, values in (extra_columns or {}).items():
-        reserved = name in POSITION_COLUMNS or name in QUATERNION_COLUMNS
         if (
             not isinstance(name, str)
             or not name
             or name != name.strip()
-            or reserved
+            or name in reserved
             or (_ACTUATOR_COLUMN.fullmatch(name))
         ):
             raise InvalidValueError(
                 "extra column name",
                 name,
-                "a non-empty name without surrounding spaces, not q<k>, x, y, z, qx, qy, qz or qw",
+                "a non-empty name without surrounding spaces, not q<k> nor a measurement "
+                f"column ({', '.join(sorted(reserved))})",
             )
         col = np.asarray(values)
         if col.shape != (meas.n,):
@@ -476,36 +362,17 @@ def write_json(path: str | Path, obj: object, *, force: bool = False) -> Path:
     return _atomic_write(path, to_json(obj) + "\n", force)
 
 
-def to_json(obj: object) -> str:
-    """JSON text of plain data with numpy values; non-finite floats become null."""
-
-    def clean(value):
-        if isinstance(value, dict):
-            return {str(k): clean(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [clean(v) for v in value]
-        if isinstance(value, np.ndarray):
-            return clean(value.tolist())
-        if isinstance(value, (np.floating, float)):
-            return float(value) if math.isfinite(value) else None
-        if isinstance(value, np.integer):
-            return int(value)
-        if isinstance(value, np.bool_):
-            return bool(value)
-        return value
-
-    return json.dumps(clean(obj), indent=2, allow_nan=False)
-
-
 def _parse_template(xml: str, source: str) -> tuple[list[str], ET.Element]:
     """Parse URDF text keeping comments: (comments before the root, root element)."""
     builder = ET.TreeBuilder(insert_comments=True)
     parser = ET.XMLPullParser(events=("start", "comment"), _parser=ET.XMLParser(target=builder))
     prolog: list[str] = []
-    root = None
+    root: ET.Element | None = None
     try:
         parser.feed(xml)
-        for event, element in parser.read_events():
+        for event, element in parser.read_events():  # type: ignore[misc]  # typeshed: 2-tuples
+            if not isinstance(element, ET.Element):  # start and comment events give elements
+                continue
             if event == "start" and root is None:
                 root = element
             elif event == "comment" and root is None:
@@ -556,11 +423,11 @@ def _joint_origins(clm: ClosedLoopModel, root: ET.Element) -> dict[str, pin.SE3]
     children: set[str] = set()
     movable = []
     for element in root.findall("joint"):  # direct children: <transmission> has <joint> too
-        name, jtype = element.get("name"), element.get("type")
+        name, jtype = str(element.get("name")), element.get("type")
         parent_el, child_el = element.find("parent"), element.find("child")
         parent = None if parent_el is None else parent_el.get("link")
         child = None if child_el is None else child_el.get("link")
-        children.add(child)
+        children.add(str(child))
         parent_frame = _body_frame(model, parent, name, source)
         child_frame = _body_frame(model, child, name, source)
         j_M_parent = parent_frame.placement
@@ -607,7 +474,7 @@ def _joint_origins(clm: ClosedLoopModel, root: ET.Element) -> dict[str, pin.SE3]
             "template; the model was not built from it",
         )
     for link in root.findall("link"):
-        name = link.get("name")
+        name = str(link.get("name"))
         if name in children:
             continue
         frame = _body_frame(model, name, "(root)", source)
@@ -684,7 +551,7 @@ def urdf_string(clm: ClosedLoopModel) -> str:
     origins = _joint_origins(clm, root)
     changed = []
     for element in root.findall("joint"):
-        name = element.get("name")
+        name = str(element.get("name"))
         template_M = _origin_of(element, clm.source)
         if not template_M.isApprox(origins[name], 1e-12):
             changed.append(name)
@@ -736,11 +603,7 @@ def write_urdf(clm: ClosedLoopModel, path: str | Path, *, force: bool = False) -
 
 
 __all__ = [
-    "POSITION_COLUMNS",
-    "QUATERNION_COLUMNS",
-    "Measurements",
     "read_measurements",
-    "to_json",
     "urdf_string",
     "write_json",
     "write_measurements",

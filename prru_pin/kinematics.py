@@ -15,19 +15,21 @@ from __future__ import annotations
 
 import math
 import operator
-from dataclasses import dataclass
+import weakref
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgetrf, dgetrs
 
+from .conventions import POSE_COMPONENTS
 from .exceptions import (
     AssemblyModeError,
     ConvergenceError,
     InvalidValueError,
     UnreachablePoseError,
 )
-from .model import ClosedLoopModel, check_configuration
+from .model import ClosedLoopModel
 
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD = pin.ReferenceFrame.WORLD
@@ -35,8 +37,6 @@ WORLD = pin.ReferenceFrame.WORLD
 CLOSURE_TOL = 1e-12
 #: Closure residual of workspace samples [m and rad]: rounding level, for rank decisions.
 _POLISH_TOL = 1e-14
-#: Names of the pose components that an inverse-kinematics target may prescribe.
-POSE_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
 #: Default inverse-kinematics task of the 3-PRRU (1T2R): height and tilt about x and y.
 DEFAULT_TASK = ("z", "rx", "ry")
 
@@ -109,8 +109,9 @@ def closure_residual(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
         (6K,) [m, rad] twists in each closure's frame_a.
     """
     q = _configuration(clm, q)
-    pin.framesForwardKinematics(clm.model, clm.data, q)
-    return _residual(clm)
+    ws = workspace(clm)
+    pin.framesForwardKinematics(ws.model, ws.data, q)
+    return _closure_residual(ws.closures)
 
 
 def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
@@ -121,17 +122,17 @@ def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
         q: (nq,) [m or rad].
 
     Returns:
-        (6K, nv) d(log6(aMb)) / dv, rows in frame_a of each closure.
+        (n_constraints, nv) d(residual) / dv (see :class:`prru_pin.closures.LoopClosure`).
     """
     q = _configuration(clm, q)
-    return _residual_and_jacobian(clm, q)[1]
+    return _residual_and_jacobian(workspace(clm), q)[1]
 
 
 def linearize_closure(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closure residual and its exact Jacobian in one pass, for code that builds on them.
 
-    Leaves ``clm.data`` with the joint Jacobians and frame placements at ``q``, so that frame
-    Jacobians and kinematic regressors can be read from it without another pass.
+    Leaves ``workspace(clm).data`` with the joint Jacobians and frame placements at ``q``, so
+    that frame Jacobians and kinematic regressors can be read from it without another pass.
 
     Args:
         clm: the model.
@@ -141,7 +142,7 @@ def linearize_closure(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndarray, 
         (6K,) residual [m, rad] and (6K, nv) Jacobian, as :func:`closure_residual` and
         :func:`closure_jacobian`.
     """
-    return _residual_and_jacobian(clm, _configuration(clm, q))
+    return _residual_and_jacobian(workspace(clm), _configuration(clm, q))
 
 
 # ------------------------------------------------------------------------------------------
@@ -153,22 +154,22 @@ _F64 = np.dtype(np.float64)
 
 
 def _configuration(clm: ClosedLoopModel, q) -> np.ndarray:
-    """:func:`check_configuration`, with a fast path for a float64 (nq,) array (returned as is)."""
+    """``clm.check_configuration``, with a fast path for a float64 (nq,) array (returned as is)."""
     if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (clm.model.nq,) and _all_finite(q):
         return q
-    return check_configuration(clm, q)
+    return clm.check_configuration(q)
 
 
-def _actuators(clm: ClosedLoopModel, actuators) -> np.ndarray:
+def _actuators(clm: ClosedLoopModel, ws: Workspace, actuators) -> np.ndarray:
     """``clm.check_actuators``, with a fast path for a float64 array of finite values within the
     limits (returned as is); anything else goes through the full check, which raises."""
     if (
         type(actuators) is np.ndarray
         and actuators.dtype is _F64
-        and actuators.shape == clm._actuated_idx.shape
+        and actuators.shape == ws.act.shape
     ):
         values = actuators.tolist()
-        lower, upper = clm._actuator_bounds
+        lower, upper = ws.bounds
         if (
             math.isfinite(sum(values))
             and all(map(operator.le, lower, values))
@@ -189,75 +190,91 @@ def _inf_norm(v: np.ndarray) -> float:
     return max(map(abs, v.tolist()))
 
 
-class _Scratch:
-    """Per-model state of the solvers, kept on ``clm._kinematics_cache`` (see :func:`_scratch`).
+class Workspace:
+    """The solvers' state for one model: Pinocchio data and the caches that speed them up.
+
+    One workspace per model (see :func:`workspace`); models are immutable, so nothing here can go
+    stale. Not thread-safe: use one model object per thread.
 
     Attributes:
-        data: the ``clm.data`` that the references below point into.
-        closures: per closure (rows of the residual, frame_a id, frame_b id, oMa, oMb), the
-            placements being references into ``data.oMf`` (not copies): they follow every
-            forward-kinematics pass on ``data``, which saves a vector indexing per frame.
+        data: Pinocchio data that every computation on the model writes into.
+        closures: per closure (rows of the residual, the closure, oMa, oMb), the placements being
+            references into ``data.oMf`` (not copies): they follow every forward-kinematics pass,
+            which saves a vector indexing per frame.
         measured: reference to the measured frame's placement in ``data.oMf``.
+        act, pas: (n_act,), (n_pas,) indices of the actuated and passive joints in ``q``.
+        bounds: the actuator limits as two lists of floats (lower, upper): a few float comparisons
+            cost less than numpy calls on a dozen numbers.
         last: the linearisation at the configuration last returned by a closure solve, or None.
     """
 
-    __slots__ = ("closures", "data", "last", "measured")
+    __slots__ = (
+        "__weakref__",
+        "act",
+        "bounds",
+        "closures",
+        "data",
+        "last",
+        "measured",
+        "model",
+        "pas",
+    )
 
     def __init__(self, clm: ClosedLoopModel):
-        self.data = clm.data
-        oMf = clm.data.oMf
+        self.model = clm.model
+        self.data = clm.model.createData()
+        oMf = self.data.oMf
         self.closures = tuple(
-            (slice(6 * k, 6 * k + 6), a, b, oMf[a], oMf[b])
-            for k, (a, b) in enumerate(clm._closure_frames)
+            (rows, c, oMf[c.frame_a_id], oMf[c.frame_b_id])
+            for rows, c in zip(clm.constraint_rows, clm.closures, strict=True)
         )
         self.measured = oMf[clm.measured_frame_id]
-        self.last = None
-
-    def __reduce__(self):
-        # a copied (or unpickled) model must not share references into the original's data
-        return (_no_scratch, ())
-
-
-def _no_scratch() -> None:
-    return None
+        self.act = np.array(clm.actuated_idx)
+        self.pas = np.array(clm.passive_idx)
+        self.bounds = tuple(clm.actuator_limits.T.tolist())
+        self.last: _Linearization | None = None
 
 
-def _scratch(clm: ClosedLoopModel) -> _Scratch:
-    scratch = clm._kinematics_cache
-    if scratch is None or scratch.data is not clm.data:  # first use, or data was replaced
-        scratch = clm._kinematics_cache = _Scratch(clm)
-    return scratch
+_WORKSPACES: weakref.WeakKeyDictionary[ClosedLoopModel, Workspace] = weakref.WeakKeyDictionary()
 
 
-def _residual(clm: ClosedLoopModel) -> np.ndarray:
-    """Residual from the frame placements already in ``clm.data``."""
-    return _log6_residual(_scratch(clm).closures)
+def workspace(clm: ClosedLoopModel) -> Workspace:
+    """The solver workspace of a model (created on first use, dropped with the model).
+
+    Code that reads Pinocchio quantities after a kinematics call (frame placements, joint
+    Jacobians, kinematic regressors) reads them from ``workspace(clm).data``.
+    """
+    ws = _WORKSPACES.get(clm)
+    if ws is None:
+        ws = _WORKSPACES[clm] = Workspace(clm)
+    return ws
 
 
-def _log6_residual(closures, extra: int = 0) -> np.ndarray:
-    """Stacked log6(aMb) of the closures, followed by ``extra`` unset entries for the caller."""
-    res = np.empty(6 * len(closures) + extra)
-    for rows, _, _, oMa, oMb in closures:
-        res[rows] = pin.log6(oMa.actInv(oMb)).vector
+def _closure_residual(closures, extra: int = 0) -> np.ndarray:
+    """Stacked closure residuals from the frame placements already in the workspace's data,
+    followed by ``extra`` unset entries for the caller."""
+    res = np.empty((closures[-1][0].stop if closures else 0) + extra)
+    for rows, closure, oMa, oMb in closures:
+        res[rows] = closure.residual(oMa.actInv(oMb))
     return res
 
 
-def _residual_and_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residual and exact Jacobian at q; leaves clm.data with joint Jacobians and frames at q."""
-    model, data = clm.model, clm.data
+def _residual_and_jacobian(ws: Workspace, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residual and exact Jacobian at q; leaves ws.data with joint Jacobians and frames at q."""
+    model, data = ws.model, ws.data
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
-    closures = _scratch(clm).closures
-    res, jac = np.empty(6 * len(closures)), np.empty((6 * len(closures), model.nv))
-    for rows, a, b, oMa, oMb in closures:
-        aMb = oMa.actInv(oMb)
+    closures = ws.closures
+    n = closures[-1][0].stop if closures else 0
+    res, jac = np.empty(n), np.empty((n, model.nv))
+    for rows, closure, oMa, oMb in closures:
         # right perturbation of aMb: xi = v_b - Ad(bMa) v_a = Ad(bMo) (Jw_b - Jw_a) dq, with
         # v local twists and Jw spatial (WORLD) Jacobians: one adjoint product instead of two
-        dJ = pin.getFrameJacobian(model, data, b, WORLD) - pin.getFrameJacobian(
-            model, data, a, WORLD
+        dJ = pin.getFrameJacobian(model, data, closure.frame_b_id, WORLD) - pin.getFrameJacobian(
+            model, data, closure.frame_a_id, WORLD
         )
-        res[rows] = pin.log6(aMb).vector
-        jac[rows] = pin.Jlog6(aMb) @ (oMb.actionInverse @ dJ)
+        res[rows], D = closure.linearize(oMa.actInv(oMb))
+        jac[rows] = D @ (oMb.actionInverse @ dJ)
     return res, jac
 
 
@@ -287,30 +304,30 @@ class _Linearization:
         return dgetrs(self.lu, self.piv, rhs, trans=1)[0]
 
 
-def _linearize(clm: ClosedLoopModel, q: np.ndarray) -> _Linearization:
-    """Evaluate and factorise at q (leaves clm.data at q, as :func:`_residual_and_jacobian`)."""
-    res, jac = _residual_and_jacobian(clm, q)
+def _linearize(ws: Workspace, q: np.ndarray) -> _Linearization:
+    """Evaluate and factorise at q (leaves ws.data at q, as :func:`_residual_and_jacobian`)."""
+    res, jac = _residual_and_jacobian(ws, q)
     # LU of J_p^T: the transpose of a C-ordered array is the Fortran-ordered array that LAPACK
     # takes without a copy; det(J_p^T) = det(J_p) and dgetrs(trans=1) solves with J_p itself
-    lu, piv, _ = dgetrf(jac.take(clm._passive_idx, 1).T)
+    lu, piv, _ = dgetrf(jac.take(ws.pas, 1).T)
     sign = _lu_det_sign(lu, piv)
-    return _Linearization(q.tobytes(), res, jac.take(clm._actuated_idx, 1), lu, piv, sign)
+    return _Linearization(q.tobytes(), res, jac.take(ws.act, 1), lu, piv, sign)
 
 
-def _linearization(clm: ClosedLoopModel, q: np.ndarray) -> tuple[_Linearization, bool]:
+def _linearization(ws: Workspace, q: np.ndarray) -> tuple[_Linearization, bool]:
     """Linearisation at q: the cached one if q is exactly (bit for bit) the last closure
-    solution, else a new evaluation. Returns it and whether clm.data's frames are at q (only for
+    solution, else a new evaluation. Returns it and whether ws.data's frames are at q (only for
     a new one).
 
     The cached factors were evaluated during (or before) the solve that returned q, and its
     last step with them contracted fast (else nothing is cached): they are a good Jacobian at q
     and their determinant sign is q's assembly mode. The model's placements never change for a
-    given ClosedLoopModel (perturbed models are new ones, with an empty cache).
+    given ClosedLoopModel (perturbed models are new ones, with a new workspace).
     """
-    last = _scratch(clm).last
+    last = ws.last
     if last is not None and last.key == q.tobytes():
         return last, False
-    return _linearize(clm, q), True
+    return _linearize(ws, q), True
 
 
 def _lu_det_sign(lu: np.ndarray, piv: np.ndarray) -> float:
@@ -344,14 +361,14 @@ def _step_size_ok(step: np.ndarray) -> bool:
     return True
 
 
-def _evaluate(clm: ClosedLoopModel, closures, q: np.ndarray) -> tuple[np.ndarray, float]:
+def _evaluate(ws: Workspace, q: np.ndarray) -> tuple[np.ndarray, float]:
     """Residual at q and its inf-norm (one forward-kinematics pass)."""
-    pin.framesForwardKinematics(clm.model, clm.data, q)
-    res = _log6_residual(closures)
+    pin.framesForwardKinematics(ws.model, ws.data, q)
+    res = _closure_residual(ws.closures)
     return res, _inf_norm(res)
 
 
-def _predict(clm, closures, q_start, lin, da):
+def _predict(ws: Workspace, q_start, lin, da):
     """First-order predictor: q_start is an (assembled) q with the actuators moved by da.
 
     ``r(q) + J_a da + J_p dq_p = 0`` gives the passive joints that follow the actuators along
@@ -365,14 +382,14 @@ def _predict(clm, closures, q_start, lin, da):
     if not step.dot(step) <= _MAX_NEWTON_STEP**2:  # also refuses a nan step
         return None
     q_pred = q_start.copy()
-    q_pred[clm._passive_idx] -= step
-    res, err = _evaluate(clm, closures, q_pred)
+    q_pred[ws.pas] -= step
+    res, err = _evaluate(ws, q_pred)
     err_lin = _inf_norm(res_lin)
     return (q_pred, res, err, err_lin) if err < err_lin else None
 
 
 def _newton_closure(
-    clm: ClosedLoopModel, guess: np.ndarray, actuators: np.ndarray, tol: float, max_iter: int
+    ws: Workspace, guess: np.ndarray, actuators: np.ndarray, tol: float, max_iter: int
 ) -> tuple[np.ndarray, float, int, float, float]:
     """Close the loops from ``guess`` with its actuated coordinates moved to ``actuators``.
 
@@ -383,17 +400,16 @@ def _newton_closure(
     actuators. The Jacobian is re-evaluated only when the residual stops contracting fast: a
     chord step (reusing the LU factors) costs a forward-kinematics pass instead of a Jacobian.
 
-    Leaves clm.data's frames at the returned q. Returns (q, residual inf-norm, iterations,
+    Leaves ws.data's frames at the returned q. Returns (q, residual inf-norm, iterations,
     det sign at the guess, det sign of the last factors).
     """
-    act = clm._actuated_idx
+    act = ws.act
     q = guess.copy()
     q[act] = actuators
-    if not clm.closures:  # a serial or tree robot: nothing to close
-        pin.framesForwardKinematics(clm.model, clm.data, q)
+    if not ws.closures:  # a serial or tree robot: nothing to close
+        pin.framesForwardKinematics(ws.model, ws.data, q)
         return q, 0.0, 0, 1.0, 1.0
-    closures = _scratch(clm).closures
-    lin, at_q = _linearization(clm, guess)
+    lin, at_q = _linearization(ws, guess)
     sign0 = lin.sign
     da = actuators - guess[act]
     it, fast = 0, True  # fast: the factors fit q (chord steps)
@@ -401,22 +417,22 @@ def _newton_closure(
         res = lin.res
         err = _inf_norm(res)
     else:
-        pred = _predict(clm, closures, q, lin, da)
+        pred = _predict(ws, q, lin, da)
         if pred is None and not at_q:  # the cached factors were too old: new ones at the guess
-            lin = _linearize(clm, guess)
+            lin = _linearize(ws, guess)
             sign0 = lin.sign
-            pred = _predict(clm, closures, q, lin, da)
+            pred = _predict(ws, q, lin, da)
         if pred is None:  # plain Newton from the moved actuators
-            lin = _linearize(clm, q)
+            lin = _linearize(ws, q)
             res, err = lin.res, _inf_norm(lin.res)
         else:
             q, res, err, err_lin = pred
             it, fast = 1, err < _CHORD_CONTRACTION * err_lin
         at_q = True
-    pas = clm._passive_idx
+    pas = ws.pas
     while err > tol and it < max_iter:
         if not fast:
-            lin = _linearize(clm, q)
+            lin = _linearize(ws, q)
             res = lin.res
         it += 1
         step = lin.solve(res)
@@ -425,7 +441,7 @@ def _newton_closure(
         for _ in range(30):  # backtracking line search on the inf-norm of the residual
             q_new = q.copy()
             q_new[pas] -= step
-            res_new, err_new = _evaluate(clm, closures, q_new)
+            res_new, err_new = _evaluate(ws, q_new)
             if err_new < err:
                 break
             step *= 0.5
@@ -434,9 +450,9 @@ def _newton_closure(
         fast = err_new < _CHORD_CONTRACTION * err
         q, res, err, at_q = q_new, res_new, err_new, True
     if not at_q:  # a cached linearisation had the loops closed already: nothing evaluated at q
-        pin.framesForwardKinematics(clm.model, clm.data, q)
+        pin.framesForwardKinematics(ws.model, ws.data, q)
     if err <= tol:  # for a warm start from this solution, if the factors still fit it
-        _scratch(clm).last = lin.at(q, res) if fast else None
+        ws.last = lin.at(q, res) if fast else None
     return q, float(err), it, sign0, lin.sign
 
 
@@ -458,10 +474,11 @@ def solve_closure(
         ConvergenceError: the residual stays above ``tol``.
     """
     q0 = _configuration(clm, q_guess)
-    q, err, it, _, _ = _newton_closure(clm, q0, q0[clm._actuated_idx], tol, max_iter)
+    ws = workspace(clm)
+    q, err, it, _, _ = _newton_closure(ws, q0, q0[ws.act], tol, max_iter)
     if err > tol:
         raise ConvergenceError("loop closure", err, it, tol)
-    return ForwardKinematics(q, pin.SE3(_scratch(clm).measured), err, it)
+    return ForwardKinematics(q, pin.SE3(ws.measured), err, it)
 
 
 def solve_forward_kinematics(
@@ -495,23 +512,24 @@ def solve_forward_kinematics(
         ConvergenceError: the loops could not be closed to ``tol``.
         AssemblyModeError: the solution left the start's assembly mode.
     """
-    target = _actuators(clm, actuators)
+    ws = workspace(clm)
+    target = _actuators(clm, ws, actuators)
     iterations = 0
     if q_guess is not None:
         start = _configuration(clm, q_guess)
-        q_sol, err, iterations, sign0, sign = _newton_closure(clm, start, target, tol, 30)
+        q_sol, err, iterations, sign0, sign = _newton_closure(ws, start, target, tol, 30)
         if err <= tol:
-            return _finish(clm, q_sol, err, iterations, sign0, sign, check_assembly_mode)
+            return _finish(ws, q_sol, err, iterations, sign0, sign, check_assembly_mode)
     else:
         start = clm.q_home
     q = start
-    a_start = start[clm._actuated_idx]
+    a_start = start[ws.act]
     n_steps = max(1, math.ceil(np.max(np.abs(target - a_start)) / max_step))
-    err, sign0 = 0.0, None
+    err, sign0, sign = 0.0, 1.0, 1.0
     for k in range(1, n_steps + 1):
         a_k = a_start + (target - a_start) * (k / n_steps)
-        q, err, it, s0, sign = _newton_closure(clm, q, a_k, tol, 30)
-        sign0 = s0 if sign0 is None else sign0
+        q, err, it, s0, sign = _newton_closure(ws, q, a_k, tol, 30)
+        sign0 = s0 if k == 1 else sign0
         iterations += it
         if err > tol:
             raise ConvergenceError(
@@ -521,13 +539,74 @@ def solve_forward_kinematics(
                 tol,
                 hint=f"continuation stopped at step {k}/{n_steps}, actuators {a_k.tolist()}",
             )
-    return _finish(clm, q, err, iterations, sign0, sign, check_assembly_mode)
+    return _finish(ws, q, err, iterations, sign0, sign, check_assembly_mode)
 
 
-def _finish(clm, q, err, iterations, sign0, sign, check) -> ForwardKinematics:
+def _finish(ws: Workspace, q, err, iterations, sign0, sign, check) -> ForwardKinematics:
     if check and sign0 != sign:
         raise AssemblyModeError(sign0, sign)
-    return ForwardKinematics(q, pin.SE3(_scratch(clm).measured), err, iterations)
+    return ForwardKinematics(q, pin.SE3(ws.measured), err, iterations)
+
+
+def assemble_home(clm: ClosedLoopModel, q_guess: np.ndarray | None = None) -> ClosedLoopModel:
+    """The model with its home configuration closed on its own placements.
+
+    Args:
+        clm: a model whose ``q_home`` (or ``q_guess``) is near an assembled configuration.
+        q_guess: (nq,) [m or rad] where to start instead of ``clm.q_home``; its actuated
+            coordinates are held.
+
+    Returns:
+        ``clm`` itself when its home is assembled to :data:`CLOSURE_TOL` (and no guess is given),
+        else a new model whose ``q_home`` is; it shares ``clm``'s :class:`Workspace` (the same
+        Pinocchio model: nothing in the workspace depends on the home).
+
+    Raises:
+        ConvergenceError: the loops cannot be closed from there.
+    """
+    start = clm.q_home if q_guess is None else _configuration(clm, q_guess)
+    if not clm.closures:
+        return clm if q_guess is None else replace(clm, q_home=start)
+    if q_guess is None and _inf_norm(closure_residual(clm, start)) <= CLOSURE_TOL:
+        return clm
+    assembled = replace(clm, q_home=solve_closure(clm, start).q)
+    # the same Pinocchio model and declarations: the workspace (data, last linearisation) fits
+    # both, and a perturbed model (ErrorModel.apply, every LM step) then builds one, not two
+    _WORKSPACES[assembled] = workspace(clm)
+    return assembled
+
+
+def measured_pose(clm: ClosedLoopModel, q: np.ndarray) -> pin.SE3:
+    """Pose ``oMplatform`` of the measured frame in ``base`` at a configuration (no closure solve).
+
+    Args:
+        clm: the model.
+        q: (nq,) [m or rad].
+    """
+    q = _configuration(clm, q)
+    ws = workspace(clm)
+    pin.framesForwardKinematics(ws.model, ws.data, q)
+    return pin.SE3(ws.measured)
+
+
+def solve_forward_kinematics_batch(
+    clm: ClosedLoopModel, actuators: np.ndarray
+) -> list[ForwardKinematics]:
+    """Forward kinematics of every actuator row, each warm-started from the previous solution.
+
+    Args:
+        clm: the model.
+        actuators: (m, n_act) [m or rad].
+
+    Returns:
+        m solutions, in row order (the first from home).
+    """
+    out, q = [], clm.q_home
+    for a in np.atleast_2d(np.asarray(actuators, dtype=float)):
+        fk = solve_forward_kinematics(clm, a, q)
+        out.append(fk)
+        q = fk.q
+    return out
 
 
 def pose_components(oMplatform: pin.SE3) -> np.ndarray:
@@ -565,21 +644,20 @@ def _task_indices(task: tuple[str, ...], n_act: int) -> list[int]:
 _IK_STEP = np.array([0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 
 
-def _task_residual(clm, closures, idx, goal, q) -> tuple[np.ndarray, float]:
+def _task_residual(ws: Workspace, idx, goal, q) -> tuple[np.ndarray, float]:
     """Closure then task residuals at q (one forward-kinematics pass) and their inf-norm."""
-    pin.framesForwardKinematics(clm.model, clm.data, q)
-    n = 6 * len(closures)
-    res = _log6_residual(closures, extra=len(idx))
-    res[n:] = pose_components(_scratch(clm).measured)[idx] - goal
+    pin.framesForwardKinematics(ws.model, ws.data, q)
+    res = _closure_residual(ws.closures, extra=len(idx))
+    res[len(res) - len(idx) :] = pose_components(ws.measured)[idx] - goal
     return res, _inf_norm(res)
 
 
-def _task_linearize(clm, idx, goal, q):
+def _task_linearize(ws: Workspace, frame_id: int, idx, goal, q):
     """Residual (closure then task rows), its inf-norm, the square Jacobian and its LU factors
     (``dgetrf`` of the transpose, as in :func:`_linearize`; None when exactly singular) at q."""
-    res_c, jac_c = _residual_and_jacobian(clm, q)
-    oMp = _scratch(clm).measured
-    Jm = pin.getFrameJacobian(clm.model, clm.data, clm.measured_frame_id, LOCAL)
+    res_c, jac_c = _residual_and_jacobian(ws, q)
+    oMp = ws.measured
+    Jm = pin.getFrameJacobian(ws.model, ws.data, frame_id, LOCAL)
     # d(position)/dv = R Jv ; d(log3 R)/dv = Jlog3(R) Jw (right perturbation)
     jac_pose = np.vstack([oMp.rotation @ Jm[:3], pin.Jlog3(oMp.rotation) @ Jm[3:]])
     res = np.concatenate([res_c, pose_components(oMp)[idx] - goal])
@@ -627,15 +705,16 @@ def solve_inverse_kinematics(
     if goal.shape != (len(idx),) or not _all_finite(goal):
         raise InvalidValueError("target", goal.tolist(), f"{len(idx)} finite values for {task}")
     q = clm.q_home.copy() if q_guess is None else _configuration(clm, q_guess).copy()
-    pin.framesForwardKinematics(clm.model, clm.data, q)
-    start = pose_components(_scratch(clm).measured)[idx]
+    ws = workspace(clm)
+    pin.framesForwardKinematics(ws.model, ws.data, q)
+    start = pose_components(ws.measured)[idx]
     n_steps = max(1, math.ceil(_inf_norm((goal - start) / _IK_STEP[idx])))
     iterations = 0
     err = np.inf
     for k in range(1, n_steps + 1):
         final = k == n_steps
         goal_k = goal if final else start + (goal - start) * (k / n_steps)
-        q, err, it = _newton_task(clm, q, idx, goal_k, tol if final else 1e-9, max_iter)
+        q, err, it = _newton_task(clm, ws, q, idx, goal_k, tol if final else 1e-9, max_iter)
         iterations += it
         if not np.isfinite(err) or (err > (tol if final else 1e-9)):
             raise UnreachablePoseError(
@@ -646,21 +725,21 @@ def solve_inverse_kinematics(
                 hint=f"target {dict(zip(task, goal.tolist(), strict=True))} looks unreachable "
                 f"(stopped at step {k}/{n_steps})",
             )
-    actuators = _actuators(clm, q[clm._actuated_idx])
-    oMp = pin.SE3(_scratch(clm).measured)
+    actuators = _actuators(clm, ws, q[ws.act])
+    oMp = pin.SE3(ws.measured)
     return InverseKinematics(actuators, q, oMp, tuple(task), goal, float(err), iterations)
 
 
-def _newton_task(clm, q, idx, goal, tol, max_iter):
+def _newton_task(clm: ClosedLoopModel, ws: Workspace, q, idx, goal, tol, max_iter):
     """Levenberg-Marquardt on closure plus task equations (a square system, all coordinates).
 
     Undamped steps solve with the LU factors (least squares when exactly singular) and, as in
     :func:`_newton_closure`, reuse them while the residual contracts fast (chord steps: a
     forward-kinematics pass instead of a Jacobian); a failed chord step is retried with the
-    Jacobian at q before any damping. Leaves clm.data's frames at the returned q.
+    Jacobian at q before any damping. Leaves ws.data's frames at the returned q.
     """
-    closures = _scratch(clm).closures
-    res, err, jac, lu = _task_linearize(clm, idx, goal, q)
+    fid = clm.measured_frame_id
+    res, err, jac, lu = _task_linearize(ws, fid, idx, goal, q)
     lam, it, fresh, at_q = 0.0, 0, True, True  # fresh: jac and lu are at q
     while err > tol and it < max_iter:
         it += 1
@@ -674,7 +753,7 @@ def _newton_task(clm, q, idx, goal, tol, max_iter):
         if norm > 0.2:
             step *= 0.2 / norm
         q_new = q - step  # the Newton step of a residual res is -J^-1 res
-        res_new, err_new = _task_residual(clm, closures, idx, goal, q_new)
+        res_new, err_new = _task_residual(ws, idx, goal, q_new)
         at_q = False
         if err_new < err:
             fast = err_new < _CHORD_CONTRACTION * err
@@ -682,17 +761,17 @@ def _newton_task(clm, q, idx, goal, tol, max_iter):
             lam = 0.0 if lam < 1e-8 else lam / 10
             fresh = False
             if err > tol and (lam > 0.0 or not fast):
-                res, err, jac, lu = _task_linearize(clm, idx, goal, q)
+                res, err, jac, lu = _task_linearize(ws, fid, idx, goal, q)
                 fresh = True
         elif not fresh:  # a chord step failed: first a Newton step with the Jacobian at q
-            res, err, jac, lu = _task_linearize(clm, idx, goal, q)
+            res, err, jac, lu = _task_linearize(ws, fid, idx, goal, q)
             fresh = at_q = True
         else:
             lam = max(1e-6, 10 * lam)
             if lam > 1e6:
                 break
     if not at_q:  # the last evaluation was a rejected trial
-        pin.framesForwardKinematics(clm.model, clm.data, q)
+        pin.framesForwardKinematics(ws.model, ws.data, q)
     return q, err, it
 
 
@@ -718,9 +797,10 @@ def platform_jacobian(
     if reference not in frames:
         raise InvalidValueError("reference", reference, "'local' or 'world'")
     q = _configuration(clm, q)
-    jac_c = _residual_and_jacobian(clm, q)[1]
-    Jm = pin.getFrameJacobian(clm.model, clm.data, clm.measured_frame_id, frames[reference])
-    act, pas = clm._actuated_idx, clm._passive_idx
+    ws = workspace(clm)
+    jac_c = _residual_and_jacobian(ws, q)[1]
+    Jm = pin.getFrameJacobian(ws.model, ws.data, clm.measured_frame_id, frames[reference])
+    act, pas = ws.act, ws.pas
     if not clm.closures:
         return Jm[:, act]
     dqp_dqa = -np.linalg.solve(jac_c[:, pas], jac_c[:, act])
@@ -738,16 +818,17 @@ def conditioning(
     task = default_task(clm) if task is None else tuple(task)
     idx = _task_indices(task, len(clm.actuated_joints))
     q = _configuration(clm, q)
-    jac_c = _residual_and_jacobian(clm, q)[1]
+    ws = workspace(clm)
+    jac_c = _residual_and_jacobian(ws, q)[1]
     if clm.closures:
-        sv = np.linalg.svd(jac_c[:, clm._passive_idx], compute_uv=False)
+        sv = np.linalg.svd(jac_c[:, ws.pas], compute_uv=False)
         closure_cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
     else:
         sv = np.array([math.inf])
         closure_cond = 1.0
     try:
         J = platform_jacobian(clm, q, reference="local")
-        oMp = _scratch(clm).measured
+        oMp = ws.measured
         jac_pose = np.vstack([oMp.rotation @ J[:3], pin.Jlog3(oMp.rotation) @ J[3:]])
         st = np.linalg.svd(jac_pose[idx], compute_uv=False)
         task_cond = float(st[0] / st[-1]) if st[-1] > 0 else math.inf
@@ -811,7 +892,9 @@ def sample_workspace(
     else:
         lo = np.maximum(home - half_range, lim[:, 0])
         hi = np.minimum(home + half_range, lim[:, 1])
-    acts, qs, conds = [], [], []
+    acts: list[np.ndarray] = []
+    qs: list[np.ndarray] = []
+    conds: list[float] = []
     draws = 0
     while len(qs) < n:
         draws += 1
@@ -840,20 +923,24 @@ def sample_workspace(
 __all__ = [
     "CLOSURE_TOL",
     "DEFAULT_TASK",
-    "POSE_COMPONENTS",
     "Conditioning",
     "ForwardKinematics",
     "InverseKinematics",
+    "Workspace",
     "WorkspaceSamples",
+    "assemble_home",
     "closure_jacobian",
     "closure_residual",
     "conditioning",
     "default_task",
     "linearize_closure",
+    "measured_pose",
     "platform_jacobian",
     "pose_components",
     "sample_workspace",
     "solve_closure",
     "solve_forward_kinematics",
+    "solve_forward_kinematics_batch",
     "solve_inverse_kinematics",
+    "workspace",
 ]

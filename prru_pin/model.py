@@ -1,31 +1,38 @@
-"""Load a closed-loop robot from a URDF (or xacro) that follows prru_pin's declarations.
+"""The closed-loop model: a Pinocchio tree plus its closed-loop declarations, read from URDF text.
 
 Declarations read from the file (never from Python):
 
 - actuated joints: the joints named in standard ``<transmission>`` elements;
 - passive joints: every other movable joint;
 - loop closures: ``<loop_closure name=".." type="6d" frame_a="LINK" frame_b="LINK"/>`` extension
-  elements (ignored by standard parsers); frame_a and frame_b coincide when assembled;
+  elements (ignored by standard parsers); frame_a and frame_b coincide when assembled. The types
+  are those registered in :mod:`prru_pin.closures`;
 - the measured frame: the link named by ``<measured_frame link=".."/>``, else the link ``platform``.
 
 The Pinocchio model holds the kinematic tree (one joint per movable URDF joint; fixed joints are
 merged into frames). Its configuration ``q`` has one coordinate per joint, in Pinocchio's order.
+
+This module only describes: it parses and validates, and it never solves. Assembling the home
+configuration needs the kinematics, so :func:`prru_pin.loading.load_model` (one layer up) builds
+the model here and then closes its loops.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.resources
+import sysconfig
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
+from .closures import LoopClosure, closure_class, closure_types
 from .exceptions import ActuatorLimitError, InvalidValueError, UnknownNameError, UrdfError
 
-#: Closure types that the kinematics and the error model support.
-CLOSURE_TYPES = ("6d",)
 #: Pinocchio joint models with one coordinate that prru_pin handles, by their shortname prefix.
 _SUPPORTED_JOINTS = {"JointModelR": "revolute", "JointModelP": "prismatic"}
 
@@ -60,8 +67,6 @@ def locate_example_robot(relative: str) -> Path:
     Raises:
         UrdfError: example-robot-data is not installed or has no such file.
     """
-    import sysconfig
-
     for key in ("purelib", "platlib"):
         robots = Path(sysconfig.get_paths()[key]) / "cmeel.prefix/share/example-robot-data/robots"
         if (robots / relative).is_file():
@@ -71,28 +76,18 @@ def locate_example_robot(relative: str) -> Path:
     )
 
 
-@dataclass(frozen=True)
-class LoopClosure:
-    """A loop closure: two frames of the tree that coincide in every assembled configuration.
-
-    Attributes:
-        name: the closure's name in the URDF.
-        type: ``"6d"`` (full pose).
-        frame_a, frame_b: link (frame) names; the error model gives frame_b its own 6-vector.
-        frame_a_id, frame_b_id: their Pinocchio frame indices.
-    """
-
-    name: str
-    type: str
-    frame_a: str
-    frame_b: str
-    frame_a_id: int
-    frame_b_id: int
+def _read_only(values: ArrayLike, dtype: type = float) -> np.ndarray:
+    arr: np.ndarray = np.array(values, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class ClosedLoopModel:
-    """A Pinocchio kinematic tree plus its closed-loop description.
+    """A Pinocchio kinematic tree plus its closed-loop description (immutable).
+
+    ``eq=False``: models compare (and hash) by identity, so solver workspaces can be keyed on them.
+    A perturbed or calibrated robot is a new model (``dataclasses.replace``).
 
     Attributes:
         model: the Pinocchio model (never mutated by prru_pin).
@@ -102,83 +97,75 @@ class ClosedLoopModel:
         passive_joints: names of the passive joints, in Pinocchio's order.
         closures: the loop closures.
         measured_frame: the name of the measured frame (a link).
-        q_home: (nq,) [m or rad] the assembled home configuration.
+        q_home: (nq,) [m or rad] the home configuration (assembled: see
+            :func:`prru_pin.loading.load_model`), read-only.
     """
 
     model: pin.Model
     source: str
-    urdf_xml: str
+    urdf_xml: str = field(repr=False)
     actuated_joints: tuple[str, ...]
     passive_joints: tuple[str, ...]
     closures: tuple[LoopClosure, ...]
     measured_frame: str
     q_home: np.ndarray = field(repr=False)
-    #: Pinocchio work data reused by every computation (not thread-safe: one model per thread).
-    data: pin.Data = field(init=False, repr=False, compare=False)
-    #: The kinematics solvers' scratch (frame references into ``data``, last linearisation); built
-    #: by :mod:`prru_pin.kinematics` on first use, never copied by ``dataclasses.replace``.
-    _kinematics_cache: object = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self.data = self.model.createData()
-        # cached because the solvers' inner loops read them (a property lookup costs ~10 us)
-        jid = self.model.getJointId
-        self._actuated_idx = np.array(
-            [self.model.joints[jid(n)].idx_q for n in self.actuated_joints], dtype=int
-        )
-        self._passive_idx = np.array(
-            [self.model.joints[jid(n)].idx_q for n in self.passive_joints], dtype=int
-        )
-        self._measured_frame_id = self.model.getFrameId(self.measured_frame, pin.FrameType.BODY)
-        idx = self._actuated_idx
-        self._actuator_limits = np.column_stack(
-            [self.model.lowerPositionLimit[idx], self.model.upperPositionLimit[idx]]
-        )
-        self._closure_frames = tuple((c.frame_a_id, c.frame_b_id) for c in self.closures)
-        # the limits as Python floats: a few comparisons of floats are cheaper than numpy calls
-        self._actuator_bounds = tuple(self._actuator_limits.T.tolist())  # (lower, upper) lists
+        # frozen: object.__setattr__ is the documented way to normalise a field
+        object.__setattr__(self, "q_home", _read_only(self.q_home))
+
+    # Derived, read-only, computed on first use: a perturbed copy (dataclasses.replace, every
+    # step of a calibration) costs only what it uses.
+    @functools.cached_property
+    def actuated_idx(self) -> np.ndarray:
+        """(n_act,) indices of the actuated joints in ``q``."""
+        return _read_only([self.model.idx_qs[self._joint_id(n)] for n in self.actuated_joints], int)
+
+    @functools.cached_property
+    def passive_idx(self) -> np.ndarray:
+        """(n_pas,) indices of the passive joints in ``q``."""
+        return _read_only([self.model.idx_qs[self._joint_id(n)] for n in self.passive_joints], int)
+
+    @functools.cached_property
+    def measured_frame_id(self) -> int:
+        """Pinocchio frame index of the measured frame."""
+        return int(self.model.getFrameId(self.measured_frame, pin.FrameType.BODY))
+
+    @functools.cached_property
+    def actuator_limits(self) -> np.ndarray:
+        """(n_act, 2) [m or rad] lower and upper limit of each actuated joint."""
+        idx = self.actuated_idx
+        lower, upper = self.model.lowerPositionLimit[idx], self.model.upperPositionLimit[idx]
+        return _read_only(np.column_stack([lower, upper]))
 
     @property
     def nq(self) -> int:
         """Number of configuration coordinates."""
-        return self.model.nq
-
-    @property
-    def actuated_idx(self) -> np.ndarray:
-        """(n_act,) indices of the actuated joints in ``q``."""
-        return self._actuated_idx
-
-    @property
-    def passive_idx(self) -> np.ndarray:
-        """(n_pas,) indices of the passive joints in ``q``."""
-        return self._passive_idx
-
-    @property
-    def measured_frame_id(self) -> int:
-        """Pinocchio frame index of the measured frame."""
-        return self._measured_frame_id
-
-    @property
-    def actuator_limits(self) -> np.ndarray:
-        """(n_act, 2) [m or rad] lower and upper limit of each actuated joint."""
-        return self._actuator_limits.copy()
+        return int(self.model.nq)
 
     @property
     def n_constraints(self) -> int:
-        """Number of scalar closure equations."""
-        return 6 * len(self.closures)
+        """Number of scalar closure equations (the sum of the closures' dimensions)."""
+        return sum(c.dim for c in self.closures)
+
+    @property
+    def constraint_rows(self) -> tuple[slice, ...]:
+        """The rows of each closure in the stacked closure residual."""
+        rows, start = [], 0
+        for c in self.closures:
+            rows.append(slice(start, start + c.dim))
+            start += c.dim
+        return tuple(rows)
 
     def joint_kind(self, joint: str) -> str:
         """``"revolute"`` or ``"prismatic"``."""
-        jid = self._joint_id(joint)
-        return _joint_kind(self.model.joints[jid])
+        return _joint_kind(self.model.joints[self._joint_id(joint)])
 
     def joint_axis(self, joint: str) -> np.ndarray:
         """(3,) unit axis of a joint in its own (local) frame."""
-        jid = self._joint_id(joint)
-        return _joint_axis(self.model.joints[jid])
+        return _joint_axis(self.model.joints[self._joint_id(joint)])
 
-    def check_actuators(self, actuators: np.ndarray) -> np.ndarray:
+    def check_actuators(self, actuators: ArrayLike) -> np.ndarray:
         """Validate actuator positions against shape and limits.
 
         Args:
@@ -192,22 +179,29 @@ class ClosedLoopModel:
             ActuatorLimitError: a value outside its limits.
         """
         a = np.asarray(actuators, dtype=float).reshape(-1)
-        if a.shape != self._actuated_idx.shape or not np.isfinite(a).all():
+        if a.shape != self.actuated_idx.shape or not np.isfinite(a).all():
             raise InvalidValueError(
                 "actuators",
                 a.tolist(),
                 f"{len(self.actuated_joints)} finite values for {', '.join(self.actuated_joints)}",
             )
-        lim = self._actuator_limits
+        lim = self.actuator_limits
         if (a < lim[:, 0]).any() or (a > lim[:, 1]).any():
             k = int(np.argmax((a < lim[:, 0]) | (a > lim[:, 1])))
             raise ActuatorLimitError(self.actuated_joints[k], a[k], *lim[k])
         return a
 
+    def check_configuration(self, q: ArrayLike) -> np.ndarray:
+        """Validate a configuration's shape and finiteness; returns it as a float array (nq,)."""
+        arr = np.asarray(q, dtype=float).reshape(-1)
+        if arr.shape != (self.nq,) or not np.all(np.isfinite(arr)):
+            raise InvalidValueError("q", arr.tolist(), f"{self.nq} finite values")
+        return arr
+
     def _joint_id(self, joint: str) -> int:
         if not self.model.existJointName(joint):
             raise UnknownNameError("joint", joint, list(self.model.names)[1:])
-        return self.model.getJointId(joint)
+        return int(self.model.getJointId(joint))
 
 
 def _joint_kind(jmodel) -> str:
@@ -221,56 +215,55 @@ def _joint_kind(jmodel) -> str:
 def _joint_axis(jmodel) -> np.ndarray:
     """Unit axis of a 1-dof joint in its local frame, read from its motion subspace."""
     motion = np.asarray(jmodel.createData().S).reshape(6, -1)[:, 0]  # linear then angular
-    kind = _joint_kind(jmodel)
-    axis = motion[:3] if kind == "prismatic" else motion[3:]
+    axis = motion[:3] if _joint_kind(jmodel) == "prismatic" else motion[3:]
     return axis / np.linalg.norm(axis)
 
 
-def _read_source(urdf: str | Path | None, xacro_args: dict[str, str] | None) -> tuple[str, str]:
-    """Return (source description, URDF xml text); expands xacro."""
-    path = locate_urdf() if urdf is None else Path(urdf)
-    if not path.is_file():
-        raise UrdfError(str(path), "no such file")
-    if path.name.endswith(".xacro"):
-        import xacro
-
-        try:
-            doc = xacro.process_file(str(path), mappings=dict(xacro_args or {}))
-        except Exception as exc:  # xacro raises many types (XacroException, YAML, XML, OSError)
-            raise UrdfError(str(path), "xacro failed: " + " ".join(str(exc).split())) from exc
-        return str(path), doc.toprettyxml(indent="  ")
-    return str(path), path.read_text()
-
-
-def load_model(
-    urdf: str | Path | None = None,
-    *,
-    measured_frame: str | None = None,
-    xacro_args: dict[str, str] | None = None,
-) -> ClosedLoopModel:
-    """Load a closed-loop robot from a URDF or xacro file.
-
-    Args:
-        urdf: path of a ``.urdf`` or ``.xacro`` file; None loads the shipped 3-PRRU
-            (:func:`locate_urdf`).
-        measured_frame: link of the measured frame; overrides ``<measured_frame>`` and the default
-            ``platform``.
-        xacro_args: xacro arguments (``{"params": "/path/to.yaml"}``) when ``urdf`` is a xacro.
-
-    Returns:
-        The closed-loop model, with its home configuration assembled.
-
-    Raises:
-        UrdfError: missing or malformed file, or declarations that do not fit the tree.
-    """
-    source, xml = _read_source(urdf, xacro_args)
-    return load_model_from_string(xml, source=source, measured_frame=measured_frame)
-
-
-def load_model_from_string(
+def build_model(
     xml: str, *, source: str = "<string>", measured_frame: str | None = None
 ) -> ClosedLoopModel:
-    """Load a closed-loop robot from URDF text; see :func:`load_model`."""
+    """Parse URDF text and its declarations into a model whose home is the zero configuration.
+
+    The home is not assembled here (that needs the kinematics): use
+    :func:`prru_pin.loading.load_model_from_string`, which calls this and closes the loops.
+
+    Raises:
+        UrdfError: malformed XML, a tree Pinocchio cannot build, unsupported joints, or
+            declarations that do not fit the tree.
+    """
+    root = _parse_root(xml, source)
+    model = _build_tree(xml, root, source)
+    movable = list(model.names)[1:]
+    actuated = _actuated_joints(root, movable, source)
+    links = {f.name for f in model.frames if f.type == pin.FrameType.BODY}
+    closures = _closures(root, model, links, source)
+    passive = [n for n in movable if n not in actuated]
+    n_eq = sum(c.dim for c in closures)
+    if n_eq != len(passive):
+        raise UrdfError(
+            source,
+            f"{len(closures)} closures give {n_eq} equations for {len(passive)} passive joints; "
+            "prru_pin needs a square closure system (non-redundant, fully actuated mechanism)",
+        )
+    declared = root.find("measured_frame")
+    frame = measured_frame or (declared.get("link") if declared is not None else "platform")
+    if frame not in links:
+        raise UrdfError(
+            source, f"measured frame {frame!r} is not a link; links: {', '.join(sorted(links))}"
+        )
+    return ClosedLoopModel(
+        model=model,
+        source=source,
+        urdf_xml=xml,
+        actuated_joints=tuple(actuated),
+        passive_joints=tuple(passive),
+        closures=tuple(closures),
+        measured_frame=str(frame),
+        q_home=pin.neutral(model),
+    )
+
+
+def _parse_root(xml: str, source: str) -> ET.Element:
     try:
         root = ET.fromstring(xml)
     except ET.ParseError as exc:
@@ -278,24 +271,30 @@ def load_model_from_string(
     if root.tag != "robot":
         raise UrdfError(source, f"root element is <{root.tag}>, expected <robot>")
     _check_tree(root, source)
+    return root
+
+
+def _build_tree(xml: str, root: ET.Element, source: str) -> pin.Model:
+    """The Pinocchio tree of the URDF, every movable joint a supported one."""
     try:
         model = pin.buildModelFromXML(xml)
     except (RuntimeError, ValueError) as exc:
         raise UrdfError(source, f"Pinocchio could not build the model: {exc}") from exc
-
-    movable = [n for n in list(model.names)[1:]]
     # URDF types of the robot's joints (direct children only: <transmission> also holds <joint>)
     urdf_types = {j.get("name"): j.get("type") for j in root.findall("joint")}
-    for name in movable:
-        jmodel = model.joints[model.getJointId(name)]
+    for name in list(model.names)[1:]:
         try:
-            _joint_kind(jmodel)
+            _joint_kind(model.joints[model.getJointId(name)])
         except InvalidValueError as exc:
             raise UrdfError(
                 source, f"joint {name!r} has URDF type {urdf_types.get(name)!r}: {exc}"
             ) from exc
+    return model
 
-    actuated = []
+
+def _actuated_joints(root: ET.Element, movable: list[str], source: str) -> list[str]:
+    """The joints named by ``<transmission>`` elements, in order of appearance."""
+    actuated: list[str] = []
     for trans in root.iter("transmission"):
         for joint in trans.iter("joint"):
             name = joint.get("name")
@@ -309,16 +308,18 @@ def load_model_from_string(
                 actuated.append(name)
     if not actuated:
         raise UrdfError(source, "no <transmission> declares an actuated joint")
-    passive = [n for n in movable if n not in actuated]
+    return actuated
 
-    links = {f.name for f in model.frames if f.type == pin.FrameType.BODY}
+
+def _closures(root: ET.Element, model: pin.Model, links: set[str], source: str) -> list:
+    """The ``<loop_closure>`` declarations, each as an instance of its registered type."""
     closures = []
     for el in root.iter("loop_closure"):
         name, ctype = el.get("name"), el.get("type", "6d")
-        if ctype not in CLOSURE_TYPES:
+        if ctype not in closure_types():
             raise UrdfError(
                 source,
-                f"loop_closure {name!r} has type {ctype!r}; valid: {', '.join(CLOSURE_TYPES)}",
+                f"loop_closure {name!r} has type {ctype!r}; valid: {', '.join(closure_types())}",
             )
         ids = []
         for key in ("frame_a", "frame_b"):
@@ -329,38 +330,10 @@ def load_model_from_string(
                     f"loop_closure {name!r}: {key}={frame!r} is not a link of the model; "
                     f"links: {', '.join(sorted(links))}",
                 )
-            ids.append(model.getFrameId(frame, pin.FrameType.BODY))
-        closures.append(LoopClosure(name, ctype, el.get("frame_a"), el.get("frame_b"), *ids))
-    n_eq = 6 * len(closures)
-    if n_eq != len(passive):
-        raise UrdfError(
-            source,
-            f"{len(closures)} closures give {n_eq} equations for {len(passive)} passive joints; "
-            "prru_pin needs a square closure system (non-redundant, fully actuated mechanism)",
-        )
-
-    declared = root.find("measured_frame")
-    frame = measured_frame or (declared.get("link") if declared is not None else "platform")
-    if frame not in links:
-        raise UrdfError(
-            source, f"measured frame {frame!r} is not a link; links: {', '.join(sorted(links))}"
-        )
-
-    clm = ClosedLoopModel(
-        model=model,
-        source=source,
-        urdf_xml=xml,
-        actuated_joints=tuple(actuated),
-        passive_joints=tuple(passive),
-        closures=tuple(closures),
-        measured_frame=frame,
-        q_home=pin.neutral(model),
-    )
-    from .kinematics import closure_residual, solve_closure  # kinematics imports this module
-
-    if closures and np.max(np.abs(closure_residual(clm, clm.q_home))) > 1e-12:
-        clm.q_home = solve_closure(clm, clm.q_home).q
-    return clm
+            ids.append(int(model.getFrameId(frame, pin.FrameType.BODY)))
+        cls = closure_class(ctype)
+        closures.append(cls(str(name), str(el.get("frame_a")), str(el.get("frame_b")), *ids))
+    return closures
 
 
 def _check_tree(root: ET.Element, source: str) -> None:
@@ -378,21 +351,9 @@ def _check_tree(root: ET.Element, source: str) -> None:
                 )
 
 
-def check_configuration(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
-    """Validate a configuration's shape and finiteness; returns it as a float array (nq,)."""
-    q = np.asarray(q, dtype=float).reshape(-1)
-    if q.shape != (clm.nq,) or not np.all(np.isfinite(q)):
-        raise InvalidValueError("q", q.tolist(), f"{clm.nq} finite values")
-    return q
-
-
 __all__ = [
-    "CLOSURE_TYPES",
     "ClosedLoopModel",
-    "LoopClosure",
-    "check_configuration",
-    "load_model",
-    "load_model_from_string",
+    "build_model",
     "locate_example_robot",
     "locate_urdf",
 ]

@@ -46,7 +46,8 @@ import scipy
 
 import prru_pin as pp
 from prru_pin.calibration import calibrate, calibrate_conventional, simulate
-from prru_pin.kinematics import CLOSURE_TOL, DEFAULT_TASK, POSE_COMPONENTS
+from prru_pin.conventions import POSE_COMPONENTS
+from prru_pin.kinematics import CLOSURE_TOL, DEFAULT_TASK, workspace
 
 SEED = 20240611
 #: Actuator step of the warm-start trajectory [m] and the box it stays in (limits are +-0.1 m).
@@ -122,15 +123,16 @@ def fd_identification_jacobian(em, a: np.ndarray, q: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # Figures
 # ------------------------------------------------------------------------------------------
-def run(repeat: int, progress) -> tuple[dict, list[dict]]:
-    clm = pp.load_model()
-    em = pp.build_error_model(clm)
-    rng = np.random.default_rng(SEED)
-    figs: list[dict] = []
+class Figures:
+    """The figures of one run, in table order; ``add`` reports each one to ``progress``."""
 
-    def add(name, times, notes="", **extra):
+    def __init__(self, progress):
+        self.rows: list[dict] = []
+        self.progress = progress
+
+    def add(self, name, times, notes="", **extra):
         t = np.asarray(times, dtype=float)
-        figs.append(
+        self.rows.append(
             {
                 "name": name,
                 "samples": int(t.size),
@@ -142,13 +144,20 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
                 **extra,
             }
         )
-        progress(name)
+        self.progress(name)
 
-    # 1. raw Pinocchio forward kinematics (reference unit)
+
+def forward_figures(
+    figs: Figures, clm: pp.ClosedLoopModel, rng: np.random.Generator, repeat: int
+) -> tuple[np.ndarray, pp.WorkspaceSamples]:
+    """Figures 1-3 (raw FK, warm FK, FK from home); returns the walk's configurations and the
+    workspace samples that the later figures reuse."""
+    # 1. raw Pinocchio forward kinematics (reference unit), on its own Pinocchio data
     q = clm.q_home.copy()
-    add(
+    data = clm.model.createData()
+    figs.add(
         "raw_fk",
-        time_batches(lambda: pin.forwardKinematics(clm.model, clm.data, q), 50 * repeat, 1000),
+        time_batches(lambda: pin.forwardKinematics(clm.model, data, q), 50 * repeat, 1000),
     )
 
     # 2. warm-started FK along a 1 mm random walk
@@ -168,7 +177,7 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
     iters = np.array([fk.iterations for fk in fks])
     worst = max(fk.closure_residual for fk in fks)
     walk_q = np.array([fk.q for fk in fks])
-    add(
+    figs.add(
         "fk_warm",
         times,
         f"{iters.mean():.2f} Newton it/solve, closure <= {worst:.0e}",
@@ -177,56 +186,71 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
 
     # 3. FK from home (continuation)
     n_ws = 10 * repeat
-    ws = pp.sample_workspace(clm, n_ws + 2, seed=SEED + 1)
+    samples = pp.sample_workspace(clm, n_ws + 2, seed=SEED + 1)
     times, fks = time_calls(
-        lambda a: pp.solve_forward_kinematics(clm, a), list(ws.actuators), warmup=2
+        lambda a: pp.solve_forward_kinematics(clm, a), list(samples.actuators), warmup=2
     )
     iters = np.array([fk.iterations for fk in fks])
-    add(
+    figs.add(
         "fk_home",
         times[2:],
         f"{iters[2:].mean():.1f} Newton it/solve",
         mean_iterations=float(iters[2:].mean()),
     )
+    return walk_q, samples
 
-    # 4. inverse kinematics, warm (walk targets, guess = previous q) and from home
+
+def inverse_figures(
+    figs: Figures, clm: pp.ClosedLoopModel, walk_q: np.ndarray, samples: pp.WorkspaceSamples
+) -> None:
+    """Figure 4: inverse kinematics, warm (walk targets, guess = previous q) and from home."""
     idx = [POSE_COMPONENTS.index(c) for c in DEFAULT_TASK]
-    tasks = []
-    for qk in walk_q:
-        pin.framesForwardKinematics(clm.model, clm.data, qk)
-        tasks.append(pp.pose_components(clm.data.oMf[clm.measured_frame_id])[idx])
+    data = workspace(clm).data  # the Pinocchio data the kinematics writes into
+
+    def task_of(qk):
+        pin.framesForwardKinematics(clm.model, data, qk)
+        return pp.pose_components(data.oMf[clm.measured_frame_id])[idx]
+
+    tasks = [task_of(qk) for qk in walk_q]
     pairs = list(zip(tasks[1:], walk_q[:-1], strict=True))
     times, iks = time_calls(lambda p: pp.solve_inverse_kinematics(clm, p[0], q_guess=p[1]), pairs)
     iters = np.array([ik.iterations for ik in iks])
-    add(
+    figs.add(
         "ik_warm", times, f"{iters.mean():.2f} Newton it/solve", mean_iterations=float(iters.mean())
     )
-    home_tasks = []
-    for qk in ws.q:
-        pin.framesForwardKinematics(clm.model, clm.data, qk)
-        home_tasks.append(pp.pose_components(clm.data.oMf[clm.measured_frame_id])[idx])
+    home_tasks = [task_of(qk) for qk in samples.q]
     times, iks = time_calls(lambda t: pp.solve_inverse_kinematics(clm, t), home_tasks, warmup=2)
     iters = np.array([ik.iterations for ik in iks[2:]])
-    add(
+    figs.add(
         "ik_home",
         times[2:],
         f"{iters.mean():.1f} Newton it/solve",
         mean_iterations=float(iters.mean()),
     )
 
+
+def jacobian_figures(
+    figs: Figures,
+    clm: pp.ClosedLoopModel,
+    em: pp.ErrorModel,
+    walk_q: np.ndarray,
+    samples: pp.WorkspaceSamples,
+    repeat: int,
+) -> None:
+    """Figures 5-6: platform Jacobian, identification Jacobian and its finite difference."""
     # 5. platform Jacobian
     times, _ = time_calls(lambda qk: pp.platform_jacobian(clm, qk), list(walk_q))
-    add("platform_jacobian", times)
+    figs.add("platform_jacobian", times)
 
     # 6. identification Jacobian (analytic, 108 parameters) and its naive finite difference
-    times, jacs = time_calls(lambda qk: pp.identification_jacobian(em, clm, qk), list(ws.q))
-    add("id_jacobian", times, f"{em.n} parameters, per pose")
+    times, jacs = time_calls(lambda qk: pp.identification_jacobian(em, clm, qk), list(samples.q))
+    figs.add("id_jacobian", times, f"{em.n} parameters, per pose")
     analytic_median = float(np.median(times))
     n_fd = max(2, repeat)
-    fd_in = list(zip(ws.actuators[: n_fd + 1], ws.q[: n_fd + 1], strict=True))
+    fd_in = list(zip(samples.actuators[: n_fd + 1], samples.q[: n_fd + 1], strict=True))
     times, fds = time_calls(lambda p: fd_identification_jacobian(em, p[0], p[1]), fd_in, warmup=1)
     dev = max(np.abs(fd - j).max() for fd, j in zip(fds, jacs, strict=False))
-    add(
+    figs.add(
         "id_jacobian_fd",
         times[1:],
         f"central FD, 2x{em.n} apply+FK: {np.median(times[1:]) / analytic_median:.0f}x the "
@@ -234,7 +258,9 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
         max_deviation=float(dev),
     )
 
-    # 7./8. calibrations, one sample per seed (data simulated outside the timing)
+
+def calibration_figures(figs: Figures, clm: pp.ClosedLoopModel, repeat: int) -> None:
+    """Figures 7-8: calibrations, one sample per seed (data simulated outside the timing)."""
     seeds = [SEED + 10 + k for k in range(repeat)]
     sims = [simulate(clm, 100, seed=s) for s in seeds]
     sims_pos = [simulate(clm, 100, seed=s, measure="position", reflector=REFLECTOR) for s in seeds]
@@ -246,14 +272,15 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
         times, res = time_calls(
             lambda s, r=reflector: calibrate(clm, s.measurements, reflector=r), data, warmup=0
         )
-        it = [r.iterations for r in res]
-        add(
+        it = [r.fit.iterations for r in res]
+        nfev = [r.fit.nfev for r in res]
+        figs.add(
             name,
             times,
             f"{res[0].unknowns.n} unknowns, 100 {what}; LM jac evals {min(it)}-{max(it)}, "
-            f"nfev {min(r.nfev for r in res)}-{max(r.nfev for r in res)}",
+            f"nfev {min(nfev)}-{max(nfev)}",
             iterations=it,
-            nfev=[r.nfev for r in res],
+            nfev=nfev,
             n_unknowns=res[0].unknowns.n,
         )
     try:
@@ -261,28 +288,39 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
         times, res = time_calls(
             lambda s: calibrate_conventional(clm, s.measurements), sims, warmup=0
         )
-        it = [r.iterations for r in res]
-        ok = sum(bool(r.success) for r in res)
-        add(
+        it = [r.fit.iterations for r in res]
+        converged = [bool(r.fit.converged) for r in res]
+        figs.add(
             "calibrate_conventional",
             times,
-            f"{len(res[0].identified)} unknowns; solver it {min(it)}-{max(it)}, "
-            f"success {ok}/{len(res)}",
+            f"{len(res[0].unknown_names)} unknowns; solver it {min(it)}-{max(it)}, "
+            f"success {sum(converged)}/{len(res)}",
             iterations=it,
-            success=[bool(r.success) for r in res],
+            success=converged,
         )
     except Exception as exc:  # being finished elsewhere: report, do not fail the benchmark
         msg = f"calibrate_conventional skipped: {type(exc).__name__}: {exc}"
         print(msg, file=sys.stderr)
-        figs.append({"name": "calibrate_conventional", "skipped": msg})
+        figs.rows.append({"name": "calibrate_conventional", "skipped": msg})
 
-    ref = figs[0]["median"]
-    for f in figs:
+
+def run(repeat: int, progress) -> tuple[dict, list[dict]]:
+    clm = pp.load_model()
+    em = pp.build_error_model(clm)
+    rng = np.random.default_rng(SEED)
+    figs = Figures(progress)
+    walk_q, samples = forward_figures(figs, clm, rng, repeat)
+    inverse_figures(figs, clm, walk_q, samples)
+    jacobian_figures(figs, clm, em, walk_q, samples, repeat)
+    calibration_figures(figs, clm, repeat)
+
+    ref = figs.rows[0]["median"]
+    for f in figs.rows:
         if "median" in f:
             f["ratio_to_raw_fk"] = f["median"] / ref
             tgt = f["target"]
             f["verdict"] = None if tgt is None else ("PASS" if f["median"] <= tgt else "MISS")
-    return facts(), figs
+    return facts(), figs.rows
 
 
 def facts() -> dict:

@@ -21,7 +21,7 @@ import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.exceptions import IdentifiabilityError, InvalidValueError, MeasurementError
 from prru_pin.identifiability import RANK_RTOL
-from prru_pin.io import Measurements
+from prru_pin.measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements
 
 SEED = 0
 N_TRAIN, N_TEST = 100, 50
@@ -29,7 +29,7 @@ TRAIN = np.arange(N_TRAIN)
 TEST = np.arange(N_TRAIN, N_TRAIN + N_TEST)
 #: Reflector point in the measured frame [m] for position measurements (non-zero on purpose).
 REFLECTOR = np.array([0.12, 0.05, 0.03])
-NOISE_P, NOISE_O = cal.NOISE_POSITION, cal.NOISE_ORIENTATION
+NOISE_P, NOISE_O = NOISE_POSITION, NOISE_ORIENTATION
 #: Held-out acceptance "within 2x the noise": the mean 3-D error of a perfect model against the
 #: noise-free truth is 0; against noisy data it would be ~1.6 sigma (mean norm of a 3-D Gaussian),
 #: so 2 sqrt(3) sigma is a loose bound that a model off by a fraction of a millimetre fails by far
@@ -57,15 +57,18 @@ MEASURE_IDS = ["pose", "position"]
 # --------------------------------------------------------------------------- helpers
 
 
+def _truth_test(sim, reflector=None) -> Measurements:
+    """The noise-free truth of the held-out rows, read at ``reflector`` (kinds of a point)."""
+    truth = sim.truth_measurements.subset(TEST)
+    if reflector is None:
+        return truth
+    kind = truth.kind.with_reflector(reflector)
+    return Measurements(truth.actuators, truth.values, kind, truth.source)
+
+
 def _held_out(result, sim, reflector=None) -> cal.PoseErrors:
     """Errors of the calibrated model + identified device frame against the noise-free truth."""
-    return cal.pose_errors(
-        result.model,
-        sim.measurements.actuators[TEST],
-        sim.poses_true_device[TEST],
-        result.device_M_base,
-        reflector=reflector,
-    )
+    return cal.pose_errors(result.model, _truth_test(sim, reflector), result.device_M_base)
 
 
 def _nominal_measurements(clm, measure, reflector, actuators) -> Measurements:
@@ -85,8 +88,14 @@ def _nominal_measurements(clm, measure, reflector, actuators) -> Measurements:
     return sim.measurements
 
 
-def _problem(cp, meas, dMb0=None) -> cal._Problem:
-    return cal._Problem(cp, meas, pin.SE3.Identity() if dMb0 is None else dMb0, NOISE_P, NOISE_O)
+def _problem(cp, meas, dMb0=None) -> cal.CalibrationProblem:
+    return cal.CalibrationProblem(
+        cp,
+        meas,
+        pin.SE3.Identity() if dMb0 is None else dMb0,
+        noise_position=NOISE_P,
+        noise_orientation=NOISE_O,
+    )
 
 
 def _scaled_sv(J: np.ndarray) -> np.ndarray:
@@ -208,7 +217,7 @@ def test_calibration_parameters_counts_and_removed_base(unknowns):
     cp, _ = unknowns
     em = cp.em
     # 60 (pose) / 57 (position) minimal = 54 / 51 placement parameters + 6 device unknowns
-    n_min = 60 if em.measure == "pose" else 57
+    n_min = 60 if em.kind.name == "pose" else 57
     assert cp.minimal.n == n_min
     assert len(cp.indices) == n_min - 6 and cp.n == n_min
     assert len(cp.removed_base) == 6
@@ -234,7 +243,7 @@ def test_calibration_parameters_counts_and_removed_base(unknowns):
 def test_unknowns_are_identifiable_over_the_workspace(unknowns):
     cp, meas = unknowns
     J = _problem(cp, meas).jacobian(np.zeros(cp.n))
-    assert J.shape == (meas.n * cp.em.n_measure, cp.n)
+    assert J.shape == (meas.n * cp.em.kind.dim, cp.n)
     sv = _scaled_sv(J)
     # measured smallest relative singular value: 6.8e-6 pose, 4.6e-8 position (60 poses)
     assert sv[-1] > 10 * RANK_RTOL
@@ -274,7 +283,8 @@ def small_problem(request, clm):
     measure, reflector = request.param
     sim = cal.simulate(clm, 12, seed=4, measure=measure, reflector=reflector)
     cp = cal.calibration_parameters(sim.em)
-    dMb0 = cal.initial_registration(clm, sim.measurements, reflector=reflector)
+    kind = None if reflector is None else sim.measurements.kind.with_reflector(reflector)
+    dMb0 = cal.initial_registration(clm, sim.measurements, kind=kind)
     return cp, _problem(cp, sim.measurements, dMb0)
 
 
@@ -306,17 +316,17 @@ def test_problem_jacobian_matches_central_differences(small_problem, at):
 
 def test_simulate_default_errors_are_a_few_millimetres(clm, pose_sim):
     sim = pose_sim
-    assert sim.measurements.n == N_TRAIN + N_TEST and sim.measurements.measure == "pose"
-    errors = cal.pose_errors(
-        clm, sim.measurements.actuators, sim.poses_true_device, sim.device_M_base
-    ).summary()
-    mean = errors["mean_position"]
+    assert sim.measurements.n == N_TRAIN + N_TEST and sim.measurements.kind.name == "pose"
+    errors = cal.pose_errors(clm, sim.truth_measurements, sim.device_M_base).summary()
+    mean = errors.mean_position
     # measured 3.9 mm (1 mm / 1 mrad on every placement, lever arms ~0.3 m)
     assert 1e-3 < mean < 10e-3, f"uncalibrated mean position error {mean * 1e3:.2f} mm"
     # the truth is nominal + params_true, measured noise-free in the device frame
     fk = pp.solve_forward_kinematics(sim.truth, sim.measurements.actuators[0], sim.q_true[0])
     np.testing.assert_allclose(
-        pin.SE3ToXYZQUAT(sim.device_M_base * fk.oMplatform), sim.poses_true_device[0], atol=1e-12
+        pin.SE3ToXYZQUAT(sim.device_M_base * fk.oMplatform),
+        sim.truth_measurements.values[0],
+        atol=1e-12,
     )
     assert np.array_equal(
         sim.truth.model.jointPlacements[1].homogeneous,
@@ -334,8 +344,8 @@ def test_simulate_noise_has_the_requested_std(clm, measure, noise_p, noise_o):
     reflector = REFLECTOR if measure == "position" else None
     kwargs = {} if noise_p == NOISE_P else {"noise_position": noise_p, "noise_orientation": noise_o}
     sim = cal.simulate(clm, n, seed=11, measure=measure, reflector=reflector, **kwargs)
-    clean = sim.poses_true_device
-    dp = sim.measurements.positions - clean[:, :3]
+    clean = sim.truth_measurements.values
+    dp = sim.measurements.values[:, :3] - clean[:, :3]
     # 600 samples: the std estimate scatters by 1/sqrt(2 * 600) = 3 %; 20 % is ~7 sigma
     assert np.std(dp) == pytest.approx(noise_p, rel=0.2)
     assert np.abs(dp.mean(axis=0)).max() <= 4 * noise_p / math.sqrt(n)  # unbiased (4 sigma)
@@ -343,13 +353,15 @@ def test_simulate_noise_has_the_requested_std(clm, measure, noise_p, noise_o):
         dw = np.array(
             [
                 pin.log3(pin.XYZQUATToSE3(c).rotation.T @ pin.XYZQUATToSE3(m).rotation)
-                for c, m in zip(clean, pp.calibration.measured_array(sim.measurements), strict=True)
+                for c, m in zip(clean, sim.measurements.values, strict=True)
             ]
         )
         assert np.std(dw) == pytest.approx(noise_o, rel=0.2)
         assert np.abs(dw.mean(axis=0)).max() <= 4 * noise_o / math.sqrt(n)
     else:
-        assert sim.measurements.quaternions is None and clean.shape == (n, 3)
+        # no orientation columns: the readings are points only
+        assert sim.measurements.kind.columns == ("x", "y", "z")
+        assert sim.measurements.values.shape == clean.shape == (n, 3)
 
 
 # --------------------------------------------------------------------------- calibration (pose)
@@ -359,15 +371,10 @@ def test_calibrate_pose_held_out_within_the_noise(clm, pose_sim, pose_cal):
     res = pose_cal
     held = _held_out(res, pose_sim).summary()
     # measured 5.2 um / 11 urad mean (noise 10 um, 20 urad per axis)
-    assert held["mean_position"] <= HELD_OUT_POSITION, held
-    assert held["mean_orientation"] <= HELD_OUT_ORIENTATION, held
-    uncal = cal.pose_errors(
-        clm,
-        pose_sim.measurements.actuators[TEST],
-        pose_sim.poses_true_device[TEST],
-        pose_sim.device_M_base,
-    ).summary()
-    assert held["mean_position"] * 100 <= uncal["mean_position"], (held, uncal)
+    assert held.mean_position <= HELD_OUT_POSITION, held
+    assert held.mean_orientation <= HELD_OUT_ORIENTATION, held
+    uncal = cal.pose_errors(clm, _truth_test(pose_sim), pose_sim.device_M_base).summary()
+    assert held.mean_position * 100 <= uncal.mean_position, (held, uncal)
     # why predictions are compared, not frames: the calibrated base stays where the 6 removed
     # minimal parameters leave it (nominal), so the true robot's base-frame error lives in the
     # identified device frame (measured 7.7 mm / 18.7 mrad away from the true one)
@@ -379,18 +386,18 @@ def test_calibrate_pose_result_fields(clm, pose_cal):
     res, cp = pose_cal, pose_cal.unknowns
     assert cp.n == 60 and res.x.shape == res.std.shape == (60,)
     # Levenberg-Marquardt ran and reported its work (measured 44 Jacobians, 50 residuals)
-    assert 1 <= res.iterations <= res.nfev <= 50
-    assert res.cost_final < 1e-2 * res.cost_initial
+    assert 1 <= res.fit.iterations <= res.fit.nfev <= 50
+    assert res.fit.cost_final < 1e-2 * res.fit.cost_initial
     # reduced chi-square at the solution: 1 for the right noise model; dof = 600 - 60 scatters it
     # by sqrt(2 / 540) = 6 %, so +-20 % is > 3 sigma (measured 0.998)
-    chi2 = 2 * res.cost_final / (N_TRAIN * 6 - cp.n)
+    chi2 = 2 * res.fit.cost_final / (N_TRAIN * 6 - cp.n)
     assert 0.8 <= chi2 <= 1.2, chi2
     # training rms per axis ~ the noise * sqrt(dof / rows) (measured 9.7 um, 18.5 urad)
     assert res.rms_position == pytest.approx(NOISE_P, rel=0.2)
     assert res.rms_orientation == pytest.approx(NOISE_O, rel=0.2)
     assert np.all(np.isfinite(res.std)) and np.all(res.std > 0)
     assert math.isfinite(res.condition_number) and res.condition_number > 1
-    assert res.observability_index > 0 and res.seconds > 0
+    assert res.observability_index > 0 and res.fit.seconds > 0
     # the full vector: identified entries only; the 6 base parameters stay at nominal
     np.testing.assert_array_equal(res.params[cp.indices], res.x[:-6])
     np.testing.assert_array_equal(np.delete(res.params, cp.indices), 0.0)
@@ -413,10 +420,11 @@ def test_calibrate_pose_result_fields(clm, pose_cal):
 
 
 def test_report_payload_lists_unknowns_and_removed(pose_cal, pose_sim):
-    payload = cal.report_payload(pose_cal, pose_sim.measurements.subset(TRAIN))
-    assert (payload["n_unknowns"], payload["n_minimal_with_base"]) == (60, 60)
+    payload = cal.cmc_report(pose_cal, pose_sim.measurements.subset(TRAIN)).to_dict()
+    details = payload["details"]
+    assert (payload["n_unknowns"], details["n_minimal_with_base"]) == (60, 60)
     assert [p["name"] for p in payload["parameters"]] == list(pose_cal.unknowns.names)
-    assert len(payload["removed_for_device_frame"]) == 6
+    assert len(details["removed_for_device_frame"]) == 6
     # training errors against the noisy data: ~1.6 sigma mean norm (measured ~15 um)
     assert payload["training_errors"]["mean_position"] <= HELD_OUT_POSITION
 
@@ -426,14 +434,14 @@ def test_calibrate_device_frame_anywhere(placed, name):
     sim, res = placed(name)
     held = _held_out(res, sim).summary()
     # measured 4.3-4.5 um / 10-12 urad for all four placements
-    assert held["mean_position"] <= HELD_OUT_POSITION, held
-    assert held["mean_orientation"] <= HELD_OUT_ORIENTATION, held
+    assert held.mean_position <= HELD_OUT_POSITION, held
+    assert held.mean_orientation <= HELD_OUT_ORIENTATION, held
     # same accuracy as with the device at the base: the same noise numbers (drawn in device
     # axes) are rotated relative to the robot, statistically equal (measured within 6 %)
     ref_sim, ref_res = placed("identity")
     ref = _held_out(ref_res, ref_sim).summary()
-    assert held["mean_position"] == pytest.approx(ref["mean_position"], rel=0.3)
-    assert held["mean_orientation"] == pytest.approx(ref["mean_orientation"], rel=0.3)
+    assert held.mean_position == pytest.approx(ref.mean_position, rel=0.3)
+    assert held.mean_orientation == pytest.approx(ref.mean_orientation, rel=0.3)
 
 
 def test_calibrate_is_equivariant_under_a_change_of_device_frame(clm, placed):
@@ -442,12 +450,12 @@ def test_calibrate_is_equivariant_under_a_change_of_device_frame(clm, placed):
     sim, res = placed("identity")
     T = PLACEMENTS["10m-170deg-oblique"]
     m = sim.measurements.subset(TRAIN)
-    moved = np.array([pin.SE3ToXYZQUAT(T * p) for p in m.poses()])
-    res_T = cal.calibrate(clm, Measurements(m.actuators, moved[:, :3], moved[:, 3:]))
+    moved = np.array([pin.SE3ToXYZQUAT(T * pin.XYZQUATToSE3(v)) for v in m.values])
+    res_T = cal.calibrate(clm, Measurements(m.actuators, moved))
     # rounding of 10 m coordinates (~2e-15 m in data of 1e-5 noise) through the same LM path:
     # measured 4e-12 on unknowns up to 0.05
     np.testing.assert_allclose(res_T.x, res.x, rtol=0, atol=1e-9)
-    assert res_T.nfev == res.nfev
+    assert res_T.fit.nfev == res.fit.nfev
     d = pin.log6(res_T.device_M_base.actInv(T * res.device_M_base)).vector
     assert np.abs(d).max() <= 1e-9, d
 
@@ -457,26 +465,22 @@ def test_calibrate_is_equivariant_under_a_change_of_device_frame(clm, placed):
 
 def test_calibrate_position_with_reflector(clm, position_sim, position_cal):
     res = position_cal
-    assert res.unknowns.n == 57 and res.unknowns.em.measure == "position"
-    np.testing.assert_array_equal(res.unknowns.em.reflector, REFLECTOR)
+    assert res.unknowns.n == 57 and res.unknowns.em.kind.name == "position"
+    np.testing.assert_array_equal(res.unknowns.em.kind.reflector, REFLECTOR)
     held = _held_out(res, position_sim, reflector=REFLECTOR)
     s = held.summary()
     # measured 6.4 um mean, 25 um max (noise 10 um per axis)
-    assert s["mean_position"] <= HELD_OUT_POSITION, s
-    assert np.isnan(s["mean_orientation"]) and np.all(np.isnan(held.orientation))
+    assert s.mean_position <= HELD_OUT_POSITION, s
+    assert np.isnan(s.mean_orientation) and np.all(np.isnan(held.orientation))
     assert math.isnan(res.rms_orientation)
     assert res.rms_position == pytest.approx(NOISE_P, rel=0.25)  # measured 9.2 um
     # reduced chi-square, dof 300 - 57: scatter 9 %, +-30 % is > 3 sigma (measured 1.06)
-    chi2 = 2 * res.cost_final / (N_TRAIN * 3 - 57)
+    chi2 = 2 * res.fit.cost_final / (N_TRAIN * 3 - 57)
     assert 0.7 <= chi2 <= 1.3, chi2
     uncal = cal.pose_errors(
-        clm,
-        position_sim.measurements.actuators[TEST],
-        position_sim.poses_true_device[TEST],
-        position_sim.device_M_base,
-        reflector=REFLECTOR,
+        clm, _truth_test(position_sim, REFLECTOR), position_sim.device_M_base
     ).summary()
-    assert s["mean_position"] * 100 <= uncal["mean_position"], (s, uncal)
+    assert s.mean_position * 100 <= uncal.mean_position, (s, uncal)
 
 
 @pytest.mark.parametrize(("measure", "reflector"), MEASURES, ids=MEASURE_IDS)
@@ -519,7 +523,8 @@ def test_calibrate_too_few_poses(
     ):
         cal.calibrate(clm, meas, reflector=reflector)
     # the fewest poses whose rows reach the unknowns: ceil(n_unknowns / rows per pose)
-    assert cal.min_poses(n_unknowns, measure) == need
+    assert meas.kind.dim == (6 if measure == "pose" else 3)
+    assert cal.min_poses(n_unknowns, meas.kind.dim) == need
 
 
 @pytest.fixture(scope="module")
@@ -564,15 +569,26 @@ def test_validate_and_pose_errors(clm, pose_sim, pose_cal):
     errors, dMb = cal.validate(pose_cal.model, test, device_M_base=pose_cal.device_M_base)
     assert dMb is pose_cal.device_M_base
     s = errors.summary()
-    assert set(s) == {"mean_position", "max_position", "mean_orientation", "max_orientation"}
-    assert s["mean_position"] == pytest.approx(np.mean(errors.position), rel=1e-15)
-    assert s["max_position"] == np.max(errors.position)
-    assert s["mean_orientation"] == pytest.approx(np.mean(errors.orientation), rel=1e-15)
-    assert s["max_orientation"] == np.max(errors.orientation)
-    assert s["mean_position"] <= s["max_position"]
+    assert set(s.to_dict()) == {
+        "mean_position",
+        "max_position",
+        "mean_orientation",
+        "max_orientation",
+    }
+    assert s.to_dict() == {
+        "mean_position": s.mean_position,
+        "max_position": s.max_position,
+        "mean_orientation": s.mean_orientation,
+        "max_orientation": s.max_orientation,
+    }
+    assert s.mean_position == pytest.approx(np.mean(errors.position), rel=1e-15)
+    assert s.max_position == np.max(errors.position)
+    assert s.mean_orientation == pytest.approx(np.mean(errors.orientation), rel=1e-15)
+    assert s.max_orientation == np.max(errors.orientation)
+    assert s.mean_position <= s.max_position
     # one row by hand: distance between device_M_base * FK and the measured pose
     fk = pp.solve_forward_kinematics(pose_cal.model, test.actuators[3], pose_cal.q[-1])
-    meas = test.poses()[3]
+    meas = pin.XYZQUATToSE3(test.values[3])
     pred = pose_cal.device_M_base * fk.oMplatform
     assert errors.position[3] == pytest.approx(
         np.linalg.norm(pred.translation - meas.translation), abs=1e-12
@@ -582,11 +598,11 @@ def test_validate_and_pose_errors(clm, pose_sim, pose_cal):
     )
     # against noisy data: the calibrated model's error is noise-dominated (mean norm of a 3-D
     # Gaussian is 1.6 sigma = 16 um; measured ~17 um) ...
-    assert NOISE_P <= s["mean_position"] <= HELD_OUT_POSITION, s
+    assert NOISE_P <= s.mean_position <= HELD_OUT_POSITION, s
     # ... the nominal one, even with its own best registration (6 parameters fitted to the file),
     # stays far off (measured ~0.3 mm)
     nominal, _ = cal.validate(clm, test)
-    assert nominal.summary()["mean_position"] >= 10 * s["mean_position"]
+    assert nominal.summary().mean_position >= 10 * s.mean_position
 
 
 def test_pose_errors_of_position_data(position_sim, position_cal):
@@ -597,8 +613,8 @@ def test_pose_errors_of_position_data(position_sim, position_cal):
         reflector=REFLECTOR,
     )
     s = errors.summary()
-    assert math.isnan(s["mean_orientation"]) and math.isnan(s["max_orientation"])
-    assert s["max_position"] == np.max(errors.position) > 0
+    assert math.isnan(s.mean_orientation) and math.isnan(s.max_orientation)
+    assert s.max_position == np.max(errors.position) > 0
 
 
 # --------------------------------------------------------------------------- compensation
@@ -608,10 +624,11 @@ def test_pose_errors_of_position_data(position_sim, position_cal):
 def targets(clm) -> np.ndarray:
     """20 task targets (z, rx, ry) of the nominal robot in a +-80 mm actuator box."""
     ws = pp.sample_workspace(clm, 20, seed=99, half_range=0.08)
+    data = clm.model.createData()
     out = []
     for q in ws.q:
-        pin.framesForwardKinematics(clm.model, clm.data, q)
-        out.append(pp.pose_components(clm.data.oMf[clm.measured_frame_id])[[2, 3, 4]])
+        pin.framesForwardKinematics(clm.model, data, q)
+        out.append(pp.pose_components(data.oMf[clm.measured_frame_id])[[2, 3, 4]])
     return np.array(out)
 
 
@@ -721,19 +738,18 @@ def test_d_optimal_poses_beat_random_ones(clm, pool, d_optimal, design, d_optima
 
 def test_cmc_beats_the_conventional_model(clm, pose_sim, pose_cal):
     conv = cal.calibrate_conventional(clm, pose_sim.measurements.subset(TRAIN))
-    conv_err = cal.pose_errors(
-        conv.model,
-        pose_sim.measurements.actuators[TEST],
-        pose_sim.poses_true_device[TEST],
-        conv.device_M_base,
-    ).summary()
+    conv_err = cal.pose_errors(conv.model, _truth_test(pose_sim), conv.device_M_base).summary()
     cmc_err = _held_out(pose_cal, pose_sim).summary()
     # measured held-out mean: CMC 5.2 um, conventional 65 um (ratio 12.5; the conventional
     # model cannot represent axis tilts and U-joint offsets, and keeps the limb-plane offsets
     # at nominal, so its floor is set by the 1 mm / 1 mrad errors, not by the noise)
-    assert cmc_err["mean_position"] < conv_err["mean_position"] / 10, (cmc_err, conv_err)
+    assert cmc_err.mean_position < conv_err.mean_position / 10, (cmc_err, conv_err)
 
 
 def test_calibrate_conventional_needs_orientations(clm, position_sim):
-    with pytest.raises(MeasurementError, match=r"needs the qx, qy, qz, qw columns"):
+    with pytest.raises(
+        MeasurementError,
+        match=r"it needs pose readings, with the columns x, y, z, qx, qy, qz, qw \(this data "
+        r"holds position readings: use --model cmc for them\)",
+    ):
         cal.calibrate_conventional(clm, position_sim.measurements)

@@ -298,7 +298,7 @@ def test_workflow_outputs(workflow, clm):
     for p in workflow.values():
         assert p.is_file() and p.stat().st_size > 0, p
     meas = read_measurements(workflow["csv"], clm)
-    assert meas.n == int(POSES) and meas.measure == "pose"
+    assert meas.n == int(POSES) and meas.kind.name == "pose"
     truth = json.loads(workflow["truth"].read_text())
     assert len(truth["parameters"]) == 108
     assert "base_in_device" in truth["device_frame"]
@@ -308,8 +308,8 @@ def test_workflow_outputs(workflow, clm):
     assert len(report["parameters"]) == report["n_unknowns"]
     assert {"name", "value", "std", "unit"} <= set(report["parameters"][0])
     assert {"position", "quaternion_xyzw"} <= set(report["device_frame"]["base_in_device"])
-    assert report["iterations"] >= 1
-    assert report["cost_final"] < report["cost_initial"]
+    assert report["fit"]["iterations"] >= 1
+    assert report["fit"]["cost_final"] < report["fit"]["cost_initial"]
     assert report["urdf_out"] == str(workflow["urdf"])
 
 
@@ -419,7 +419,8 @@ def test_position_only_workflow(capsys, tmp_path, clm):
     assert rc == 0, err
     assert "position measurements" in out
     meas = read_measurements(csv, clm)
-    assert meas.measure == "position" and meas.quaternions is None
+    assert meas.kind.name == "position" and meas.kind.columns == ("x", "y", "z")
+    assert meas.values.shape == (int(POSES), 3)  # no quaternion columns
     d = run_json(
         capsys, "calibrate", csv, "--out", urdf, "--report", report, "--reflector", *REFLECTOR
     )
@@ -434,15 +435,7 @@ def test_position_only_workflow(capsys, tmp_path, clm):
     assert v["mean_orientation"] is None  # position data: no orientation error (null)
 
 
-def _conventional_available() -> None:
-    try:
-        import prru_pin.conventional  # noqa: F401
-    except ImportError as exc:
-        pytest.xfail(f"prru_pin.conventional cannot be imported yet (being finished): {exc}")
-
-
 def test_calibrate_conventional(capsys, workflow, tmp_path):
-    _conventional_available()
     urdf, report = tmp_path / "conv.urdf", tmp_path / "conv.json"
     rc, out, err = run(
         capsys,
@@ -459,7 +452,8 @@ def test_calibrate_conventional(capsys, workflow, tmp_path):
     assert out.startswith("conventional calibration from 30 pose measurements")
     r = json.loads(report.read_text())
     assert r["model"] == "conventional"
-    assert r["n_unknowns"] == len(r["identified"]) > 0
+    assert r["n_unknowns"] == len(r["parameters"]) > 0
+    assert {"name", "value", "std", "unit"} <= set(r["parameters"][0])
     assert {"position", "quaternion_xyzw"} <= set(r["device_frame"]["base_in_device"])
     conv = r["training_errors"]["mean_position"]
     pp.load_model(urdf)

@@ -9,13 +9,13 @@ import pytest
 import prru_pin as pp
 from prru_pin.conventional import (
     LIMB_PARAMETERS,
-    REGISTRATION_PARAMETERS,
     build_conventional_model,
     conventional_constraints,
     conventional_ik,
     conventional_to_model,
     identify_conventional,
 )
+from prru_pin.conventions import DEVICE_PARAMETERS
 
 #: Device frame of the simulated measurements: 2 m away, turned 30 deg about z and tilted.
 DEVICE_M_BASE = pin.SE3(
@@ -149,7 +149,8 @@ def test_self_identification(cm, calib_set, holdout_set, seed):
     theta_true = _perturbed(cm, rng, skip=(".b_", ".q0"))
     truth = conventional_to_model(cm, theta_true)
     poses = _device_poses(truth, calib_set)
-    res = identify_conventional(cm, calib_set.actuators, poses, _rough_guess(rng))
+    guess = _rough_guess(rng)
+    res = identify_conventional(cm, calib_set.actuators, poses, device_M_base_initial=guess)
 
     # 8 redundancies (3 q0 / b along u, 3 translations, 2 horizontal rotations), carried by the
     # offsets and rail base points thanks to the pivoting groups: the 3 q0, the 3 rail heights
@@ -162,13 +163,21 @@ def test_self_identification(cm, calib_set, holdout_set, seed):
     # least one horizontal b component (b_x, b_y span the horizontal plane, w is horizontal)
     for i in (1, 2, 3):
         assert f"limb{i}.b_x" in res.identified or f"limb{i}.b_y" in res.identified, res.fixed
-    assert all(r in res.identified for r in REGISTRATION_PARAMETERS)
-    assert res.success and res.constraint_residuals
-    assert 0.0 < res.seconds < 60.0
+    assert all(r in res.identified for r in DEVICE_PARAMETERS)
+    assert res.fit.converged and res.constraint_residuals
+    assert 0.0 < res.fit.seconds < 60.0
+    assert 1 <= res.fit.iterations <= res.fit.nfev <= 200
+    # the start and the shared result vocabulary (unknown_names, x, std)
+    assert res.device_M_base_initial is guess
+    assert res.device_M_base.isApprox(guess * pin.exp6(res.xi), 1e-14)
+    assert res.unknown_names == res.identified
+    values = dict(zip(cm.names + DEVICE_PARAMETERS, [*res.theta, *res.xi], strict=True))
+    np.testing.assert_array_equal(res.x, [values[n] for n in res.identified])
+    assert res.std.shape == (len(res.identified),)
     # noise-free data in the model's gauge: exact fit up to rounding (measured ~1e-13 m)
     assert res.rms_residual <= 1e-9
     assert res.rms_constraint <= 1e-9
-    assert res.initial_cost > 1e6 * res.final_cost
+    assert res.fit.cost_initial > 1e6 * res.fit.cost_final
     for a, q in zip(holdout_set.actuators, holdout_set.q, strict=True):
         P_true = DEVICE_M_BASE * pp.solve_forward_kinematics(truth, a, q_guess=q).oMplatform
         P_fit = res.device_M_base * pp.solve_forward_kinematics(res.model, a, q_guess=q).oMplatform
@@ -194,6 +203,54 @@ def test_self_identification_all_perturbed(cm, calib_set, holdout_set):
         # the same second-order gauge mismatch (measured <= 7e-9 m, 1.3e-8 rad)
         assert np.linalg.norm(P_fit.translation - P_true.translation) <= 1e-7
         assert np.abs(pin.log3(P_fit.rotation.T @ P_true.rotation)).max() <= 1e-7
+
+
+def test_standard_deviations_scale_with_the_residual(cm, calib_set):
+    """``std`` from ``s2 inv(J^T J)``: proportional to the residual, and it describes the spread.
+
+    Truth in the model's gauge and noise-free poses; the actuators get the same standard-normal
+    draw scaled by 0 (exact fit), 1 um and 10 um."""
+    rng = np.random.default_rng(5)
+    theta_true = _perturbed(cm, rng, skip=(".b_", ".q0"))
+    poses = _device_poses(conventional_to_model(cm, theta_true), calib_set)
+    guess = _rough_guess(rng)
+    draw = rng.standard_normal(calib_set.actuators.shape)
+    fits = {
+        sigma: identify_conventional(cm, calib_set.actuators + sigma * draw, poses, guess)
+        for sigma in (0.0, 1e-6, 1e-5)
+    }
+    for res in fits.values():
+        assert res.fit.converged
+        assert res.std.shape == (len(res.identified),) == (cm.n + 6 - 8,)
+        assert np.isfinite(res.std).all() and (res.std >= 0).all()
+    exact, small, large = fits[0.0], fits[1e-6], fits[1e-5]
+    assert (small.std > 0).all() and (large.std > 0).all()
+    assert small.identified == large.identified == exact.identified
+    # exact fit: residual at rounding, std with it (measured <= 8e-12 m / rad)
+    assert exact.std.max() <= 1e-9
+    # the residual is linear in the noise and J barely moves: std x10 (measured 9.93 .. 10.05)
+    np.testing.assert_allclose(large.std / small.std, 10.0, rtol=0.05)
+    assert (exact.std < 1e-3 * small.std).all()
+    # ... and it is the spread of the estimates: errors in units of std have rms ~1 (measured
+    # 0.96, largest 2.4 of 37)
+    names = cm.names + DEVICE_PARAMETERS
+    x_true = np.concatenate([theta_true, pin.log6(guess.inverse() * DEVICE_M_BASE).vector])
+    x_true = x_true[[names.index(n) for n in large.identified]]
+    for res in (small, large):
+        z = (res.x - x_true) / res.std
+        assert 0.5 < np.sqrt(np.mean(z**2)) < 2.0, z
+        assert np.abs(z).max() < 5.0, z
+
+
+def test_evaluation_limit_is_not_convergence(cm, calib_set):
+    rng = np.random.default_rng(3)
+    truth = conventional_to_model(cm, _perturbed(cm, rng, skip=(".b_", ".q0")))
+    poses = _device_poses(truth, calib_set)
+    res = identify_conventional(cm, calib_set.actuators, poses, _rough_guess(rng), max_nfev=1)
+    # stopped by the limit (MINPACK's LM may count one evaluation past it), not converged
+    assert not res.fit.converged
+    assert "maximum number of function evaluations" in res.fit.message
+    assert 1 <= res.fit.iterations <= res.fit.nfev <= 2
 
 
 def test_pose_formats_agree(cm, calib_set):
@@ -255,7 +312,7 @@ def test_general_errors_leave_a_floor(cm, clm, calib_set, holdout_set, general_t
     # <= 1.6e-9 m (test_self_identification_all_perturbed), so 1e-7 m is well above what the
     # model can explain
     assert res.rms_constraint > 1e-7, res.rms_constraint
-    assert res.final_cost < 1e-4 * res.initial_cost, (res.final_cost, res.initial_cost)
+    assert res.fit.cost_final < 1e-4 * res.fit.cost_initial, res.fit
 
     conv_pos, conv_ori = _holdout_errors(res.model, res.device_M_base, true, holdout_set)
     nominal_pos, nominal_ori = _holdout_errors(clm, DEVICE_M_BASE, true, holdout_set)
@@ -291,10 +348,10 @@ def test_actuator_only_fit_cannot_see_the_limb_planes(cm, calib_set, holdout_set
     assert res.rank == cm.n + 6 - 11 == len(res.identified)
     assert len(res.fixed) == 11
     assert sum(".b_" in f for f in res.fixed) == 8 and sum(".q0" in f for f in res.fixed) == 3
-    assert 0.0 < res.seconds < 60.0
+    assert 0.0 < res.fit.seconds < 60.0
     # an actuator fit far tighter than with the constraint rows (measured 4.9e-8 m, from 2.2e-3 m;
     # 5e-8 .. 2.5e-7 m over seeds) but above the 1.5e-10 m self-identification floor ...
-    initial_rms = np.sqrt(2.0 * res.initial_cost / res.residuals.size)
+    initial_rms = np.sqrt(2.0 * res.fit.cost_initial / res.residuals.size)
     assert 1e-8 < res.rms_residual < 1e-3 * initial_rms, (res.rms_residual, initial_rms)
     # ... while the measured poses stay far off the model's limb planes (measured 8.6e-4 m rms)
     assert res.rms_constraint > 1e-4, res.rms_constraint
@@ -316,27 +373,27 @@ def _good_inputs(cm, clm, calib_set):
 
 
 @pytest.mark.parametrize(
-    "case",
+    ("case", "match"),
     [
-        "theta_short",
-        "theta_nan",
-        "constraints_theta_nan",
-        "constraints_pose_not_se3",
-        "theta_negative_length",
-        "pose_not_se3",
-        "actuators_1d",
-        "actuators_wrong_columns",
-        "poses_count",
-        "poses_bad_array",
-        "registration_not_se3",
-        "method",
+        pytest.param("theta_short", r"^theta = ", id="theta_short"),
+        pytest.param("theta_nan", r"^theta = ", id="theta_nan"),
+        pytest.param("constraints_theta_nan", r"^theta = ", id="constraints_theta_nan"),
+        pytest.param("constraints_pose_not_se3", "oMplatform", id="constraints_pose_not_se3"),
+        pytest.param("theta_negative_length", r"theta \(L1, L2\)", id="theta_negative_length"),
+        pytest.param("pose_not_se3", "oMplatform", id="pose_not_se3"),
+        pytest.param("actuators_1d", "actuators", id="actuators_1d"),
+        pytest.param("actuators_wrong_columns", "actuators", id="actuators_wrong_columns"),
+        pytest.param("poses_count", "poses_device", id="poses_count"),
+        pytest.param("poses_bad_array", "poses_device", id="poses_bad_array"),
+        pytest.param("registration_not_se3", "device_M_base_initial", id="registration_not_se3"),
+        pytest.param("method", "method", id="method"),
     ],
 )
-def test_bad_input_raises_invalid_value(cm, clm, calib_set, case):
+def test_bad_input_raises_invalid_value(cm, clm, calib_set, case, match):
     acts, poses = _good_inputs(cm, clm, calib_set)
     theta = cm.values0.copy()
     M0 = pin.SE3.Identity()
-    with pytest.raises(pp.InvalidValueError):
+    with pytest.raises(pp.InvalidValueError, match=match):
         if case == "theta_short":
             conventional_ik(cm, theta[:-1], poses[0])
         elif case == "theta_nan":

@@ -12,14 +12,17 @@ import pinocchio as pin
 import pytest
 
 import prru_pin as pp
+from prru_pin.error_model import Placement
 from prru_pin.exceptions import InvalidValueError, UnknownNameError
-from prru_pin.kinematics import CLOSURE_TOL
+from prru_pin.kinematics import CLOSURE_TOL, workspace
+from prru_pin.measures import PointMeasurement, PoseMeasurement
 
 #: Reflector point in the measured frame [m]: non-zero, so the point terms -skew(p) are exercised.
 REFLECTOR = np.array([0.05, 0.02, 0.03])
 MEASURES = [("pose", None), ("position", REFLECTOR)]
 MEASURE_IDS = ["pose", "position"]
 TWIST = ("vx", "vy", "vz", "wx", "wy", "wz")
+JOINT, FRAME = Placement.JOINT, Placement.FRAME
 
 
 @pytest.fixture(scope="module", params=MEASURES, ids=MEASURE_IDS)
@@ -47,8 +50,8 @@ def _placements(clm: pp.ClosedLoopModel) -> list[np.ndarray]:
 @pytest.mark.parametrize(
     ("measure", "reflector", "n", "last_block"),
     [
-        ("pose", None, 108, ("platform", "frame", 6)),
-        ("position", REFLECTOR, 105, ("platform", "point", 3)),
+        ("pose", None, 108, ("platform", FRAME, 6, (0, 1, 2, 3, 4, 5), TWIST)),
+        ("position", REFLECTOR, 105, ("platform", FRAME, 3, (0, 1, 2), ("x", "y", "z"))),
     ],
     ids=["pose-108", "position-105"],
 )
@@ -62,12 +65,18 @@ def test_parameter_count_and_block_order(clm, measure, reflector, n, last_block)
     anchors = [c.frame_b for c in clm.closures]
     assert [b.name for b in em.blocks] == [*joints, *anchors, clm.measured_frame]
     assert anchors == ["platform_anchor2", "platform_anchor3"]
-    assert [b.kind for b in em.blocks] == ["joint"] * 15 + ["frame"] * 2 + [last_block[1]]
-    assert (em.blocks[-1].name, em.blocks[-1].kind, em.blocks[-1].size) == last_block
+    assert [b.placement for b in em.blocks] == [JOINT] * 15 + [FRAME] * 2 + [last_block[1]]
+    last = em.blocks[-1]
+    assert (last.name, last.placement, last.size, last.components, last.labels) == last_block
+    assert em.measured_block is last
+    # joint and closure-anchor blocks are full twists
+    for b in em.blocks[:-1]:
+        assert (b.components, b.labels) == ((0, 1, 2, 3, 4, 5), TWIST)
     # blocks tile the vector contiguously, in order
     starts = [b.start for b in em.blocks]
     assert starts == list(np.cumsum([0] + [b.size for b in em.blocks[:-1]]))
-    assert em.n_measure == (6 if measure == "pose" else 3)
+    assert em.kind.dim == (6 if measure == "pose" else 3)
+    assert em.kind.name == measure
 
 
 @pytest.mark.parametrize(("measure", "reflector"), MEASURES, ids=MEASURE_IDS)
@@ -76,7 +85,7 @@ def test_names_and_units_follow_components(clm, measure, reflector):
     for b in em.blocks:
         names = em.names[b.slice]
         units = em.units[b.slice]
-        if b.kind == "point":
+        if measure == "position" and b is em.measured_block:  # the reflector point
             assert names == tuple(f"{b.name}.{c}" for c in "xyz")
             assert units == ("m", "m", "m")
         else:
@@ -108,19 +117,32 @@ def test_index_matches_pinocchio_joint_ids(clm):
     for jid in range(1, clm.model.njoints):
         name = clm.model.names[jid]
         b = em.block(name)
-        assert (b.kind, b.index, b.start, b.size) == ("joint", jid, 6 * (jid - 1), 6)
+        assert (b.placement, b.index, b.start, b.size) == (JOINT, jid, 6 * (jid - 1), 6)
         assert em.index(f"{name}.wz") == 6 * (jid - 1) + 5
     for c in clm.closures:
-        assert em.block(c.frame_b).index == c.frame_b_id
-    assert em.block("platform").index == clm.measured_frame_id
+        assert (em.block(c.frame_b).placement, em.block(c.frame_b).index) == (FRAME, c.frame_b_id)
+    assert (em.block("platform").placement, em.block("platform").index) == (
+        FRAME,
+        clm.measured_frame_id,
+    )
 
 
 def test_position_block_is_a_point(clm):
     em = pp.build_error_model(clm, "position", reflector=REFLECTOR)
     b = em.block("platform")
-    assert (b.kind, b.size, b.start) == ("point", 3, 102)
+    # the measured frame's translations, which move the reflector point
+    assert (b.placement, b.size, b.start) == (FRAME, 3, 102)
+    assert (b.components, b.labels, b.units) == ((0, 1, 2), ("x", "y", "z"), ("m", "m", "m"))
+    assert b is em.measured_block
     assert em.index("platform.z") == 104
-    np.testing.assert_array_equal(em.reflector, REFLECTOR)
+    assert isinstance(em.kind, PointMeasurement)
+    np.testing.assert_array_equal(em.kind.reflector, REFLECTOR)
+
+
+def test_pose_model_kind(clm):
+    em = pp.build_error_model(clm, "pose")
+    assert isinstance(em.kind, PoseMeasurement)
+    assert (em.kind.name, em.kind.dim) == ("pose", 6)
 
 
 @pytest.mark.parametrize(
@@ -155,22 +177,28 @@ def test_position_model_has_no_platform_rotation_names(clm):
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "match"),
+    ("kwargs", "error", "match"),
     [
         (
             {"measure": "orientation"},
-            r"measure = 'orientation' is invalid; expected pose or position",
+            UnknownNameError,
+            r"unknown measurement kind 'orientation'; valid: pose, position",
         ),
         (
             {"measure": "position", "reflector": [0.0, 0.1]},
+            InvalidValueError,
             r"reflector = \[0\.0, 0\.1\] is invalid",
         ),
-        ({"measure": "position", "reflector": [0.0, np.nan, 0.0]}, r"reflector = .* is invalid"),
+        (
+            {"measure": "position", "reflector": [0.0, np.nan, 0.0]},
+            InvalidValueError,
+            r"reflector = .* is invalid",
+        ),
     ],
     ids=["bad-measure", "short-reflector", "nan-reflector"],
 )
-def test_build_rejects_bad_arguments(clm, kwargs, match):
-    with pytest.raises(InvalidValueError, match=match):
+def test_build_rejects_bad_arguments(clm, kwargs, error, match):
+    with pytest.raises(error, match=match):
         pp.build_error_model(clm, **kwargs)
 
 
@@ -198,7 +226,8 @@ def test_apply_never_mutates_the_nominal_model(em, rng):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(em.clm.q_home, home)
     assert cal.model is not em.clm.model
-    assert cal.data is not em.clm.data
+    assert workspace(cal) is not workspace(em.clm)
+    assert workspace(cal).data is not workspace(em.clm).data
     # and the perturbed model really is different
     assert any(not np.array_equal(a, b) for a, b in zip(before, _placements(cal), strict=True))
 
@@ -209,7 +238,7 @@ def test_apply_is_a_right_perturbation(clm, rng):
     p = _random_params(em_pose, rng, 1e-3)
     cal = em_pose.apply(p)
     for b in em_pose.blocks:
-        if b.kind == "joint":
+        if b.placement is JOINT:
             nominal, moved = clm.model.jointPlacements[b.index], cal.model.jointPlacements[b.index]
         else:
             nominal, moved = (
@@ -239,7 +268,9 @@ def test_zero_parameters_give_the_same_forward_kinematics(em, workspace):
         # exp6(0) is the identity, so both models are the same numbers: bit-identical results
         np.testing.assert_array_equal(fk0.q, fk1.q)
         np.testing.assert_array_equal(fk0.oMplatform.homogeneous, fk1.oMplatform.homogeneous)
-        np.testing.assert_array_equal(em.measure_pose(fk0), em.measure_pose(fk1))
+        np.testing.assert_array_equal(
+            em.kind.predict(fk0.oMplatform), em.kind.predict(fk1.oMplatform)
+        )
 
 
 def test_apply_then_forward_kinematics_closes(em, workspace, rng):
@@ -270,16 +301,16 @@ N_FD_POSES = 10
 
 def _measure_difference(em, fk_ref, fk):
     """Pose: local twist log6(oM_ref^-1 oM) [m, rad]; position: point difference in base [m]."""
-    if em.measure == "pose":
+    if em.kind.name == "pose":
         return pin.log6(fk_ref.oMplatform.actInv(fk.oMplatform)).vector
-    return em.measure_pose(fk) - em.measure_pose(fk_ref)
+    return em.kind.predict(fk.oMplatform) - em.kind.predict(fk_ref.oMplatform)
 
 
 def _finite_difference_jacobians(em, params, actuators, q_guess):
     """Central differences of the full FK for every parameter, at every pose: list of (m, n)."""
     cal0 = em.apply(params)
     fk0 = [pp.solve_forward_kinematics(cal0, a, q) for a, q in zip(actuators, q_guess, strict=True)]
-    out = [np.zeros((em.n_measure, em.n)) for _ in fk0]
+    out = [np.zeros((em.kind.dim, em.n)) for _ in fk0]
     for i in range(em.n):
         plus, minus = params.copy(), params.copy()
         plus[i] += FD_STEP
@@ -307,7 +338,7 @@ def test_jacobian_matches_finite_differences_of_forward_kinematics(em, workspace
     for f0, J_fd in zip(fk0, fd, strict=True):
         # params= makes the Jacobian differentiate exp(d_j) exactly at d_j != 0 (Jexp6)
         J = pp.identification_jacobian(em, cal0, f0.q, params if perturbed else None)
-        assert J.shape == (em.n_measure, em.n)
+        assert J.shape == (em.kind.dim, em.n)
         rel = np.linalg.norm(J - J_fd) / np.linalg.norm(J)
         worst = max(worst, rel)
     assert worst <= FD_RTOL, f"worst relative Jacobian error {worst:.2e}"
@@ -330,10 +361,10 @@ def test_jacobian_at_perturbed_model_needs_params(clm, workspace):
 
 def test_stacked_jacobian_stacks_per_pose_jacobians(em, workspace):
     J = pp.stacked_jacobian(em, workspace.q[:4])
-    assert J.shape == (4 * em.n_measure, em.n)
+    assert J.shape == (4 * em.kind.dim, em.n)
     for k in range(4):
         Jk = pp.identification_jacobian(em, em.clm, workspace.q[k])
-        np.testing.assert_array_equal(J[k * em.n_measure : (k + 1) * em.n_measure], Jk)
+        np.testing.assert_array_equal(J[k * em.kind.dim : (k + 1) * em.kind.dim], Jk)
 
 
 def test_simulate_measurement_matches_apply_and_forward_kinematics(em, workspace, rng):
@@ -342,10 +373,10 @@ def test_simulate_measurement_matches_apply_and_forward_kinematics(em, workspace
     a, q = workspace.actuators[3], workspace.q[3]
     meas, fk = pp.simulate_measurement(em, params, a, q_guess=q)
     ref = pp.solve_forward_kinematics(cal, a, q)
-    assert meas.shape == ((7,) if em.measure == "pose" else (3,))
+    assert meas.shape == ((7,) if em.kind.name == "pose" else (3,))
     # same model, same warm start: the same Newton iterates
     np.testing.assert_allclose(fk.q, ref.q, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(meas, em.measure_pose(ref), rtol=0, atol=1e-14)
-    if em.measure == "position":
+    np.testing.assert_allclose(meas, em.kind.predict(ref.oMplatform), rtol=0, atol=1e-14)
+    if em.kind.name == "position":
         # the reflector is the point REFLECTOR of the measured frame
         np.testing.assert_allclose(meas, ref.oMplatform.act(REFLECTOR), rtol=0, atol=1e-15)

@@ -15,6 +15,7 @@ import pinocchio as pin
 import pytest
 
 import prru_pin as pp
+from prru_pin.error_model import twist_jacobian
 from prru_pin.exceptions import IdentifiabilityError
 from prru_pin.identifiability import RANK_RTOL, formula_count
 
@@ -237,8 +238,8 @@ def test_rank_study_position_small_box_is_ill_conditioned_not_deficient(clm, box
 def test_check_identifiable_rejects_poor_pose_sets(em, minimal, workspace, case):
     q = workspace.q[:3] if case == "3-poses" else np.repeat(workspace.q[:1], 60, axis=0)
     J = pp.stacked_jacobian(em, q)[:, minimal.indices]
-    # 3 poses give at most 3 * n_measure rows; one pose repeated has the rank of one pose
-    expected_rank = em.n_measure * (3 if case == "3-poses" else 1)
+    # 3 poses give at most 3 * kind.dim rows; one pose repeated has the rank of one pose
+    expected_rank = em.kind.dim * (3 if case == "3-poses" else 1)
     name = r"(limb[123]_(p|r[1-4])|platform\w*)\.(v|w)?[xyz]"
     msg = (
         rf"identify only {expected_rank} of {minimal.n} parameter directions; "
@@ -304,18 +305,18 @@ def _measurements(em, params, actuators, q_guess):
     out = []
     for a, q in zip(actuators, q_guess, strict=True):
         m, _ = pp.simulate_measurement(em, params, a, clm=true, q_guess=q)
-        out.append(pin.XYZQUATToSE3(m) if em.measure == "pose" else m)
+        out.append(pin.XYZQUATToSE3(m) if em.kind.name == "pose" else m)
     return out
 
 
 def _residual_and_rows(em, fk, measured, J):
     """Residual r (measured vs predicted) and dr/dx."""
-    if em.measure == "pose":
+    if em.kind.name == "pose":
         E = fk.oMplatform.actInv(measured)
         # r = log6(E), E = oM_pred^-1 oM_meas; oM_pred -> oM_pred exp(J dx) gives
         # dr = -Jlog6(E) Ad(E^-1) J dx
         return pin.log6(E).vector, -pin.Jlog6(E) @ E.inverse().action @ J
-    return measured - em.measure_pose(fk), -J
+    return measured - em.kind.predict(fk.oMplatform), -J
 
 
 def _gauss_newton(em, minimal, actuators, measured, q_guess, max_iter=12):
@@ -352,11 +353,13 @@ def _held_out_errors(em, true_params, minimal, x, samples):
     for a, q in zip(samples.actuators, samples.q, strict=True):
         ft = pp.solve_forward_kinematics(true, a, q)
         fc = pp.solve_forward_kinematics(cal, a, q)
-        if em.measure == "pose":
+        if em.kind.name == "pose":
             e = pin.log6(fc.oMplatform.actInv(ft.oMplatform)).vector
             lin, ang = max(lin, np.abs(e[:3]).max()), max(ang, np.abs(e[3:]).max())
         else:
-            lin = max(lin, np.abs(em.measure_pose(ft) - em.measure_pose(fc)).max())
+            lin = max(
+                lin, np.abs(em.kind.predict(ft.oMplatform) - em.kind.predict(fc.oMplatform)).max()
+            )
     return lin, ang
 
 
@@ -565,6 +568,22 @@ def test_serial_chain_jacobian_is_the_frame_regressor():
     R = pin.computeFrameKinematicRegressor(model, data, serial.measured_frame_id, pin.LOCAL)
     np.testing.assert_allclose(J[:, :30], R, rtol=0, atol=1e-14)  # same computation
     np.testing.assert_array_equal(J[:, 30:], np.eye(6))
+
+
+def test_serial_chain_twist_jacobian_is_the_frame_regressor():
+    """The same for the local-twist Jacobian of the measured frame (any measurement kind)."""
+    serial = pp.load_model_from_string(SERIAL_URDF)
+    q = np.array([0.05, 0.3, -0.7, 0.4, 1.1])
+    model, data = serial.model, serial.model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    R = pin.computeFrameKinematicRegressor(model, data, serial.measured_frame_id, pin.LOCAL)
+    for measure, reflector in MEASURES:
+        em = _em(serial, measure, reflector)
+        J = twist_jacobian(em, serial, q)
+        assert J.shape == (6, em.n)
+        np.testing.assert_allclose(J[:, :30], R, rtol=0, atol=1e-14)  # same computation
+        # the measured frame's own block: the twist components it holds
+        np.testing.assert_array_equal(J[:, 30:], np.eye(6)[:, list(em.measured_block.components)])
 
 
 # --------------------------------------------------------------------------------------------

@@ -15,12 +15,12 @@ import yourdfpy
 import prru_pin as pp
 from prru_pin.exceptions import OutputExistsError
 from prru_pin.io import (
-    Measurements,
     read_measurements,
     urdf_string,
     write_measurements,
     write_urdf,
 )
+from prru_pin.measures import Measurements, PointMeasurement, PoseMeasurement
 
 # Placements rebuilt from a written URDF: 17-digit text and rpy -> matrix lose ~1e-16.
 PLACEMENT_TOL = 1e-12
@@ -156,7 +156,7 @@ def _write_urdf(clm, path, force):
 
 
 def _write_csv(clm, path, force):
-    meas = Measurements(np.zeros((1, 3)), np.zeros((1, 3)), None)
+    meas = Measurements(np.zeros((1, 3)), np.zeros((1, 3)), PointMeasurement())
     return write_measurements(path, meas, force=force)
 
 
@@ -186,14 +186,15 @@ def test_write_into_missing_folder(clm, tmp_path, writer):
 
 
 def _random_measurements(clm, rng, m: int, measure: str) -> Measurements:
-    quat = None
-    if measure == "pose":
-        quat = rng.normal(size=(m, 4))
-        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    return Measurements(_actuator_samples(clm, rng, m), rng.normal(0.0, 0.3, (m, 3)), quat)
+    actuators, positions = _actuator_samples(clm, rng, m), rng.normal(0.0, 0.3, (m, 3))
+    if measure == "position":
+        return Measurements(actuators, positions, PointMeasurement())
+    quat = rng.normal(size=(m, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return Measurements(actuators, np.hstack([positions, quat]), PoseMeasurement())
 
 
-@pytest.mark.parametrize("measure", MEASURES)
+@pytest.mark.parametrize("measure", MEASURES, ids=MEASURES)
 def test_csv_round_trip_is_exact(clm, tmp_path, rng, measure):
     meas = _random_measurements(clm, rng, 20, measure)
     extra = {
@@ -202,15 +203,13 @@ def test_csv_round_trip_is_exact(clm, tmp_path, rng, measure):
     }
     path = write_measurements(tmp_path / "m.csv", meas, extra_columns=extra)
     header = path.read_text().splitlines()[0].split(",")
-    assert header[-2:] == ["temperature", "label"]
+    assert header == ["q1", "q2", "q3", *meas.kind.columns, "temperature", "label"]
     back = read_measurements(path, clm)
-    assert back.measure == measure and back.n == 20 and back.source == str(path)
+    assert back.kind.name == measure and back.n == 20 and back.source == str(path)
     assert np.array_equal(back.actuators, meas.actuators)
-    assert np.array_equal(back.positions, meas.positions)
-    if measure == "pose":
-        assert np.array_equal(back.quaternions, meas.quaternions)
-    else:
-        assert back.quaternions is None
+    # the kind's columns only: (20, 7) x, y, z, qx, qy, qz, qw for poses, (20, 3) for points
+    assert back.values.shape == (20, meas.kind.width)
+    assert np.array_equal(back.values, meas.values)
 
 
 def test_csv_columns_in_any_order_and_extra_columns_ignored(clm, tmp_path):
@@ -222,11 +221,11 @@ def test_csv_columns_in_any_order_and_extra_columns_ignored(clm, tmp_path):
         "second,0,0.6,-0.03,0,0.4,-0.01,0,0.5,1,-0.02,12:01\n"
     )
     meas = read_measurements(path, clm)
-    assert meas.measure == "pose" and meas.n == 2
+    assert meas.kind.name == "pose" and meas.n == 2
     np.testing.assert_array_equal(meas.actuators, [[0.01, 0.02, 0.03], [-0.01, -0.02, -0.03]])
-    np.testing.assert_array_equal(meas.positions, [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
-    np.testing.assert_array_equal(meas.quaternions, [[0, 0, 0, 1], [1, 0, 0, 0]])
-    poses = meas.poses()
+    np.testing.assert_array_equal(meas.values[:, :3], [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
+    np.testing.assert_array_equal(meas.values[:, 3:], [[0, 0, 0, 1], [1, 0, 0, 0]])
+    poses = [pin.XYZQUATToSE3(v) for v in meas.values]
     assert np.allclose(poses[1].rotation, np.diag([1.0, -1.0, -1.0]), atol=1e-15)
 
 
@@ -234,17 +233,16 @@ def test_position_only_file(clm, tmp_path):
     path = tmp_path / "m.csv"
     path.write_text("q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n")
     meas = read_measurements(path, clm)
-    assert meas.measure == "position" and meas.quaternions is None
-    with pytest.raises(
-        pp.MeasurementError, match=r"position-only measurements have no orientation"
-    ):
-        meas.poses()
+    assert meas.kind.name == "position" and isinstance(meas.kind, PointMeasurement)
+    np.testing.assert_array_equal(meas.values, [[0.1, 0.2, 0.3]])  # no orientation columns
+    # a point reading fixes no orientation: no measured frame can be made of it
+    assert meas.kind.measured_frame(meas.values[0]) is None
 
 
 def test_quaternion_within_tolerance_is_normalised(clm, tmp_path):
     path = tmp_path / "m.csv"
     path.write_text("q1,q2,q3,x,y,z,qx,qy,qz,qw\n0,0,0,0,0,0,0.6,0,0,0.80000008\n")
-    quat = read_measurements(path, clm, quaternion_tol=1e-6).quaternions[0]
+    quat = read_measurements(path, clm, quaternion_tol=1e-6).values[0, 3:]
     # normalised to rounding (one division): a few eps
     assert abs(np.linalg.norm(quat) - 1.0) <= 4 * np.finfo(float).eps
     np.testing.assert_allclose(
@@ -273,12 +271,15 @@ BAD_FILES = {
     "missing-columns": (
         "q1,q2,x,y,w\n0,0,0,0,0\n",
         {},
-        r"missing column\(s\) q3, z; the header has \['q1', 'q2', 'x', 'y', 'w'\]",
+        r"missing column\(s\) q3, z; the header has \['q1', 'q2', 'x', 'y', 'w'\]; "
+        r"required: q1, q2, q3 \(actuators .*\) and the columns of one measurement kind "
+        r"\(pose: x, y, z, qx, qy, qz, qw; position: x, y, z; height: z\)",
     ),
     "some-quaternion-columns": (
         "q1,q2,q3,x,y,z,qx,qy\n0,0,0,0,0,0,0,0\n",
         {},
-        r"only some quaternion columns: has qx, qy, missing qz, qw",
+        r"only some pose columns: has qx, qy, missing qz, qw; give all of x, y, z, qx, qy, qz, "
+        r"qw \(pose measurements\) or none \(position\)",
     ),
     "non-numeric": (
         HEAD + ROW + "0,abc,0,0.1,0.2,0.3,0,0,0,1\n",
@@ -379,18 +380,22 @@ def test_bad_read_options(clm, tmp_path, kwargs, match):
 def test_measurements_subset_and_poses(clm, rng):
     meas = _random_measurements(clm, rng, 6, "pose")
     sub = meas.subset([4, 1])
-    np.testing.assert_array_equal(sub.positions, meas.positions[[4, 1]])
-    np.testing.assert_array_equal(sub.quaternions, meas.quaternions[[4, 1]])
+    assert sub.kind is meas.kind and sub.source == meas.source
+    np.testing.assert_array_equal(sub.actuators, meas.actuators[[4, 1]])
+    np.testing.assert_array_equal(sub.values[:, :3], meas.values[[4, 1], :3])
+    np.testing.assert_array_equal(sub.values[:, 3:], meas.values[[4, 1], 3:])
     assert meas.subset(2).n == 1 and meas.subset(np.arange(6) % 2 == 0).n == 3
-    pose = meas.poses()[3]
-    np.testing.assert_array_equal(pose.translation, meas.positions[3])
+    pose = [pin.XYZQUATToSE3(v) for v in meas.values][3]
+    quat = meas.values[3, 3:]
+    np.testing.assert_array_equal(pose.translation, meas.values[3, :3])
     # quaternion -> rotation matrix: rounding only
     np.testing.assert_allclose(
-        pin.SE3ToXYZQUAT(pose)[3:] * np.sign(meas.quaternions[3, 3]),
-        meas.quaternions[3] * np.sign(meas.quaternions[3, 3]),
+        pin.SE3ToXYZQUAT(pose)[3:] * np.sign(quat[3]),
+        quat * np.sign(quat[3]),
         atol=1e-15,
     )
-    assert not meas.positions.flags.writeable
+    assert not meas.values.flags.writeable
+    assert not meas.actuators.flags.writeable
     with pytest.raises(pp.InvalidValueError, match=r"idx = \[7\] is invalid"):
         meas.subset([7])
     with pytest.raises(pp.InvalidValueError, match=r"selecting >= 1 row"):
@@ -398,23 +403,33 @@ def test_measurements_subset_and_poses(clm, rng):
 
 
 @pytest.mark.parametrize(
-    ("actuators", "positions", "quaternions", "match"),
+    ("actuators", "values", "kind", "match"),
     [
         (
             np.zeros((2, 3)),
             np.zeros((3, 3)),
-            None,
-            r"positions has shape \(3, 3\); expected \(2, 3\)",
+            PointMeasurement(),
+            r"values has shape \(3, 3\); expected \(2, 3\)",
         ),
-        (np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), r"quaternions has shape \(2, 3\)"),
-        (np.zeros((0, 3)), np.zeros((0, 3)), None, r"actuators has shape \(0, 3\)"),
-        (np.zeros((1, 3)), [[0.0, np.nan, 0.0]], None, r"positions\[0, 1\] = nan is not finite"),
+        (
+            np.zeros((2, 3)),
+            np.zeros((2, 6)),  # x, y, z and only three quaternion columns
+            PoseMeasurement(),
+            r"values has shape \(2, 6\); expected \(2, 7\)",
+        ),
+        (np.zeros((0, 3)), np.zeros((0, 3)), PointMeasurement(), r"actuators has shape \(0, 3\)"),
+        (
+            np.zeros((1, 3)),
+            [[0.0, np.nan, 0.0]],
+            PointMeasurement(),
+            r"values\[0, 1\] = nan is not finite",
+        ),
     ],
     ids=["positions-rows", "quaternion-cols", "no-rows", "nan"],
 )
-def test_measurements_validation(actuators, positions, quaternions, match):
+def test_measurements_validation(actuators, values, kind, match):
     with pytest.raises(pp.MeasurementError, match=match):
-        Measurements(actuators, positions, quaternions)
+        Measurements(actuators, values, kind)
 
 
 @pytest.mark.parametrize(
@@ -427,14 +442,14 @@ def test_measurements_validation(actuators, positions, quaternions, match):
     ids=["reserved", "actuator-like", "wrong-length"],
 )
 def test_write_measurements_bad_extra_columns(tmp_path, extra, match):
-    meas = Measurements(np.zeros((2, 3)), np.ones((2, 3)), None)
+    meas = Measurements(np.zeros((2, 3)), np.ones((2, 3)), PointMeasurement())
     with pytest.raises(pp.InvalidValueError, match=match):
         write_measurements(tmp_path / "m.csv", meas, extra_columns=extra)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_written_file_permissions_follow_umask(tmp_path):
-    meas = Measurements(np.zeros((1, 3)), np.ones((1, 3)), None)
+    meas = Measurements(np.zeros((1, 3)), np.ones((1, 3)), PointMeasurement())
     path = write_measurements(tmp_path / "m.csv", meas)
     umask = os.umask(0)
     os.umask(umask)

@@ -8,8 +8,10 @@ mode); every analytic Jacobian against central finite differences.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
+import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -19,7 +21,8 @@ import scipy.linalg
 import yourdfpy
 
 import prru_pin as pp
-from prru_pin.kinematics import _lu_det_sign
+from prru_pin.kinematics import assemble_home, workspace
+from prru_pin.model import build_model
 
 #: Agreement of two double-precision compositions of ~8 rigid transforms [m, rad].
 TIGHT = 1e-12
@@ -45,8 +48,10 @@ def _frame_id(clm, name: str) -> int:
 
 
 def _pose(clm, q, name: str) -> pin.SE3:
-    pin.framesForwardKinematics(clm.model, clm.data, q)
-    return pin.SE3(clm.data.oMf[_frame_id(clm, name)])
+    """Pose of a frame at q, from Pinocchio data of the test's own (not the solver's)."""
+    data = clm.model.createData()
+    pin.framesForwardKinematics(clm.model, data, q)
+    return pin.SE3(data.oMf[_frame_id(clm, name)])
 
 
 def _idx_q(clm, joint: str) -> int:
@@ -95,12 +100,13 @@ def test_tree_fk_matches_yourdfpy(clm, ydf):
     """Pinocchio's oMf equals yourdfpy's base->frame transform at 25 random configurations."""
     rng = np.random.default_rng(101)
     joints = list(clm.model.names)[1:]
+    data = clm.model.createData()
     for q in _random_tree_configurations(clm, rng, 25):
         ydf.update_cfg({j: float(q[_idx_q(clm, j)]) for j in joints})
-        pin.framesForwardKinematics(clm.model, clm.data, q)
+        pin.framesForwardKinematics(clm.model, data, q)
         for name in FRAMES:
             want = ydf.get_transform(name, "base")
-            got = clm.data.oMf[_frame_id(clm, name)].homogeneous
+            got = data.oMf[_frame_id(clm, name)].homogeneous
             err = np.abs(got - want).max()
             # same transforms composed in the same order by two libraries: rounding level
             assert err <= TIGHT, f"{name} at q={q.tolist()}: |dT| = {err:.3e}"
@@ -218,12 +224,13 @@ def test_tree_fk_matches_product_of_exponentials(clm, poe):
     """Pinocchio's oMf equals the space-frame PoE at 25 random (unassembled) configurations."""
     rng = np.random.default_rng(202)
     joints = list(clm.model.names)[1:]
+    data = clm.model.createData()
     for q in _random_tree_configurations(clm, rng, 25):
         q_of = {j: float(q[_idx_q(clm, j)]) for j in joints}
-        pin.framesForwardKinematics(clm.model, clm.data, q)
+        pin.framesForwardKinematics(clm.model, data, q)
         for name in FRAMES:
             want = poe.fk(name, q_of)
-            got = clm.data.oMf[_frame_id(clm, name)].homogeneous
+            got = data.oMf[_frame_id(clm, name)].homogeneous
             err = np.abs(got - want).max()
             # expm (Pade, 1e-16 relative) of <= 5 screws with |q| <= 1.5: rounding level
             assert err <= TIGHT, f"{name} at q={q.tolist()}: |dT| = {err:.3e}"
@@ -509,19 +516,42 @@ def test_other_assembly_mode_is_kept_when_warm_started_on_it(clm):
     assert abs(home_branch.oMplatform.translation[2] - fk.oMplatform.translation[2]) > 0.3
 
 
-def test_lu_det_sign_matches_numpy():
-    """The LU sign helper (used for the assembly-mode check) on random seeded matrices."""
-    from scipy.linalg.lapack import dgesv
+def _limb_subsets():
+    return [c for k in range(4) for c in itertools.combinations((1, 2, 3), k)]
 
-    rng = np.random.default_rng(505)
-    for _ in range(300):
-        n = int(rng.integers(1, 13))
-        A = rng.normal(size=(n, n))
-        lu, piv, _, info = dgesv(A.copy(), np.ones(n))
-        assert info == 0
-        assert _lu_det_sign(lu, piv) == np.sign(np.linalg.det(A))
-    lu, piv, _, _ = dgesv(np.zeros((3, 3)), np.ones(3))
-    assert _lu_det_sign(lu, piv) == 0.0  # exactly singular
+
+def test_assembly_mode_signs_match_numpy_determinants(clm):
+    """The solver's assembly-mode signs (det of the passive closure Jacobian, from its LU
+    factors) equal numpy's determinant signs at the guess and at the solution.
+
+    Guesses: every subset of elbow-flipped limbs, passive joints perturbed by 0.08 rad, actuators
+    drawn in +-30 mm (seeded). FK without the check gives the solution; FK with it must raise
+    AssemblyModeError, carrying exactly those two signs, iff they differ, and else return the same
+    configuration. All four sign combinations occur, so neither branch is vacuous.
+    """
+    rng = np.random.default_rng(606)
+    seen = set()
+    for limbs in _limb_subsets():
+        for _ in range(3):
+            guess = _flipped_guess(clm, limbs)
+            guess[clm.passive_idx] += rng.normal(0.0, 0.08, len(clm.passive_idx))
+            actuators = rng.uniform(-0.03, 0.03, len(clm.actuated_idx))
+            guess[clm.actuated_idx] = actuators
+            free = pp.solve_forward_kinematics(
+                clm, actuators, q_guess=guess, check_assembly_mode=False
+            )
+            assert np.abs(pp.closure_residual(clm, free.q)).max() <= CLOSURE_TOL
+            signs = (np.sign(_passive_det(clm, guess)), np.sign(_passive_det(clm, free.q)))
+            assert 0.0 not in signs  # away from singularities: numpy's sign is reliable
+            seen.add(signs)
+            if signs[0] != signs[1]:
+                with pytest.raises(pp.AssemblyModeError, match=r"another assembly mode") as exc:
+                    pp.solve_forward_kinematics(clm, actuators, q_guess=guess)
+                assert (exc.value.det_guess, exc.value.det_solution) == signs, limbs
+            else:
+                kept = pp.solve_forward_kinematics(clm, actuators, q_guess=guess)
+                np.testing.assert_array_equal(kept.q, free.q)
+    assert seen == {(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -730,3 +760,123 @@ def test_sample_workspace_names_a_box_without_good_configurations(clm):
         pp.InvalidValueError, match=r"workspace box .*only 0 of 3 found in 60 draws"
     ):
         pp.sample_workspace(clm, 3, seed=0, max_condition=2.0)
+
+
+# --------------------------------------------------------------------------------------------
+# assemble_home: closing the home of a model built without it
+# --------------------------------------------------------------------------------------------
+#: Shift of one joint origin [m] that opens the loops of the zero configuration.
+SHIFT = 1e-4
+
+
+@pytest.fixture(scope="module")
+def urdf_text() -> str:
+    return pp.locate_urdf("prru.urdf").read_text()
+
+
+#: The origin of joint limb2_r2 up to its z value (group 1), then z (group 2).
+_LIMB2_R2_Z = re.compile(
+    r'(<joint name="limb2_r2" [^>]*>\s*<parent [^>]*>\s*<child [^>]*>\s*'
+    r'<origin [^>]*xyz="\S+ \S+ )([^"]+)"'
+)
+
+
+def _shifted_urdf(text: str) -> str:
+    """The shipped URDF with the limb2_r2 origin raised by SHIFT: q = 0 is no longer assembled."""
+    out, n = _LIMB2_R2_Z.subn(lambda m: f'{m[1]}{float(m[2]) + SHIFT!r}"', text)
+    assert n == 1, "limb2_r2 origin not found"
+    return out
+
+
+@pytest.fixture(scope="module")
+def unassembled(urdf_text) -> pp.ClosedLoopModel:
+    """A model parsed by build_model (home not assembled) whose zero configuration is open."""
+    text = _shifted_urdf(urdf_text)
+    assert text != urdf_text
+    return build_model(text, source="<shifted>")
+
+
+def test_build_model_of_a_shifted_origin_is_not_assembled(unassembled):
+    np.testing.assert_array_equal(unassembled.q_home, np.zeros(15))
+    # the loop of limb 2 is open by about the shift (a lever of O(1) on 0.1 mm)
+    assert np.abs(pp.closure_residual(unassembled, unassembled.q_home)).max() > SHIFT / 10
+
+
+def test_assemble_home_returns_an_assembled_model_itself(clm):
+    assert assemble_home(clm) is clm
+
+
+def test_assemble_home_of_build_model_with_an_assembled_zero_is_the_same_object(urdf_text):
+    """The shipped URDF's q = 0 is closed to rounding: nothing to solve, the model is returned."""
+    built = build_model(urdf_text)
+    assert np.abs(pp.closure_residual(built, built.q_home)).max() <= CLOSURE_TOL
+    assert assemble_home(built) is built
+
+
+def test_assemble_home_closes_an_unassembled_home(unassembled):
+    home = unassembled.q_home.copy()
+    assembled = assemble_home(unassembled)
+    assert assembled is not unassembled
+    assert type(assembled) is type(unassembled)
+    # the loops are closed on the model's own placements, actuators held at their home values
+    assert np.abs(pp.closure_residual(assembled, assembled.q_home)).max() <= CLOSURE_TOL
+    np.testing.assert_array_equal(
+        assembled.q_home[assembled.actuated_idx], home[unassembled.actuated_idx]
+    )
+    # the passive joints moved by about the shift, not by rounding
+    assert np.abs(assembled.q_home - home).max() > SHIFT / 10
+    assert not assembled.q_home.flags.writeable
+    # a new model with the same description; the original is untouched
+    assert assembled.model is unassembled.model
+    assert assembled.closures is unassembled.closures
+    assert (assembled.source, assembled.urdf_xml) == (unassembled.source, unassembled.urdf_xml)
+    np.testing.assert_array_equal(unassembled.q_home, home)
+    # and it is itself assembled: a second call returns it
+    assert assemble_home(assembled) is assembled
+
+
+def test_load_model_from_string_is_build_model_then_assemble_home(urdf_text, unassembled):
+    loaded = pp.load_model_from_string(_shifted_urdf(urdf_text), source="<shifted>")
+    assert np.abs(pp.closure_residual(loaded, loaded.q_home)).max() <= CLOSURE_TOL
+    # the same Newton solve on the same numbers: bit-identical homes
+    np.testing.assert_array_equal(loaded.q_home, assemble_home(unassembled).q_home)
+
+
+def test_assemble_home_with_a_guess_is_a_new_model(clm):
+    """A guess is always solved from (even at an assembled home): a new model is returned."""
+    again = assemble_home(clm, clm.q_home)
+    assert again is not clm
+    assert np.abs(pp.closure_residual(again, again.q_home)).max() <= CLOSURE_TOL
+    np.testing.assert_allclose(again.q_home, clm.q_home, rtol=0, atol=ROUND_TRIP)
+
+
+# --------------------------------------------------------------------------------------------
+# The workspace of a model: one per model object, never shared with copies
+# --------------------------------------------------------------------------------------------
+def test_workspace_is_one_object_per_model(clm):
+    ws = workspace(clm)
+    assert workspace(clm) is ws
+    assert workspace(clm).data is ws.data
+    assert ws.model is clm.model
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{}, {"source": "<copy>"}, {"q_home": np.zeros(15)}],
+    ids=["replace-nothing", "replace-source", "replace-q_home"],
+)
+def test_workspace_is_not_shared_by_replace_copies(clm, change):
+    twin = dataclasses.replace(clm, **change)
+    assert twin is not clm
+    ws, ws_twin = workspace(clm), workspace(twin)
+    assert ws_twin is not ws
+    assert ws_twin.data is not ws.data
+    assert workspace(twin) is ws_twin
+    # solving on the copy writes only into the copy's data
+    pp.closure_residual(clm, clm.q_home)
+    fid = clm.measured_frame_id
+    home_pose = pin.SE3(ws.data.oMf[fid])
+    fk = pp.solve_forward_kinematics(twin, np.array([0.03, -0.02, 0.01]))
+    assert _pose_error(pin.SE3(ws_twin.data.oMf[fid]), fk.oMplatform) <= TIGHT
+    assert _pose_error(pin.SE3(ws.data.oMf[fid]), home_pose) == 0.0
+    assert _pose_error(home_pose, fk.oMplatform) > 1e-3  # the copy really moved

@@ -8,6 +8,7 @@ limits), the committed ``prru.urdf`` against a fresh xacro expansion of ``prru.u
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -20,6 +21,8 @@ import xacro
 import yaml
 
 import prru_pin as pp
+from prru_pin.kinematics import workspace
+from prru_pin.model import build_model
 
 #: Rounding level of a few composed double-precision transforms [m, rad].
 TIGHT = 1e-12
@@ -73,7 +76,8 @@ def test_shipped_model_home_is_assembled_and_horizontal(clm):
     residual = pp.closure_residual(clm, clm.q_home)
     # the home geometry is built exactly by xacro: only rounding of the origins remains
     assert np.abs(residual).max() <= TIGHT
-    oMp = clm.data.oMf[clm.measured_frame_id]
+    # closure_residual ran the frame kinematics at home in the model's workspace data
+    oMp = workspace(clm).data.oMf[clm.measured_frame_id]
     # platform horizontal at home: orientation = identity up to rounding of the rpy angles
     np.testing.assert_allclose(oMp.rotation, np.eye(3), rtol=0, atol=TIGHT)
     # platform centred on the rail circle's axis
@@ -83,10 +87,115 @@ def test_shipped_model_home_is_assembled_and_horizontal(clm):
 def test_shipped_model_actuator_limits(clm):
     """Actuator limits are the URDF <limit> of the prismatic joints, in actuator order."""
     np.testing.assert_array_equal(clm.actuator_limits, [[-0.1, 0.1]] * 3)
-    # a copy: callers cannot corrupt the cached limits
+    # read-only: callers cannot corrupt the model's limits
     lim = clm.actuator_limits
-    lim[:] = 0.0
+    with pytest.raises(ValueError, match=r"assignment destination is read-only"):
+        lim[:] = 0.0
     np.testing.assert_array_equal(clm.actuator_limits, [[-0.1, 0.1]] * 3)
+
+
+# --------------------------------------------------------------------------------------------
+# The model is immutable
+# --------------------------------------------------------------------------------------------
+@pytest.fixture()
+def own_model() -> pp.ClosedLoopModel:
+    """A model of the test's own: a broken immutability must not corrupt the session model."""
+    return pp.load_model()
+
+
+FIELDS = [
+    ("model", lambda clm: pin.Model(clm.model)),
+    ("source", lambda clm: "elsewhere.urdf"),
+    ("urdf_xml", lambda clm: "<robot/>"),
+    ("actuated_joints", lambda clm: clm.actuated_joints[::-1]),
+    ("passive_joints", lambda clm: ()),
+    ("closures", lambda clm: ()),
+    ("measured_frame", lambda clm: "platform_anchor2"),
+    ("q_home", lambda clm: np.ones(clm.nq)),
+    ("actuated_idx", lambda clm: np.arange(3)),
+    ("passive_idx", lambda clm: np.arange(12)),
+    ("measured_frame_id", lambda clm: 0),
+    ("actuator_limits", lambda clm: np.zeros((3, 2))),
+]
+
+
+@pytest.mark.parametrize(("name", "value"), FIELDS, ids=[f[0] for f in FIELDS])
+def test_model_attributes_cannot_be_assigned(own_model, name, value):
+    """A frozen dataclass: a changed robot is a new model (``dataclasses.replace``)."""
+    before = getattr(own_model, name)
+    with pytest.raises(dataclasses.FrozenInstanceError, match=rf"cannot assign to field '{name}'"):
+        setattr(own_model, name, value(own_model))
+    assert getattr(own_model, name) is before
+
+
+def test_model_attributes_cannot_be_deleted(own_model):
+    with pytest.raises(dataclasses.FrozenInstanceError, match=r"cannot delete field 'q_home'"):
+        del own_model.q_home
+    np.testing.assert_array_equal(own_model.q_home, np.zeros(15))
+
+
+def test_model_new_attributes_cannot_be_added(own_model):
+    with pytest.raises(dataclasses.FrozenInstanceError, match=r"cannot assign to field 'data'"):
+        own_model.data = own_model.model.createData()
+    assert not hasattr(own_model, "data")
+
+
+ARRAYS = [
+    ("q_home", lambda a: a.__setitem__(0, 1.0)),
+    ("q_home", lambda a: a.fill(1.0)),
+    ("actuated_idx", lambda a: a.__setitem__(0, 5)),
+    ("passive_idx", lambda a: a.__setitem__(slice(None), 0)),
+    ("actuator_limits", lambda a: a.__setitem__((0, 1), 1.0)),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "write"),
+    ARRAYS,
+    ids=["q_home-item", "q_home-fill", "actuated_idx", "passive_idx", "actuator_limits"],
+)
+def test_model_arrays_are_read_only(own_model, name, write):
+    """The arrays of the model are read-only views of its own data: writes raise, nothing moves."""
+    arr = getattr(own_model, name)
+    before = arr.copy()
+    assert not arr.flags.writeable
+    with pytest.raises(ValueError, match=r"read-only"):
+        write(arr)
+    np.testing.assert_array_equal(getattr(own_model, name), before)
+
+
+def test_q_home_item_assignment_raises(own_model):
+    """The brief's own example: ``clm.q_home[0] = 1`` is refused."""
+    with pytest.raises(ValueError, match=r"assignment destination is read-only"):
+        own_model.q_home[0] = 1
+    assert own_model.q_home[0] == 0.0
+
+
+def test_model_arrays_are_copies_of_the_inputs():
+    """The model copies q_home: the caller's array stays writable and is not aliased."""
+    base = build_model(pp.locate_urdf().read_text())
+    mine = np.zeros(base.nq)
+    clm = dataclasses.replace(base, q_home=mine)
+    assert mine.flags.writeable
+    mine[0] = 1.0
+    assert clm.q_home[0] == 0.0
+    assert not clm.q_home.flags.writeable
+
+
+def test_replace_builds_a_new_model_and_keeps_the_old(own_model):
+    """``dataclasses.replace`` is the way to change a model: the original is untouched."""
+    q = np.full(own_model.nq, 0.01)
+    moved = dataclasses.replace(own_model, q_home=q)
+    assert moved is not own_model
+    np.testing.assert_array_equal(moved.q_home, q)
+    np.testing.assert_array_equal(own_model.q_home, np.zeros(15))
+    # the derived fields are rebuilt for the copy (same values here: same tree and declarations)
+    np.testing.assert_array_equal(moved.actuated_idx, own_model.actuated_idx)
+    np.testing.assert_array_equal(moved.actuator_limits, own_model.actuator_limits)
+    assert not moved.q_home.flags.writeable
+    # models compare by identity (eq=False)
+    assert moved != own_model
+    assert own_model == own_model
 
 
 def test_unknown_joint_name_lists_valid_joints(clm):
@@ -238,7 +347,10 @@ def test_xacro_and_urdf_build_the_same_model(clm):
     ):
         # xacro writes floats with repr(): the round trip through text is exact or 1 ulp off
         assert np.abs(a.homogeneous - b.homogeneous).max() <= TIGHT, clm.model.names[k]
-    assert from_xacro.closures == clm.closures
+    # closures compare by identity (eq=False): compare their type and every field
+    assert [(type(c), c.type, c.dim, *dataclasses.astuple(c)) for c in from_xacro.closures] == [
+        (type(c), c.type, c.dim, *dataclasses.astuple(c)) for c in clm.closures
+    ]
     assert from_xacro.actuated_joints == clm.actuated_joints
 
 
@@ -275,7 +387,7 @@ def test_xacro_params_change_the_model(tmp_path, params, clm, key, value):
     assert np.abs(pp.closure_residual(new, new.q_home)).max() <= TIGHT
     radius, height = _home_geometry(changed)
 
-    oMp = new.data.oMf[new.measured_frame_id]
+    oMp = workspace(new).data.oMf[new.measured_frame_id]
     # closed-form home pose of the platform versus the model built from the file
     np.testing.assert_allclose(oMp.translation, [0.0, 0.0, height], rtol=0, atol=TIGHT)
     for i, azimuth in zip(LIMBS, changed["rail_azimuths_deg"], strict=True):
@@ -283,7 +395,8 @@ def test_xacro_params_change_the_model(tmp_path, params, clm, key, value):
         rail = new.model.jointPlacements[new.model.getJointId(f"limb{i}_p")].translation
         want = [changed["rail_radius"] * math.cos(phi), changed["rail_radius"] * math.sin(phi)]
         np.testing.assert_allclose(rail, [*want, changed["rail_height"]], rtol=0, atol=TIGHT)
-        anchor = new.data.oMf[new.model.getFrameId(f"platform_anchor{i}", pin.FrameType.BODY)]
+        anchor_id = new.model.getFrameId(f"platform_anchor{i}", pin.FrameType.BODY)
+        anchor = workspace(new).data.oMf[anchor_id]
         assert math.hypot(*anchor.translation[:2]) == pytest.approx(radius, abs=TIGHT)
 
     # and the default model really differs (the YAML copy was read, not the default one): every

@@ -1,0 +1,139 @@
+"""Rigid registration of the measuring device: ``device_M_base``, the robot's base in its frame.
+
+The device frame is unknown. Its first guess registers the nominal model's predictions to the
+readings: a least-squares rigid fit of the points (Kabsch) when the measurement kind reads a point,
+then Gauss-Newton on the kind's own noise-weighted residuals, over the device directions the kind
+determines (:attr:`prru_pin.measures.MeasurementKind.device_components`). The calibration then
+refines it together with the error parameters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from ..exceptions import MeasurementError
+from ..kinematics import solve_forward_kinematics_batch
+from ..measures import NOISE_ORIENTATION, NOISE_POSITION, MeasurementKind, Measurements
+from ..model import ClosedLoopModel
+
+#: Gauss-Newton iterations of the registration, and the step [m, rad] that ends them.
+_GN_ITERATIONS = 20
+_GN_STEP_TOL = 1e-12
+
+
+def register_points(points_base: ArrayLike, points_device: ArrayLike) -> pin.SE3:
+    """Least-squares rigid transform ``device_M_base`` with ``p_device ≈ device_M_base * p_base``.
+
+    Kabsch / Umeyama without scale, SVD-based (proper rotation enforced).
+
+    Args:
+        points_base: (m, 3) [m] points in ``base``.
+        points_device: (m, 3) [m] the same points measured in ``device``.
+
+    Returns:
+        device_M_base.
+
+    Raises:
+        MeasurementError: fewer than 3 points or (near) collinear points.
+    """
+    a = np.asarray(points_base, dtype=float)
+    b = np.asarray(points_device, dtype=float)
+    if a.shape != b.shape or a.ndim != 2 or a.shape[1:] != (3,) or len(a) < 3:
+        raise MeasurementError(
+            "registration", f"needs >= 3 matching points, got {a.shape} and {b.shape}"
+        )
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    H = (a - ca).T @ (b - cb)
+    U, s, Vt = np.linalg.svd(H)
+    if s[1] < 1e-9 * max(s[0], 1e-300):
+        raise MeasurementError(
+            "registration", "the measured points are collinear: the frame is undetermined"
+        )
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return pin.SE3(R, cb - R @ ca)
+
+
+def _first_guess(kind: MeasurementKind, oMplatform: list[pin.SE3], values: np.ndarray) -> pin.SE3:
+    """Kabsch on the points when the kind reads them; one measured pose when the points cannot
+    be registered (fewer than 3, or collinear); else the identity."""
+    measured = [kind.measured_point(v) for v in values]
+    if measured[0] is not None:
+        predicted = [kind.point(P) for P in oMplatform]
+        try:
+            return register_points(np.array(predicted), np.array(measured))
+        except MeasurementError:
+            frame = kind.measured_frame(values[0])
+            if frame is None:
+                raise
+            return frame * oMplatform[0].inverse()
+    return pin.SE3.Identity()
+
+
+def refine_registration(
+    kind: MeasurementKind,
+    oMplatform: list[pin.SE3],
+    values: np.ndarray,
+    device_M_base: pin.SE3,
+    weights: np.ndarray,
+) -> pin.SE3:
+    """Gauss-Newton on the weighted residuals of the device registration alone.
+
+    Args:
+        kind: the measurement kind.
+        oMplatform: m predicted measured frames in ``base``.
+        values: (m, kind.width) the readings in the device frame.
+        device_M_base: the start.
+        weights: (kind.dim,) residual weights [1/m, 1/rad].
+
+    Returns:
+        The refined ``device_M_base`` (right perturbations along ``kind.device_components``).
+    """
+    comps = list(kind.device_components)
+    dMb = device_M_base
+    for _ in range(_GN_ITERATIONS):
+        res, jac = [], []
+        for P, v in zip(oMplatform, values, strict=True):
+            dMm = dMb * P
+            res.append(kind.residual(dMm, v) * weights)
+            # dMb exp(eta) moves the predicted frame by Ad(oMp^-1) eta
+            J = kind.twist_jacobian(dMm, v) @ P.inverse().action
+            jac.append(J[:, comps] * weights[:, None])
+        step = np.zeros(6)
+        step[comps] = np.linalg.lstsq(np.vstack(jac), -np.concatenate(res), rcond=None)[0]
+        dMb = dMb * pin.exp6(step)
+        if np.abs(step).max() < _GN_STEP_TOL:
+            break
+    return dMb
+
+
+def initial_registration(
+    clm: ClosedLoopModel,
+    meas: Measurements,
+    *,
+    kind: MeasurementKind | None = None,
+    noise_position: float = NOISE_POSITION,
+    noise_orientation: float = NOISE_ORIENTATION,
+) -> pin.SE3:
+    """Rigid registration ``device_M_base`` of a model's predictions to the measurements.
+
+    Args:
+        clm: the model whose predictions are registered.
+        meas: the measurements (device frame).
+        kind: the kind to read them with (``meas.kind`` with another reflector, say); default
+            ``meas.kind``.
+        noise_position, noise_orientation: noise std [m], [rad], the weights of the refinement.
+
+    Raises:
+        MeasurementError: point readings with fewer than 3 or collinear points.
+    """
+    kind = meas.kind if kind is None else kind
+    frames = [fk.oMplatform for fk in solve_forward_kinematics_batch(clm, meas.actuators)]
+    first = _first_guess(kind, frames, meas.values)
+    weights = kind.weights(noise_position, noise_orientation)
+    return refine_registration(kind, frames, meas.values, first, weights)
+
+
+__all__ = ["initial_registration", "refine_registration", "register_points"]

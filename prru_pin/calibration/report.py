@@ -1,0 +1,219 @@
+"""Typed reports of calibrations and simulations, with one JSON schema for both models.
+
+A :class:`CalibrationReport` has the same fields whatever model was identified (the complete CMC
+model or the conventional one): the unknowns with values and standard deviations, the device
+frame, the fit summary and the training errors; what only one model has goes to ``details``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .._json import to_json
+from ..conventional import ConventionalResult
+from ..measures import Measurements
+from ..results import FitSummary
+from .identify import CalibrationResult
+from .simulate import Simulation
+from .validate import ErrorSummary, pose_errors
+
+
+def pose_payload(aMb: pin.SE3) -> dict[str, list[float]]:
+    """Position, quaternion xyzw, roll-pitch-yaw and rotation vector of a transform."""
+    xyzq = pin.SE3ToXYZQUAT(aMb)
+    return {
+        "position": xyzq[:3].tolist(),
+        "quaternion_xyzw": xyzq[3:].tolist(),
+        "rpy": pin.rpy.matrixToRpy(aMb.rotation).tolist(),
+        "rotation_vector": pin.log3(aMb.rotation).tolist(),
+    }
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    """One identified unknown: value and standard deviation in its unit (``m`` or ``rad``)."""
+
+    name: str
+    value: float
+    std: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class CalibrationReport:
+    """What a calibration found, for people (the CLI) and programs (JSON).
+
+    Attributes:
+        model: ``"cmc"`` or ``"conventional"``.
+        measure: the measurement kind's name.
+        poses: number of training rows.
+        parameters: the identified unknowns.
+        device_M_base, device_M_base_initial: the identified registration and its first guess.
+        fit: the solver's summary.
+        training_errors: errors on the training rows, device frame.
+        condition_number, observability_index: of the weighted Jacobian at the solution (CMC).
+        details: model-specific data (plain JSON values).
+        reflector: (3,) [m] the reflector point of a point measurement, else None.
+    """
+
+    model: str
+    measure: str
+    poses: int
+    parameters: tuple[ParameterEstimate, ...]
+    device_M_base: pin.SE3
+    device_M_base_initial: pin.SE3
+    fit: FitSummary
+    training_errors: ErrorSummary
+    condition_number: float | None = None
+    observability_index: float | None = None
+    details: dict[str, object] = field(default_factory=dict)
+    reflector: tuple[float, ...] | None = None
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain data: the JSON schema of every calibration report."""
+        return {
+            "model": self.model,
+            "measure": self.measure,
+            "poses": self.poses,
+            "n_unknowns": len(self.parameters),
+            "parameters": [p.__dict__ for p in self.parameters],
+            "device_frame": {
+                "base_in_device": pose_payload(self.device_M_base),
+                "initial_registration": pose_payload(self.device_M_base_initial),
+            },
+            "fit": self.fit.to_dict(),
+            "condition_number": self.condition_number,
+            "observability_index": self.observability_index,
+            "training_errors": self.training_errors.to_dict(),
+            "reflector": None if self.reflector is None else list(self.reflector),
+            "details": self.details,
+        }
+
+    def to_json(self) -> str:
+        """The report as JSON text (NaN and inf as null)."""
+        return to_json(self.to_dict())
+
+
+def _reflector(kind) -> tuple[float, ...] | None:
+    """The reflector point of a kind that measures one, else None."""
+    point = getattr(kind, "reflector", None)
+    return None if point is None else tuple(float(v) for v in point)
+
+
+def _estimates(names, values, stds, units) -> tuple[ParameterEstimate, ...]:
+    return tuple(
+        ParameterEstimate(n, float(v), float(s), u)
+        for n, v, s, u in zip(names, values, stds, units, strict=True)
+    )
+
+
+def cmc_report(result: CalibrationResult, meas: Measurements) -> CalibrationReport:
+    """The report of a CMC calibration on its training data."""
+    cp = result.unknowns
+    kind = cp.em.kind
+    train = Measurements(meas.actuators, meas.values, kind, meas.source)
+    return CalibrationReport(
+        model="cmc",
+        measure=kind.name,
+        poses=meas.n,
+        parameters=_estimates(cp.names, result.x, result.std, cp.units),
+        device_M_base=result.device_M_base,
+        device_M_base_initial=result.device_M_base_initial,
+        fit=result.fit,
+        training_errors=pose_errors(result.model, train, result.device_M_base).summary(),
+        condition_number=result.condition_number,
+        observability_index=result.observability_index,
+        details={
+            "n_minimal_with_base": cp.minimal.n,
+            "held_at_nominal": list(cp.held),
+            "removed_for_device_frame": [
+                {"name": r.name, "reason": r.reason} for r in cp.removed_base
+            ],
+            "rms_position": result.rms_position,
+            "rms_orientation": result.rms_orientation,
+        },
+        reflector=_reflector(kind),
+    )
+
+
+def conventional_report(result: ConventionalResult, meas: Measurements) -> CalibrationReport:
+    """The report of a conventional calibration on its training data."""
+    units = dict(zip(result.names, result.units, strict=True)) if hasattr(result, "units") else {}
+    return CalibrationReport(
+        model="conventional",
+        measure=meas.kind.name,
+        poses=meas.n,
+        parameters=_estimates(
+            result.unknown_names,
+            result.x,
+            result.std,
+            [
+                units.get(n, "rad" if n.split(".")[1].startswith("w") else "m")
+                for n in result.unknown_names
+            ],
+        ),
+        device_M_base=result.device_M_base,
+        device_M_base_initial=result.device_M_base_initial,
+        fit=result.fit,
+        training_errors=pose_errors(result.model, meas, result.device_M_base).summary(),
+        details={
+            "fixed_at_nominal": list(result.fixed),
+            "conventional_parameters": dict(
+                zip(result.names, np.asarray(result.theta).tolist(), strict=True)
+            ),
+            "rms_actuator_residual": result.rms_residual,
+            "rms_constraint_residual": result.rms_constraint,
+        },
+    )
+
+
+@dataclass(frozen=True)
+class TruthReport:
+    """The true robot of a simulation: full parameters by name, device frame, reflector."""
+
+    measure: str
+    parameters: dict[str, float]
+    units: dict[str, str]
+    device_M_base: pin.SE3
+    reflector: tuple[float, ...] | None
+
+    @classmethod
+    def of(cls, sim: Simulation) -> TruthReport:
+        """The truth of a simulation."""
+        em = sim.em
+        return cls(
+            measure=em.kind.name,
+            parameters={n: float(v) for n, v in zip(em.names, sim.params_true, strict=True)},
+            units=dict(zip(em.names, em.units, strict=True)),
+            device_M_base=sim.device_M_base,
+            reflector=_reflector(em.kind),
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain data (for JSON)."""
+        return {
+            "measure": self.measure,
+            "parameters": self.parameters,
+            "units": self.units,
+            "parameter_convention": "M_j -> M_j exp(d_j), d_j = (vx, vy, vz [m], wx, wy, wz "
+            "[rad]) in the placement's local frame; point blocks translate the measured frame [m]",
+            "device_frame": {"base_in_device": pose_payload(self.device_M_base)},
+            "reflector": None if self.reflector is None else list(self.reflector),
+        }
+
+    def to_json(self) -> str:
+        """The truth as JSON text."""
+        return to_json(self.to_dict())
+
+
+__all__ = [
+    "CalibrationReport",
+    "ParameterEstimate",
+    "TruthReport",
+    "cmc_report",
+    "conventional_report",
+    "pose_payload",
+]

@@ -1,0 +1,471 @@
+"""Measurement kinds, one small class per kind, and the container of measured data.
+
+A measurement kind says what a measuring device reads from the robot's measured frame and how
+a model's prediction is compared with it. With ``device_M_measured`` (``dMm``) the predicted
+measured frame in the device's frame, every kind provides:
+
+- ``columns``: the CSV columns of one measurement (``width = len(columns)`` values);
+- ``dim``: rows of its residual;
+- :meth:`MeasurementKind.predict`: the values the device reads for ``dMm`` (noise-free);
+- :meth:`MeasurementKind.residual`: ``r(dMm, measured)`` (dim,), zero for a perfect model, in SI
+  units (divided by the noise by the calibration, see :meth:`MeasurementKind.weights`);
+- :meth:`MeasurementKind.twist_jacobian`: ``dr / dnu`` (dim, 6) for ``dMm -> dMm exp(nu)``, ``nu`` a
+  twist of the measured frame in its own (LOCAL) frame. The device registration's Jacobian
+  follows from it (``device_M_base -> device_M_base exp(xi)`` moves ``dMm`` by
+  ``nu = Ad(oMm^-1) xi``), and so does the identification Jacobian of any error parameter;
+- ``block_components``: the components of the measured frame's own error twist the kind can see
+  (a pose: all six; a point: the three translations, which move the reflector point);
+- the helpers that registration, simulation and validation need (points for a rigid
+  registration, simulated noise, error norms).
+
+Kinds are registered by name with :func:`register_measurement`; :func:`measurement_kind` resolves
+a name, :func:`detect_kind` the columns of a file. Adding a kind is one subclass (in its own
+module or here) plus its registration; nothing else asks which kind it holds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from .conventions import POINT_LABELS, TWIST_LABELS
+from .exceptions import InvalidValueError, MeasurementError, UnknownNameError
+
+#: Default measurement noise of a laser tracker: 10 um per axis [m], 20 urad per axis [rad].
+NOISE_POSITION = 10e-6
+NOISE_ORIENTATION = 20e-6
+
+
+@dataclass(frozen=True, eq=False)
+class MeasurementKind(ABC):
+    """What a measuring device reads from the measured frame; see the module doc.
+
+    Kinds are values: two kinds are equal when they are of the same class with equal fields
+    (e.g. the same reflector point).
+    """
+
+    #: Registry name (``--measure NAME``).
+    name: ClassVar[str]
+    #: CSV columns of one measurement, in order.
+    columns: ClassVar[tuple[str, ...]]
+    #: Rows of the residual of one measurement.
+    dim: ClassVar[int]
+    #: Unit of each residual row (``"m"`` or ``"rad"``).
+    residual_units: ClassVar[tuple[str, ...]]
+    #: Indices (into ``vx .. wz``) of the measured frame's error twist the measurement sees.
+    block_components: ClassVar[tuple[int, ...]]
+    #: Parameter labels of those components (``platform.<label>``).
+    block_labels: ClassVar[tuple[str, ...]]
+    #: Device-registration directions (indices into ``vx .. wz``) the measurement determines.
+    device_components: ClassVar[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
+
+    def _key(self) -> tuple[bytes, ...]:
+        return tuple(
+            np.asarray(getattr(self, f.name), dtype=float).tobytes()
+            for f in dataclasses.fields(self)
+        )
+
+    def __eq__(self, other: object) -> bool:
+        return type(self) is type(other) and self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash((type(self), self._key()))
+
+    @property
+    def width(self) -> int:
+        """Values per measurement (``len(columns)``)."""
+        return len(self.columns)
+
+    def with_reflector(self, reflector: ArrayLike | None) -> MeasurementKind:
+        """The same kind measuring another point of the measured frame (kinds of a point)."""
+        return self
+
+    @abstractmethod
+    def predict(self, dMm: pin.SE3) -> np.ndarray:
+        """(width,) noise-free reading of a device that sees the measured frame at ``dMm``."""
+
+    @abstractmethod
+    def residual(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        """(dim,) measured minus predicted [m, rad] (a twist for poses)."""
+
+    @abstractmethod
+    def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        """(dim, 6) d residual / d nu for ``dMm -> dMm exp(nu)`` (nu LOCAL, linear first)."""
+
+    @abstractmethod
+    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
+        """(dim,) residual weights 1 / sigma [1/m, 1/rad]."""
+
+    @abstractmethod
+    def add_noise(
+        self,
+        value: np.ndarray,
+        rng: np.random.Generator,
+        noise_position: float,
+        noise_orientation: float,
+    ) -> np.ndarray:
+        """(width,) a noisy reading of a noise-free ``value`` (simulation)."""
+
+    @abstractmethod
+    def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
+        """(position error [m], orientation error [rad] or NaN) of a prediction."""
+
+    def reading_jacobian(self, dMm: pin.SE3) -> np.ndarray:
+        """(dim, 6) derivative of the reading for ``dMm -> dMm exp(nu)`` at a perfect prediction:
+        minus :meth:`twist_jacobian` there (the residual is measured minus predicted)."""
+        return -self.twist_jacobian(dMm, self.predict(dMm))
+
+    def block_map(self) -> np.ndarray:
+        """(len(block_components), 6) the measured frame's block entries equivalent to a local
+        twist of the frame (what the measurement sees of it)."""
+        return np.eye(6)[list(self.block_components)]
+
+    def point(self, dMm: pin.SE3) -> np.ndarray | None:
+        """(3,) the measured point of a prediction, for a rigid registration (None: no point)."""
+        return None
+
+    def measured_point(self, measured: np.ndarray) -> np.ndarray | None:
+        """(3,) the measured point of a reading (None: the kind reads no 3-D point)."""
+        return None
+
+    def measured_frame(self, measured: np.ndarray) -> pin.SE3 | None:
+        """The measured frame of a reading when it fixes one (a pose), else None."""
+        return None
+
+    def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
+        """A reading as read from a file, normalised, and what is wrong with it (None: fine).
+
+        Args:
+            values: (width,) the values of one row, in ``columns`` order.
+            tol: the tolerance of a unit check, for kinds that have one (quaternions).
+        """
+        return values, None
+
+
+_REGISTRY: dict[str, type[MeasurementKind]] = {}
+
+
+def register_measurement(cls: type[MeasurementKind]) -> type[MeasurementKind]:
+    """Class decorator: make a measurement kind available by name and in file detection."""
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def measurement_kinds() -> tuple[str, ...]:
+    """Names of the registered measurement kinds."""
+    return tuple(_REGISTRY)
+
+
+def measurement_kind(
+    kind: str | MeasurementKind, *, reflector: ArrayLike | None = None
+) -> MeasurementKind:
+    """A measurement kind from its name (or as given), measuring ``reflector`` when it is a point.
+
+    Raises:
+        UnknownNameError: no kind of that name.
+    """
+    if isinstance(kind, MeasurementKind):
+        return kind.with_reflector(reflector) if reflector is not None else kind
+    if kind not in _REGISTRY:
+        raise UnknownNameError("measurement kind", kind, measurement_kinds())
+    return _REGISTRY[kind]().with_reflector(reflector)
+
+
+def detect_kind(columns: Sequence[str], source: str) -> MeasurementKind | None:
+    """The kind whose columns a file has: the registered kind with the most columns all present.
+
+    Returns:
+        The kind, or None when no kind's columns are all present (see :func:`missing_columns`).
+
+    Raises:
+        MeasurementError: a kind's columns are only partly present beyond the detected kind's
+            (e.g. some of a pose's quaternion columns); the message names both kinds' columns.
+    """
+    names = set(columns)
+    fitting = [k for k in _REGISTRY.values() if set(k.columns) <= names]
+    if not fitting:
+        return None
+    best = max(fitting, key=lambda k: len(k.columns))
+    partial = [
+        k
+        for k in _REGISTRY.values()
+        if set(best.columns) < set(k.columns) and set(k.columns) & names - set(best.columns)
+    ]
+    if partial:  # the one closest to complete is the likeliest intent
+        k = min(partial, key=lambda k: len(set(k.columns) - names))
+        have = [c for c in k.columns if c in names and c not in best.columns]
+        missing = [c for c in k.columns if c not in names]
+        raise MeasurementError(
+            source,
+            f"only some {k.name} columns: has {', '.join(have)}, missing "
+            f"{', '.join(missing)}; give all of {', '.join(k.columns)} ({k.name} "
+            f"measurements) or none ({best.name})",
+        )
+    return best()
+
+
+def missing_columns(columns: Sequence[str]) -> tuple[str, ...]:
+    """The absent columns of the registered kind that is closest to complete."""
+    names = set(columns)
+    # the kind sharing the most columns with the file, then the one missing the fewest
+    closest = min(
+        _REGISTRY.values(),
+        key=lambda k: (-len(set(k.columns) & names), len(set(k.columns) - names)),
+    )
+    return tuple(c for c in closest.columns if c not in names)
+
+
+def kinds_description() -> str:
+    """Every registered kind with its columns, for messages."""
+    return _kinds_text()
+
+
+def _kinds_text() -> str:
+    return "; ".join(f"{k.name}: {', '.join(k.columns)}" for k in _REGISTRY.values())
+
+
+def _reflector(value: ArrayLike | None) -> np.ndarray:
+    point = np.zeros(3) if value is None else np.asarray(value, dtype=float).reshape(-1)
+    if point.shape != (3,) or not np.isfinite(point).all():
+        raise InvalidValueError("reflector", np.asarray(value).tolist(), "3 finite values [m]")
+    point.setflags(write=False)
+    return point
+
+
+@register_measurement
+@dataclass(frozen=True, eq=False)
+class PoseMeasurement(MeasurementKind):
+    """The full pose of the measured frame: position [m] and unit quaternion ``x, y, z, w``.
+
+    .. math:: r = \\log_6\\big((^dM_m)^{-1} \\, ^dM_{measured}\\big), \\quad
+              \\frac{\\partial r}{\\partial \\nu} = -J_{\\log_6}(E) \\, Ad(E^{-1})
+
+    a twist of the predicted measured frame (linear [m], angular [rad]).
+    """
+
+    name: ClassVar[str] = "pose"
+    columns: ClassVar[tuple[str, ...]] = ("x", "y", "z", "qx", "qy", "qz", "qw")
+    dim: ClassVar[int] = 6
+    residual_units: ClassVar[tuple[str, ...]] = ("m", "m", "m", "rad", "rad", "rad")
+    block_components: ClassVar[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
+    block_labels: ClassVar[tuple[str, ...]] = TWIST_LABELS
+
+    def predict(self, dMm: pin.SE3) -> np.ndarray:
+        return pin.SE3ToXYZQUAT(dMm)
+
+    def residual(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        return pin.log6(dMm.actInv(pin.XYZQUATToSE3(measured))).vector
+
+    def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        E = dMm.actInv(pin.XYZQUATToSE3(measured))
+        return -pin.Jlog6(E) @ E.inverse().action
+
+    def reading_jacobian(self, dMm: pin.SE3) -> np.ndarray:
+        # exactly the identity: the reading of a pose is the local twist itself (the generic rule
+        # would go through a quaternion round trip, off by rounding)
+        return np.eye(6)
+
+    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
+        return np.r_[np.full(3, 1 / noise_position), np.full(3, 1 / noise_orientation)]
+
+    def add_noise(self, value, rng, noise_position, noise_orientation) -> np.ndarray:
+        dMm = pin.XYZQUATToSE3(value)
+        noisy = pin.SE3(
+            dMm.rotation @ pin.exp3(rng.normal(0, noise_orientation, 3)),
+            dMm.translation + rng.normal(0, noise_position, 3),
+        )
+        return pin.SE3ToXYZQUAT(noisy)
+
+    def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
+        meas = pin.XYZQUATToSE3(measured)
+        return (
+            float(np.linalg.norm(dMm.translation - meas.translation)),
+            float(np.linalg.norm(pin.log3(dMm.rotation.T @ meas.rotation))),
+        )
+
+    def point(self, dMm: pin.SE3) -> np.ndarray:
+        return dMm.translation.copy()
+
+    def measured_point(self, measured: np.ndarray) -> np.ndarray:
+        return np.asarray(measured[:3], dtype=float)
+
+    def measured_frame(self, measured: np.ndarray) -> pin.SE3:
+        return pin.XYZQUATToSE3(measured)
+
+    def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
+        quat = values[3:7]
+        norm = float(np.linalg.norm(quat))
+        if abs(norm - 1.0) > tol:
+            return values, (
+                f"quaternion (qx, qy, qz, qw) = {tuple(quat.tolist())} has norm {norm!r}; "
+                f"expected a unit quaternion (| norm - 1 | <= {tol:g})"
+            )
+        # within a few ulps of 1 the quaternion is left as read: write -> read is exact
+        if abs(norm - 1.0) > 8 * np.finfo(float).eps:
+            values = values.copy()
+            values[3:7] = quat / norm
+        return values, None
+
+
+@register_measurement
+@dataclass(frozen=True, eq=False)
+class PointMeasurement(MeasurementKind):
+    """One point of the measured frame (a reflector), ``x, y, z`` [m] in the device frame.
+
+    .. math:: r = p_{measured} - {}^dM_m \\, p, \\quad
+              \\frac{\\partial r}{\\partial \\nu} = -R_{dm} \\, [I \\; -[p]_\\times]
+
+    Attributes:
+        reflector: (3,) [m] the point in the measured frame (nominal; its error is the measured
+            frame's translation block).
+    """
+
+    name: ClassVar[str] = "position"
+    columns: ClassVar[tuple[str, ...]] = ("x", "y", "z")
+    dim: ClassVar[int] = 3
+    residual_units: ClassVar[tuple[str, ...]] = ("m", "m", "m")
+    block_components: ClassVar[tuple[int, ...]] = (0, 1, 2)
+    block_labels: ClassVar[tuple[str, ...]] = POINT_LABELS
+
+    reflector: np.ndarray = dataclasses.field(default_factory=lambda: _reflector(None))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reflector", _reflector(self.reflector))
+
+    def with_reflector(self, reflector: ArrayLike | None) -> PointMeasurement:
+        return PointMeasurement(_reflector(reflector))
+
+    def block_map(self) -> np.ndarray:
+        # a twist (v, w) of the frame moves the point by v + w x p: the translation block's share
+        return np.hstack([np.eye(3), -pin.skew(self.reflector)])
+
+    def predict(self, dMm: pin.SE3) -> np.ndarray:
+        return dMm.act(self.reflector)
+
+    def residual(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        return measured - dMm.act(self.reflector)
+
+    def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        return -dMm.rotation @ np.hstack([np.eye(3), -pin.skew(self.reflector)])
+
+    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
+        return np.full(3, 1 / noise_position)
+
+    def add_noise(self, value, rng, noise_position, noise_orientation) -> np.ndarray:
+        return value + rng.normal(0, noise_position, 3)
+
+    def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
+        return float(np.linalg.norm(dMm.act(self.reflector) - measured)), float("nan")
+
+    def point(self, dMm: pin.SE3) -> np.ndarray:
+        return dMm.act(self.reflector)
+
+    def measured_point(self, measured: np.ndarray) -> np.ndarray | None:
+        return np.asarray(measured, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class Measurements:
+    """Measured values of one kind, with the actuator positions of each row.
+
+    The arrays are copied to read-only float arrays. ``eq=False``: instances compare by identity.
+
+    Attributes:
+        actuators: (m, n_act) [m or rad] actuator positions, in ``clm.actuated_joints`` order.
+        values: (m, kind.width) the readings, in the device frame, columns ``kind.columns``.
+        kind: the measurement kind.
+        source: where they come from (a file path, or ``"<array>"``).
+
+    Raises:
+        MeasurementError: arrays of inconsistent shapes, no rows, or non-finite values.
+    """
+
+    actuators: np.ndarray
+    values: np.ndarray
+    kind: MeasurementKind = dataclasses.field(default_factory=PoseMeasurement)
+    source: str = "<array>"
+
+    def __post_init__(self) -> None:
+        src = str(self.source)
+        if not isinstance(self.kind, MeasurementKind):
+            raise InvalidValueError("kind", self.kind, f"a MeasurementKind ({_kinds_text()})")
+        act = _matrix(self.actuators, "actuators", None, None, src)
+        values = _matrix(self.values, "values", act.shape[0], self.kind.width, src)
+        object.__setattr__(self, "source", src)
+        object.__setattr__(self, "actuators", act)
+        object.__setattr__(self, "values", values)
+
+    @property
+    def n(self) -> int:
+        """Number of measurements (rows)."""
+        return self.actuators.shape[0]
+
+    @property
+    def n_actuators(self) -> int:
+        """Number of actuators per row."""
+        return self.actuators.shape[1]
+
+    def subset(self, idx: int | slice | Sequence[int] | np.ndarray) -> Measurements:
+        """The measurements of some rows (same kind and source), in the order given.
+
+        Args:
+            idx: row indices (0-based), a slice, or an (m,) boolean mask.
+
+        Raises:
+            InvalidValueError: indices out of range, a mask of the wrong length, or no row.
+        """
+        valid = (
+            f"row indices in [0, {self.n}) or a boolean mask of {self.n} values, selecting >= 1 row"
+        )
+        try:
+            rows = np.atleast_1d(np.arange(self.n)[idx])
+        except (IndexError, TypeError, ValueError) as exc:
+            raise InvalidValueError("idx", idx, valid) from exc
+        if rows.size == 0:
+            raise InvalidValueError("idx", idx, valid)
+        return Measurements(self.actuators[rows], self.values[rows], self.kind, self.source)
+
+
+def _matrix(value, name: str, rows: int | None, cols: int | None, source: str) -> np.ndarray:
+    """A read-only float copy of a 2-D array of the given shape (None: any, >= 1), all finite."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise MeasurementError(source, f"{name} is not a numeric array: {exc}") from exc
+    want = f"({'m' if rows is None else rows}, {'k' if cols is None else cols})"
+    if (
+        arr.ndim != 2
+        or arr.shape[0] == 0
+        or arr.shape[1] == 0
+        or (rows is not None and arr.shape[0] != rows)
+        or (cols is not None and arr.shape[1] != cols)
+    ):
+        raise MeasurementError(source, f"{name} has shape {arr.shape}; expected {want}, non-empty")
+    if not np.isfinite(arr).all():
+        r, c = np.argwhere(~np.isfinite(arr))[0]
+        raise MeasurementError(source, f"{name}[{r}, {c}] = {float(arr[r, c])!r} is not finite")
+    arr.setflags(write=False)
+    return arr
+
+
+__all__ = [
+    "NOISE_ORIENTATION",
+    "NOISE_POSITION",
+    "MeasurementKind",
+    "Measurements",
+    "PointMeasurement",
+    "PoseMeasurement",
+    "detect_kind",
+    "kinds_description",
+    "measurement_kind",
+    "measurement_kinds",
+    "missing_columns",
+    "register_measurement",
+]

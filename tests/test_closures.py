@@ -1,0 +1,197 @@
+"""Tests of :mod:`prru_pin.closures`: the closure-type registry and the residual/Jacobian contract.
+
+Every closure type promises ``residual(aMb)`` (zero when assembled) and ``jacobian(aMb)``, the
+derivative of the residual for a right perturbation ``aMb exp6(xi)`` with ``xi`` a LOCAL twist of
+frame_b. The Jacobians are checked against central finite differences on seeded random placements,
+for the shipped ``6d`` type and for a toy ``point`` type registered by the test itself (and removed
+again, so no other test sees it).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import prru_pin as pp
+from prru_pin import closures
+from prru_pin.closures import (
+    Closure6D,
+    LoopClosure,
+    closure_class,
+    closure_types,
+    register_closure,
+)
+
+SEEDS = (0, 1, 2, 3)
+SEED_IDS = [f"seed{s}" for s in SEEDS]
+
+#: Central-difference step [m, rad]: the truncation error is O(h^2) ~ 1e-12 for residuals whose
+#: second derivatives are O(1) on these placements, the rounding error O(eps |r| / h) ~ 1e-10.
+FD_STEP = 1e-6
+#: Tolerance of a finite-difference Jacobian: 1000x the larger error above, still 1e5 below the
+#: O(0.1 - 1) entries of a wrong Jacobian (a missing Jlog6 term, a swapped block, a sign).
+FD_TOL = 1e-7
+#: Rounding level of log6 / exp6 of a placement of O(1) size.
+TIGHT = 1e-12
+
+#: The name of the toy closure type; the fixture that registers it removes it again.
+POINT_TYPE = "test_point3"
+
+
+def random_twist(seed: int) -> np.ndarray:
+    """(6,) a seeded twist with rotation angle < sqrt(3) < pi (log6 is then its exact inverse)."""
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, 6)
+
+
+def random_placement(seed: int) -> pin.SE3:
+    """A seeded ``pin.SE3.Random()``-like placement, built with exp6 from a numpy Generator."""
+    return pin.exp6(random_twist(seed))
+
+
+def fd_jacobian(residual, aMb: pin.SE3, h: float = FD_STEP) -> np.ndarray:
+    """(dim, 6) central differences of ``residual(aMb exp6(h e_k))``."""
+    cols = []
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        cols.append((residual(aMb * pin.exp6(e)) - residual(aMb * pin.exp6(-e))) / (2 * h))
+    return np.column_stack(cols)
+
+
+def make(cls: type[LoopClosure]) -> LoopClosure:
+    return cls(name="c", frame_a="a", frame_b="b", frame_a_id=1, frame_b_id=2)
+
+
+@dataclass(frozen=True, eq=False)
+class PointClosure(LoopClosure):
+    """Toy 3-D closure: the origin of frame_b lies at the origin of frame_a (a spherical joint).
+
+    residual = translation of aMb; for ``aMb exp6(xi)`` it moves by ``R v`` to first order, so
+    jacobian = [R, 0]. Not decorated: only the ``point_closure`` fixture registers it.
+    """
+
+    type: ClassVar[str] = POINT_TYPE
+    dim: ClassVar[int] = 3
+    anchor_components: ClassVar[tuple[int, ...]] = (0, 1, 2)
+
+    def residual(self, aMb: pin.SE3) -> np.ndarray:
+        return aMb.translation.copy()
+
+    def jacobian(self, aMb: pin.SE3) -> np.ndarray:
+        return np.hstack([aMb.rotation, np.zeros((3, 3))])
+
+
+@pytest.fixture()
+def point_closure():
+    """Register :class:`PointClosure` for one test, then remove it from the registry.
+
+    The package has no public "unregister" (types are registered once, at import). The test may
+    touch the private ``closures._REGISTRY`` only to undo its own registration, so that the set of
+    closure types other tests (and the URDF loader) see is exactly the package's.
+    """
+    assert POINT_TYPE not in closure_types()
+    registered = register_closure(PointClosure)
+    try:
+        yield registered
+    finally:
+        del closures._REGISTRY[POINT_TYPE]
+    assert POINT_TYPE not in closure_types()
+
+
+# ------------------------------------------------------------------------------------ registry
+def test_registry_has_6d():
+    assert "6d" in closure_types()
+    assert closure_class("6d") is Closure6D
+    assert pp.Closure6D is Closure6D and pp.LoopClosure is LoopClosure
+
+
+def test_closure6d_class_attributes():
+    assert (Closure6D.type, Closure6D.dim, Closure6D.anchor_components) == (
+        "6d",
+        6,
+        (0, 1, 2, 3, 4, 5),
+    )
+
+
+@pytest.mark.parametrize(
+    "name", ["4d", "6D", "", "point"], ids=["other-dim", "upper-case", "empty", "point"]
+)
+def test_unknown_type_lists_the_valid_ones(name):
+    valid = ", ".join(closure_types())
+    with pytest.raises(
+        pp.UnknownNameError, match=rf"^unknown closure type {re.escape(repr(name))}; valid: "
+    ) as exc:
+        closure_class(name)
+    assert str(exc.value).endswith(f"valid: {valid}")
+    assert exc.value.valid == closure_types()
+
+
+def test_loop_closure_is_abstract():
+    with pytest.raises(TypeError, match="abstract"):
+        make(LoopClosure)
+
+
+def test_closure6d_fields():
+    c = make(Closure6D)
+    assert (c.name, c.frame_a, c.frame_b, c.frame_a_id, c.frame_b_id) == ("c", "a", "b", 1, 2)
+    assert c.type == "6d" and c.dim == 6
+
+
+# ------------------------------------------------------------------------------------ Closure6D
+@pytest.mark.parametrize("seed", SEEDS, ids=SEED_IDS)
+def test_closure6d_residual_is_log6(seed):
+    aMb = random_placement(seed)
+    r = make(Closure6D).residual(aMb)
+    assert r.shape == (6,)
+    np.testing.assert_allclose(r, pin.log6(aMb).vector, rtol=0, atol=TIGHT)
+    # the rotation angle is below pi, so log6 inverts the exp6 the placement was built with
+    np.testing.assert_allclose(r, random_twist(seed), rtol=0, atol=TIGHT)
+
+
+def test_closure6d_residual_zero_when_assembled():
+    np.testing.assert_array_equal(make(Closure6D).residual(pin.SE3.Identity()), np.zeros(6))
+
+
+@pytest.mark.parametrize("seed", SEEDS, ids=SEED_IDS)
+def test_closure6d_jacobian_matches_finite_differences(seed):
+    c = make(Closure6D)
+    aMb = random_placement(seed)
+    J = c.jacobian(aMb)
+    assert J.shape == (6, 6)
+    np.testing.assert_allclose(J, fd_jacobian(c.residual, aMb), rtol=0, atol=FD_TOL)
+    # not a vacuous check: away from the identity Jlog6 differs from I by O(1)
+    assert np.abs(J - np.eye(6)).max() > 0.1
+
+
+@pytest.mark.parametrize("seed", SEEDS, ids=SEED_IDS)
+def test_closure6d_linearize(seed):
+    c = make(Closure6D)
+    aMb = random_placement(seed)
+    r, J = c.linearize(aMb)
+    np.testing.assert_array_equal(r, c.residual(aMb))
+    np.testing.assert_array_equal(J, c.jacobian(aMb))
+
+
+# ------------------------------------------------------------------------------------ a new type
+def test_registered_closure_is_resolvable(point_closure):
+    assert POINT_TYPE in closure_types()
+    assert closure_class(POINT_TYPE) is PointClosure
+    assert closure_class("6d") is Closure6D  # the shipped type is still there
+
+
+@pytest.mark.parametrize("seed", SEEDS, ids=SEED_IDS)
+def test_registered_closure_jacobian_matches_finite_differences(point_closure, seed):
+    c = make(closure_class(POINT_TYPE))
+    aMb = random_placement(seed)
+    J = c.jacobian(aMb)
+    assert J.shape == (c.dim, 6)
+    np.testing.assert_allclose(J, fd_jacobian(c.residual, aMb), rtol=0, atol=FD_TOL)
+    # the base-class linearize combines the two
+    r, J2 = c.linearize(aMb)
+    np.testing.assert_array_equal(r, aMb.translation)
+    np.testing.assert_array_equal(J2, J)
