@@ -16,10 +16,12 @@ from __future__ import annotations
 import math
 import operator
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgetrf, dgetrs
 
 from .conventions import POSE_COMPONENTS
@@ -98,7 +100,7 @@ class Conditioning:
     task_condition: float
 
 
-def closure_residual(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
+def closure_residual(clm: ClosedLoopModel, q: ArrayLike) -> np.ndarray:
     """Stacked closure residuals ``log6(aMb)`` of all closures.
 
     Args:
@@ -114,7 +116,7 @@ def closure_residual(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
     return _closure_residual(ws.closures)
 
 
-def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
+def closure_jacobian(clm: ClosedLoopModel, q: ArrayLike) -> np.ndarray:
     """Exact Jacobian of :func:`closure_residual`.
 
     Args:
@@ -128,7 +130,7 @@ def closure_jacobian(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
     return _residual_and_jacobian(workspace(clm), q)[1]
 
 
-def linearize_closure(clm: ClosedLoopModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def linearize_closure(clm: ClosedLoopModel, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Closure residual and its exact Jacobian in one pass, for code that builds on them.
 
     Leaves ``workspace(clm).data`` with the joint Jacobians and frame placements at ``q``, so
@@ -457,7 +459,7 @@ def _newton_closure(
 
 
 def solve_closure(
-    clm: ClosedLoopModel, q_guess: np.ndarray, *, tol: float = CLOSURE_TOL, max_iter: int = 50
+    clm: ClosedLoopModel, q_guess: ArrayLike, *, tol: float = CLOSURE_TOL, max_iter: int = 50
 ) -> ForwardKinematics:
     """Close the loops from ``q_guess``, holding its actuated coordinates.
 
@@ -483,8 +485,8 @@ def solve_closure(
 
 def solve_forward_kinematics(
     clm: ClosedLoopModel,
-    actuators: np.ndarray,
-    q_guess: np.ndarray | None = None,
+    actuators: ArrayLike,
+    q_guess: ArrayLike | None = None,
     *,
     tol: float = CLOSURE_TOL,
     max_step: float = 0.01,
@@ -548,7 +550,7 @@ def _finish(ws: Workspace, q, err, iterations, sign0, sign, check) -> ForwardKin
     return ForwardKinematics(q, pin.SE3(ws.measured), err, iterations)
 
 
-def assemble_home(clm: ClosedLoopModel, q_guess: np.ndarray | None = None) -> ClosedLoopModel:
+def assemble_home(clm: ClosedLoopModel, q_guess: ArrayLike | None = None) -> ClosedLoopModel:
     """The model with its home configuration closed on its own placements.
 
     Args:
@@ -576,7 +578,7 @@ def assemble_home(clm: ClosedLoopModel, q_guess: np.ndarray | None = None) -> Cl
     return assembled
 
 
-def measured_pose(clm: ClosedLoopModel, q: np.ndarray) -> pin.SE3:
+def measured_pose(clm: ClosedLoopModel, q: ArrayLike) -> pin.SE3:
     """Pose ``oMplatform`` of the measured frame in ``base`` at a configuration (no closure solve).
 
     Args:
@@ -590,7 +592,7 @@ def measured_pose(clm: ClosedLoopModel, q: np.ndarray) -> pin.SE3:
 
 
 def solve_forward_kinematics_batch(
-    clm: ClosedLoopModel, actuators: np.ndarray
+    clm: ClosedLoopModel, actuators: ArrayLike
 ) -> list[ForwardKinematics]:
     """Forward kinematics of every actuator row, each warm-started from the previous solution.
 
@@ -668,10 +670,10 @@ def _task_linearize(ws: Workspace, frame_id: int, idx, goal, q):
 
 def solve_inverse_kinematics(
     clm: ClosedLoopModel,
-    target: np.ndarray,
+    target: ArrayLike,
     *,
-    task: tuple[str, ...] | None = None,
-    q_guess: np.ndarray | None = None,
+    task: Sequence[str] | None = None,
+    q_guess: ArrayLike | None = None,
     tol: float = CLOSURE_TOL,
     max_iter: int = 60,
 ) -> InverseKinematics:
@@ -776,7 +778,7 @@ def _newton_task(clm: ClosedLoopModel, ws: Workspace, q, idx, goal, tol, max_ite
 
 
 def platform_jacobian(
-    clm: ClosedLoopModel, q: np.ndarray, *, reference: str = "local"
+    clm: ClosedLoopModel, q: ArrayLike, *, reference: str = "local"
 ) -> np.ndarray:
     """Platform Jacobian: actuator rates -> twist of the measured frame.
 
@@ -808,7 +810,7 @@ def platform_jacobian(
 
 
 def conditioning(
-    clm: ClosedLoopModel, q: np.ndarray, *, task: tuple[str, ...] | None = None
+    clm: ClosedLoopModel, q: ArrayLike, *, task: Sequence[str] | None = None
 ) -> Conditioning:
     """Conditioning and singularity measures of a configuration; see :class:`Conditioning`.
 
@@ -857,7 +859,7 @@ def sample_workspace(
     n: int,
     *,
     seed: int = 0,
-    half_range: float | np.ndarray | None = None,
+    half_range: float | ArrayLike | None = None,
     max_condition: float = 1e3,
 ) -> WorkspaceSamples:
     """Sample assembled configurations with actuators uniform in a box around home.
@@ -890,8 +892,9 @@ def sample_workspace(
     if half_range is None:
         lo, hi = lim[:, 0], lim[:, 1]
     else:
-        lo = np.maximum(home - half_range, lim[:, 0])
-        hi = np.minimum(home + half_range, lim[:, 1])
+        half = np.asarray(half_range, dtype=float)
+        lo = np.maximum(home - half, lim[:, 0])
+        hi = np.minimum(home + half, lim[:, 1])
     acts: list[np.ndarray] = []
     qs: list[np.ndarray] = []
     conds: list[float] = []
@@ -901,7 +904,7 @@ def sample_workspace(
         if draws > 20 * n:
             raise InvalidValueError(
                 "workspace box",
-                f"half_range={half_range}, max_condition={max_condition}",
+                f"half_range={half_range!r}, max_condition={max_condition}",
                 f"a box where assembled configurations exist: only {len(qs)} of {n} found in "
                 f"{draws - 1} draws (FK failed or the closure Jacobian was worse conditioned)",
             )
