@@ -93,7 +93,7 @@ import scipy.linalg
 import scipy.optimize
 from numpy.typing import ArrayLike
 
-from .conventions import DEVICE_BLOCK, DEVICE_PARAMETERS
+from .conventions import DEVICE_BLOCK, DEVICE_PARAMETERS, TWIST_UNITS
 from .exceptions import (
     IdentifiabilityError,
     InvalidValueError,
@@ -306,6 +306,13 @@ class ConventionalResult:
     def unknown_names(self) -> tuple[str, ...]:
         """Names of the identified unknowns (``identified``)."""
         return self.identified
+
+    @property
+    def unknown_units(self) -> tuple[str, ...]:
+        """Unit (``"m"`` or ``"rad"``) of each identified unknown."""
+        device = dict(zip(DEVICE_PARAMETERS, TWIST_UNITS, strict=True))
+        limb = dict(zip(LIMB_PARAMETERS, _LIMB_UNITS, strict=True))
+        return tuple(device.get(n) or limb[n.split(".", 1)[1]] for n in self.identified)
 
     @property
     def x(self) -> np.ndarray:

@@ -352,6 +352,11 @@ class CalibrationResult:
         """Names of ``x``."""
         return self.unknowns.names
 
+    @property
+    def unknown_units(self) -> tuple[str, ...]:
+        """Units of ``x`` (``"m"`` or ``"rad"``)."""
+        return self.unknowns.units
+
 
 def _identifiable_problem(problem: CalibrationProblem) -> CalibrationProblem:
     """The problem restricted to the unknowns its weighted Jacobian identifies at the start."""

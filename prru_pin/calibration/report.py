@@ -119,7 +119,7 @@ def cmc_report(result: CalibrationResult, meas: Measurements) -> CalibrationRepo
         model="cmc",
         measure=kind.name,
         poses=meas.n,
-        parameters=_estimates(cp.names, result.x, result.std, cp.units),
+        parameters=_estimates(result.unknown_names, result.x, result.std, result.unknown_units),
         device_M_base=result.device_M_base,
         device_M_base_initial=result.device_M_base_initial,
         fit=result.fit,
@@ -141,20 +141,11 @@ def cmc_report(result: CalibrationResult, meas: Measurements) -> CalibrationRepo
 
 def conventional_report(result: ConventionalResult, meas: Measurements) -> CalibrationReport:
     """The report of a conventional calibration on its training data."""
-    units = dict(zip(result.names, result.units, strict=True)) if hasattr(result, "units") else {}
     return CalibrationReport(
         model="conventional",
         measure=meas.kind.name,
         poses=meas.n,
-        parameters=_estimates(
-            result.unknown_names,
-            result.x,
-            result.std,
-            [
-                units.get(n, "rad" if n.split(".")[1].startswith("w") else "m")
-                for n in result.unknown_names
-            ],
-        ),
+        parameters=_estimates(result.unknown_names, result.x, result.std, result.unknown_units),
         device_M_base=result.device_M_base,
         device_M_base_initial=result.device_M_base_initial,
         fit=result.fit,
