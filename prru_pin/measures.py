@@ -382,6 +382,8 @@ class Measurements:
         values: (m, kind.width) the readings, in the device frame, columns ``kind.columns``.
         kind: the measurement kind.
         source: where they come from (a file path, or ``"<array>"``).
+        held: actuated joints the source did not list, with the value [m or rad] they were held
+            at (their column of ``actuators`` holds it on every row).
 
     Raises:
         MeasurementError: arrays of inconsistent shapes, no rows, or non-finite values.
@@ -391,6 +393,7 @@ class Measurements:
     values: np.ndarray
     kind: MeasurementKind = dataclasses.field(default_factory=PoseMeasurement)
     source: str = "<array>"
+    held: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         src = str(self.source)
@@ -430,7 +433,9 @@ class Measurements:
             raise InvalidValueError("idx", idx, valid) from exc
         if rows.size == 0:
             raise InvalidValueError("idx", idx, valid)
-        return Measurements(self.actuators[rows], self.values[rows], self.kind, self.source)
+        return Measurements(
+            self.actuators[rows], self.values[rows], self.kind, self.source, self.held
+        )
 
 
 def _matrix(value, name: str, rows: int | None, cols: int | None, source: str) -> np.ndarray:

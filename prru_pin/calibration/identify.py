@@ -325,6 +325,8 @@ class CalibrationResult:
         unknowns: the identified parameter set.
         x: (k,) identified unknowns (placement parameters then the device twist ``xi``).
         std: (k,) their standard deviations from the covariance (noise-weighted), same units.
+        covariance: (k, k) covariance of ``x`` at the solution: ``s2 (J^T J)^-1`` with ``J`` the
+            weighted Jacobian and ``s2`` the reduced chi-square (1 when the noise is as given).
         fit: iterations, evaluations, costs (0.5 chi-square), convergence, wall time.
         condition_number: of the weighted Jacobian with unit-norm columns at the solution.
         observability_index: O1 = (prod sigma_i)^(1/k) / sqrt(rows) of the weighted Jacobian.
@@ -340,6 +342,7 @@ class CalibrationResult:
     unknowns: CalibrationParameters
     x: np.ndarray
     std: np.ndarray
+    covariance: np.ndarray
     fit: FitSummary
     condition_number: float
     observability_index: float
@@ -382,6 +385,7 @@ def min_poses(n_unknowns: int, rows_per_pose: int) -> int:
 
 
 class _Statistics(NamedTuple):
+    covariance: np.ndarray
     std: np.ndarray
     condition_number: float
     observability_index: float
@@ -406,6 +410,7 @@ def _statistics(problem: CalibrationProblem, x: np.ndarray) -> _Statistics:
         return float(np.sqrt(np.mean(cols**2))) if cols.size else float("nan")
 
     return _Statistics(
+        covariance=cov,
         std=np.sqrt(np.diag(cov)),
         condition_number=float(svs[0] / svs[-1]),
         observability_index=float(np.exp(np.mean(np.log(sv))) / math.sqrt(len(r))),
@@ -497,6 +502,7 @@ def calibrate(
         unknowns=cp,
         x=x,
         std=stats.std,
+        covariance=stats.covariance,
         fit=FitSummary(
             iterations=njev,
             nfev=nfev,
