@@ -36,6 +36,7 @@ class HeightMeasurement(PointMeasurement):
 
     name: ClassVar[str] = "height"
     columns: ClassVar[tuple[str, ...]] = ("z",)
+    column_units: ClassVar[tuple[str, ...]] = ("m",)
     dim: ClassVar[int] = 1
     residual_units: ClassVar[tuple[str, ...]] = ("m",)
     device_components: ClassVar[tuple[int, ...]] = (2, 3, 4)

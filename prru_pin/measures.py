@@ -55,6 +55,8 @@ class MeasurementKind(ABC):
     name: ClassVar[str]
     #: CSV columns of one measurement, in order.
     columns: ClassVar[tuple[str, ...]]
+    #: Unit of each column: ``"m"`` (a length: scaled when a file is in other units) or ``""``.
+    column_units: ClassVar[tuple[str, ...]]
     #: Rows of the residual of one measurement.
     dim: ClassVar[int]
     #: Unit of each residual row (``"m"`` or ``"rad"``).
@@ -252,6 +254,7 @@ class PoseMeasurement(MeasurementKind):
 
     name: ClassVar[str] = "pose"
     columns: ClassVar[tuple[str, ...]] = ("x", "y", "z", "qx", "qy", "qz", "qw")
+    column_units: ClassVar[tuple[str, ...]] = ("m", "m", "m", "", "", "", "")
     dim: ClassVar[int] = 6
     residual_units: ClassVar[tuple[str, ...]] = ("m", "m", "m", "rad", "rad", "rad")
     block_components: ClassVar[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
@@ -329,6 +332,7 @@ class PointMeasurement(MeasurementKind):
 
     name: ClassVar[str] = "position"
     columns: ClassVar[tuple[str, ...]] = ("x", "y", "z")
+    column_units: ClassVar[tuple[str, ...]] = ("m", "m", "m")
     dim: ClassVar[int] = 3
     residual_units: ClassVar[tuple[str, ...]] = ("m", "m", "m")
     block_components: ClassVar[tuple[int, ...]] = (0, 1, 2)
