@@ -1,29 +1,39 @@
 """Command-line interface ``prru-pin``.
 
 Every subcommand takes ``--urdf PATH`` (default: the shipped 3-PRRU) and most take ``--json`` for
-machine-readable output. Errors of the package end the program with exit code 2 and one line on
-stderr, never a traceback.
+machine-readable output. Errors of the package, bad arguments included, end the program with exit
+code 2 and one line on stderr (``prru-pin: error: ...``), never a traceback; Ctrl-C ends it with
+exit code 130 and ``prru-pin: interrupted``.
+
+Inputs that can never hurt: every numeric argument is checked when it is parsed (finite, in its
+range); every file a command reads must be a regular file; the outputs of a command are written
+all or nothing through :func:`prru_pin.outputs.write_outputs`, which never replaces an input, a
+folder or a device, and never writes one path twice.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import pinocchio as pin
 
 from . import calibration as cal
+from . import io as prru_io
 from ._json import to_json
 from .error_model import Placement, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError
 from .identifiability import minimal_parameters, rank_study
-from .io import read_measurements, write_json, write_measurements, write_urdf
+from .io import read_measurements, urdf_string, write_measurements
 from .kinematics import (
     DEFAULT_TASK,
     closure_residual,
@@ -33,8 +43,21 @@ from .kinematics import (
     solve_inverse_kinematics,
 )
 from .loading import load_model
-from .measures import NOISE_ORIENTATION, NOISE_POSITION, measurement_kinds
+from .measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, measurement_kinds
 from .model import ClosedLoopModel, locate_urdf
+from .outputs import check_input_files, check_output_folder, check_outputs, write_outputs
+
+#: Largest noise and error standard deviations accepted [m, rad]: a larger one is no measurement
+#: noise nor manufacturing error (and an angle above pi wraps around).
+MAX_STD_LENGTH = 1.0
+MAX_STD_ANGLE = math.pi
+#: Largest coordinate accepted [m] in a reflector point and a device frame (``--device``): the
+#: plausible range of a measured length in ``read_measurements``; larger values are unit or
+#: typing errors, and values near 1e308 overflow the solvers (their squares are inf).
+MAX_COORDINATE = 100.0
+#: Largest ``--poses`` and ``--trials``: guards against a typo that would run for days.
+MAX_POSES = 100_000
+MAX_TRIALS = 10_000
 
 
 def _emit(args, payload: dict, text: str) -> None:
@@ -42,12 +65,47 @@ def _emit(args, payload: dict, text: str) -> None:
 
 
 def _load(args) -> ClosedLoopModel:
+    check_input_files({"--urdf": args.urdf, "--params": args.params})
     if args.params is None:
         return load_model(args.urdf)
     xacro_path = args.urdf or locate_urdf("prru.urdf.xacro")
     if not str(xacro_path).endswith(".xacro"):
         raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
     return load_model(xacro_path, xacro_args={"params": str(Path(args.params).resolve())})
+
+
+def _model_inputs(args, clm: ClosedLoopModel) -> list[str | None]:
+    """The files a model was read from (no output may replace them)."""
+    source = clm.source if Path(clm.source).is_file() else None
+    return [args.urdf, args.params, source]
+
+
+def _read(path: str, clm: ClosedLoopModel) -> Measurements:
+    """``read_measurements`` of a regular file (a FIFO would block the reader for ever).
+
+    ``read_measurements`` refuses coordinates beyond a plausible range (values such as 1e308
+    overflow the registration's least squares); any numerical failure left ends in one line too
+    (``main`` catches ``ValueError``).
+    """
+    check_input_files({"measurement file": path})
+    return read_measurements(path, clm)
+
+
+def _measurements_csv(meas: Measurements) -> str:
+    """The CSV text ``io.write_measurements`` writes.
+
+    Stopgap: ``prru_pin.io`` has no text-returning writer yet (``measurements_csv(meas) -> str``
+    is requested, and used as soon as it exists); until then the text is written to a private
+    temporary folder and read back.
+    """
+    to_text = getattr(prru_io, "measurements_csv", None)
+    if to_text is not None:
+        return str(to_text(meas))
+    with tempfile.TemporaryDirectory(prefix="prru-pin-") as folder:
+        path = Path(folder) / "measurements.csv"
+        write_measurements(path, meas)
+        with open(path, encoding="utf-8", newline="") as fh:
+            return fh.read()
 
 
 def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
@@ -279,9 +337,9 @@ def cmd_simulate(args) -> int:
     measure = "position" if args.position_only else args.measure
     out = Path(args.out)
     truth_path = Path(args.truth) if args.truth else None
-    for p in (out, truth_path):
-        if p is not None and p.exists() and not args.force:
-            raise OutputExistsError(str(p))
+    outputs = [args.out] + ([args.truth] if args.truth else [])
+    inputs = _model_inputs(args, clm)
+    check_outputs(outputs, force=args.force, inputs=inputs)  # refuse at once, before the work
     sim = cal.simulate(
         clm,
         args.poses,
@@ -293,9 +351,10 @@ def cmd_simulate(args) -> int:
         noise_orientation=args.noise_orientation,
         reflector=args.reflector,
     )
-    write_measurements(out, sim.measurements, force=args.force)
-    if truth_path is not None:
-        write_json(truth_path, cal.TruthReport.of(sim).to_dict(), force=args.force)
+    texts = {args.out: _measurements_csv(sim.measurements)}
+    if args.truth:
+        texts[args.truth] = to_json(cal.TruthReport.of(sim).to_dict()) + "\n"
+    write_outputs(texts, force=args.force, inputs=inputs)
     measure = sim.em.kind.name
     s = cal.pose_errors(clm, sim.truth_measurements, sim.device_M_base).summary().to_dict()
     payload = {
@@ -322,10 +381,10 @@ def cmd_simulate(args) -> int:
 # ------------------------------------------------------------------------------------- calibrate / validate
 def cmd_calibrate(args) -> int:
     clm = _load(args)
-    for p in (Path(args.out), Path(args.report) if args.report else None):
-        if p is not None and p.exists() and not args.force:
-            raise OutputExistsError(str(p))
-    meas = read_measurements(args.file, clm)
+    outputs = [args.out] + ([args.report] if args.report else [])
+    inputs = [args.file, *_model_inputs(args, clm)]
+    check_outputs(outputs, force=args.force, inputs=inputs)  # refuse at once, before the work
+    meas = _read(args.file, clm)
     if args.model == "cmc":
         result = cal.calibrate(
             clm,
@@ -339,10 +398,11 @@ def cmd_calibrate(args) -> int:
     else:
         result = cal.calibrate_conventional(clm, meas)  # type: ignore[assignment]
         report = cal.conventional_report(result, meas)  # type: ignore[arg-type]
-    write_urdf(result.model, args.out, force=args.force)
     payload = {**report.to_dict(), "urdf_out": str(args.out)}
+    texts = {args.out: urdf_string(result.model)}
     if args.report:
-        write_json(args.report, payload, force=args.force)
+        texts[args.report] = to_json(payload) + "\n"
+    write_outputs(texts, force=args.force, inputs=inputs)
     tr, fit = report.training_errors, report.fit
     dev = payload["device_frame"]["base_in_device"]  # type: ignore[index]
     text = "\n".join(
@@ -371,23 +431,45 @@ def _read_device_frame(path: str) -> tuple[pin.SE3, list | None]:
         "a calibration report or truth JSON (calibrate --report, simulate --truth) with "
         "device_frame.base_in_device.position and .quaternion_xyzw"
     )
+    check_input_files({"--device": path})
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
         dev = doc["device_frame"]["base_in_device"]
         xyzq = np.array(np.r_[dev["position"], dev["quaternion_xyzw"]], dtype=float)
-    except (ValueError, KeyError, TypeError, IndexError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
         reason = f"{expected} ({type(exc).__name__}: {exc})"
         raise InvalidValueError("--device", path, reason) from None
     unit = abs(np.linalg.norm(xyzq[3:]) - 1) <= 1e-6 if xyzq.shape == (7,) else False
-    if not (unit and np.isfinite(xyzq).all()):
-        raise InvalidValueError("--device", path, f"{expected}: finite values, a unit quaternion")
+    if not (unit and np.isfinite(xyzq).all() and np.abs(xyzq[:3]).max() <= MAX_COORDINATE):
+        raise InvalidValueError(
+            "--device",
+            path,
+            f"{expected}: finite values, a position within {MAX_COORDINATE:g} m, a unit quaternion",
+        )
     reflector = doc.get("reflector") if isinstance(doc, dict) else None
+    if reflector is not None:
+        try:
+            point = np.array(reflector, dtype=float)
+        except (ValueError, TypeError):
+            point = np.full(1, np.nan)
+        if (
+            point.shape != (3,)
+            or not np.isfinite(point).all()
+            or np.abs(point).max() > MAX_COORDINATE
+        ):
+            raise InvalidValueError(
+                "--device",
+                path,
+                f"a reflector of 3 finite numbers within {MAX_COORDINATE:g} m (or null); "
+                f"got {reflector!r}",
+            )
+        reflector = point.tolist()
     return pin.XYZQUATToSE3(xyzq), reflector
 
 
 def cmd_validate(args) -> int:
     clm = _load(args)
-    meas = read_measurements(args.file, clm)
+    meas = _read(args.file, clm)
     dMb = None
     reflector = args.reflector
     how = "fitted to the file (rigid registration of the model's predictions, 6 parameters)"
@@ -427,6 +509,7 @@ def cmd_validate(args) -> int:
 def cmd_demo(args) -> int:
     from .demo import run_demo
 
+    check_output_folder(args.out)
     payload, text = run_demo(
         out=Path(args.out),
         urdf=args.urdf,
@@ -441,8 +524,82 @@ def cmd_demo(args) -> int:
 
 # ------------------------------------------------------------------------------------- parser
 # argparse (3.10-3.12) reads "-1e-05" as an unknown option: only "-1" and "-1.5" look like negative
-# numbers to it. The CLI's own JSON writes such values (repr), so accept exponents too.
-_NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$")
+# numbers to it. The CLI's own JSON writes such values (repr), so accept exponents too; "-inf" and
+# "-nan" are read as values too, so that they are refused with the option's own message.
+_NEGATIVE_NUMBER = re.compile(
+    r"^-(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf(?:inity)?|nan)$", re.IGNORECASE
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line errors (argparse prints its usage on a line before)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``prru-pin: error: MESSAGE`` on stderr and exit with code 2."""
+        self.exit(2, f"prru-pin: error: {_one_line(message)}\n")
+
+
+def _one_line(message: object) -> str:
+    return "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
+
+
+def _real(
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    above: bool = False,
+    unit: str = "",
+) -> Callable[[str], float]:
+    """An argparse type: a finite float in [low, high] ((low, high] when ``above``) [unit]."""
+    parts = []
+    if low is not None:
+        parts.append(f"{'>' if above else '>='} {low:g}")
+    if high is not None:
+        parts.append(f"<= {high:g}")
+    valid = "a finite number" + (" " + " and ".join(parts) if parts else "")
+    valid += f" [{unit}]" if unit else ""
+
+    def parse(text: str) -> float:
+        value = _float(text)
+        ok = math.isfinite(value)
+        ok = ok and (low is None or (value > low if above else value >= low))
+        ok = ok and (high is None or value <= high)
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid; expected {valid}")
+        return value
+
+    return parse
+
+
+def _integer(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer in [low, high]."""
+    valid = f"an integer >= {low}" + (f" and <= {high}" if high is not None else "")
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not an integer; expected {valid}"
+            ) from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid; expected {valid}")
+        return value
+
+    return parse
+
+
+_FINITE = _real()
+_SEED = _integer(0)
+_POSES = _integer(1, MAX_POSES)
+_COORDINATE = _real(-MAX_COORDINATE, MAX_COORDINATE, unit="m")
 
 
 def _accept_negative_exponents(parsers) -> None:
@@ -467,7 +624,7 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
     refl = argparse.ArgumentParser(add_help=False)
     refl.add_argument(
         "--reflector",
-        type=float,
+        type=_COORDINATE,
         nargs=3,
         metavar=("X", "Y", "Z"),
         default=None,
@@ -476,14 +633,14 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
     noise = argparse.ArgumentParser(add_help=False)
     noise.add_argument(
         "--noise-position",
-        type=float,
+        type=_real(0.0, MAX_STD_LENGTH, above=True, unit="m"),
         default=NOISE_POSITION,
         metavar="M",
         help="position noise std per axis [m] (default %(default)g)",
     )
     noise.add_argument(
         "--noise-orientation",
-        type=float,
+        type=_real(0.0, MAX_STD_ANGLE, above=True, unit="rad"),
         default=NOISE_ORIENTATION,
         metavar="RAD",
         help="orientation noise std per axis [rad] (default %(default)g)",
@@ -502,13 +659,13 @@ def _add_model_commands(sub, parents) -> None:
     p = sub.add_parser(
         "fk", parents=[common], help="forward kinematics: actuators -> platform pose"
     )
-    p.add_argument("actuators", type=float, nargs="+", metavar="Q", help="actuator positions [m]")
+    p.add_argument("actuators", type=_FINITE, nargs="+", metavar="Q", help="actuator positions [m]")
     p.set_defaults(func=cmd_fk)
 
     p = sub.add_parser("ik", parents=[common], help="inverse kinematics: z, rx, ry -> actuators")
-    p.add_argument("z", type=float, help="platform height in base [m]")
-    p.add_argument("rx", type=float, help="rotation-vector x component of the platform [rad]")
-    p.add_argument("ry", type=float, help="rotation-vector y component of the platform [rad]")
+    p.add_argument("z", type=_FINITE, help="platform height in base [m]")
+    p.add_argument("rx", type=_FINITE, help="rotation-vector x component of the platform [rad]")
+    p.add_argument("ry", type=_FINITE, help="rotation-vector y component of the platform [rad]")
     p.set_defaults(func=cmd_ik)
 
     p = sub.add_parser(
@@ -517,8 +674,8 @@ def _add_model_commands(sub, parents) -> None:
         help="the identifiable parameters",
     )
     p.add_argument("--measure", choices=measurement_kinds(), default="pose")
-    p.add_argument("--poses", type=int, default=60, help="workspace poses of the rank study")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--poses", type=_POSES, default=60, help="workspace poses of the rank study")
+    p.add_argument("--seed", type=_SEED, default=0)
     p.set_defaults(func=cmd_identifiability)
 
 
@@ -529,19 +686,19 @@ def _add_calibration_commands(sub, parents) -> None:
         "simulate", parents=[common, refl, noise, force], help="simulate a measurement file"
     )
     p.add_argument("--out", required=True, help="CSV to write")
-    p.add_argument("--poses", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--poses", type=_POSES, default=100)
+    p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--truth", default=None, help="JSON to write the true parameters to")
     p.add_argument(
         "--error-position",
-        type=float,
+        type=_real(0.0, MAX_STD_LENGTH, unit="m"),
         default=cal.ERROR_POSITION,
         metavar="M",
         help="std of every linear placement error [m] (default %(default)g)",
     )
     p.add_argument(
         "--error-orientation",
-        type=float,
+        type=_real(0.0, MAX_STD_ANGLE, unit="rad"),
         default=cal.ERROR_ORIENTATION,
         metavar="RAD",
         help="std of every angular placement error [rad] (default %(default)g)",
@@ -576,13 +733,18 @@ def _add_calibration_commands(sub, parents) -> None:
         "demo", parents=[common, force], help="the whole calibration, simulated, with plots"
     )
     p.add_argument("--out", default="demo_out", help="folder for plots, URDF, CSV and report")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--trials", type=int, default=20, help="Monte Carlo trials (random true robots)")
+    p.add_argument("--seed", type=_SEED, default=1)
+    p.add_argument(
+        "--trials",
+        type=_integer(0, MAX_TRIALS),
+        default=20,
+        help="Monte Carlo trials (random true robots)",
+    )
     p.set_defaults(func=cmd_demo)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="prru-pin", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="prru-pin", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     parents = _shared_options()
     _add_model_commands(sub, parents)
@@ -591,24 +753,45 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code (0, or 2 on a package error)."""
-    parser = _parser()
-    args = parser.parse_args(argv)
+def _error(message: object) -> int:
+    print(f"prru-pin: error: {_one_line(message)}", file=sys.stderr)
+    return 2
+
+
+def _run(args) -> int:
+    """The subcommand, its errors turned into one line on stderr and exit code 2."""
     try:
         return args.func(args)
     except OutputExistsError as exc:  # its message names the Python keyword force=True
-        print(f"prru-pin: error: {exc.path} exists; pass --force to overwrite it", file=sys.stderr)
-        return 2
+        return _error(f"{exc.path} exists; pass --force to overwrite it")
     except BrokenPipeError:  # the reader of stdout went away (prru-pin ... | head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error at exit
         return 1
     except PrruError as exc:
-        print(f"prru-pin: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     except OSError as exc:  # unreadable / unwritable paths the package did not anticipate
-        print(f"prru-pin: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
+    except ValueError as exc:  # a numerical failure the checks did not foresee (LinAlgError, ...)
+        return _error(f"numerical failure ({type(exc).__name__}: {exc}); check the inputs' values")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code.
+
+    0 on success (``--help`` included); 2 on a package error or a bad argument (one line
+    ``prru-pin: error: ...`` on stderr); 1 when stdout is closed early; 130 on Ctrl-C
+    (``prru-pin: interrupted`` on stderr). Argparse's exits are returned too, not raised.
+    """
+    try:
+        parser = _parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help (0) or a bad argument (2, its line already printed)
+            return exc.code if isinstance(exc.code, int) else 2
+        return _run(args)
+    except KeyboardInterrupt:
+        print("prru-pin: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

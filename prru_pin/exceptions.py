@@ -175,3 +175,23 @@ class OutputExistsError(PrruError):
     def __init__(self, path: str):
         self.path = str(path)
         super().__init__(f"{self.path} exists; pass force=True to overwrite it")
+
+
+class OutputPathError(PrruError):
+    """An output path that must not be written, whether overwriting is allowed or not.
+
+    Raised for an output that is one of the run's inputs (the same file, also through a symlink
+    or a hard link), two outputs that are one path, an existing target that is not a regular file
+    (a folder, a device such as ``/dev/null``, a FIFO, a socket), a folder that does not exist or
+    is not writable, and a write that fails. An existing regular file without permission to
+    overwrite it is :class:`OutputExistsError` instead.
+
+    Attributes:
+        path: the output path, as given.
+        reason: why it is refused.
+    """
+
+    def __init__(self, path: str, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"cannot write {self.path}: {reason}")

@@ -406,7 +406,7 @@ def rank_study(
         angle = np.inf
     svm_full, Vtm = _svd(unit_columns(J[:, minimal.indices]), minimal.n)
     minimal_rank = _rank(svm_full)
-    lost = tuple(_describe(v, minimal.names) for v in Vtm[minimal_rank:])
+    lost = tuple(describe_direction(v, minimal.names) for v in Vtm[minimal_rank:])
     formula, r, p = formula_count(em)
     return RankStudy(
         n_full=em.n,
@@ -440,7 +440,7 @@ def check_identifiable(jacobian: np.ndarray, names: tuple[str, ...]) -> None:
     rank = _rank(sv_full)
     if rank == n:
         return
-    raise IdentifiabilityError(rank, n, [_describe(v, names) for v in Vt[rank:]])
+    raise IdentifiabilityError(rank, n, [describe_direction(v, names) for v in Vt[rank:]])
 
 
 def identifiable_columns(
@@ -489,7 +489,7 @@ def identifiable_columns(
     return np.array(sorted(req), dtype=int)
 
 
-def _describe(v: np.ndarray, names: tuple[str, ...]) -> str:
+def describe_direction(v: np.ndarray, names: tuple[str, ...]) -> str:
     """A unit direction in parameter space by its (up to 3) dominant terms."""
     top = np.argsort(-np.abs(v))[:3]
     return " ".join(f"{v[i]:+.2f} {names[i]}" for i in top if abs(v[i]) > 0.05)
@@ -504,6 +504,7 @@ __all__ = [
     "analytic_null_directions",
     "base_frame_directions",
     "check_identifiable",
+    "describe_direction",
     "formula_count",
     "identifiable_columns",
     "minimal_parameters",

@@ -644,6 +644,52 @@ def _task_indices(task: tuple[str, ...], n_act: int) -> list[int]:
 #: Continuation step of inverse kinematics per pose component (x, y, z [m], rx, ry, rz [rad]):
 #: 5 mm / 10 mrad per step keeps Newton in its basin on this mechanism.
 _IK_STEP = np.array([0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
+#: Most continuation steps of one inverse-kinematics solve: a target more than 10_000 steps
+#: (50 m, or 100 rad) from the start is refused as out of reach before any iteration; at about
+#: 0.1 ms per step the cap bounds a solve to about a second.
+IK_MAX_STEPS = 10_000
+#: Indices of the rotation-vector components (rx, ry, rz) in the pose components.
+_ROTATION = (3, 4, 5)
+
+
+def _out_of_reach(task, goal, start, why: str) -> UnreachablePoseError:
+    target = dict(zip(task, goal.tolist(), strict=True))
+    return UnreachablePoseError(
+        "inverse kinematics",
+        _inf_norm(goal - start),
+        0,
+        CLOSURE_TOL,
+        hint=f"target {target} is out of reach: {why}",
+    )
+
+
+def _continuation_steps(task, idx, goal: np.ndarray, start: np.ndarray) -> int:
+    """Continuation steps from the start to a finite goal; refuses a goal out of reach.
+
+    Raises:
+        UnreachablePoseError: the prescribed rotation-vector components have a norm above pi (a
+            rotation vector ``log3`` never does), or the goal needs more than
+            :data:`IK_MAX_STEPS` steps (given: how far the farthest component is).
+    """
+    rot = [k for k, i in enumerate(idx) if i in _ROTATION]
+    norm = math.hypot(*goal[rot].tolist()) if rot else 0.0
+    if norm > math.pi:
+        names = ", ".join(task[k] for k in rot)
+        why = f"the rotation-vector components ({names}) have norm {norm:.6g} rad > pi"
+        raise _out_of_reach(task, goal, start, why)
+    with np.errstate(over="ignore", invalid="ignore"):
+        steps = np.abs((goal - start) / _IK_STEP[idx])
+    worst = int(np.argmax(steps))
+    if not steps[worst] <= IK_MAX_STEPS:
+        unit = "rad" if idx[worst] in _ROTATION else "m"
+        far = abs(float(goal[worst]) - float(start[worst]))
+        cap = IK_MAX_STEPS * float(_IK_STEP[idx[worst]])
+        why = (
+            f"{task[worst]} is {far:.6g} {unit} from the start pose, more than the "
+            f"{cap:g} {unit} ({IK_MAX_STEPS} continuation steps) that a solve may travel"
+        )
+        raise _out_of_reach(task, goal, start, why)
+    return max(1, math.ceil(float(steps[worst])))
 
 
 def _task_residual(ws: Workspace, idx, goal, q) -> tuple[np.ndarray, float]:
@@ -683,7 +729,7 @@ def solve_inverse_kinematics(
     ``z`` [m], ``rx``, ``ry`` [rad], see the module doc); the other (parasitic) components follow
     from the mechanism and are returned in ``oMplatform``. Closure and task equations are solved
     together by damped Newton on all coordinates, from ``q_guess`` or from home with the target
-    approached in steps.
+    approached in steps (5 mm / 10 mrad each, at most :data:`IK_MAX_STEPS`).
 
     Args:
         clm: the model.
@@ -697,20 +743,23 @@ def solve_inverse_kinematics(
         Actuators, configuration and pose.
 
     Raises:
-        InvalidValueError: bad task or target shape.
-        UnreachablePoseError: no assembled configuration reaches the target (residual given).
+        InvalidValueError: bad task or target shape, or a target that is not finite.
+        UnreachablePoseError: no assembled configuration reaches the target (residual given);
+            raised before any iteration for a target farther than :data:`IK_MAX_STEPS`
+            continuation steps (50 m / 100 rad) from the start, or with prescribed rotation
+            components of norm above pi [rad].
         ActuatorLimitError: the solution needs an actuator outside its limits.
     """
     task = default_task(clm) if task is None else tuple(task)
     idx = _task_indices(task, len(clm.actuated_joints))
     goal = np.asarray(target, dtype=float).reshape(-1)
-    if goal.shape != (len(idx),) or not _all_finite(goal):
+    if goal.shape != (len(idx),) or not np.isfinite(goal).all():  # no overflow in a dot product
         raise InvalidValueError("target", goal.tolist(), f"{len(idx)} finite values for {task}")
     q = clm.q_home.copy() if q_guess is None else _configuration(clm, q_guess).copy()
     ws = workspace(clm)
     pin.framesForwardKinematics(ws.model, ws.data, q)
     start = pose_components(ws.measured)[idx]
-    n_steps = max(1, math.ceil(_inf_norm((goal - start) / _IK_STEP[idx])))
+    n_steps = _continuation_steps(task, idx, goal, start)
     iterations = 0
     err = np.inf
     for k in range(1, n_steps + 1):

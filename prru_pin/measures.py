@@ -38,6 +38,13 @@ from numpy.typing import ArrayLike
 from .conventions import POINT_LABELS, TWIST_LABELS
 from .exceptions import InvalidValueError, MeasurementError, UnknownNameError
 
+#: Readings that spread this many times more than the predictions are in other units (mm: 1000).
+_SCALE_HINT = 30.0
+#: Predicted points closer together than this [m] (mean distance to their centre) cannot tell.
+_MIN_SPREAD = 1e-3
+#: A quaternion order that fits the predicted relative rotations this many times better than the
+#: declared one is the file's order.
+_ORDER_HINT = 10.0
 #: Default measurement noise of a laser tracker: 10 um per axis [m], 20 urad per axis [rad].
 NOISE_POSITION = 10e-6
 NOISE_ORIENTATION = 20e-6
@@ -139,6 +146,31 @@ class MeasurementKind(ABC):
 
     def measured_frame(self, measured: np.ndarray) -> pin.SE3 | None:
         """The measured frame of a reading when it fixes one (a pose), else None."""
+        return None
+
+    def diagnose(self, oMplatform: Sequence[pin.SE3], measured: np.ndarray) -> str | None:
+        """What makes readings unfit for a model's predictions, when it is plain (None: nothing).
+
+        Frame-free checks, before any registration: the distances between the measured points
+        against the predicted ones (a file in millimetres reads 1000 times farther apart).
+
+        Args:
+            oMplatform: m predicted measured frames in ``base``.
+            measured: (m, width) the readings.
+        """
+        points = [self.measured_point(v) for v in measured]
+        if len(points) < 2 or points[0] is None:
+            return None
+        pred = np.array([self.point(P) for P in oMplatform])
+        meas = np.array(points)
+        d_pred = np.linalg.norm(pred - pred.mean(axis=0), axis=1).mean()
+        d_meas = np.linalg.norm(meas - meas.mean(axis=0), axis=1).mean()
+        # poses that barely move the point (a repeated pose) say nothing about units
+        if d_pred > _MIN_SPREAD and d_meas > _SCALE_HINT * d_pred:
+            return (
+                f"the measured points spread {d_meas / d_pred:.0f} times more than the model "
+                'predicts: the positions look like millimetres; pass units="mm" (--units mm)'
+            )
         return None
 
     def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
@@ -301,6 +333,34 @@ class PoseMeasurement(MeasurementKind):
 
     def measured_frame(self, measured: np.ndarray) -> pin.SE3:
         return pin.XYZQUATToSE3(measured)
+
+    def diagnose(self, oMplatform: Sequence[pin.SE3], measured: np.ndarray) -> str | None:
+        # the rotation from one pose to another, in the first pose's own axes, is the same
+        # whatever the device frame: compare the measured ones with the predicted ones, with the
+        # quaternion read scalar-last (as declared) and scalar-first (angles alone cannot tell:
+        # a permutation of a quaternion's components keeps every relative angle)
+        plain = super().diagnose(oMplatform, measured)
+        if plain is not None or len(measured) < 3:
+            return plain
+        pred = [P.rotation for P in oMplatform]
+
+        def mismatch(quats: np.ndarray) -> float:
+            R = [pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix() for q in quats]
+            gaps = [
+                np.linalg.norm(pin.log3(R[0].T @ R[k]) - pin.log3(pred[0].T @ pred[k]))
+                for k in range(1, len(R))
+            ]
+            return float(np.median(gaps))
+
+        declared = mismatch(measured[:, 3:7])
+        swapped = mismatch(np.roll(measured[:, 3:7], -1, axis=1))  # read (w, x, y, z)
+        if declared > _ORDER_HINT * max(swapped, 1e-9) and declared > 1e-3:
+            return (
+                "the measured orientations fit the model far better with the quaternion read "
+                f"scalar-first (w, x, y, z) than as declared (x, y, z, w): {swapped:.2g} rad "
+                f"against {declared:.2g} rad (median); write the columns as qx, qy, qz, qw"
+            )
+        return None
 
     def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
         quat = values[3:7]

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import importlib.resources
+import math
 import sysconfig
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -35,6 +36,13 @@ from .exceptions import ActuatorLimitError, InvalidValueError, UnknownNameError,
 
 #: Pinocchio joint models with one coordinate that prru_pin handles, by their shortname prefix.
 _SUPPORTED_JOINTS = {"JointModelR": "revolute", "JointModelP": "prismatic"}
+#: A movable joint's ``<axis xyz>`` shorter than this is zero to rounding: Pinocchio normalises the
+#: axis, and a zero one becomes NaN (and one below ~1e-154 too: its squared norm underflows).
+_MIN_AXIS_NORM = 1e-12
+#: Numeric attributes of URDF elements that prru_pin checks before Pinocchio parses them (urdfdom
+#: refuses bad ones only with lines on stderr and a generic error): attribute -> count.
+_VECTOR = 3
+_LIMIT_ATTRIBUTES = ("lower", "upper", "effort", "velocity")
 
 
 def locate_urdf(name: str = "prru.urdf") -> Path:
@@ -245,7 +253,8 @@ def build_model(
             f"{len(closures)} closures give {n_eq} equations for {len(passive)} passive joints; "
             "prru_pin needs a square closure system (non-redundant, fully actuated mechanism)",
         )
-    declared = root.find("measured_frame")
+    _check_actuator_limits(root, actuated, source)
+    declared = _measured_frame_element(root, source)
     frame = measured_frame or (declared.get("link") if declared is not None else "platform")
     if frame not in links:
         raise UrdfError(
@@ -271,7 +280,101 @@ def _parse_root(xml: str, source: str) -> ET.Element:
     if root.tag != "robot":
         raise UrdfError(source, f"root element is <{root.tag}>, expected <robot>")
     _check_tree(root, source)
+    _check_joint_numbers(root, source)
+    _check_link_origins(root, source)
     return root
+
+
+def _numbers(el: ET.Element, attr: str, what: str, source: str, n: int) -> list[float] | None:
+    """The ``n`` finite numbers of an attribute (None when it is absent)."""
+    text = el.get(attr)
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != n:
+        count = "a number" if n == 1 else f"{n} numbers"
+        raise UrdfError(source, f"{what}: {attr}={text!r} is not {count}")
+    if not all(map(math.isfinite, values)):
+        raise UrdfError(source, f"{what}: {attr}={text!r} is not finite (NaN or inf)")
+    return values
+
+
+def _check_joint_numbers(root: ET.Element, source: str) -> None:
+    """Every joint's ``<origin>``, ``<axis>`` and ``<limit>`` numbers are finite; a movable
+    joint's axis has a length (a missing ``<axis>`` is the URDF default 1 0 0)."""
+    for joint in root.findall("joint"):  # direct children: <transmission> has <joint> too
+        what = f"joint {joint.get('name')!r}"
+        origin = joint.find("origin")
+        if origin is not None:
+            for attr in ("xyz", "rpy"):
+                _numbers(origin, attr, f"{what} <origin>", source, _VECTOR)
+        limit = joint.find("limit")
+        if limit is not None:
+            for attr in _LIMIT_ATTRIBUTES:
+                _numbers(limit, attr, f"{what} <limit>", source, 1)
+        axis = joint.find("axis")
+        if axis is None:
+            continue
+        xyz = _numbers(axis, "xyz", f"{what} <axis>", source, _VECTOR)
+        if joint.get("type") == "fixed":
+            continue
+        if xyz is None:
+            raise UrdfError(
+                source,
+                f"{what} <axis> has no xyz attribute (Pinocchio reads a zero axis); give xyz, "
+                "or leave <axis> out for the URDF default 1 0 0",
+            )
+        if math.hypot(*xyz) < _MIN_AXIS_NORM:
+            raise UrdfError(
+                source,
+                f"{what} <axis> xyz={axis.get('xyz')!r} has zero length (norm "
+                f"{math.hypot(*xyz):.3g} < {_MIN_AXIS_NORM:g}); a movable joint needs a direction",
+            )
+
+
+def _check_link_origins(root: ET.Element, source: str) -> None:
+    """The ``<origin>`` numbers of every link's inertial, visual and collision are finite."""
+    for link in root.findall("link"):
+        for child in link:
+            origin = child.find("origin")
+            if origin is not None:
+                what = f"link {link.get('name')!r} <{child.tag}> <origin>"
+                for attr in ("xyz", "rpy"):
+                    _numbers(origin, attr, what, source, _VECTOR)
+
+
+def _check_actuator_limits(root: ET.Element, actuated: list[str], source: str) -> None:
+    """An actuated joint's ``<limit>`` has lower <= upper."""
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for name in actuated:
+        limit = joints[name].find("limit") if name in joints else None
+        if limit is None:
+            continue
+        lower = _numbers(limit, "lower", "", source, 1)
+        upper = _numbers(limit, "upper", "", source, 1)
+        if lower is not None and upper is not None and lower[0] > upper[0]:
+            raise UrdfError(
+                source,
+                f"actuated joint {name!r} <limit>: lower={limit.get('lower')!r} is above "
+                f"upper={limit.get('upper')!r}",
+            )
+
+
+def _measured_frame_element(root: ET.Element, source: str) -> ET.Element | None:
+    """The one ``<measured_frame>`` declaration (None when there is none)."""
+    declared = root.findall("measured_frame")
+    if len(declared) > 1:
+        raise UrdfError(source, f"{len(declared)} <measured_frame> elements; at most one")
+    if declared and declared[0].get("link") is None:
+        raise UrdfError(
+            source,
+            f"<measured_frame> has no link attribute (attributes: {declared[0].attrib}); "
+            'write <measured_frame link="LINK"/>',
+        )
+    return declared[0] if declared else None
 
 
 def _build_tree(xml: str, root: ET.Element, source: str) -> pin.Model:
@@ -331,9 +434,29 @@ def _closures(root: ET.Element, model: pin.Model, links: set[str], source: str) 
                     f"links: {', '.join(sorted(links))}",
                 )
             ids.append(int(model.getFrameId(frame, pin.FrameType.BODY)))
+        _check_closure_frames(el, model, ids, source)
         cls = closure_class(ctype)
         closures.append(cls(str(name), str(el.get("frame_a")), str(el.get("frame_b")), *ids))
     return closures
+
+
+def _check_closure_frames(el: ET.Element, model: pin.Model, ids: list[int], source: str) -> None:
+    """A closure joins two frames on different rigid bodies (else it can never be violated)."""
+    name, frame_a, frame_b = el.get("name"), el.get("frame_a"), el.get("frame_b")
+    if frame_a == frame_b:
+        raise UrdfError(
+            source,
+            f"loop_closure {name!r}: frame_a and frame_b are both {frame_a!r}; a frame closed to "
+            "itself is no closure",
+        )
+    joint_a, joint_b = (model.frames[i].parentJoint for i in ids)
+    if joint_a == joint_b:
+        raise UrdfError(
+            source,
+            f"loop_closure {name!r}: frame_a {frame_a!r} and frame_b {frame_b!r} are on the same "
+            f"rigid body (both move with Pinocchio joint {model.names[joint_a]!r}); the closure "
+            "can never be violated, so it is no closure",
+        )
 
 
 def _check_tree(root: ET.Element, source: str) -> None:

@@ -83,14 +83,18 @@ LAYERS: dict[str, float] = {
     # the calibration subpackage: registration < simulate, identify < validate, compensate, poses
     # < report < calibration/__init__
     "calibration.registration": 7.0,
+    "calibration.prior": 7.05,
+    "calibration.diagnostics": 7.05,
     "calibration.simulate": 7.1,
     "calibration.identify": 7.1,
     "calibration.validate": 7.2,
+    "calibration.accuracy": 7.2,
     "calibration.compensate": 7.2,
     "calibration.poses": 7.2,
     "calibration.report": 7.3,
     "calibration": 7.4,
     "io": 8,
+    "outputs": 8,  # all-or-nothing writing of a run's outputs (beside io, which it does not import)
     "cli": 9,
     "demo": 9,
     "zoo": 9,

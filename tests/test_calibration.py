@@ -444,18 +444,24 @@ def test_calibrate_device_frame_anywhere(placed, name):
     assert held.mean_orientation == pytest.approx(ref.mean_orientation, rel=0.3)
 
 
-def test_calibrate_is_equivariant_under_a_change_of_device_frame(clm, placed):
+@pytest.mark.parametrize("prior", [None, cal.DEFAULT_PRIOR], ids=["ml", "map"])
+def test_calibrate_is_equivariant_under_a_change_of_device_frame(clm, placed, prior):
     """The same data expressed in a frame 10 m / 170 deg away gives the same calibration: the
-    unknowns are right perturbations of the registration, so only the registration moves."""
-    sim, res = placed("identity")
+    unknowns are right perturbations of the registration, so only the registration moves (the
+    prior is on the placements, which no device frame changes)."""
+    sim, _ = placed("identity")
     T = PLACEMENTS["10m-170deg-oblique"]
     m = sim.measurements.subset(TRAIN)
     moved = np.array([pin.SE3ToXYZQUAT(T * pin.XYZQUATToSE3(v)) for v in m.values])
-    res_T = cal.calibrate(clm, Measurements(m.actuators, moved))
-    # rounding of 10 m coordinates (~2e-15 m in data of 1e-5 noise) through the same LM path:
-    # measured 4e-12 on unknowns up to 0.05
+    res = cal.calibrate(clm, m, prior=prior)
+    res_T = cal.calibrate(clm, Measurements(m.actuators, moved), prior=prior)
+    # rounding of 10 m coordinates (~2e-15 m in data of 1e-5 noise): the maximum-likelihood fit
+    # takes the same LM path (measured 5e-13 on unknowns up to 0.05, the same evaluations); the
+    # MAP fit stops by MINPACK's ftol, which the rounding can reach one iteration apart
+    # (measured 6e-10, 5 and 6 evaluations): both are the same point to 1e-9
     np.testing.assert_allclose(res_T.x, res.x, rtol=0, atol=1e-9)
-    assert res_T.fit.nfev == res.fit.nfev
+    if prior is None:
+        assert res_T.fit.nfev == res.fit.nfev
     d = pin.log6(res_T.device_M_base.actInv(T * res.device_M_base)).vector
     assert np.abs(d).max() <= 1e-9, d
 
@@ -496,7 +502,9 @@ def test_calibrate_noise_free_is_exact(clm, measure, reflector):
         noise_position=0.0,
         noise_orientation=0.0,
     )
-    res = cal.calibrate(clm, sim.measurements.subset(TRAIN), reflector=reflector)
+    # prior=None: completeness is a property of the maximum-likelihood fit (a prior pulls the
+    # weak directions towards nominal, by design)
+    res = cal.calibrate(clm, sim.measurements.subset(TRAIN), reflector=reflector, prior=None)
     held = _held_out(res, sim, reflector=reflector)
     # measured max 4.6e-13 m, 2.0e-12 rad (pose), 8.2e-13 m (position); closure tolerance 1e-12
     assert held.position.max() <= 1e-8, held.summary()
@@ -545,10 +553,19 @@ def test_calibrate_degenerate_pose_data(clm, one_pose_30_times, registration):
         match=rf"identify only 6 of 60 parameter directions; unseen directions: "
         rf"[+-]\d\.\d\d {name}",
     ) as info:
-        cal.calibrate(clm, sim.measurements, device_M_base=dMb)
+        cal.calibrate(clm, sim.measurements, device_M_base=dMb, prior=None)
     # one pose has 6 rows: 6 directions seen, 54 named as unseen
     assert (info.value.rank, info.value.required) == (6, 60)
     assert len(info.value.directions) == 54
+
+
+def test_degenerate_pose_data_with_a_prior_calibrate_what_they_see(clm, one_pose_30_times):
+    """With the default prior the same data are not refused: the device frame is determined (one
+    pose fixes it) and every placement direction is weak, held at the prior and reported."""
+    res = cal.calibrate(clm, one_pose_30_times.measurements)
+    assert res.map_fit and len(res.weak) == 54
+    assert all(w.relative_std > 0.99 for w in res.weak)  # the data say nothing about them
+    assert np.abs(res.params).max() <= 3e-3  # held near the 1 mm / 1 mrad prior
 
 
 def test_degenerate_position_data_cannot_be_registered(clm):

@@ -531,7 +531,7 @@ BAD_INPUT = {
     "fk-outside-limits": (lambda t: ["fk", "0.5", "0", "0"], "outside its limits"),
     "fk-too-few-actuators": (lambda t: ["fk", "0", "0"], "expected 3 finite values"),
     "fk-too-many-actuators": (lambda t: ["fk", "0", "0", "0", "0"], "expected 3 finite values"),
-    "fk-nan": (lambda t: ["fk", "nan", "0", "0"], "expected 3 finite values"),
+    "fk-nan": (lambda t: ["fk", "nan", "0", "0"], "'nan' is invalid; expected a finite number"),
     "ik-unreachable": (lambda t: ["ik", "0.4", "2.0", "0"], "unreachable"),
     "csv-missing-column": (
         lambda t: ["validate", _csv(t, "q1,q2,q3,x,y", "0.01,0.02,-0.01,1.5,-1.2")],
@@ -582,9 +582,8 @@ def test_bad_input_is_one_line_exit_2(capsys, tmp_path, build, match):
 
 
 def test_argparse_rejects_non_number(capsys):
-    with pytest.raises(SystemExit, match="2"):
-        main(["fk", "0", "abc", "0"])
-    assert "invalid float value: 'abc'" in capsys.readouterr().err
+    rc, out, err = run(capsys, "fk", "0", "abc", "0")
+    assert_one_line_error(rc, out, err, "argument Q: invalid float value: 'abc'")
 
 
 SUBPROCESS_BAD = {

@@ -9,6 +9,8 @@ height predictions, then the CSV path and what the CLI does with a height file.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -70,14 +72,14 @@ def test_simulated_readings_are_heights(sim):
     assert 5e-6 < float(np.std(noise)) < 20e-6
 
 
-def test_minimal_unknowns_are_refused(clm, train):
+def test_minimal_unknowns_are_refused_without_a_prior(clm, train):
     """The analytic minimal set assumes a 3-D point: one height per pose cannot identify it."""
     n_minimal = cal.calibration_parameters(build_error_model(clm, train.kind)).n
     with pytest.raises(
         pp.IdentifiabilityError,
         match=rf"^the poses identify only \d+ of {n_minimal} parameter directions; unseen",
     ) as exc:
-        cal.calibrate(clm, train)
+        cal.calibrate(clm, train, prior=None)
     assert exc.value.rank < exc.value.required == n_minimal
     assert len(exc.value.directions) == n_minimal - exc.value.rank
 
@@ -132,17 +134,22 @@ def test_csv_round_trip(clm, train, height_csv):
     np.testing.assert_array_equal(back.kind.reflector, np.zeros(3))
 
 
-def test_cli_calibrate_refuses_a_height_file(clm, height_csv, tmp_path, capsys):
-    """The CLI has no ``--unknowns``: it calibrates the minimal set and stops with exit code 2 and
-    the IdentifiabilityError of :func:`prru_pin.calibration.calibrate` on the same file."""
-    with pytest.raises(pp.IdentifiabilityError) as exc:
-        cal.calibrate(clm, read_measurements(height_csv, clm))
+def test_cli_calibrates_a_height_file(clm, height_csv, tmp_path, capsys):
+    """The CLI calibrates the minimal set with the default prior; the file has no reflector, so
+    the probed point (13 cm from the frame origin) is found from the data."""
     out, report = tmp_path / "X.urdf", tmp_path / "R.json"
-    capsys.readouterr()
     code = main(["calibrate", str(height_csv), "--out", str(out), "--report", str(report)])
     captured = capsys.readouterr()
-    assert code == 2
-    assert captured.err == f"prru-pin: error: {exc.value}\n"
-    assert captured.err.startswith("prru-pin: error: the poses identify only ")
-    assert captured.out == ""
-    assert not out.exists() and not report.exists()
+    assert code == 0, captured.err
+    assert out.is_file() and report.is_file()
+    payload = json.loads(report.read_text())
+    assert payload["measure"] == "height" and payload["training_errors"]["mean_position"] < 2e-5
+
+
+def test_minimal_set_with_the_prior_calibrates_heights(clm, train, held_out):
+    """The default calibration (minimal set, MAP with the 1 mm / 1 mrad prior) reaches the
+    gauge's noise on held-out poses as the column selection does (measured 2.9 um)."""
+    res = cal.calibrate(clm, train)
+    assert res.map_fit and len(res.weak) > 0
+    err = cal.pose_errors(res.model, held_out, res.device_M_base).summary()
+    assert err.mean_position < 1e-5, err

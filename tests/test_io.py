@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
+import tracemalloc
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -13,8 +15,9 @@ import pytest
 import yourdfpy
 
 import prru_pin as pp
-from prru_pin.exceptions import OutputExistsError
+from prru_pin.exceptions import OutputExistsError, UnknownNameError
 from prru_pin.io import (
+    DEFAULT_MAX_BYTES,
     read_measurements,
     urdf_string,
     write_measurements,
@@ -508,3 +511,396 @@ def test_urdf_export_of_offset_parents_and_missing_origins(tmp_path, rng):
     robot.update_cfg({"j1": q[0], "j2": q[1]})
     oMtip = data.oMf[model.getFrameId("tip", pin.FrameType.BODY)]
     assert np.max(np.abs(robot.get_transform("tip", "base") - oMtip.homogeneous)) <= TREE_FK_TOL
+
+
+# ---------------------------------------------------------------------------------------------
+# Measurement CSV: actuators by URDF name, held joints, units, size limits
+# ---------------------------------------------------------------------------------------------
+
+JOINTS = ("limb1_p", "limb2_p", "limb3_p")  # the shipped 3-PRRU's actuated joints, in order
+# The longest line read_measurements accepts [characters, terminator not counted] (io._MAX_LINE).
+MAX_LINE = 1 << 20
+
+
+def _csv_text(header: list[str], rows: np.ndarray | list[list[object]]) -> str:
+    cells = [[repr(float(v)) if not isinstance(v, str) else v for v in row] for row in rows]
+    return "\n".join(",".join(r) for r in [header, *cells]) + "\n"
+
+
+def test_default_max_bytes_is_512_mib():
+    assert DEFAULT_MAX_BYTES == 512 * 2**20
+
+
+@pytest.mark.parametrize(
+    "order", [(0, 1, 2), (2, 0, 1), (1, 2, 0)], ids=["in-order", "shuffled", "shuffled-2"]
+)
+@pytest.mark.parametrize("measure", MEASURES, ids=MEASURES)
+def test_csv_actuators_by_joint_name_match_numbered(clm, tmp_path, rng, measure, order):
+    assert clm.actuated_joints == JOINTS
+    meas = _random_measurements(clm, rng, 8, measure)
+    numbered = read_measurements(write_measurements(tmp_path / "q.csv", meas), clm)
+    # URDF names in another order, a passive joint's column, a timestamp and a label: ignored
+    header = ["stamp", *(JOINTS[j] for j in order), "limb1_r1", *meas.kind.columns, "label"]
+    rows = [
+        [str(k), *(a[j] for j in order), 0.7, *v, f"p{k}"]
+        for k, (a, v) in enumerate(zip(meas.actuators, meas.values, strict=True))
+    ]
+    path = tmp_path / "named.csv"
+    path.write_text(_csv_text(header, rows))
+    named = read_measurements(path, clm)
+    assert named.kind.name == measure and named.held == () and numbered.held == ()
+    np.testing.assert_array_equal(named.actuators, numbered.actuators)
+    np.testing.assert_array_equal(named.actuators, meas.actuators)
+    np.testing.assert_array_equal(named.values, numbered.values)
+
+
+@pytest.mark.parametrize(
+    ("hold", "value"), [({"limb2_p": 0.042}, 0.042), (None, 0.0)], ids=["given", "default-0"]
+)
+def test_csv_unlisted_joint_is_held(clm, tmp_path, rng, hold, value):
+    meas = _random_measurements(clm, rng, 5, "pose")
+    header = ["limb3_p", "limb1_p", "limb2_r1", *meas.kind.columns]  # limb2_p not listed
+    rows = [[a[2], a[0], 0.1, *v] for a, v in zip(meas.actuators, meas.values, strict=True)]
+    path = tmp_path / "held.csv"
+    path.write_text(_csv_text(header, rows))
+    got = read_measurements(path, clm, hold=hold)
+    assert got.held == (("limb2_p", value),)
+    np.testing.assert_array_equal(got.actuators[:, 1], np.full(5, value))
+    np.testing.assert_array_equal(got.actuators[:, [0, 2]], meas.actuators[:, [0, 2]])
+    np.testing.assert_array_equal(got.values, meas.values)
+    assert got.subset([3, 1]).held == got.held
+
+
+def test_csv_two_joints_held_in_actuated_order(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("x,y,z,limb2_p\n0.1,0.2,0.3,0.01\n0.1,0.2,0.4,0.02\n")
+    got = read_measurements(path, clm, hold={"limb3_p": -0.05, "limb1_p": 0.03})
+    assert got.held == (("limb1_p", 0.03), ("limb3_p", -0.05))
+    np.testing.assert_array_equal(got.actuators, [[0.03, 0.01, -0.05], [0.03, 0.02, -0.05]])
+
+
+MM_HINT = r'the file looks like millimetres: pass units="mm" \(--units mm\)'
+NAMED_HEAD = "limb1_p,limb2_p,limb3_p,x,y,z\n"
+BAD_NAMED_FILES = {
+    "mixed-styles": (
+        "q1,limb2_p,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n",
+        {},
+        r"the header mixes numbered actuator columns \(q1, q3\) and URDF names of actuated "
+        r"joints \(limb2_p\); name every actuator one way: q1..q3 \(in the order limb1_p, "
+        r"limb2_p, limb3_p\) or the joint names",
+    ),
+    "no-actuator-column": (
+        "limb1_r1,x,y,z\n0,0.1,0.2,0.3\n",
+        {},
+        r"missing column\(s\) q1, q2, q3; the header has \['limb1_r1', 'x', 'y', 'z'\]; "
+        r"required: q1, q2, q3 \(actuators limb1_p, limb2_p, limb3_p \[m or rad\]; the "
+        r"actuated joints may also be named by their URDF names limb1_p, limb2_p, limb3_p, in "
+        r"any order, the unlisted ones then held\) and the columns of one measurement kind",
+    ),
+    "named-missing-kind": (
+        "limb1_p,limb2_p,x,y\n0,0,0.1,0.2\n",
+        {},
+        r"missing column\(s\) z; the header has \['limb1_p', 'limb2_p', 'x', 'y'\]",
+    ),
+    "hold-listed-joint": (
+        "limb1_p,limb3_p,x,y,z\n0,0,0.1,0.2,0.3\n",
+        {"hold": {"limb3_p": 0.01}},
+        r"hold gives limb3_p, which the file lists \(column 2, 1-based\): a joint is either "
+        r"read from the file or held; hold only the actuated joints the file does not list "
+        r"\(limb2_p\)",
+    ),
+    "hold-with-all-listed": (
+        NAMED_HEAD + "0,0,0,0.1,0.2,0.3\n",
+        {"hold": {"limb1_p": 0.01}},
+        r"hold gives limb1_p, which the file lists \(column 1, 1-based\).*does not list "
+        r"\(none: it lists them all\)",
+    ),
+    "hold-with-numbered": (
+        HEAD + ROW,
+        {"hold": {"limb2_p": 0.0}},
+        r"hold gives limb2_p, but the file numbers its actuators q1..q3, which must all be "
+        r"present; hold applies to files that name the actuated joints by their URDF names",
+    ),
+    "numbered-missing-one": (
+        "q1,q3,x,y,z\n0,0,0.1,0.2,0.3\n",
+        {"hold": {"limb2_p": 0.0}},
+        r"hold gives limb2_p, but the file numbers its actuators",
+    ),
+    "named-outside-limits": (
+        NAMED_HEAD + "0,250.0,0,0.1,0.2,0.3\n",
+        {},
+        # 250 mm is outside the limits too: no millimetre hint
+        r"data row 1 \(1-based, header not counted; file line 2\), column 'limb2_p' \(actuator "
+        r"limb2_p\): 250.0 is outside its limits \[-0.1, 0.1\]$",
+    ),
+    "actuator-in-mm": (
+        NAMED_HEAD + "0,0,0,0.1,0.2,0.3\n20.0,-35.5,12.0,100.0,200.0,300.0\n",
+        {},
+        r"data row 2 \(1-based, header not counted; file line 3\), column 'limb1_p' \(actuator "
+        r"limb1_p\): 20.0 is outside its limits \[-0.1, 0.1\]; " + MM_HINT + "$",
+    ),
+    "numbered-actuator-in-mm": (
+        HEAD + ROW + "0,50,0,0.1,0.2,0.3,0,0,0,1\n",
+        {},
+        r"data row 2 .*column 'q2' \(actuator limb2_p\): 50.0 is outside its limits "
+        r"\[-0.1, 0.1\]; " + MM_HINT,
+    ),
+    "length-beyond-100-m": (
+        "q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n0.01,0,0,150.0,-250.0,393.0\n",
+        {},
+        r"data row 2 \(1-based, header not counted; file line 3\), column 'x': 150.0 m is not a "
+        r"plausible measured length \(more than 100.0 m from the device\); " + MM_HINT + "$",
+    ),
+    "negative-length-beyond-100-m": (
+        HEAD + "0,0,0,0.1,-100.5,0.3,0,0,0,1\n",
+        {},
+        r"data row 1 .*column 'y': -100.5 m is not a plausible measured length",
+    ),
+    "length-beyond-100-m-even-in-mm": (
+        "q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,2.5e6\n",
+        {},
+        r"column 'z': 2500000.0 m is not a plausible measured length \(more than 100.0 m from the "
+        r"device\); check the file's units$",
+    ),
+    "height-beyond-100-m": (
+        "q1,q2,q3,z\n0,0,0,393.0\n",
+        {},
+        r"column 'z': 393.0 m is not a plausible measured length .*" + MM_HINT,
+    ),
+    "mm-actuator-outside-limits": (
+        NAMED_HEAD + "0,150.0,0,100.0,200.0,300.0\n",
+        {"units": "mm"},
+        r"column 'limb2_p' \(actuator limb2_p\): 0.15 \(the file's 150.0 mm\) is outside its "
+        r"limits \[-0.1, 0.1\]$",
+    ),
+    "mm-length-beyond-100-m": (
+        NAMED_HEAD + "0,0,0,100.0,200.0,300000.0\n",
+        {"units": "mm"},
+        r"column 'z': 300.0 m is not a plausible measured length \(more than 100.0 m from the "
+        r"device\) even read as millimetres \(the file's 300000.0\); check its units$",
+    ),
+    "mm-duplicate-rows": (
+        NAMED_HEAD + "1,2,3,100,200,300\n1.0,2.0,3.0,100.0,200.0,300.0\n",
+        {"units": "mm"},
+        r"data rows 1 and 2 .*identical in every used column \(limb1_p, limb2_p, limb3_p, x, y, "
+        r"z\)",
+    ),
+    "too-large-by-size": (
+        HEAD + ROW,
+        {"max_bytes": len(HEAD + ROW) - 1},
+        rf"the file has {len(HEAD + ROW)} bytes, more than the limit max_bytes="
+        rf"{len(HEAD + ROW) - 1} bytes; pass a larger max_bytes to read it",
+    ),
+    "long-header-line": (
+        "q1,q2,q3,x,y,z" + "," * (MAX_LINE - 13) + "\n0,0,0,0.1,0.2,0.3\n",
+        {},
+        r"file line 1 is longer than 1048576 characters \(the longest line accepted; a "
+        r"measurement row has a few hundred\): not a line-oriented CSV file, or its newlines "
+        r"are lost",
+    ),
+    "long-data-line": (
+        "q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n\n" + "1" * (MAX_LINE + 1) + "\r\n",
+        {},
+        r"file line 4 is longer than 1048576 characters",
+    ),
+}
+
+
+@pytest.mark.parametrize(
+    ("text", "kwargs", "match"), BAD_NAMED_FILES.values(), ids=BAD_NAMED_FILES.keys()
+)
+def test_bad_measurement_file_names_units_limits(clm, tmp_path, text, kwargs, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(text, newline="")
+    before = (path.read_bytes(), path.stat().st_mtime_ns)
+    with pytest.raises(pp.MeasurementError, match=match) as err:
+        read_measurements(path, clm, **kwargs)
+    assert err.value.source == str(path)
+    assert str(path) in str(err.value)
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before
+
+
+BAD_OPTIONS = {
+    "units-cm": (
+        {"units": "cm"},
+        pp.InvalidValueError,
+        r"units = 'cm' is invalid; expected one of 'm', 'mm' \(the unit of the lengths\)",
+    ),
+    "units-none": ({"units": None}, pp.InvalidValueError, r"units = None is invalid"),
+    "max-bytes-0": (
+        {"max_bytes": 0},
+        pp.InvalidValueError,
+        r"max_bytes = 0 is invalid; expected an integer >= 1 \[bytes\]",
+    ),
+    "max-bytes-float": ({"max_bytes": 1e6}, pp.InvalidValueError, r"max_bytes = 1000000.0"),
+    "max-bytes-bool": ({"max_bytes": True}, pp.InvalidValueError, r"max_bytes = True"),
+    "hold-not-a-mapping": (
+        {"hold": [("limb2_p", 0.0)]},
+        pp.InvalidValueError,
+        r"hold = \[\('limb2_p', 0.0\)\] is invalid; expected a mapping actuated joint name -> "
+        r"value \[m or rad\], or None",
+    ),
+    "hold-nan": (
+        {"hold": {"limb2_p": float("nan")}},
+        pp.InvalidValueError,
+        r"hold\['limb2_p'\] = nan is invalid; expected a finite value within the limits of "
+        r"actuated joint limb2_p, \[-0.1, 0.1\] \[m\]",
+    ),
+    "hold-inf": ({"hold": {"limb2_p": float("inf")}}, pp.InvalidValueError, r"= inf is invalid"),
+    "hold-outside-limits": (
+        {"hold": {"limb3_p": 0.15}},
+        pp.InvalidValueError,
+        r"hold\['limb3_p'\] = 0.15 is invalid; expected a finite value within the limits of "
+        r"actuated joint limb3_p, \[-0.1, 0.1\] \[m\]",
+    ),
+    "hold-text": ({"hold": {"limb3_p": "0.01"}}, pp.InvalidValueError, r"= '0.01' is invalid"),
+    "hold-unknown-name": (
+        {"hold": {"limb4_p": 0.0}},
+        UnknownNameError,
+        r"unknown actuated joint 'limb4_p'; valid: limb1_p, limb2_p, limb3_p",
+    ),
+    "hold-passive-joint": (
+        {"hold": {"limb1_r1": 0.0}},
+        UnknownNameError,
+        r"unknown actuated joint 'limb1_r1'; valid: limb1_p, limb2_p, limb3_p",
+    ),
+}
+
+
+@pytest.mark.parametrize(("kwargs", "error", "match"), BAD_OPTIONS.values(), ids=BAD_OPTIONS.keys())
+def test_bad_read_options_units_hold_max_bytes(clm, tmp_path, kwargs, error, match):
+    path = tmp_path / "m.csv"
+    path.write_text("limb1_p,limb3_p,x,y,z\n0,0,0.1,0.2,0.3\n")
+    with pytest.raises(error, match=match):
+        read_measurements(path, clm, **kwargs)
+
+
+@pytest.mark.parametrize("measure", [*MEASURES, "height"], ids=[*MEASURES, "height"])
+def test_csv_in_millimetres_reads_as_metres(clm, tmp_path, rng, measure):
+    meas = _random_measurements(clm, rng, 12, "pose")
+    kind = pp.measurement_kind(measure)
+    values = meas.values[:, [PoseMeasurement.columns.index(c) for c in kind.columns]]
+    lengths = np.array([u == "m" for u in kind.column_units])
+    header = ["q1", "q2", "q3", *kind.columns]
+    path_m, path_mm = tmp_path / "m.csv", tmp_path / "mm.csv"
+    path_m.write_text(_csv_text(header, np.hstack([meas.actuators, values])))
+    mm_values = np.where(lengths, values * 1e3, values)
+    path_mm.write_text(_csv_text(header, np.hstack([meas.actuators * 1e3, mm_values])))
+    in_m, in_mm = read_measurements(path_m, clm), read_measurements(path_mm, clm, units="mm")
+    assert in_mm.kind == in_m.kind and in_m.kind.name == measure
+    np.testing.assert_allclose(in_mm.actuators, in_m.actuators, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(in_mm.values, in_m.values, rtol=1e-12, atol=0)
+    # unitless columns (the quaternion) are not scaled: bit for bit
+    np.testing.assert_array_equal(in_mm.values[:, ~lengths], in_m.values[:, ~lengths])
+    # the file in mm read as metres is refused with the hint, at its first row
+    with pytest.raises(pp.MeasurementError, match=r"data row 1 .*" + MM_HINT):
+        read_measurements(path_mm, clm)
+
+
+ARM_LIMITED = ARM_URDF.replace('lower="-0.1" upper="0.1"', 'lower="0.05" upper="0.1"')
+
+
+def test_csv_in_millimetres_keeps_revolute_actuators_in_rad(tmp_path):
+    arm = pp.load_model_from_string(ARM_LIMITED)
+    assert [arm.joint_kind(j) for j in arm.actuated_joints] == ["revolute", "prismatic"]
+    path = tmp_path / "arm.csv"
+    path.write_text("j2,j1,x,y,z\n75.0,0.5,100.0,-20.0,300.0\n")
+    got = read_measurements(path, arm, units="mm")
+    np.testing.assert_allclose(got.actuators, [[0.5, 0.075]], rtol=1e-15)
+    np.testing.assert_allclose(got.values, [[0.1, -0.02, 0.3]], rtol=1e-15)
+    # a revolute actuator gets no millimetre hint: units="mm" would not scale it
+    path.write_text("j1,j2,x,y,z\n5.0,0.07,0.1,0.2,0.3\n")
+    with pytest.raises(
+        pp.MeasurementError,
+        match=r"column 'j1' \(actuator j1\): 5.0 is outside its limits "
+        r"\[-1.0, 1.0\]$",
+    ):
+        read_measurements(path, arm)
+
+
+def test_csv_held_by_default_outside_limits(tmp_path):
+    arm = pp.load_model_from_string(ARM_LIMITED)
+    path = tmp_path / "arm.csv"
+    path.write_text("j1,x,y,z\n0.5,0.1,0.2,0.3\n")
+    with pytest.raises(
+        pp.MeasurementError,
+        match=r"actuated joint j2 is not in the file, so it is held, at 0.0 by default, which is "
+        r"outside its limits \[0.05, 0.1\]; give its value with hold=\{'j2': value\}",
+    ):
+        read_measurements(path, arm)
+    got = read_measurements(path, arm, hold={"j2": 0.06})
+    assert got.held == (("j2", 0.06),)
+    np.testing.assert_array_equal(got.actuators, [[0.5, 0.06]])
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
+def test_csv_byte_order_mark_and_line_endings(clm, tmp_path, newline):
+    path = tmp_path / "m.csv"
+    lines = ["limb2_p,limb1_p,limb3_p,x,y,z", "0.02,0.01,0.03,0.1,0.2,0.3", "", "0,0,0,0.1,0.2,0.3"]
+    path.write_bytes(b"\xef\xbb\xbf" + newline.join(lines).encode() + newline.encode())
+    got = read_measurements(path, clm)
+    np.testing.assert_array_equal(got.actuators, [[0.01, 0.02, 0.03], [0.0, 0.0, 0.0]])
+    # the blank line is skipped but counted in file lines
+    path.write_bytes(path.read_bytes() + b"0,0,0,0.1,0.2,0.3" + newline.encode())
+    with pytest.raises(pp.MeasurementError, match=r"data rows 2 and 3 .*file lines 4 and 5"):
+        read_measurements(path, clm)
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n"], ids=["lf", "crlf"])
+def test_csv_line_of_the_longest_length_is_read(clm, tmp_path, newline):
+    # empty header names are ignored columns: pad the data row to exactly MAX_LINE characters
+    head, row = "q1,q2,q3,x,y,z", "0.01,0,0,0.1,0.2,0.3"
+    path = tmp_path / "wide.csv"
+    pad = "," * (MAX_LINE - len(row))
+    path.write_text(newline.join([head + pad, row + pad, ""]), newline="")
+    got = read_measurements(path, clm)
+    np.testing.assert_array_equal(got.actuators, [[0.01, 0.0, 0.0]])
+    path.write_text(newline.join([head + pad + ",", row + pad + ",", ""]), newline="")
+    with pytest.raises(pp.MeasurementError, match=r"file line 2 is longer than 1048576 characters"):
+        read_measurements(path, clm)
+
+
+def test_csv_max_bytes_at_the_size_is_read(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text(HEAD + ROW)
+    size = path.stat().st_size
+    assert read_measurements(path, clm, max_bytes=size).n == 1
+    with pytest.raises(pp.MeasurementError, match=rf"has {size} bytes, more than the limit"):
+        read_measurements(path, clm, max_bytes=size - 1)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="needs Linux's /proc")
+def test_csv_size_counted_while_reading(clm):
+    # /proc files report st_size 0 and hold more: the size check alone would let them through
+    status = Path("/proc/self/status")
+    assert status.stat().st_size == 0
+    with pytest.raises(
+        pp.MeasurementError,
+        match=r"/proc/self/status: the file is larger than the limit max_bytes=100 bytes: \d+ "
+        r"bytes read by file line 1, although it reported 0 bytes \(it grows, or does not report "
+        r"its size\); pass a larger max_bytes to read it",
+    ):
+        read_measurements(status, clm, max_bytes=100)
+
+
+@pytest.mark.parametrize("where", ["header", "data"], ids=["header-line", "data-line"])
+def test_csv_endless_line_refused_fast_in_bounded_memory(clm, tmp_path, where):
+    # 3 MB without a newline (2 GB behaves the same: at most MAX_LINE + 2 characters are read)
+    path = tmp_path / "oneline.csv"
+    body = "0," * 1_500_000
+    path.write_text(body if where == "header" else HEAD + body)
+    line = 1 if where == "header" else 2
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        with pytest.raises(
+            pp.MeasurementError, match=rf"file line {line} is longer than 1048576 characters"
+        ):
+            read_measurements(path, clm)
+        seconds = time.perf_counter() - start
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert seconds < 2.0
+    # one line of MAX_LINE characters (1 MiB as ASCII) plus the decoder's chunks: far below 3 MB
+    assert peak < 2.5 * MAX_LINE, peak

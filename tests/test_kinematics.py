@@ -12,6 +12,7 @@ import dataclasses
 import itertools
 import math
 import re
+import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -21,7 +22,7 @@ import scipy.linalg
 import yourdfpy
 
 import prru_pin as pp
-from prru_pin.kinematics import assemble_home, workspace
+from prru_pin.kinematics import IK_MAX_STEPS, assemble_home, workspace
 from prru_pin.model import build_model
 
 #: Agreement of two double-precision compositions of ~8 rigid transforms [m, rad].
@@ -617,6 +618,38 @@ def test_ik_target_needing_actuators_beyond_limits(clm):
     """z = 2 m is reachable by the unbounded tree only with limb sliders ~1.6 m out: refused."""
     with pytest.raises(pp.ActuatorLimitError, match=r"actuator limb1_p = .* \[-0.1, 0.1\]"):
         pp.solve_inverse_kinematics(clm, [2.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("target", "match"),
+    [
+        ([1e10, 0.0, 0.0], r"z is 1e\+10 m from the start pose, more than the 50 m \(10000 "),
+        ([1e308, 0.0, 0.0], r"z is 1e\+308 m from the start pose"),
+        ([-1e308, 0.0, 0.0], r"z is 1e\+308 m from the start pose"),
+        ([50.5, 0.0, 0.0], r"z is 50.1\d* m from the start pose, more than the 50 m"),
+        (
+            [0.4, 1e308, 0.0],
+            r"the rotation-vector components \(rx, ry\) have norm 1e\+308 rad > pi",
+        ),
+        ([0.4, 3.0, 2.0], r"the rotation-vector components \(rx, ry\) have norm 3.60555 rad"),
+    ],
+    ids=["1e10-m", "1e308-m", "minus-1e308-m", "just-beyond-the-cap", "1e308-rad", "norm-above-pi"],
+)
+def test_ik_target_out_of_reach_is_refused_before_iterating(clm, target, match):
+    """``ik 1e10 0 0`` used to step 5 mm at a time for ever; 1e308 overflowed the step count."""
+    t0 = time.perf_counter()
+    with pytest.raises(pp.UnreachablePoseError, match=r"is out of reach: " + match) as exc:
+        pp.solve_inverse_kinematics(clm, target)
+    assert time.perf_counter() - t0 < 1.0  # refused before any Newton iteration
+    assert exc.value.iterations == 0
+    assert exc.value.residual >= 1.0  # how far the target is (inf-norm of the task distance)
+
+
+def test_ik_cap_leaves_the_workspace_alone(clm):
+    """The cap is 10_000 steps (50 m): every target of the workspace is far inside it."""
+    assert IK_MAX_STEPS == 10_000
+    ik = pp.solve_inverse_kinematics(clm, [0.40, 0.05, -0.03])
+    assert ik.residual <= CLOSURE_TOL
 
 
 @pytest.mark.parametrize(

@@ -536,10 +536,85 @@ BAD_URDFS = [
         lambda t: _replace_once(
             t,
             "</robot>",
-            '<loop_closure name="extra" type="6d" frame_a="limb1_end" frame_b="platform_anchor1"/>'
+            '<loop_closure name="extra" type="6d" frame_a="limb2_end" frame_b="platform_anchor3"/>'
             "</robot>",
         ),
         r"3 closures give 18 equations for 12 passive joints",
+    ),
+    # refused at load, naming the element (they used to load and fail later, or print urdfdom
+    # errors on stderr)
+    (
+        "zero-length-axis",
+        lambda t: _replace_once(t, '<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'),
+        r"joint 'limb1_r1' <axis> xyz='0 0 0' has zero length",
+    ),
+    (
+        "tiny-axis-underflows",
+        lambda t: _replace_once(t, '<axis xyz="0 1 0"/>', '<axis xyz="0 1e-200 0"/>'),
+        r"joint 'limb1_r1' <axis> xyz='0 1e-200 0' has zero length",
+    ),
+    (
+        "axis-without-xyz",
+        lambda t: _replace_once(t, '<axis xyz="0 1 0"/>', "<axis/>"),
+        r"joint 'limb1_r1' <axis> has no xyz attribute",
+    ),
+    (
+        "nan-axis",
+        lambda t: _replace_once(t, '<axis xyz="0 1 0"/>', '<axis xyz="nan 1 0"/>'),
+        r"joint 'limb1_r1' <axis>: xyz='nan 1 0' is not finite",
+    ),
+    (
+        "two-number-axis",
+        lambda t: _replace_once(t, '<axis xyz="0 1 0"/>', '<axis xyz="0 1"/>'),
+        r"joint 'limb1_r1' <axis>: xyz='0 1' is not 3 numbers",
+    ),
+    (
+        "inf-origin",
+        lambda t: _replace_once(t, '<origin rpy="0 0 0" xyz="0 0 0"/>', '<origin rpy="inf 0 0"/>'),
+        r"joint 'limb1_r1' <origin>: rpy='inf 0 0' is not finite",
+    ),
+    (
+        "nan-link-origin",
+        lambda t: _replace_once(
+            t,
+            '<link name="platform"/>',
+            '<link name="platform"><visual><origin xyz="nan 0 0"/>'
+            '<geometry><box size="1 1 1"/></geometry></visual></link>',
+        ),
+        r"link 'platform' <visual> <origin>: xyz='nan 0 0' is not finite",
+    ),
+    (
+        "actuator-limits-inverted",
+        lambda t: _replace_once(t, 'lower="-0.1" upper="0.1"', 'lower="0.1" upper="-0.1"'),
+        r"actuated joint 'limb1_p' <limit>: lower='0.1' is above upper='-0.1'",
+    ),
+    (
+        "nan-limit",
+        lambda t: _replace_once(t, 'lower="-0.1" upper="0.1"', 'lower="nan" upper="0.1"'),
+        r"joint 'limb1_p' <limit>: lower='nan' is not finite",
+    ),
+    (
+        "closure-of-a-frame-to-itself",
+        lambda t: _replace_once(t, 'frame_b="platform_anchor2"', 'frame_b="limb2_end"'),
+        r"loop_closure 'limb2_closure': frame_a and frame_b are both 'limb2_end'",
+    ),
+    (
+        "closure-on-one-rigid-body",
+        lambda t: _replace_once(t, 'frame_b="platform_anchor2"', 'frame_b="limb2_link4"'),
+        r"loop_closure 'limb2_closure': frame_a 'limb2_end' and frame_b 'limb2_link4' are on the "
+        r"same rigid body \(both move with Pinocchio joint 'limb2_r4'\)",
+    ),
+    (
+        "measured-frame-without-link",
+        lambda t: _replace_once(t, "</robot>", '<measured_frame name="platform"/></robot>'),
+        r"<measured_frame> has no link attribute",
+    ),
+    (
+        "two-measured-frames",
+        lambda t: _replace_once(
+            t, "</robot>", '<measured_frame link="platform"/><measured_frame link="base"/></robot>'
+        ),
+        r"2 <measured_frame> elements; at most one",
     ),
     (
         "unknown-measured-frame",

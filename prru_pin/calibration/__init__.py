@@ -10,8 +10,12 @@
 - :mod:`.report`: typed reports with one JSON schema.
 """
 
+from .accuracy import AccuracyPrediction, AccuracySummary, pose_jacobian, predict_accuracy
 from .compensate import CompensationResult, compensate
+from .diagnostics import NoiseCheck, Outlier
 from .identify import (
+    DEFAULT_PRIOR,
+    LOSSES,
     SOLVERS,
     CalibrationParameters,
     CalibrationProblem,
@@ -23,6 +27,7 @@ from .identify import (
     min_poses,
 )
 from .poses import select_poses
+from .prior import IDENTIFIED_FRACTION, Prior, WeakDirection
 from .registration import initial_registration, refine_registration, register_points
 from .report import (
     CalibrationReport,
@@ -43,9 +48,14 @@ from .simulate import (
 from .validate import ErrorSummary, PoseErrors, pose_errors, validate
 
 __all__ = [
+    "DEFAULT_PRIOR",
     "ERROR_ORIENTATION",
     "ERROR_POSITION",
+    "IDENTIFIED_FRACTION",
+    "LOSSES",
     "SOLVERS",
+    "AccuracyPrediction",
+    "AccuracySummary",
     "CalibrationParameters",
     "CalibrationProblem",
     "CalibrationReport",
@@ -53,10 +63,14 @@ __all__ = [
     "CompensationResult",
     "ErrorSummary",
     "Evaluation",
+    "NoiseCheck",
+    "Outlier",
     "ParameterEstimate",
     "PoseErrors",
+    "Prior",
     "Simulation",
     "TruthReport",
+    "WeakDirection",
     "calibrate",
     "calibrate_conventional",
     "calibration_parameters",
@@ -66,7 +80,9 @@ __all__ = [
     "initial_registration",
     "min_poses",
     "pose_errors",
+    "pose_jacobian",
     "pose_payload",
+    "predict_accuracy",
     "random_device_placement",
     "random_errors",
     "refine_registration",

@@ -45,10 +45,14 @@ from ..kinematics import ForwardKinematics, solve_forward_kinematics
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, PoseMeasurement
 from ..model import ClosedLoopModel
 from ..results import FitSummary
+from .diagnostics import NoiseCheck, Outlier, check_noise, outliers, warnings_of
+from .prior import Prior, WeakDirection, check_device, weak_directions
 from .registration import initial_registration
 
 #: Typical magnitude of an unknown (1 mm, 1 mrad): the solvers' ``x_scale``.
 _TYPICAL_ERROR = 1e-3
+#: The default prior of the placement parameters: 1 mm, 1 mrad.
+DEFAULT_PRIOR = Prior()
 
 
 @dataclass(frozen=True)
@@ -251,18 +255,25 @@ class _StatisticalStopError(Exception):
 class _CostTracker:
     """Residual wrapper that remembers the best point and ends a statistically finished fit."""
 
-    def __init__(self, fun: Callable[[np.ndarray], np.ndarray], floor: float):
+    def __init__(
+        self,
+        fun: Callable[[np.ndarray], np.ndarray],
+        x_start: np.ndarray,
+        floor: float,
+        rho: Callable[[np.ndarray], np.ndarray],
+    ):
         self.fun = fun
+        self.rho = rho  # the loss: the cost is 0.5 sum(rho(r^2)), as the solver's
         self.floor = floor  # below it the fit is not at the noise level yet: let the solver finish
         self.calls = 0
-        self.best_x: np.ndarray | None = None
+        self.best_x = x_start.copy()
         self.best_cost = np.inf
         self.history: list[float] = []
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         r = self.fun(x)
         self.calls += 1
-        cost = 0.5 * float(r @ r)
+        cost = 0.5 * float(np.sum(self.rho(r * r)))
         # costs equal to rounding are ties and the later point wins: otherwise which of two
         # equally good points is returned depends on the rounding of the data (e.g. its frame)
         if cost <= self.best_cost * (1 + _COST_ROUNDING):
@@ -281,20 +292,80 @@ SOLVERS: dict[str, dict[str, object]] = {
     "lm": {"method": "lm"},
     "trf": {"method": "trf", "tr_solver": "exact"},
 }
+#: Robust losses (``scipy.optimize.least_squares``), as ``rho(z)`` of a squared residual ``z``;
+#: the residuals are divided by the noise, so the loss's scale is one noise std.
+LOSSES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "linear": lambda z: z,
+    "soft_l1": lambda z: 2 * (np.sqrt(1 + z) - 1),
+    "huber": lambda z: np.where(z <= 1, z, 2 * np.sqrt(z) - 1),
+    "cauchy": np.log1p,
+}
 
 
-def _solve(problem: CalibrationProblem, solver: str, max_nfev: int, floor: float):
-    """Run a registered solver with the statistical stop; returns (x, converged, message, njev,
-    nfev)."""
-    if solver not in SOLVERS:
-        raise InvalidValueError("solver", solver, " or ".join(SOLVERS))
+def _choose_solver(solver: str | None, loss: str) -> str:
+    if loss not in LOSSES:
+        raise InvalidValueError("loss", loss, ", ".join(LOSSES))
+    chosen = ("lm" if loss == "linear" else "trf") if solver is None else solver
+    if chosen not in SOLVERS:
+        raise InvalidValueError("solver", chosen, ", ".join(SOLVERS))
+    if chosen == "lm" and loss != "linear":
+        raise InvalidValueError(
+            "solver", chosen, f"trf with the robust loss {loss!r} (MINPACK's LM has no loss)"
+        )
+    return chosen
+
+
+class _Objective:
+    """The residual a solver sees: the data rows, then the prior rows ``x / sigma`` (MAP)."""
+
+    def __init__(self, problem: CalibrationProblem, prior_sigma: np.ndarray | None):
+        self.problem = problem
+        n = problem.unknowns.n
+        self.prior = None
+        if prior_sigma is not None:  # placement unknowns only: the device has no prior
+            self.prior = np.zeros((len(prior_sigma), n))
+            self.prior[np.arange(len(prior_sigma)), np.arange(len(prior_sigma))] = 1 / prior_sigma
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        r = self.problem.residual(x)
+        return r if self.prior is None else np.concatenate([r, self.prior @ x])
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        J = self.problem.jacobian(x)
+        return J if self.prior is None else np.vstack([J, self.prior])
+
+
+class _Solution(NamedTuple):
+    x: np.ndarray
+    converged: bool
+    message: str
+    njev: int
+    nfev: int
+
+
+def _solve(
+    objective: _Objective,
+    x_start: np.ndarray,
+    *,
+    solver: str,
+    loss: str,
+    max_nfev: int,
+    floor: float,
+) -> _Solution:
+    """Run a registered solver with the statistical stop."""
+    problem = objective.problem
     n = problem.unknowns.n
-    tracker = _CostTracker(problem.residual, floor=floor)
+    rho = LOSSES[loss]
+    tracker = _CostTracker(objective.residual, x_start, floor=floor, rho=rho)
+    jac_before = problem.n_jacobians
+    options: dict = dict(SOLVERS[solver])
+    if loss != "linear":
+        options["loss"] = loss
     try:
         sol = scipy.optimize.least_squares(
             tracker,
-            np.zeros(n),
-            jac=problem.jacobian,
+            x_start,
+            jac=objective.jacobian,
             # typical magnitude of each unknown (1 mm, 1 mrad): MINPACK's first trust region is
             # 100 such units; the default (column norms of J) makes it ~1e-5 and LM crawls
             x_scale=np.full(n, _TYPICAL_ERROR),
@@ -302,15 +373,19 @@ def _solve(problem: CalibrationProblem, solver: str, max_nfev: int, floor: float
             xtol=1e-10,
             ftol=1e-10,
             gtol=1e-10,
-            **SOLVERS[solver],
+            **options,
         )
-        return sol.x, int(sol.status) > 0, str(sol.message), int(sol.njev or 0), int(sol.nfev)
+        return _Solution(
+            sol.x, int(sol.status) > 0, str(sol.message), int(sol.njev or 0), int(sol.nfev)
+        )
     except _StatisticalStopError:
         message = (
             f"the cost improved by less than {_COST_TOL} over {_COST_WINDOW} evaluations "
             "(statistically insignificant)"
         )
-        return tracker.best_x, True, message, problem.n_jacobians, tracker.calls
+        return _Solution(
+            tracker.best_x, True, message, problem.n_jacobians - jac_before, tracker.calls
+        )
 
 
 @dataclass(frozen=True)
@@ -332,6 +407,16 @@ class CalibrationResult:
         observability_index: O1 = (prod sigma_i)^(1/k) / sqrt(rows) of the weighted Jacobian.
         rms_position, rms_orientation: training residual rms per axis [m], [rad] (NaN when the
             kind has no orientation rows).
+        loss, solver: the loss and the solver used.
+        prior: the prior of the placement parameters, or None (a maximum-likelihood fit).
+        map_fit: True when the returned point is a MAP fit (the prior rows included): some
+            directions were weak at the solution (``weak``); False when every direction was
+            identified and the prior was dropped (maximum likelihood).
+        weak: the weak directions at the solution (:mod:`.prior`), weakest first.
+        outliers: the training rows beyond 5 noise stds (:mod:`.diagnostics`).
+        noise_check: the reduced chi-square of the inlier rows and the noise it suggests.
+        warnings: what the user should know (non-convergence, outliers, a wrong noise), one
+            line each (the weak directions are in ``weak``: they are expected, not a fault).
         q: (m, nq) the assembled configurations of the training rows.
     """
 
@@ -348,6 +433,14 @@ class CalibrationResult:
     observability_index: float
     rms_position: float
     rms_orientation: float
+    loss: str
+    solver: str
+    prior: Prior | None
+    map_fit: bool
+    weak: tuple[WeakDirection, ...]
+    outliers: tuple[Outlier, ...]
+    noise_check: NoiseCheck
+    warnings: tuple[str, ...]
     q: np.ndarray = field(repr=False)
 
     @property
@@ -393,9 +486,14 @@ class _Statistics(NamedTuple):
     rms_orientation: float
 
 
-def _statistics(problem: CalibrationProblem, x: np.ndarray) -> _Statistics:
-    """Standard deviations, conditioning and training rms at the solution."""
-    J, r = problem.jacobian(x), problem.residual(x)
+def _statistics(objective: _Objective, x: np.ndarray) -> _Statistics:
+    """Standard deviations, conditioning and training rms at the solution.
+
+    The covariance is ``s2 (J^T J)^-1`` of the objective's Jacobian (with the prior rows of a MAP
+    fit: the posterior), ``s2`` the reduced chi-square of the data rows.
+    """
+    problem = objective.problem
+    J, r = objective.jacobian(x), problem.residual(x)
     kind = problem.em.kind
     dof = max(len(r) - problem.unknowns.n, 1)
     s2 = float(r @ r) / dof  # reduced chi-square: 1 when the noise model is right
@@ -428,10 +526,18 @@ def calibrate(
     noise_orientation: float = NOISE_ORIENTATION,
     device_M_base: pin.SE3 | None = None,
     max_nfev: int = 50,
-    solver: str = "lm",
+    solver: str | None = None,
+    loss: str = "linear",
+    prior: Prior | None = DEFAULT_PRIOR,
     unknowns: str = "minimal",
 ) -> CalibrationResult:
     """Identify the minimal CMC parameters and the device registration from measurements.
+
+    The fit never refuses data that calibrate what they see: with a ``prior``, directions that
+    the data see too little (:func:`prru_pin.calibration.prior.weak_directions`, decided at the
+    start and again at the solution) are held near it by a MAP fit; when every direction is
+    identified the prior is dropped and the result is the maximum-likelihood fit. Only data that
+    do not determine the device registration (no prior) are refused.
 
     Args:
         clm: the nominal model.
@@ -441,23 +547,39 @@ def calibrate(
         noise_position, noise_orientation: measurement noise std [m], [rad] used as weights.
         device_M_base: initial registration; None computes it by rigid registration of the
             nominal model's predictions.
-        max_nfev: limit of residual evaluations of the solver.
-        solver: a name of :data:`SOLVERS`.
-        unknowns: ``"minimal"``: the analytic minimal set (refused when the data do not identify
-            all of it); ``"identifiable"``: the part of it the data identify at the start
-            (:func:`prru_pin.identifiability.identifiable_columns` of the weighted Jacobian, the
-            device directions required), the rest held at nominal and listed in
-            ``result.unknowns.held``.
+        max_nfev: limit of residual evaluations of the solver (per stage).
+        solver: a name of :data:`SOLVERS`; None: ``"lm"``, or ``"trf"`` with a robust loss.
+        loss: a name of :data:`LOSSES` (the scale is one noise std).
+        prior: the prior of the placement parameters; None refuses data that do not identify
+            every parameter (``IdentifiabilityError``), the behaviour without a prior.
+        unknowns: ``"minimal"``: the analytic minimal set; ``"identifiable"``: the part of it the
+            data identify at the start (:func:`prru_pin.identifiability.identifiable_columns`,
+            the device directions required), the rest held at nominal (``result.unknowns.held``).
 
     Returns:
-        The calibration result.
+        The calibration result (its ``warnings`` say what to look at).
 
     Raises:
         MeasurementError: too few poses for the unknowns.
-        IdentifiabilityError: the poses cannot identify the set (names the unseen directions).
+        IdentifiabilityError: the device registration is undetermined, or (``prior=None``) the
+            poses cannot identify the set (names the unseen directions).
         ConvergenceError: a forward-kinematics solve failed during the fit.
     """
     t0 = time.perf_counter()
+    chosen = _choose_solver(solver, loss)
+    if unknowns not in _UNKNOWN_SETS:
+        raise InvalidValueError("unknowns", unknowns, " or ".join(_UNKNOWN_SETS))
+    problem = _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation)
+    r0 = problem.residual(np.zeros(problem.unknowns.n))
+    if unknowns == "identifiable":
+        problem = _identifiable_problem(problem)
+    stages = _fit(problem, chosen, loss, prior, max_nfev)
+    objective, x, sol, weak = stages
+    return _result(problem, objective, x, sol, weak, r0, chosen, loss, prior, t0)
+
+
+def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation):
+    """The calibration problem: unknowns, data, initial registration, weights."""
     kind = meas.kind if reflector is None else meas.kind.with_reflector(reflector)
     cp = calibration_parameters(build_error_model(clm, kind))
     need = min_poses(cp.n, kind.dim)
@@ -473,49 +595,90 @@ def calibrate(
             noise_position=noise_position,
             noise_orientation=noise_orientation,
         )
-    problem = CalibrationProblem(
+    return CalibrationProblem(
         cp,
         meas,
         device_M_base,
         noise_position=noise_position,
         noise_orientation=noise_orientation,
     )
-    if unknowns not in _UNKNOWN_SETS:
-        raise InvalidValueError("unknowns", unknowns, " or ".join(_UNKNOWN_SETS))
-    r0 = problem.residual(np.zeros(cp.n))
-    if unknowns == "identifiable":
-        problem = _identifiable_problem(problem)
-        cp = problem.unknowns
+
+
+def _fit(problem: CalibrationProblem, solver: str, loss: str, prior: Prior | None, max_nfev: int):
+    """ML, or MAP then ML once every direction is identified; see :func:`calibrate`."""
+    cp = problem.unknowns
+    n_place = len(cp.indices)
     x0 = np.zeros(cp.n)
-    check_identifiable(problem.jacobian(x0), cp.names)
+    J0 = problem.jacobian(x0)
     # the statistical stop applies at the noise level only: 0.5 chi-square / dof above 0.25
     # (noise-free data converge far below it, by the solver's own tests)
-    floor = 0.25 * max(len(r0) - cp.n, 1)
-    x, converged, message, njev, nfev = _solve(problem, solver, max_nfev, floor)
-    stats = _statistics(problem, x)
+    floor = 0.25 * max(J0.shape[0] - cp.n, 1)
+    ml = _Objective(problem, None)
+    if prior is None:
+        check_identifiable(J0, cp.names)
+        sol = _solve(ml, x0, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+        return ml, sol.x, sol, ()
+    check_device(J0, cp.names, list(range(n_place, cp.n)))
+    block = cp.em.measured_block
+    point = {
+        f"{block.name}.{label}"
+        for c, label in zip(block.components, block.labels, strict=True)
+        if c < 3
+    }
+    sigma = prior.sigma(cp.units[:n_place], tuple(n in point for n in cp.names[:n_place]))
+    if not weak_directions(J0, cp.names, sigma, n_place):
+        sol = _solve(ml, x0, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+        return ml, sol.x, sol, weak_directions(problem.jacobian(sol.x), cp.names, sigma, n_place)
+    mapped = _Objective(problem, sigma)
+    sol = _solve(mapped, x0, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+    weak = weak_directions(problem.jacobian(sol.x), cp.names, sigma, n_place)
+    if weak:  # the data still see some directions too little: keep the MAP point
+        return mapped, sol.x, sol, weak
+    # identified at the solution (e.g. a reflector off the axis it was guessed on): polish by ML
+    polished = _solve(ml, sol.x, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+    total = polished._replace(njev=sol.njev + polished.njev, nfev=sol.nfev + polished.nfev)
+    return ml, polished.x, total, ()
+
+
+def _result(problem, objective, x, sol, weak, r0, solver, loss, prior, t0) -> CalibrationResult:
+    """The result of a fit, with its statistics and diagnostics."""
+    cp, kind = problem.unknowns, problem.em.kind
+    stats = _statistics(objective, x)
     ev = problem.evaluate(x)
+    found = outliers(ev.residual, kind.dim, kind.residual_units)
+    noise = {"m": problem.noise_position, "rad": problem.noise_orientation}
+    check = check_noise(ev.residual, kind.dim, kind.residual_units, noise, cp.n, found)
+    notes = warnings_of(found, check, noise, sol.converged, sol.message)
     return CalibrationResult(
         params=ev.params,
         model=ev.model,
         device_M_base=ev.device_M_base,
-        device_M_base_initial=device_M_base,
+        device_M_base_initial=problem.device_M_base_initial,
         unknowns=cp,
         x=x,
         std=stats.std,
         covariance=stats.covariance,
         fit=FitSummary(
-            iterations=njev,
-            nfev=nfev,
+            iterations=sol.njev,
+            nfev=sol.nfev,
             cost_initial=0.5 * float(r0 @ r0),
             cost_final=0.5 * float(ev.residual @ ev.residual),
-            converged=converged,
-            message=message,
+            converged=sol.converged,
+            message=sol.message,
             seconds=time.perf_counter() - t0,
         ),
         condition_number=stats.condition_number,
         observability_index=stats.observability_index,
         rms_position=stats.rms_position,
         rms_orientation=stats.rms_orientation,
+        loss=loss,
+        solver=solver,
+        prior=prior,
+        map_fit=objective.prior is not None,
+        weak=weak,
+        outliers=found,
+        noise_check=check,
+        warnings=notes,
         q=problem.configurations,
     )
 
@@ -547,6 +710,8 @@ def calibrate_conventional(
 
 
 __all__ = [
+    "DEFAULT_PRIOR",
+    "LOSSES",
     "SOLVERS",
     "CalibrationParameters",
     "CalibrationProblem",

@@ -19,8 +19,11 @@ from ..measures import NOISE_ORIENTATION, NOISE_POSITION, MeasurementKind, Measu
 from ..model import ClosedLoopModel
 
 #: Gauss-Newton iterations of the registration, and the step [m, rad] that ends them.
-_GN_ITERATIONS = 20
+_GN_ITERATIONS = 50
 _GN_STEP_TOL = 1e-12
+#: Largest registration step [m and rad, inf-norm], and the halvings a step gets to lower the cost.
+_GN_MAX_STEP = 0.1
+_GN_HALVINGS = 30
 
 
 def register_points(points_base: ArrayLike, points_device: ArrayLike) -> pin.SE3:
@@ -72,6 +75,12 @@ def _first_guess(kind: MeasurementKind, oMplatform: list[pin.SE3], values: np.nd
     return pin.SE3.Identity()
 
 
+def _registration_residual(kind, oMplatform, values, dMb, weights) -> np.ndarray:
+    return np.concatenate(
+        [kind.residual(dMb * P, v) * weights for P, v in zip(oMplatform, values, strict=True)]
+    )
+
+
 def refine_registration(
     kind: MeasurementKind,
     oMplatform: list[pin.SE3],
@@ -80,6 +89,10 @@ def refine_registration(
     weights: np.ndarray,
 ) -> pin.SE3:
     """Gauss-Newton on the weighted residuals of the device registration alone.
+
+    Steps are at most :data:`_GN_MAX_STEP` (m and rad, inf-norm) and accepted only when they
+    lower the cost (halved otherwise): readings that fix the frame only partly (one height per
+    pose, an unknown reflector) must not send the frame to a far-away fit.
 
     Args:
         kind: the measurement kind.
@@ -93,17 +106,25 @@ def refine_registration(
     """
     comps = list(kind.device_components)
     dMb = device_M_base
+    res = _registration_residual(kind, oMplatform, values, dMb, weights)
     for _ in range(_GN_ITERATIONS):
-        res, jac = [], []
+        jac = []
         for P, v in zip(oMplatform, values, strict=True):
-            dMm = dMb * P
-            res.append(kind.residual(dMm, v) * weights)
             # dMb exp(eta) moves the predicted frame by Ad(oMp^-1) eta
-            J = kind.twist_jacobian(dMm, v) @ P.inverse().action
+            J = kind.twist_jacobian(dMb * P, v) @ P.inverse().action
             jac.append(J[:, comps] * weights[:, None])
         step = np.zeros(6)
-        step[comps] = np.linalg.lstsq(np.vstack(jac), -np.concatenate(res), rcond=None)[0]
-        dMb = dMb * pin.exp6(step)
+        step[comps] = np.linalg.lstsq(np.vstack(jac), -res, rcond=None)[0]
+        step *= min(1.0, _GN_MAX_STEP / max(np.abs(step).max(), 1e-300))
+        for _ in range(_GN_HALVINGS):
+            trial = dMb * pin.exp6(step)
+            res_trial = _registration_residual(kind, oMplatform, values, trial, weights)
+            if res_trial @ res_trial < res @ res:
+                break
+            step *= 0.5
+        else:
+            break  # no step lowers the cost: a minimum
+        dMb, res = trial, res_trial
         if np.abs(step).max() < _GN_STEP_TOL:
             break
     return dMb
@@ -127,10 +148,15 @@ def initial_registration(
         noise_position, noise_orientation: noise std [m], [rad], the weights of the refinement.
 
     Raises:
-        MeasurementError: point readings with fewer than 3 or collinear points.
+        MeasurementError: point readings with fewer than 3 or collinear points, or readings that
+            plainly do not fit (:meth:`prru_pin.measures.MeasurementKind.diagnose`: units,
+            quaternion order).
     """
     kind = meas.kind if kind is None else kind
     frames = [fk.oMplatform for fk in solve_forward_kinematics_batch(clm, meas.actuators)]
+    problem = kind.diagnose(frames, meas.values)
+    if problem is not None:
+        raise MeasurementError(meas.source, problem)
     first = _first_guess(kind, frames, meas.values)
     weights = kind.weights(noise_position, noise_orientation)
     return refine_registration(kind, frames, meas.values, first, weights)

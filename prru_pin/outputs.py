@@ -1,0 +1,344 @@
+"""The outputs of one run, written all or nothing.
+
+A command that writes several files (``prru-pin calibrate --out X --report Y``) hands their texts
+to :func:`write_outputs` together with the files it read. Every path is validated before
+anything is written:
+
+a. no output is one of the inputs: same resolved path (symlinks followed), or, when both exist,
+   the same file (``os.path.samefile``: hard links);
+b. the outputs are pairwise distinct (same resolved path);
+c. an existing target is a regular file: a folder, a device (``/dev/null``), a FIFO or a socket
+   is refused whether overwriting is allowed or not; a symlink is followed and its target judged
+   (and written: the link stays a link);
+d. an existing regular file is replaced only with ``force``;
+e. the target's folder exists and is writable.
+
+Then every text goes to a temporary file beside its target (``.NAME.<random hex>.tmp``, the same
+file system, so the rename is atomic) and is flushed to disk (``fsync``); only when all of them
+are written are they renamed onto their targets, one after the other. A failure (or Ctrl-C)
+before the renames removes every temporary file and leaves every target as it was.
+
+The remaining window, honestly: the renames are separate system calls, so a process killed
+between two of them (SIGKILL, power loss: the last microseconds of the run) leaves the first
+outputs new and the others old (or absent). A killed run can also leave its temporary files
+behind; they are never outputs (their names are random), so they do not block a rerun and can be
+deleted. A rerun after a failure or a kill before the renames finds the targets as they were:
+nothing of the failed run stands in its way. Checks and renames are not one atomic operation
+either: a file created at a target by another process between the check and the rename is
+replaced; the targets are checked a second time just before the renames to keep that window
+short.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import stat
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeAlias
+
+from .exceptions import InvalidValueError, OutputExistsError, OutputPathError
+
+#: A path as the caller gives it.
+PathLike: TypeAlias = str | os.PathLike[str]
+
+# what a non-regular existing target is, for the messages
+_FILE_KINDS = (
+    (stat.S_ISREG, "a file"),
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
+_NEVER = "never replaced, even with force"
+
+
+@dataclass(frozen=True)
+class _Target:
+    given: str  # the path as given (messages)
+    path: Path  # absolute, symlinks resolved: where the file is written
+    existing: os.stat_result | None  # the target's status, None when it does not exist
+
+
+def _file_kind(mode: int) -> str:
+    for test, name in _FILE_KINDS:
+        if test(mode):
+            return name
+    return "not a regular file"  # a door, a whiteout, ...
+
+
+def _resolve(given: str) -> Path:
+    """Absolute path with every existing symlink followed (the file that would be touched)."""
+    try:
+        return Path(os.path.abspath(given)).resolve()
+    except (OSError, RuntimeError) as exc:  # a symlink loop: RuntimeError before Python 3.13
+        raise OutputPathError(given, f"its path cannot be resolved ({exc})") from exc
+
+
+def _stat(path: Path, given: str) -> os.stat_result | None:
+    """Status of an existing path (symlinks followed), None when it does not exist."""
+    try:
+        return path.stat()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except ValueError as exc:  # an embedded NUL byte
+        raise OutputPathError(given, f"it is not a valid path ({exc})") from exc
+    except OSError as exc:
+        raise OutputPathError(given, f"it cannot be examined ({exc.strerror or exc})") from exc
+
+
+def _target(given: object) -> _Target:
+    if not isinstance(given, (str, os.PathLike)):
+        raise InvalidValueError("output path", given, "a str or os.PathLike")
+    text = os.fspath(given)
+    if not isinstance(text, str) or not text:
+        raise InvalidValueError("output path", given, "a non-empty text path")
+    path = _resolve(text)
+    return _Target(text, path, _stat(path, text))
+
+
+def _check_inputs(targets: Sequence[_Target], inputs: Iterable[PathLike | None]) -> None:
+    """(a) no output is an input, (b) no two outputs are one path."""
+    for inp in inputs:
+        if inp is None:
+            continue
+        name = os.fspath(inp)
+        path = _resolve(name)
+        st = _stat(path, name)
+        for t in targets:
+            if t.path == path:
+                raise OutputPathError(t.given, f"it is the input {name}; an input is {_NEVER}")
+            if st is not None and t.existing is not None and os.path.samestat(st, t.existing):
+                raise OutputPathError(
+                    t.given,
+                    f"it is the same file as the input {name} (a hard link); an input is {_NEVER}",
+                )
+    seen: dict[Path, str] = {}
+    for t in targets:
+        if t.path in seen:
+            raise OutputPathError(
+                t.given,
+                f"it is also the output {seen[t.path]}; every output of a run needs its own path",
+            )
+        seen[t.path] = t.given
+
+
+def _check_kind(t: _Target, st: os.stat_result | None) -> None:
+    """(c) an existing target must be a regular file."""
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise OutputPathError(
+            t.given, f"it is {_file_kind(st.st_mode)}, which is {_NEVER} (only a file is)"
+        )
+
+
+def _check_folder(t: _Target) -> None:
+    """(e) the folder of the target exists and is writable."""
+    folder = t.path.parent
+    st = _stat(folder, t.given)
+    if st is None:
+        raise OutputPathError(
+            t.given, f"the folder {folder} does not exist (outputs go into an existing folder)"
+        )
+    if not stat.S_ISDIR(st.st_mode):
+        raise OutputPathError(t.given, f"{folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputPathError(t.given, f"the folder {folder} is not writable")
+
+
+def _validate(
+    paths: Iterable[object], force: bool, inputs: Iterable[PathLike | None]
+) -> list[_Target]:
+    targets = [_target(p) for p in paths]
+    _check_inputs(targets, inputs)
+    for t in targets:
+        _check_kind(t, t.existing)
+        _check_folder(t)
+    for t in targets:  # last: "pass force" is the advice only when nothing else is wrong
+        if t.existing is not None and not force:
+            raise OutputExistsError(t.given)
+    return targets
+
+
+def check_outputs(
+    paths: Iterable[PathLike], *, force: bool, inputs: Sequence[PathLike | None] = ()
+) -> list[Path]:
+    """Validate output paths as :func:`write_outputs` does, writing nothing.
+
+    A command calls it before its work, to refuse bad paths at once; :func:`write_outputs` checks
+    them again when it writes.
+
+    Args:
+        paths: the output paths.
+        force: existing regular files may be replaced.
+        inputs: the files the run reads (None entries are skipped).
+
+    Returns:
+        The resolved targets (absolute, symlinks followed), in the order given.
+
+    Raises:
+        OutputPathError: a path that is refused (checks a, b, c and e of the module doc).
+        OutputExistsError: an existing regular file and ``force`` is false.
+        InvalidValueError: a path that is not a str or os.PathLike.
+    """
+    return [t.path for t in _validate(paths, force, inputs)]
+
+
+def check_output_folder(path: PathLike) -> Path:
+    """Validate a folder that a run writes its files into: it exists as a folder, or not at all.
+
+    Args:
+        path: the folder.
+
+    Returns:
+        The resolved folder (absolute, symlinks followed).
+
+    Raises:
+        OutputPathError: the path exists and is not a folder (a file, a device, a FIFO, a socket).
+    """
+    t = _target(path)
+    if t.existing is not None and not stat.S_ISDIR(t.existing.st_mode):
+        raise OutputPathError(
+            t.given, f"it is {_file_kind(t.existing.st_mode)}, and the files go into a folder"
+        )
+    return t.path
+
+
+def check_input_files(inputs: Mapping[str, PathLike | None]) -> None:
+    """Validate the input files of a run before they are read: an existing input is a regular file.
+
+    A missing file is left to the reader (which names what it expected); a FIFO would block the
+    reader forever, a device or a socket is no file to read.
+
+    Args:
+        inputs: what each input is (an option name such as ``"--urdf"``) -> its path (None
+            entries are skipped).
+
+    Raises:
+        InvalidValueError: an existing input that is not a regular file (symlinks followed).
+    """
+    for name, given in inputs.items():
+        if given is None:
+            continue
+        text = os.fspath(given)
+        try:
+            st = os.stat(text)
+        except (OSError, ValueError):
+            continue  # missing or unreadable: the reader reports it
+        if not stat.S_ISREG(st.st_mode):
+            raise InvalidValueError(
+                name, text, f"a regular file to read (it is {_file_kind(st.st_mode)})"
+            )
+
+
+def _write_temp(t: _Target, text: str) -> Path:
+    """Write text to a new temporary file beside the target, flushed to disk; its path."""
+    tmp = t.path.with_name(f".{t.path.name}.{secrets.token_hex(6)}.tmp")
+    try:
+        # mode 0o666: the umask decides the permissions, as open() would
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as exc:
+        reason = f"no temporary file can be created in {tmp.parent} ({exc.strerror or exc})"
+        raise OutputPathError(t.given, reason) from exc
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except BaseException as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, UnicodeEncodeError):
+            raise OutputPathError(t.given, f"its text is not valid UTF-8 ({exc.reason})") from exc
+        if isinstance(exc, OSError):
+            raise OutputPathError(t.given, f"writing failed ({exc.strerror or exc})") from exc
+        raise
+    return tmp
+
+
+def _recheck(targets: Sequence[_Target], force: bool) -> None:
+    """Checks (c) and (d) again just before the renames (the targets may have changed)."""
+    for t in targets:
+        st = _stat(t.path, t.given)
+        _check_kind(t, st)
+        if st is not None and t.existing is None and not force:
+            raise OutputExistsError(t.given)
+
+
+def _sync_folders(folders: Iterable[Path]) -> None:
+    """Flush the renames to disk (best effort: not every system can fsync a folder)."""
+    for folder in folders:
+        try:
+            fd = os.open(folder, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            os.fsync(fd)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+
+
+def _rename_all(targets: Sequence[_Target], temps: Sequence[Path]) -> None:
+    done: list[str] = []
+    for k, (t, tmp) in enumerate(zip(targets, temps, strict=True)):
+        try:
+            os.replace(tmp, t.path)
+        except BaseException as exc:
+            for rest in temps[k:]:
+                rest.unlink(missing_ok=True)
+            if isinstance(exc, OSError):
+                written = ", ".join(done) or "none"
+                reason = (
+                    f"renaming its temporary file onto it failed ({exc.strerror or exc}); "
+                    f"outputs already replaced: {written}"
+                )
+                raise OutputPathError(t.given, reason) from exc
+            raise
+        done.append(t.given)
+    _sync_folders({t.path.parent for t in targets})
+
+
+def write_outputs(
+    outputs: Mapping[PathLike, str], *, force: bool, inputs: Sequence[PathLike | None] = ()
+) -> list[Path]:
+    """Write the outputs of one run, all or nothing (see the module doc for the guarantees).
+
+    Args:
+        outputs: path -> text (written as UTF-8, newlines as given).
+        force: existing regular files may be replaced.
+        inputs: the files the run read (None entries are skipped); no output may be one of them.
+
+    Returns:
+        The files written (absolute, symlinks followed), in the order of ``outputs``. A mapping
+        holds a key once: give the paths to :func:`check_outputs` as a list first to refuse the
+        same text given twice.
+
+    Raises:
+        OutputPathError: a refused path (an input, twice the same output, a folder, device, FIFO
+            or socket, a missing or read-only folder), or a failed write; nothing is written,
+            except when a rename fails after others succeeded (the message lists those).
+        OutputExistsError: an existing regular file and ``force`` is false; nothing is written.
+        InvalidValueError: a path that is not a str or os.PathLike, or a text that is not a str.
+    """
+    items = list(outputs.items())
+    for path, text in items:
+        if not isinstance(text, str):
+            raise InvalidValueError(f"text of output {path}", type(text).__name__, "a str")
+    targets = _validate([p for p, _ in items], force, inputs)
+    temps: list[Path] = []
+    try:
+        for t, (_, text) in zip(targets, items, strict=True):
+            temps.append(_write_temp(t, text))
+        _recheck(targets, force)
+    except BaseException:  # Ctrl-C included: no temporary file stays behind
+        for tmp in temps:
+            tmp.unlink(missing_ok=True)
+        raise
+    _rename_all(targets, temps)
+    return [t.path for t in targets]
+
+
+__all__ = ["check_input_files", "check_output_folder", "check_outputs", "write_outputs"]
