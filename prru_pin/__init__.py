@@ -71,6 +71,7 @@ from .measures import (
     register_measurement,
 )
 from .model import ClosedLoopModel, locate_example_robot, locate_urdf
+from .reflectors import ReflectorsMeasurement, poses_from_reflectors
 from .results import FitSummary
 
 __version__ = "0.1.0"
@@ -102,6 +103,7 @@ __all__ = [
     "PoseMeasurement",
     "PrruError",
     "RankStudy",
+    "ReflectorsMeasurement",
     "UnknownNameError",
     "UnreachablePoseError",
     "UrdfError",
@@ -123,6 +125,7 @@ __all__ = [
     "minimal_parameters",
     "platform_jacobian",
     "pose_components",
+    "poses_from_reflectors",
     "rank_study",
     "read_measurements",
     "register_closure",

@@ -31,7 +31,7 @@ from . import calibration as cal
 from . import io as prru_io
 from ._json import to_json
 from .error_model import Placement, build_error_model
-from .exceptions import InvalidValueError, OutputExistsError, PrruError
+from .exceptions import InvalidValueError, OutputExistsError, PrruError, UrdfError
 from .identifiability import minimal_parameters, rank_study
 from .io import read_measurements, urdf_string, write_measurements
 from .kinematics import (
@@ -66,12 +66,18 @@ def _emit(args, payload: dict, text: str) -> None:
 
 def _load(args) -> ClosedLoopModel:
     check_input_files({"--urdf": args.urdf, "--params": args.params})
-    if args.params is None:
-        return load_model(args.urdf)
-    xacro_path = args.urdf or locate_urdf("prru.urdf.xacro")
-    if not str(xacro_path).endswith(".xacro"):
-        raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
-    return load_model(xacro_path, xacro_args={"params": str(Path(args.params).resolve())})
+    xacro_args = None
+    urdf = args.urdf
+    if args.params is not None:
+        urdf = args.urdf or locate_urdf("prru.urdf.xacro")
+        if not str(urdf).endswith(".xacro"):
+            raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
+        xacro_args = {"params": str(Path(args.params).resolve())}
+    try:
+        return load_model(urdf, xacro_args=xacro_args)
+    except UnicodeDecodeError as exc:  # loading reads a plain URDF as text
+        reason = f"not UTF-8 text (byte {exc.start}: {exc.reason})"
+        raise UrdfError(str(urdf), reason) from None
 
 
 def _model_inputs(args, clm: ClosedLoopModel) -> list[str | None]:
@@ -771,8 +777,8 @@ def _run(args) -> int:
         return _error(exc)
     except OSError as exc:  # unreadable / unwritable paths the package did not anticipate
         return _error(exc)
-    except ValueError as exc:  # a numerical failure the checks did not foresee (LinAlgError, ...)
-        return _error(f"numerical failure ({type(exc).__name__}: {exc}); check the inputs' values")
+    except ValueError as exc:  # a failure the checks did not foresee (LinAlgError, ...)
+        return _error(f"{type(exc).__name__}: {exc}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

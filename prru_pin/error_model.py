@@ -214,6 +214,7 @@ def build_error_model(
         InvalidValueError: bad reflector.
     """
     kind = measurement_kind(measure, reflector=reflector)
+    kind.require_configured()
     model = clm.model
     blocks, start = [], 0
 

@@ -87,6 +87,20 @@ class MeasurementKind(ABC):
     def __hash__(self) -> int:
         return hash((type(self), self._key()))
 
+    @classmethod
+    def from_columns(cls, names: set[str]) -> MeasurementKind | None:
+        """The kind a file with these columns holds, configured from them; None when they do
+        not all appear. Kinds with fixed columns need not override it."""
+        return cls() if set(cls.columns) <= names else None
+
+    @classmethod
+    def columns_text(cls) -> str:
+        """The kind's columns, for messages."""
+        return ", ".join(cls.columns)
+
+    def require_configured(self) -> None:  # noqa: B027 - a hook: most kinds need nothing
+        """Raise when the kind lacks what it needs to predict readings (default: nothing)."""
+
     @property
     def width(self) -> int:
         """Values per measurement (``len(columns)``)."""
@@ -223,13 +237,13 @@ def detect_kind(columns: Sequence[str], source: str) -> MeasurementKind | None:
             (e.g. some of a pose's quaternion columns); the message names both kinds' columns.
     """
     names = set(columns)
-    fitting = [k for k in _REGISTRY.values() if set(k.columns) <= names]
-    if not fitting:
+    found = [k for k in (cls.from_columns(names) for cls in _REGISTRY.values()) if k is not None]
+    if not found:
         return None
-    best = max(fitting, key=lambda k: len(k.columns))
+    best = max(found, key=lambda k: k.width)
     partial = [
         k
-        for k in _REGISTRY.values()
+        for k in _fixed_kinds()
         if set(best.columns) < set(k.columns) and set(k.columns) & names - set(best.columns)
     ]
     if partial:  # the one closest to complete is the likeliest intent
@@ -242,7 +256,12 @@ def detect_kind(columns: Sequence[str], source: str) -> MeasurementKind | None:
             f"{', '.join(missing)}; give all of {', '.join(k.columns)} ({k.name} "
             f"measurements) or none ({best.name})",
         )
-    return best()
+    return best
+
+
+def _fixed_kinds() -> list[type[MeasurementKind]]:
+    """The registered kinds whose columns do not depend on their configuration."""
+    return [k for k in _REGISTRY.values() if isinstance(k.__dict__.get("columns"), tuple)]
 
 
 def missing_columns(columns: Sequence[str]) -> tuple[str, ...]:
@@ -250,7 +269,7 @@ def missing_columns(columns: Sequence[str]) -> tuple[str, ...]:
     names = set(columns)
     # the kind sharing the most columns with the file, then the one missing the fewest
     closest = min(
-        _REGISTRY.values(),
+        _fixed_kinds(),
         key=lambda k: (-len(set(k.columns) & names), len(set(k.columns) - names)),
     )
     return tuple(c for c in closest.columns if c not in names)
@@ -262,7 +281,7 @@ def kinds_description() -> str:
 
 
 def _kinds_text() -> str:
-    return "; ".join(f"{k.name}: {', '.join(k.columns)}" for k in _REGISTRY.values())
+    return "; ".join(f"{k.name}: {k.columns_text()}" for k in _REGISTRY.values())
 
 
 def _reflector(value: ArrayLike | None) -> np.ndarray:

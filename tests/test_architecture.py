@@ -74,6 +74,7 @@ LAYERS: dict[str, float] = {
     "closures": 1,
     "measures": 1,
     "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")
+    "reflectors": 1.5,
     "model": 2,
     "kinematics": 3,
     "loading": 4,

@@ -276,7 +276,8 @@ BAD_FILES = {
         {},
         r"missing column\(s\) q3, z; the header has \['q1', 'q2', 'x', 'y', 'w'\]; "
         r"required: q1, q2, q3 \(actuators .*\) and the columns of one measurement kind "
-        r"\(pose: x, y, z, qx, qy, qz, qw; position: x, y, z; height: z\)",
+        r"\(pose: x, y, z, qx, qy, qz, qw; position: x, y, z; height: z; "
+        r"reflectors: x1, y1, z1, x2, \.\.\., zk \(k reflectors\)\)",
     ),
     "some-quaternion-columns": (
         "q1,q2,q3,x,y,z,qx,qy\n0,0,0,0,0,0,0,0\n",

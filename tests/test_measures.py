@@ -26,11 +26,17 @@ from prru_pin.measures import (
     measurement_kinds,
     missing_columns,
 )
+from prru_pin.reflectors import ReflectorsMeasurement
 
 REFLECTOR = (0.12, 0.05, 0.03)
 OTHER_REFLECTOR = (-0.02, 0.07, 0.11)
-SHIPPED_KINDS = ("pose", "position", "height")
-KIND_CLASSES = {"pose": PoseMeasurement, "position": PointMeasurement, "height": HeightMeasurement}
+SHIPPED_KINDS = ("pose", "position", "height", "reflectors")
+KIND_CLASSES = {
+    "pose": PoseMeasurement,
+    "position": PointMeasurement,
+    "height": HeightMeasurement,
+    "reflectors": ReflectorsMeasurement,
+}
 SEEDS = (0, 1, 2)
 
 #: Rounding level of a few composed O(1) placements and a quaternion round trip [m, rad].
@@ -195,6 +201,10 @@ def test_with_reflector(kind):
         assert type(moved) is type(kind)
         np.testing.assert_array_equal(moved.reflector, OTHER_REFLECTOR)
         np.testing.assert_array_equal(kind.reflector, REFLECTOR)  # the original is unchanged
+    elif isinstance(kind, ReflectorsMeasurement):  # a nest of one reflector here
+        assert type(moved) is type(kind)
+        np.testing.assert_array_equal(moved.reflectors, [OTHER_REFLECTOR])
+        np.testing.assert_array_equal(kind.reflectors, [REFLECTOR])
     else:
         assert moved is kind
 
@@ -203,7 +213,7 @@ def test_reflector_is_measured(kind):
     """A point kind's prediction is the reflector's position in the device frame."""
     rng = np.random.default_rng(5)
     dMm = random_placement(rng)
-    if isinstance(kind, PointMeasurement):
+    if isinstance(kind, (PointMeasurement, ReflectorsMeasurement)):
         point = dMm.act(np.array(REFLECTOR))
         np.testing.assert_allclose(kind.predict(dMm), point[3 - kind.width :], rtol=0, atol=TIGHT)
     else:

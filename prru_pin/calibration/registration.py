@@ -153,6 +153,7 @@ def initial_registration(
             quaternion order).
     """
     kind = meas.kind if kind is None else kind
+    kind.require_configured()
     frames = [fk.oMplatform for fk in solve_forward_kinematics_batch(clm, meas.actuators)]
     problem = kind.diagnose(frames, meas.values)
     if problem is not None:

@@ -7,6 +7,7 @@ frame, the fit summary and the training errors; what only one model has goes to 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,7 +17,9 @@ from .._json import to_json
 from ..conventional import ConventionalResult
 from ..measures import Measurements
 from ..results import FitSummary
+from .accuracy import AccuracyPrediction
 from .identify import CalibrationResult
+from .prior import IDENTIFIED_FRACTION
 from .simulate import Simulation
 from .validate import ErrorSummary, pose_errors
 
@@ -98,9 +101,9 @@ class CalibrationReport:
 
 
 def _reflector(kind) -> tuple[float, ...] | None:
-    """The reflector point of a kind that measures one, else None."""
-    point = getattr(kind, "reflector", None)
-    return None if point is None else tuple(float(v) for v in point)
+    """The reflector point(s) of a kind that measures some, flattened, else None."""
+    point = getattr(kind, "reflector", getattr(kind, "reflectors", None))
+    return None if point is None else tuple(float(v) for v in np.ravel(point))
 
 
 def _estimates(names, values, stds, units) -> tuple[ParameterEstimate, ...]:
@@ -110,8 +113,45 @@ def _estimates(names, values, stds, units) -> tuple[ParameterEstimate, ...]:
     )
 
 
-def cmc_report(result: CalibrationResult, meas: Measurements) -> CalibrationReport:
-    """The report of a CMC calibration on its training data."""
+def _fit_details(result: CalibrationResult) -> dict[str, object]:
+    """How the CMC fit treated the data: prior, weak directions, outliers, noise, warnings."""
+    prior = result.prior
+    check = result.noise_check
+    return {
+        "loss": result.loss,
+        "solver": result.solver,
+        "prior": None if prior is None else dataclasses.asdict(prior),
+        "map_fit": result.map_fit,
+        "identification_rule": f"a direction is identified when its posterior std is at most "
+        f"{IDENTIFIED_FRACTION:.0%} of its prior std; weak ones are held near the prior",
+        "weak_directions": [
+            {"direction": w.description, "std_relative_to_prior": w.relative_std}
+            for w in result.weak
+        ],
+        "outliers": [{"row": o.row, "normalised_residual": o.normalised} for o in result.outliers],
+        "noise_check": {
+            "reduced_chi_square": check.reduced_chi_square,
+            "dof": check.dof,
+            "estimated_noise": check.estimated,
+            "plausible": check.plausible,
+        },
+        "warnings": list(result.warnings),
+    }
+
+
+def cmc_report(
+    result: CalibrationResult,
+    meas: Measurements,
+    accuracy: AccuracyPrediction | None = None,
+) -> CalibrationReport:
+    """The report of a CMC calibration on its training data.
+
+    Args:
+        result: the calibration.
+        meas: its training data.
+        accuracy: the predicted accuracy over a workspace sample (:func:`.predict_accuracy`),
+            reported in ``details.predicted_accuracy`` when given.
+    """
     cp = result.unknowns
     kind = cp.em.kind
     train = Measurements(meas.actuators, meas.values, kind, meas.source)
@@ -134,6 +174,9 @@ def cmc_report(result: CalibrationResult, meas: Measurements) -> CalibrationRepo
             ],
             "rms_position": result.rms_position,
             "rms_orientation": result.rms_orientation,
+            "held_joints": dict(meas.held),
+            **_fit_details(result),
+            "predicted_accuracy": None if accuracy is None else accuracy.summary().to_dict(),
         },
         reflector=_reflector(kind),
     )
