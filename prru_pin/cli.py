@@ -19,7 +19,6 @@ import math
 import os
 import re
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -28,12 +27,11 @@ import numpy as np
 import pinocchio as pin
 
 from . import calibration as cal
-from . import io as prru_io
 from ._json import to_json
 from .error_model import Placement, build_error_model
-from .exceptions import InvalidValueError, OutputExistsError, PrruError, UrdfError
+from .exceptions import InvalidValueError, OutputExistsError, PrruError
 from .identifiability import minimal_parameters, rank_study
-from .io import read_measurements, urdf_string, write_measurements
+from .io import measurements_csv, read_measurements, urdf_string
 from .kinematics import (
     DEFAULT_TASK,
     closure_residual,
@@ -73,11 +71,7 @@ def _load(args) -> ClosedLoopModel:
         if not str(urdf).endswith(".xacro"):
             raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
         xacro_args = {"params": str(Path(args.params).resolve())}
-    try:
-        return load_model(urdf, xacro_args=xacro_args)
-    except UnicodeDecodeError as exc:  # loading reads a plain URDF as text
-        reason = f"not UTF-8 text (byte {exc.start}: {exc.reason})"
-        raise UrdfError(str(urdf), reason) from None
+    return load_model(urdf, xacro_args=xacro_args)
 
 
 def _model_inputs(args, clm: ClosedLoopModel) -> list[str | None]:
@@ -95,23 +89,6 @@ def _read(path: str, clm: ClosedLoopModel) -> Measurements:
     """
     check_input_files({"measurement file": path})
     return read_measurements(path, clm)
-
-
-def _measurements_csv(meas: Measurements) -> str:
-    """The CSV text ``io.write_measurements`` writes.
-
-    Stopgap: ``prru_pin.io`` has no text-returning writer yet (``measurements_csv(meas) -> str``
-    is requested, and used as soon as it exists); until then the text is written to a private
-    temporary folder and read back.
-    """
-    to_text = getattr(prru_io, "measurements_csv", None)
-    if to_text is not None:
-        return str(to_text(meas))
-    with tempfile.TemporaryDirectory(prefix="prru-pin-") as folder:
-        path = Path(folder) / "measurements.csv"
-        write_measurements(path, meas)
-        with open(path, encoding="utf-8", newline="") as fh:
-            return fh.read()
 
 
 def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
@@ -357,7 +334,7 @@ def cmd_simulate(args) -> int:
         noise_orientation=args.noise_orientation,
         reflector=args.reflector,
     )
-    texts = {args.out: _measurements_csv(sim.measurements)}
+    texts = {args.out: measurements_csv(sim.measurements)}
     if args.truth:
         texts[args.truth] = to_json(cal.TruthReport.of(sim).to_dict()) + "\n"
     write_outputs(texts, force=args.force, inputs=inputs)

@@ -34,9 +34,7 @@ import array
 import csv
 import io
 import math
-import os
 import re
-import uuid
 import xml.etree.ElementTree as ET
 from collections.abc import Generator, Iterator, Mapping
 from dataclasses import dataclass
@@ -50,7 +48,6 @@ from ._json import to_json
 from .exceptions import (
     InvalidValueError,
     MeasurementError,
-    OutputExistsError,
     UnknownNameError,
     UrdfError,
 )
@@ -64,6 +61,7 @@ from .measures import (
     missing_columns,
 )
 from .model import ClosedLoopModel
+from .outputs import write_outputs
 
 if TYPE_CHECKING:
     from _typeshed import WriteableBuffer
@@ -565,29 +563,19 @@ def _format_float(value: float) -> str:
     return repr(float(value) + 0.0)
 
 
-def write_measurements(
-    path: str | Path,
-    meas: Measurements,
-    *,
-    force: bool = False,
-    extra_columns: dict[str, np.ndarray] | None = None,
-) -> Path:
-    """Write measurements as CSV, in the format :func:`read_measurements` reads, exactly.
+def measurements_csv(
+    meas: Measurements, *, extra_columns: dict[str, np.ndarray] | None = None
+) -> str:
+    """The CSV text of measurements, in the format :func:`read_measurements` reads, exactly.
 
     Args:
-        path: the output file; its folder must exist.
         meas: the measurements.
-        force: overwrite an existing file.
         extra_columns: more columns, after the standard ones: name -> (m,) values (numbers are
             written with full precision, other values with ``str``). Names must not be standard
             column names (``q<k>`` or a measurement kind's columns).
 
-    Returns:
-        The path written.
-
     Raises:
-        OutputExistsError: the file exists and ``force`` is false.
-        InvalidValueError: a bad extra column, or a path that cannot be written.
+        InvalidValueError: a bad extra column.
     """
     if not isinstance(meas, Measurements):
         raise InvalidValueError("meas", type(meas).__name__, "a Measurements instance")
@@ -621,38 +609,45 @@ def write_measurements(
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(header)
     writer.writerows(cells)
-    return _atomic_write(path, buffer.getvalue(), force)
+    return buffer.getvalue()
+
+
+def write_measurements(
+    path: str | Path,
+    meas: Measurements,
+    *,
+    force: bool = False,
+    extra_columns: dict[str, np.ndarray] | None = None,
+) -> Path:
+    """Write measurements as CSV (:func:`measurements_csv`), atomically.
+
+    Args:
+        path: the output file; its folder must exist.
+        meas: the measurements.
+        force: overwrite an existing (regular) file.
+        extra_columns: see :func:`measurements_csv`.
+
+    Returns:
+        The path written.
+
+    Raises:
+        OutputExistsError: the file exists and ``force`` is false.
+        OutputPathError: a path that is not a regular file (a device, a folder), or in no
+            writable folder.
+        InvalidValueError: a bad extra column.
+    """
+    return _atomic_write(path, measurements_csv(meas, extra_columns=extra_columns), force)
 
 
 def _atomic_write(path: str | Path, text: str, force: bool) -> Path:
-    """Write text to a temporary file beside ``path``, then rename it onto ``path``.
+    """Write text through :func:`prru_pin.outputs.write_outputs` (one output): a temporary file
+    beside ``path``, then a rename; never onto anything but a regular file.
 
-    A reader never sees a half-written file, and a failure leaves the old file (if any) intact.
+    Returns:
+        ``path`` as given.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise InvalidValueError("path", str(path), "a file path (it is a folder)")
-    if not path.parent.is_dir():
-        raise InvalidValueError("path", str(path), f"a file in an existing folder ({path.parent})")
-    if path.exists() and not force:
-        raise OutputExistsError(str(path))
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-    try:
-        # os.open with mode 0o666 lets the umask decide the permissions, as open() would
-        # (tempfile.mkstemp would leave the output readable by its owner only)
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise InvalidValueError("path", str(path), f"a writable location ({exc})") from exc
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    write_outputs({path: text}, force=force)
+    return Path(path)
 
 
 def write_json(path: str | Path, obj: object, *, force: bool = False) -> Path:

@@ -648,6 +648,7 @@ _IK_STEP = np.array([0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 #: (50 m, or 100 rad) from the start is refused as out of reach before any iteration; at about
 #: 0.1 ms per step the cap bounds a solve to about a second.
 IK_MAX_STEPS = 10_000
+_IK_STEP_LIST = _IK_STEP.tolist()
 #: Indices of the rotation-vector components (rx, ry, rz) in the pose components.
 _ROTATION = (3, 4, 5)
 
@@ -671,25 +672,25 @@ def _continuation_steps(task, idx, goal: np.ndarray, start: np.ndarray) -> int:
             rotation vector ``log3`` never does), or the goal needs more than
             :data:`IK_MAX_STEPS` steps (given: how far the farthest component is).
     """
+    g, s = goal.tolist(), start.tolist()  # Python floats: a few us less per solve than numpy
     rot = [k for k, i in enumerate(idx) if i in _ROTATION]
-    norm = math.hypot(*goal[rot].tolist()) if rot else 0.0
+    norm = math.hypot(*(g[k] for k in rot))
     if norm > math.pi:
         names = ", ".join(task[k] for k in rot)
         why = f"the rotation-vector components ({names}) have norm {norm:.6g} rad > pi"
         raise _out_of_reach(task, goal, start, why)
-    with np.errstate(over="ignore", invalid="ignore"):
-        steps = np.abs((goal - start) / _IK_STEP[idx])
-    worst = int(np.argmax(steps))
+    # a float division overflows to inf, never raises
+    steps = [abs(g[k] - s[k]) / _IK_STEP_LIST[i] for k, i in enumerate(idx)]
+    worst = max(range(len(steps)), key=steps.__getitem__)
     if not steps[worst] <= IK_MAX_STEPS:
         unit = "rad" if idx[worst] in _ROTATION else "m"
-        far = abs(float(goal[worst]) - float(start[worst]))
-        cap = IK_MAX_STEPS * float(_IK_STEP[idx[worst]])
+        cap = IK_MAX_STEPS * _IK_STEP_LIST[idx[worst]]
         why = (
-            f"{task[worst]} is {far:.6g} {unit} from the start pose, more than the "
-            f"{cap:g} {unit} ({IK_MAX_STEPS} continuation steps) that a solve may travel"
+            f"{task[worst]} is {abs(g[worst] - s[worst]):.6g} {unit} from the start pose, more "
+            f"than the {cap:g} {unit} ({IK_MAX_STEPS} continuation steps) that a solve may travel"
         )
         raise _out_of_reach(task, goal, start, why)
-    return max(1, math.ceil(float(steps[worst])))
+    return max(1, math.ceil(steps[worst]))
 
 
 def _task_residual(ws: Workspace, idx, goal, q) -> tuple[np.ndarray, float]:

@@ -26,7 +26,10 @@ def _read_source(urdf: str | Path | None, xacro_args: dict[str, str] | None) -> 
         except Exception as exc:  # xacro raises many types (XacroException, YAML, XML, OSError)
             raise UrdfError(str(path), "xacro failed: " + " ".join(str(exc).split())) from exc
         return str(path), doc.toprettyxml(indent="  ")
-    return str(path), path.read_text()
+    try:
+        return str(path), path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise UrdfError(str(path), f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None
 
 
 def load_model(

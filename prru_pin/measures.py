@@ -383,7 +383,8 @@ class PoseMeasurement(MeasurementKind):
 
     def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
         quat = values[3:7]
-        norm = float(np.linalg.norm(quat))
+        scale = float(np.abs(quat).max())  # scaled: a huge component must not overflow the norm
+        norm = scale * float(np.linalg.norm(quat / scale)) if scale > 0 else 0.0
         if abs(norm - 1.0) > tol:
             return values, (
                 f"quaternion (qx, qy, qz, qw) = {tuple(quat.tolist())} has norm {norm!r}; "

@@ -6,7 +6,8 @@ anything is written:
 
 a. no output is one of the inputs: same resolved path (symlinks followed), or, when both exist,
    the same file (``os.path.samefile``: hard links);
-b. the outputs are pairwise distinct (same resolved path);
+b. the outputs are pairwise distinct (same resolved path; two spellings of one new file on a
+   case-insensitive file system are not detected);
 c. an existing target is a regular file: a folder, a device (``/dev/null``), a FIFO or a socket
    is refused whether overwriting is allowed or not; a symlink is followed and its target judged
    (and written: the link stays a link);
@@ -44,7 +45,7 @@ from .exceptions import InvalidValueError, OutputExistsError, OutputPathError
 #: A path as the caller gives it.
 PathLike: TypeAlias = str | os.PathLike[str]
 
-# what a non-regular existing target is, for the messages
+# what an existing path is, for the messages
 _FILE_KINDS = (
     (stat.S_ISREG, "a file"),
     (stat.S_ISDIR, "a folder"),

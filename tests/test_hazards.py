@@ -111,215 +111,160 @@ def _calibrate(env: Env, *extra: object) -> list:
     return ["calibrate", env.csv(), "--out", env.tmp / "c.urdf", *extra]
 
 
-def _inf(option: str, unit: str, low: str = "> 0", high: str = "1") -> str:
-    bounds = f"{low} and <= {high}" if high else low
-    return rf"argument {option}: '(.*)' is invalid; expected a finite number {bounds} \[{unit}\]"
+def err(template: str) -> str:
+    """The regex of one error line: the template literally, ``<>`` standing for any path."""
+    return re.escape(E + template).replace("<>", ".*")
 
 
-NOISE_P = _inf("--noise-position", "m")
-NOISE_O = _inf("--noise-orientation", "rad", high="3.14159")
-ERROR_P = _inf("--error-position", "m", low=">= 0")
-ERROR_O = _inf("--error-orientation", "rad", low=">= 0", high="3.14159")
-REFLECTOR = (
-    r"argument --reflector: '(.*)' is invalid; expected a finite number >= -100 and <= 100 \[m\]"
-)
-FINITE = r"argument (Q|z|rx|ry): '(.*)' is invalid; expected a finite number"
-POSES = (
-    r"argument --poses: '(.*)' is (invalid|not an integer); expected an integer >= 1 and <= 100000"
-)
-SEED = r"argument --seed: '(.*)' is (invalid|not an integer); expected an integer >= 0"
-TRIALS = (
-    r"argument --trials: '(.*)' is (invalid|not an integer); expected an integer >= 0 and <= 10000"
-)
-OUT_OF_REACH = (
-    r"inverse kinematics did not converge: residual .* after 0 iterations; target \{.*\} is out "
-    r"of reach: "
-)
-NEVER = r"which is never replaced, even with force \(only a file is\)"
-INPUT = r"an input is never replaced, even with force"
+def arg(ident: str, command: Setup, option: str, value: str, valid: str, *rest: str):
+    """A row: ``COMMAND OPTION VALUE [REST]`` refused by the type check of OPTION (argparse)."""
+    how = "is invalid"
+    if valid.startswith("an integer"):
+        try:
+            int(value)
+        except ValueError:
+            how = "is not an integer"
+    line = err(f"argument {option}: {value!r} {how}; expected {valid}")
+    return case(ident, lambda e: [*command(e), option, value, *rest], 2, line)
+
+
+def positional(ident: str, argv: list[str], name: str, value: str):
+    """A row: fk / ik with a positional number that is not finite."""
+    line = err(f"argument {name}: {value!r} is invalid; expected a finite number")
+    return case(ident, lambda e: argv, 2, line)
+
+
+def ik_far(ident: str, target: tuple[str, str, str], message: str):
+    """A row: ik refused before iterating (the continuation would never end)."""
+    return case(ident, lambda e: ["ik", *target], 2, err(IK + message))
+
+
+NOISE_P = "a finite number > 0 and <= 1 [m]"
+NOISE_O = "a finite number > 0 and <= 3.14159 [rad]"
+ERROR_P = "a finite number >= 0 and <= 1 [m]"
+ERROR_O = "a finite number >= 0 and <= 3.14159 [rad]"
+COORD = "a finite number >= -100 and <= 100 [m]"
+POSES = "an integer >= 1 and <= 100000"
+SEED = "an integer >= 0"
+TRIALS = "an integer >= 0 and <= 10000"
+IK = "inverse kinematics did not converge: residual "
+REACH = "more than the 50 m (10000 continuation steps) that a solve may travel"
+NEVER = "which is never replaced, even with force (only a file is)"
+INPUT = "an input is never replaced, even with force"
+
+
+def _sim(e: Env) -> list:
+    return _simulate(e)
+
+
+def _cal(e: Env) -> list:
+    return _calibrate(e)
+
+
+def _ident(e: Env) -> list:
+    return ["identifiability"]
+
+
+def _demo(e: Env) -> list:
+    return ["demo", "--out", e.tmp / "d"]
+
+
+def _sim_position(e: Env) -> list:
+    return _simulate(e, "--position-only")
+
+
+def _validate(e: Env) -> list:
+    return ["validate", e.csv()]
 
 
 NUMERIC = [
-    case("noise-position-0", lambda e: _simulate(e, "--noise-position", "0"), 2, E + NOISE_P),
-    case("noise-position-nan", lambda e: _simulate(e, "--noise-position", "nan"), 2, E + NOISE_P),
-    case("noise-position-inf", lambda e: _simulate(e, "--noise-position", "inf"), 2, E + NOISE_P),
+    arg("noise-position-0", _sim, "--noise-position", "0", NOISE_P),
+    arg("noise-position-nan", _sim, "--noise-position", "nan", NOISE_P),
+    arg("noise-position-inf", _sim, "--noise-position", "inf", NOISE_P),
+    arg("noise-position-minus-inf", _sim, "--noise-position", "-inf", NOISE_P),
+    arg("noise-position-negative-exponent", _sim, "--noise-position", "-1e-5", NOISE_P),
+    arg("noise-position-1e308", _sim, "--noise-position", "1e308", NOISE_P),
     case(
-        "noise-position-minus-inf",
-        lambda e: _simulate(e, "--noise-position", "-inf"),
-        2,
-        E + NOISE_P,
-    ),
-    case(
-        "noise-position-negative-exponent",
-        lambda e: _simulate(e, "--noise-position", "-1e-5"),
-        2,
-        E + NOISE_P,
-    ),
-    case(
-        "noise-position-1e308", lambda e: _simulate(e, "--noise-position", "1e308"), 2, E + NOISE_P
-    ),
-    case(
-        "noise-position-not-a-number",
+        "noise-position-with-unit",
         lambda e: _simulate(e, "--noise-position", "1mm"),
         2,
-        E + r"argument --noise-position: invalid float value: '1mm'",
+        err("argument --noise-position: invalid float value: '1mm'"),
     ),
-    case("noise-orientation-0", lambda e: _simulate(e, "--noise-orientation", "0"), 2, E + NOISE_O),
-    case(
-        "noise-orientation-negative",
-        lambda e: _simulate(e, "--noise-orientation", "-2e-5"),
-        2,
-        E + NOISE_O,
-    ),
-    case(
-        "noise-orientation-above-pi",
-        lambda e: _simulate(e, "--noise-orientation", "4"),
-        2,
-        E + NOISE_O,
-    ),
-    case(
-        "noise-orientation-nan",
-        lambda e: _simulate(e, "--noise-orientation", "NaN"),
-        2,
-        E + NOISE_O,
-    ),
-    case(
-        "error-position-negative", lambda e: _simulate(e, "--error-position", "-1"), 2, E + ERROR_P
-    ),
-    case("error-position-nan", lambda e: _simulate(e, "--error-position", "nan"), 2, E + ERROR_P),
-    case(
-        "error-position-1e308", lambda e: _simulate(e, "--error-position", "1e308"), 2, E + ERROR_P
-    ),
-    case(
-        "error-orientation-inf",
-        lambda e: _simulate(e, "--error-orientation", "inf"),
-        2,
-        E + ERROR_O,
-    ),
-    case(
-        "error-orientation-negative",
-        lambda e: _simulate(e, "--error-orientation", "-0.001"),
-        2,
-        E + ERROR_O,
-    ),
-    case(
-        "calibrate-noise-position-0",
-        lambda e: _calibrate(e, "--noise-position", "0"),
-        2,
-        E + NOISE_P,
-    ),
-    case(
-        "calibrate-noise-orientation-inf",
-        lambda e: _calibrate(e, "--noise-orientation", "inf"),
-        2,
-        E + NOISE_O,
-    ),
-    case("poses-0", lambda e: _simulate(e, "--poses", "0"), 2, E + POSES),
-    case("poses-negative", lambda e: _simulate(e, "--poses", "-3"), 2, E + POSES),
-    case("poses-fraction", lambda e: _simulate(e, "--poses", "2.5"), 2, E + POSES),
-    case("poses-1e308", lambda e: _simulate(e, "--poses", "1e308"), 2, E + POSES),
-    case("poses-nan", lambda e: _simulate(e, "--poses", "nan"), 2, E + POSES),
-    case("poses-huge", lambda e: _simulate(e, "--poses", "100000000000"), 2, E + POSES),
-    case("identifiability-poses-0", lambda e: ["identifiability", "--poses", "0"], 2, E + POSES),
-    case("seed-negative", lambda e: _simulate(e, "--seed", "-1"), 2, E + SEED),
-    case("seed-nan", lambda e: _simulate(e, "--seed", "nan"), 2, E + SEED),
-    case("seed-1e308", lambda e: _simulate(e, "--seed", "1e308"), 2, E + SEED),
-    case(
-        "identifiability-seed-negative", lambda e: ["identifiability", "--seed", "-5"], 2, E + SEED
-    ),
-    case(
-        "demo-seed-negative", lambda e: ["demo", "--out", e.tmp / "d", "--seed", "-1"], 2, E + SEED
-    ),
-    case(
-        "demo-trials-negative",
-        lambda e: ["demo", "--out", e.tmp / "d", "--trials", "-1"],
-        2,
-        E + TRIALS,
-    ),
-    case(
-        "demo-trials-inf",
-        lambda e: ["demo", "--out", e.tmp / "d", "--trials", "inf"],
-        2,
-        E + TRIALS,
-    ),
-    case(
-        "demo-trials-huge",
-        lambda e: ["demo", "--out", e.tmp / "d", "--trials", "10001"],
-        2,
-        E + TRIALS,
-    ),
-    case(
-        "reflector-nan",
-        lambda e: _simulate(e, "--position-only", "--reflector", "nan", "0", "0"),
-        2,
-        E + REFLECTOR,
-    ),
-    case(
-        "reflector-1e308",
-        lambda e: ["identifiability", "--measure", "position", "--reflector", "0", "0", "1e308"],
-        2,
-        E + REFLECTOR,
-    ),
-    case(
-        "reflector-minus-inf",
-        lambda e: ["validate", e.csv(), "--reflector", "-inf", "0", "0"],
-        2,
-        E + REFLECTOR,
-    ),
-    case(
-        "reflector-overflowing-literal",
-        lambda e: _calibrate(e, "--reflector", "1e999", "0", "0"),
-        2,
-        E + REFLECTOR,
-    ),
-    case("fk-nan", lambda e: ["fk", "nan", "0", "0"], 2, E + FINITE),
-    case("fk-inf", lambda e: ["fk", "0", "inf", "0"], 2, E + FINITE),
-    case("fk-minus-inf", lambda e: ["fk", "0", "0", "-inf"], 2, E + FINITE),
+    arg("noise-orientation-0", _sim, "--noise-orientation", "0", NOISE_O),
+    arg("noise-orientation-negative", _sim, "--noise-orientation", "-2e-5", NOISE_O),
+    arg("noise-orientation-above-pi", _sim, "--noise-orientation", "4", NOISE_O),
+    arg("noise-orientation-nan", _sim, "--noise-orientation", "NaN", NOISE_O),
+    arg("error-position-negative", _sim, "--error-position", "-1", ERROR_P),
+    arg("error-position-nan", _sim, "--error-position", "nan", ERROR_P),
+    arg("error-position-1e308", _sim, "--error-position", "1e308", ERROR_P),
+    arg("error-orientation-inf", _sim, "--error-orientation", "inf", ERROR_O),
+    arg("error-orientation-negative", _sim, "--error-orientation", "-0.001", ERROR_O),
+    arg("calibrate-noise-position-0", _cal, "--noise-position", "0", NOISE_P),
+    arg("calibrate-noise-orientation-inf", _cal, "--noise-orientation", "inf", NOISE_O),
+    arg("poses-0", _sim, "--poses", "0", POSES),
+    arg("poses-negative", _sim, "--poses", "-3", POSES),
+    arg("poses-fraction", _sim, "--poses", "2.5", POSES),
+    arg("poses-1e308", _sim, "--poses", "1e308", POSES),
+    arg("poses-nan", _sim, "--poses", "nan", POSES),
+    arg("poses-huge", _sim, "--poses", "100000000000", POSES),
+    arg("identifiability-poses-0", _ident, "--poses", "0", POSES),
+    arg("seed-negative", _sim, "--seed", "-1", SEED),
+    arg("seed-nan", _sim, "--seed", "nan", SEED),
+    arg("seed-1e308", _sim, "--seed", "1e308", SEED),
+    arg("identifiability-seed-negative", _ident, "--seed", "-5", SEED),
+    arg("demo-seed-negative", _demo, "--seed", "-1", SEED),
+    arg("demo-trials-negative", _demo, "--trials", "-1", TRIALS),
+    arg("demo-trials-inf", _demo, "--trials", "inf", TRIALS),
+    arg("demo-trials-huge", _demo, "--trials", "10001", TRIALS),
+    arg("reflector-nan", _sim_position, "--reflector", "nan", COORD, "0", "0"),
+    arg("reflector-1e308", _ident, "--reflector", "1e308", COORD, "0", "0"),
+    arg("reflector-minus-inf", _validate, "--reflector", "-inf", COORD, "0", "0"),
+    arg("reflector-overflowing-literal", _cal, "--reflector", "1e999", COORD, "0", "0"),
+    arg("reflector-beyond-100-m", _sim_position, "--reflector", "-150", COORD, "0", "0"),
+    positional("fk-nan", ["fk", "nan", "0", "0"], "Q", "nan"),
+    positional("fk-inf", ["fk", "0", "inf", "0"], "Q", "inf"),
+    positional("fk-minus-inf", ["fk", "0", "0", "-inf"], "Q", "-inf"),
+    positional("ik-nan", ["ik", "nan", "0", "0"], "z", "nan"),
+    positional("ik-inf-tilt", ["ik", "0.4", "0", "inf"], "ry", "inf"),
     case(
         "fk-1e308",
         lambda e: ["fk", "1e308", "0", "0"],
         2,
-        E + r"actuator limb1_p = 1e\+308 is outside its limits \[-0\.1, 0\.1\]",
+        err("actuator limb1_p = 1e+308 is outside its limits [-0.1, 0.1]"),
     ),
     case(
-        "fk-text",
-        lambda e: ["fk", "0", "zero", "0"],
-        2,
-        E + r"argument Q: invalid float value: 'zero'",
+        "fk-text", lambda e: ["fk", "0", "0", "x"], 2, err("argument Q: invalid float value: 'x'")
     ),
-    case("ik-nan", lambda e: ["ik", "nan", "0", "0"], 2, E + FINITE),
-    case("ik-inf-tilt", lambda e: ["ik", "0.4", "0", "inf"], 2, E + FINITE),
-    case(
+    ik_far(
         "ik-1e308",
-        lambda e: ["ik", "1e308", "0", "0"],
-        2,
-        E
-        + OUT_OF_REACH
-        + r"z is 1e\+308 m from the start pose, more than the 50 m \(10000 continuation steps\) that a solve may travel",
+        ("1e308", "0", "0"),
+        "1.000e+308 > tolerance 1.0e-12 after 0 iterations; target {'z': 1e+308, 'rx': 0.0, "
+        f"'ry': 0.0}} is out of reach: z is 1e+308 m from the start pose, {REACH}",
     ),
-    case(
+    ik_far(
         "ik-minus-1e308",
-        lambda e: ["ik", "-1e308", "0", "0"],
-        2,
-        E + OUT_OF_REACH + r"z is 1e\+308 m from the start pose, .*",
+        ("-1e308", "0", "0"),
+        "1.000e+308 > tolerance 1.0e-12 after 0 iterations; target {'z': -1e+308, 'rx': 0.0, "
+        f"'ry': 0.0}} is out of reach: z is 1e+308 m from the start pose, {REACH}",
     ),
-    case(
-        "ik-1e10-returns",
-        lambda e: ["ik", "1e10", "0", "0"],
-        2,
-        E + OUT_OF_REACH + r"z is 1e\+10 m from the start pose, .*",
+    ik_far(
+        "ik-1e10-returns-at-once",
+        ("1e10", "0", "0"),
+        "1.000e+10 > tolerance 1.0e-12 after 0 iterations; target {'z': 10000000000.0, "
+        f"'rx': 0.0, 'ry': 0.0}} is out of reach: z is 1e+10 m from the start pose, {REACH}",
     ),
-    case(
+    ik_far(
         "ik-tilt-1e308",
-        lambda e: ["ik", "0.4", "1e308", "0"],
-        2,
-        E + OUT_OF_REACH + r"the rotation-vector components \(rx, ry\) have norm 1e\+308 rad > pi",
+        ("0.4", "1e308", "0"),
+        "1.000e+308 > tolerance 1.0e-12 after 0 iterations; target {'z': 0.4, 'rx': 1e+308, "
+        "'ry': 0.0} is out of reach: the rotation-vector components (rx, ry) have norm 1e+308 "
+        "rad > pi",
     ),
-    case(
+    ik_far(
         "ik-tilt-above-pi",
-        lambda e: ["ik", "0.4", "-4", "0"],
-        2,
-        E + OUT_OF_REACH + r"the rotation-vector components \(rx, ry\) have norm 4 rad > pi",
+        ("0.4", "-4", "0"),
+        "4.000e+00 > tolerance 1.0e-12 after 0 iterations; target {'z': 0.4, 'rx': -4.0, "
+        "'ry': 0.0} is out of reach: the rotation-vector components (rx, ry) have norm 4 rad > pi",
     ),
 ]
 
@@ -357,132 +302,118 @@ def _dev_null(env: Env, command: str) -> list:
 
 def _dev_null_kept(env: Env) -> None:
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    assert not (env.tmp / "o.urdf").exists()
 
 
+def _robot(env: Env) -> Path:
+    return env.urdf("<robot", "<robot")  # a copy of the shipped URDF, an input of the run
+
+
+IS_INPUT = f"cannot write <>/m.csv: it is the input <>/m.csv; {INPUT}"
+IS_ROBOT = f"cannot write <>/robot.urdf: it is the input <>/robot.urdf; {INPUT}"
+TWICE = "; every output of a run needs its own path"
 OUTPUT_PATHS = [
     case(
         "out-is-the-input-csv",
         lambda e: _calibrate_into(e, e.tmp / "m.csv", e.tmp / "r.json"),
         2,
-        E + rf"cannot write .*m\.csv: it is the input .*m\.csv; {INPUT}",
+        err(IS_INPUT),
         _unchanged_csv,
     ),
     case(
         "report-is-the-input-csv",
         lambda e: _calibrate_into(e, e.tmp / "c.urdf", "m.csv"),
         2,
-        E + rf"cannot write .*m\.csv: it is the input .*m\.csv; {INPUT}",
+        err(f"cannot write m.csv: it is the input <>/m.csv; {INPUT}"),
         _unchanged_csv,
     ),
     case(
         "out-is-a-hard-link-to-the-input",
         lambda e: ["calibrate", e.csv(), "--out", _linked(e, "hard"), "--force"],
         2,
-        E
-        + rf"cannot write .*hard\.csv: it is the same file as the input .*m\.csv \(a hard link\); {INPUT}",
+        err(
+            "cannot write <>/hard.csv: it is the same file as the input <>/m.csv (a hard link); "
+            + INPUT
+        ),
         _unchanged_csv,
     ),
     case(
         "report-is-a-symlink-to-the-input",
-        lambda e: [
-            "calibrate",
-            e.csv(),
-            "--out",
-            e.tmp / "c.urdf",
-            "--report",
-            _linked(e, "soft"),
-            "--force",
-        ],
+        lambda e: _calibrate_into(e, e.tmp / "c.urdf", _linked(e, "soft")),
         2,
-        E + rf"cannot write .*soft\.csv: it is the input .*m\.csv; {INPUT}",
+        err(f"cannot write <>/soft.csv: it is the input <>/m.csv; {INPUT}"),
         _unchanged_csv,
     ),
     case(
         "out-is-the-urdf-input",
-        lambda e: [
-            "simulate",
-            "--urdf",
-            e.urdf("<robot", "<robot"),
-            "--out",
-            e.tmp / "robot.urdf",
-            "--force",
-        ],
+        lambda e: ["simulate", "--urdf", _robot(e), "--out", e.tmp / "robot.urdf", "--force"],
         2,
-        E + rf"cannot write .*robot\.urdf: it is the input .*robot\.urdf; {INPUT}",
+        err(IS_ROBOT),
     ),
     case(
         "truth-is-the-urdf-input",
-        lambda e: [
-            "simulate",
-            "--urdf",
-            e.urdf("<robot", "<robot"),
-            "--out",
-            e.tmp / "s.csv",
-            "--truth",
-            e.tmp / "robot.urdf",
-            "--force",
-        ],
+        lambda e: _simulate(e, "--urdf", _robot(e), "--truth", e.tmp / "robot.urdf", "--force"),
         2,
-        E + rf"cannot write .*robot\.urdf: it is the input .*robot\.urdf; {INPUT}",
+        err(IS_ROBOT),
     ),
     case(
         "out-equals-report",
         lambda e: ["calibrate", e.csv(), "--out", e.tmp / "o", "--report", e.tmp / "o"],
         2,
-        E
-        + r"cannot write .*/o: it is also the output .*/o; every output of a run needs its own path",
+        err("cannot write <>/o: it is also the output <>/o" + TWICE),
     ),
     case(
         "out-equals-truth-spelled-differently",
-        lambda e: ["simulate", "--out", e.tmp / "s.csv", "--truth", f"{e.tmp}/./s.csv"],
+        lambda e: _simulate(e, "--truth", f"{e.tmp}/./s.csv"),
         2,
-        E
-        + r"cannot write .*/\./s\.csv: it is also the output .*/s\.csv; every output of a run needs its own path",
+        err("cannot write <>/./s.csv: it is also the output <>/s.csv" + TWICE),
     ),
     case(
         "out-dev-null-force",
         lambda e: _dev_null(e, "simulate"),
         2,
-        E + rf"cannot write /dev/null: it is a character device, {NEVER}",
+        err(f"cannot write /dev/null: it is a character device, {NEVER}"),
         _dev_null_kept,
     ),
     case(
         "report-dev-null-force",
         lambda e: _dev_null(e, "calibrate"),
         2,
-        E + rf"cannot write /dev/null: it is a character device, {NEVER}",
+        err(f"cannot write /dev/null: it is a character device, {NEVER}"),
         _dev_null_kept,
     ),
     case(
         "out-fifo-force",
         lambda e: ["simulate", "--out", e.fifo(), "--force"],
         2,
-        E + rf"cannot write .*pipe: it is a FIFO \(named pipe\), {NEVER}",
+        err(f"cannot write <>/pipe: it is a FIFO (named pipe), {NEVER}"),
     ),
     case(
         "out-folder-force",
         lambda e: ["simulate", "--out", e.tmp, "--force"],
         2,
-        E + rf"cannot write .*: it is a folder, {NEVER}",
+        err(f"cannot write <>: it is a folder, {NEVER}"),
     ),
     case(
         "out-missing-folder",
         lambda e: ["simulate", "--out", e.tmp / "no" / "s.csv"],
         2,
-        E
-        + r"cannot write .*/no/s\.csv: the folder .*/no does not exist \(outputs go into an existing folder\)",
+        err(
+            "cannot write <>/no/s.csv: the folder <>/no does not exist (outputs go into an "
+            "existing folder)"
+        ),
     ),
     case(
         "out-below-a-file",
         lambda e: ["simulate", "--out", e.csv() / "s.csv"],
         2,
-        E + r"cannot write .*m\.csv/s\.csv: .*m\.csv is not a folder",
+        err("cannot write <>/m.csv/s.csv: <>/m.csv is not a folder"),
     ),
     case(
         "out-exists-without-force",
         lambda e: ["simulate", "--out", e.csv()],
         2,
-        E + r".*m\.csv exists; pass --force to overwrite it",
+        err("<>/m.csv exists; pass --force to overwrite it"),
         _unchanged_csv,
     ),
     case(
@@ -492,19 +423,19 @@ OUTPUT_PATHS = [
         "demo-out-is-a-file",
         lambda e: ["demo", "--out", e.csv()],
         2,
-        E + r"cannot write .*m\.csv: it is a file, and the files go into a folder",
+        err("cannot write <>/m.csv: it is a file, and the files go into a folder"),
     ),
     case(
         "demo-out-dev-null",
         lambda e: ["demo", "--out", "/dev/null"],
         2,
-        E + r"cannot write /dev/null: it is a character device, and the files go into a folder",
+        err("cannot write /dev/null: it is a character device, and the files go into a folder"),
     ),
     case(
         "demo-out-fifo",
         lambda e: ["demo", "--out", e.fifo()],
         2,
-        E + r"cannot write .*pipe: it is a FIFO \(named pipe\), and the files go into a folder",
+        err("cannot write <>/pipe: it is a FIFO (named pipe), and the files go into a folder"),
     ),
 ]
 
@@ -513,100 +444,82 @@ def _bad_urdf(old: str, new: str, *command: str) -> Setup:
     return lambda e: [*(command or ["info"]), "--urdf", e.urdf(old, new)]
 
 
-U = E + r".*robot\.urdf: "
+def urdf_row(ident: str, setup: Setup, message: str):
+    """A row: a URDF refused at load, the message after the file's path."""
+    return case(ident, setup, 2, err("<>/robot.urdf: " + message))
+
+
+def regular(option: str, kind: str) -> str:
+    return err(f"{option} = '<>' is invalid; expected a regular file to read (it is {kind})")
+
+
+FIFO = "a FIFO (named pipe)"
 URDFS = [
-    case(
+    urdf_row(
         "urdf-zero-length-axis",
         _bad_urdf('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'),
-        2,
-        U
-        + r"joint 'limb1_r1' <axis> xyz='0 0 0' has zero length \(norm 0 < 1e-12\); a movable joint needs a direction",
+        "joint 'limb1_r1' <axis> xyz='0 0 0' has zero length (norm 0 < 1e-12); a movable joint "
+        "needs a direction",
     ),
-    case(
+    urdf_row(
         "urdf-axis-without-xyz",
         _bad_urdf('<axis xyz="0 1 0"/>', "<axis/>", "fk", "0", "0", "0"),
-        2,
-        U
-        + r"joint 'limb1_r1' <axis> has no xyz attribute \(Pinocchio reads a zero axis\); give xyz, or leave <axis> out for the URDF default 1 0 0",
+        "joint 'limb1_r1' <axis> has no xyz attribute (Pinocchio reads a zero axis); give xyz, "
+        "or leave <axis> out for the URDF default 1 0 0",
     ),
-    case(
+    urdf_row(
         "urdf-nan-axis",
         _bad_urdf('<axis xyz="0 1 0"/>', '<axis xyz="0 nan 0"/>'),
-        2,
-        U + r"joint 'limb1_r1' <axis>: xyz='0 nan 0' is not finite \(NaN or inf\)",
+        "joint 'limb1_r1' <axis>: xyz='0 nan 0' is not finite (NaN or inf)",
     ),
-    case(
+    urdf_row(
         "urdf-inf-origin",
         _bad_urdf('xyz="0.12500000000000003 0 0.21650635094610965"', 'xyz="inf 0 0"'),
-        2,
-        U + r"joint 'limb1_r2' <origin>: xyz='inf 0 0' is not finite \(NaN or inf\)",
+        "joint 'limb1_r2' <origin>: xyz='inf 0 0' is not finite (NaN or inf)",
     ),
-    case(
+    urdf_row(
         "urdf-closure-to-itself",
         _bad_urdf('frame_b="platform_anchor2"', 'frame_b="limb2_end"'),
-        2,
-        U
-        + r"loop_closure 'limb2_closure': frame_a and frame_b are both 'limb2_end'; a frame closed to itself is no closure",
+        "loop_closure 'limb2_closure': frame_a and frame_b are both 'limb2_end'; a frame closed "
+        "to itself is no closure",
     ),
-    case(
+    urdf_row(
         "urdf-closure-on-one-body",
         _bad_urdf('frame_a="limb3_end"', 'frame_a="platform"', "ik", "0.4", "0", "0"),
-        2,
-        U
-        + r"loop_closure 'limb3_closure': frame_a 'platform' and frame_b 'platform_anchor3' are on the same rigid body \(both move with Pinocchio joint 'limb1_r4'\); the closure can never be violated, so it is no closure",
+        "loop_closure 'limb3_closure': frame_a 'platform' and frame_b 'platform_anchor3' are on "
+        "the same rigid body (both move with Pinocchio joint 'limb1_r4'); the closure can never "
+        "be violated, so it is no closure",
     ),
-    case(
+    urdf_row(
         "urdf-limits-inverted",
         _bad_urdf('lower="-0.1" upper="0.1"', 'lower="0.1" upper="-0.1"'),
-        2,
-        U + r"actuated joint 'limb1_p' <limit>: lower='0\.1' is above upper='-0\.1'",
+        "actuated joint 'limb1_p' <limit>: lower='0.1' is above upper='-0.1'",
     ),
-    case(
+    urdf_row(
         "urdf-measured-frame-without-link",
         _bad_urdf("</robot>", "<measured_frame/></robot>"),
-        2,
-        U
-        + r"<measured_frame> has no link attribute \(attributes: \{\}\); write <measured_frame link=\"LINK\"/>",
+        "<measured_frame> has no link attribute (attributes: {}); write "
+        '<measured_frame link="LINK"/>',
     ),
-    case(
+    urdf_row(
         "urdf-empty",
         lambda e: ["info", "--urdf", e.file("robot.urdf", "")],
-        2,
-        U + r"malformed XML: no element found: line 1, column 0",
+        "malformed XML: no element found: line 1, column 0",
     ),
-    case(
+    urdf_row(
         "urdf-binary",
         lambda e: ["info", "--urdf", e.file("robot.urdf", bytes(range(256)))],
-        2,
-        U + r"not UTF-8 text \(byte 128: invalid start byte\)",
+        "not UTF-8 text (byte 128: invalid start byte)",
     ),
-    case(
-        "urdf-fifo",
-        lambda e: ["info", "--urdf", e.fifo()],
-        2,
-        E
-        + r"--urdf = '.*pipe' is invalid; expected a regular file to read \(it is a FIFO \(named pipe\)\)",
-    ),
+    case("urdf-fifo", lambda e: ["info", "--urdf", e.fifo()], 2, regular("--urdf", FIFO)),
     case(
         "urdf-dev-null",
         lambda e: ["info", "--urdf", "/dev/null"],
         2,
-        E
-        + r"--urdf = '/dev/null' is invalid; expected a regular file to read \(it is a character device\)",
+        regular("--urdf", "a character device"),
     ),
-    case(
-        "urdf-folder",
-        lambda e: ["info", "--urdf", e.tmp],
-        2,
-        E + r"--urdf = '.*' is invalid; expected a regular file to read \(it is a folder\)",
-    ),
-    case(
-        "params-fifo",
-        lambda e: ["info", "--params", e.fifo()],
-        2,
-        E
-        + r"--params = '.*pipe' is invalid; expected a regular file to read \(it is a FIFO \(named pipe\)\)",
-    ),
+    case("urdf-folder", lambda e: ["info", "--urdf", e.tmp], 2, regular("--urdf", "a folder")),
+    case("params-fifo", lambda e: ["info", "--params", e.fifo()], 2, regular("--params", FIFO)),
 ]
 
 
@@ -614,74 +527,85 @@ def _unchanged_bom(env: Env) -> None:
     assert (env.tmp / "m.csv").read_bytes().startswith(b"\xef\xbb\xbf")
 
 
-C = E + r".*m\.csv: "
-ROW1 = r"data row 1 \(1-based, header not counted; file line 2\)"
+def csv_row(ident: str, setup: Setup, message: str, check: Check | None = None):
+    """A row: a measurement file refused by read_measurements, the message after its path."""
+    return case(ident, setup, 2, err("<>/m.csv: " + message), check)
+
+
+def device_row(ident: str, json_text: str | bytes, message: str):
+    """A row: ``validate --device`` with a device-frame JSON that is refused."""
+
+    def setup(e: Env) -> list:
+        return ["validate", e.csv(), "--device", e.file("d.json", json_text)]
+
+    return case(ident, setup, 2, err("--device = '<>/d.json' is invalid; expected " + message))
+
+
+ROW1 = "data row 1 (1-based, header not counted; file line 2)"
+FAR = (
+    "m is not a plausible measured length (more than 100.0 m from the device); check the file's "
+    "units"
+)
+NOT_UTF8 = "cannot read the file as UTF-8 CSV: 'utf-8' codec can't decode byte "
+MISSING = (
+    "missing column(s) q1, q2, q3, z; the header has [<>]; required: q1, q2, q3 <>; the header "
+    "is a single column: the file must be comma-separated"
+)
+DEVICE = (
+    "a calibration report or truth JSON (calibrate --report, simulate --truth) with "
+    "device_frame.base_in_device.position and .quaternion_xyzw"
+)
+FRAME = (
+    '"device_frame": {"base_in_device": {"position": [%s, 0, 0], "quaternion_xyzw": [0, 0, 0, 1]}}'
+)
 CSVS = [
-    case(
+    csv_row(
         "csv-x-1e308-validate",
         lambda e: ["validate", e.edited_csv(1, "x", "1e308")],
-        2,
-        C
-        + ROW1
-        + r", column 'x': 1e\+308 m is not a plausible measured length \(more than 100\.0 m from the device\); check the file's units",
+        f"{ROW1}, column 'x': 1e+308 {FAR}",
     ),
-    case(
+    csv_row(
         "csv-z-minus-1e308-calibrate",
         lambda e: ["calibrate", e.edited_csv(1, "z", "-1e308"), "--out", e.tmp / "c.urdf"],
-        2,
-        C
-        + ROW1
-        + r", column 'z': -1e\+308 m is not a plausible measured length \(more than 100\.0 m from the device\); check the file's units",
+        f"{ROW1}, column 'z': -1e+308 {FAR}",
+        lambda e: None if not (e.tmp / "c.urdf").exists() else pytest.fail("c.urdf written"),
     ),
-    case(
+    csv_row(
         "csv-quaternion-1e308",
         lambda e: ["validate", e.edited_csv(1, "qw", "1e308")],
-        2,
-        C + ROW1 + r": .*quaternion.*",
+        f"{ROW1}: quaternion (qx, qy, qz, qw) = (<>, 1e+308) has norm 1e+308; expected a unit "
+        "quaternion (| norm - 1 | <= 1e-06)",
     ),
-    case(
+    csv_row(
         "csv-actuator-1e308",
         lambda e: ["validate", e.edited_csv(1, "q1", "1e308")],
-        2,
-        C
-        + ROW1
-        + r", column 'q1' \(actuator limb1_p\): 1e\+308 is outside its limits \[-0\.1, 0\.1\]",
+        f"{ROW1}, column 'q1' (actuator limb1_p): 1e+308 is outside its limits [-0.1, 0.1]",
     ),
-    case(
+    csv_row(
         "csv-nan",
         lambda e: ["validate", e.edited_csv(1, "y", "nan")],
-        2,
-        C + ROW1 + r", column 'y': 'nan' is not finite \(NaN or inf\)",
+        f"{ROW1}, column 'y': 'nan' is not finite (NaN or inf)",
     ),
-    case(
-        "csv-empty",
-        lambda e: ["validate", e.csv("")],
-        2,
-        C + r"the file is empty \(no header row\)",
-    ),
-    case(
+    csv_row("csv-empty", lambda e: ["validate", e.csv("")], "the file is empty (no header row)"),
+    csv_row(
         "csv-header-only",
         lambda e: ["calibrate", e.csv("q1,q2,q3,x,y,z\n"), "--out", e.tmp / "c.urdf"],
-        2,
-        C + r"no data rows after the header \['q1', 'q2', 'q3', 'x', 'y', 'z'\]",
+        "no data rows after the header ['q1', 'q2', 'q3', 'x', 'y', 'z']",
     ),
-    case(
+    csv_row(
         "csv-binary-garbage",
         lambda e: ["validate", e.csv(bytes(range(128, 256)) * 4)],
-        2,
-        C + r"cannot read the file as UTF-8 CSV: .*",
+        NOT_UTF8 + "0x80 in position 0: invalid start byte",
     ),
-    case(
+    csv_row(
         "csv-nul-byte",
         lambda e: ["validate", e.edited_csv(1, "q2", "0.0\x002")],
-        2,
-        C + ROW1 + r", column 'q2': '0\.0\\x002' is not a number",
+        f"{ROW1}, column 'q2': '0.0\\x002' is not a number",
     ),
-    case(
+    csv_row(
         "csv-utf16-bom",
         lambda e: ["validate", e.csv(e.good_csv.encode("utf-16"))],
-        2,
-        C + r"cannot read the file as UTF-8 CSV: .*",
+        NOT_UTF8 + "0xff in position 0: invalid start byte",
     ),
     case(
         "csv-utf8-bom-is-read",
@@ -690,84 +614,43 @@ CSVS = [
         None,
         _unchanged_bom,
     ),
-    case(
-        "csv-semicolons",
-        lambda e: ["validate", e.csv(e.good_csv.replace(",", ";"))],
-        2,
-        C
-        + r"missing column\(s\) .*; the header is a single column: the file must be comma-separated",
-    ),
-    case(
-        "csv-tabs",
-        lambda e: ["validate", e.csv(e.good_csv.replace(",", "\t"))],
-        2,
-        C
-        + r"missing column\(s\) .*; the header is a single column: the file must be comma-separated",
-    ),
-    case(
-        "csv-fifo",
-        lambda e: ["validate", e.fifo("m.csv")],
-        2,
-        E
-        + r"measurement file = '.*m\.csv' is invalid; expected a regular file to read \(it is a FIFO \(named pipe\)\)",
-    ),
+    csv_row("csv-semicolons", lambda e: ["validate", e.csv(e.good_csv.replace(",", ";"))], MISSING),
+    csv_row("csv-tabs", lambda e: ["validate", e.csv(e.good_csv.replace(",", "\t"))], MISSING),
+    case("csv-fifo", lambda e: ["validate", e.fifo("m.csv")], 2, regular("measurement file", FIFO)),
     case(
         "csv-dev-null",
         lambda e: ["calibrate", "/dev/null", "--out", e.tmp / "c.urdf"],
         2,
-        E
-        + r"measurement file = '/dev/null' is invalid; expected a regular file to read \(it is a character device\)",
+        regular("measurement file", "a character device"),
     ),
-    case(
-        "csv-folder",
-        lambda e: ["validate", e.tmp],
-        2,
-        E
-        + r"measurement file = '.*' is invalid; expected a regular file to read \(it is a folder\)",
+    case("csv-folder", lambda e: ["validate", e.tmp], 2, regular("measurement file", "a folder")),
+    device_row(
+        "device-json-position-1e308",
+        "{" + FRAME % "1e308" + "}",
+        DEVICE + ": finite values, a position within 100 m, a unit quaternion",
     ),
-    case(
-        "device-json-1e308",
-        lambda e: [
-            "validate",
-            e.csv(),
-            "--device",
-            e.file(
-                "d.json",
-                '{"device_frame": {"base_in_device": {"position": [1e308, 0, 0], "quaternion_xyzw": [0, 0, 0, 1]}}}',
-            ),
-        ],
-        2,
-        E
-        + r"--device = '.*d\.json' is invalid; expected .*: finite values, a position within 100 m, a unit quaternion",
+    device_row(
+        "device-json-position-overflowing-literal",
+        "{" + FRAME % "1e999" + "}",
+        DEVICE + ": finite values, a position within 100 m, a unit quaternion",
     ),
-    case(
+    device_row(
         "device-json-reflector-garbage",
-        lambda e: [
-            "validate",
-            e.csv(),
-            "--device",
-            e.file(
-                "d.json",
-                '{"device_frame": {"base_in_device": {"position": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1]}}, "reflector": ["a", 1]}',
-            ),
-        ],
-        2,
-        E
-        + r"--device = '.*d\.json' is invalid; expected a reflector of 3 finite numbers within 100 m \(or null\); got \['a', 1\]",
+        "{" + FRAME % "0" + ', "reflector": ["a", 1]}',
+        "a reflector of 3 finite numbers within 100 m (or null); got ['a', 1]",
     ),
-    case(
+    device_row(
         "device-json-binary",
-        lambda e: ["validate", e.csv(), "--device", e.file("d.json", b"\xff\xfe\x00garbage")],
-        2,
-        E
-        + r"--device = '.*d\.json' is invalid; expected a calibration report or truth JSON .*\(UnicodeDecodeError: .*\)",
+        b"\xff\xfe\x00garbage",
+        DEVICE + " (UnicodeDecodeError: 'utf-8' codec can't decode byte 0xff in position 0: "
+        "invalid start byte)",
     ),
+    device_row("device-json-empty", "", DEVICE + " (JSONDecodeError: Expecting value: <>)"),
     case(
         "device-fifo",
         lambda e: ["validate", e.csv(), "--device", e.fifo()],
         2,
-        E
-        + r"--device = '.*pipe' is invalid; expected a regular file to read \(it is a FIFO \(named pipe\)\)",
+        regular("--device", FIFO),
     ),
 ]
 
@@ -805,7 +688,7 @@ def _ctrl_c_calibrating(env: Env) -> list:
     return argv
 
 
-INTERRUPTED = r"prru-pin: interrupted"
+INTERRUPTED = re.escape("prru-pin: interrupted")
 SIGNALS = [
     case("ctrl-c-in-a-command", _ctrl_c_in_command, 130, INTERRUPTED),
     case("ctrl-c-while-parsing", _ctrl_c_while_parsing, 130, INTERRUPTED),
@@ -840,17 +723,14 @@ def test_hazard(capsys, env, setup, rc, line, check):
     argv = [str(a) for a in setup(env)]
     code = cli.main(argv)
     captured = capsys.readouterr()
-    err = captured.err
-    if os.environ.get("HAZARD_DUMP"):
-        with open(os.environ["HAZARD_DUMP"], "a") as fh:
-            fh.write(f"{code} {err.strip()}\n")
-    assert "Traceback" not in err
-    assert code == rc, err
+    stderr = captured.err
+    assert "Traceback" not in stderr
+    assert code == rc, stderr
     if line is None:
-        assert err == ""
+        assert stderr == ""
     else:
-        lines = err.splitlines()
-        assert len(lines) == 1, err
+        lines = stderr.splitlines()
+        assert len(lines) == 1, stderr
         assert captured.out == "", captured.out
         assert re.fullmatch(line, lines[0]), f"\n{lines[0]}\ndoes not match\n{line}"
     if check is not None:

@@ -178,9 +178,18 @@ def test_overwrite_needs_force(clm, tmp_path, writer):
 
 @pytest.mark.parametrize("writer", [_write_urdf, _write_csv], ids=["urdf", "csv"])
 def test_write_into_missing_folder(clm, tmp_path, writer):
-    with pytest.raises(pp.InvalidValueError, match=r"a file in an existing folder"):
+    with pytest.raises(
+        pp.OutputPathError, match=r"does not exist \(outputs go into an existing folder\)"
+    ):
         writer(clm, tmp_path / "nowhere" / "out.txt", False)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("writer", [_write_urdf, _write_csv], ids=["urdf", "csv"])
+def test_writers_never_replace_a_device(clm, writer):
+    """The Python writers share the CLI's output rules: a device is never replaced, force or not."""
+    with pytest.raises(pp.OutputPathError, match=r"/dev/null: it is a character device"):
+        writer(clm, Path("/dev/null"), True)
 
 
 # ---------------------------------------------------------------------------------------------

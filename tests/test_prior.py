@@ -176,8 +176,8 @@ def test_copy_of_a_device_column_is_weak(device_columns):
     J = np.hstack([J_place, device_columns])
     weak = weak_directions(J, NAMES, sigma, 2)
     assert len(weak) == 1
-    # the Schur complement cancels ~1e10-sized entries: the remaining information is rounding
-    # (lam ~ sigma^2 * 1e-5 at most), so the posterior std is the prior's to 1e-6
+    # the Schur complement cancels ~1e10-sized entries: the remaining information is rounding,
+    # so the posterior std is the prior's (measured 1 - 4e-12; 1e-6 leaves a wide margin)
     assert weak[0].relative_std == pytest.approx(1.0, abs=1e-6)
     assert "limb1_p.wx" in weak[0].description
     assert "limb1_r1.vx" not in weak[0].description
@@ -188,14 +188,17 @@ def test_partial_copy_keeps_its_orthogonal_part(device_columns):
     # marginal information is sigma^2 |e|^2; |e| is chosen for a posterior std of 50 %
     rng = np.random.default_rng(5)
     sigma = PRIOR.sigma(UNITS)
-    Q, _ = np.linalg.qr(np.column_stack([device_columns, rng.normal(size=20)]))
+    # Q[:, 2] and Q[:, 3] are orthogonal to the device columns and to each other: the two
+    # placement directions stay the eigen-directions of the marginal information
+    Q, _ = np.linalg.qr(np.column_stack([device_columns, rng.normal(size=(20, 2))]))
     e = Q[:, 2] * math.sqrt(_lam(0.5)) / sigma[0]
     partial = device_columns @ np.array([0.7, -1.3]) + e
-    strong = rng.normal(size=20) * 1e5
+    strong = Q[:, 3] * 1e5
     J = np.column_stack([partial, strong, device_columns])
     weak = weak_directions(J, NAMES, sigma, 2)
     assert len(weak) == 1
-    # cancellation of the device part (entries ~1e5, |e| ~ 3.5e3) loses ~6 digits of 16
+    # cancellation of the device part (entries ~1e5 against |e| ~ 3.5e3) costs digits:
+    # measured 0.5 + 4e-12; 1e-6 relative leaves a wide margin
     assert weak[0].relative_std == pytest.approx(0.5, rel=1e-6)
     assert "limb1_p.wx" in weak[0].description
 
@@ -207,9 +210,7 @@ def test_check_device_accepts_independent_columns(device_columns):
 
 
 def test_check_device_refuses_rank_deficient_columns(device_columns):
-    J = np.hstack(
-        [np.eye(20)[:, :2], device_columns[:, :1], 2.0 * device_columns[:, :1]]
-    )
+    J = np.hstack([np.eye(20)[:, :2], device_columns[:, :1], 2.0 * device_columns[:, :1]])
     with pytest.raises(IdentifiabilityError, match=r"only 1 of 2 .*device\.v[xy]") as info:
         check_device(J, NAMES, [2, 3])
     assert (info.value.rank, info.value.required) == (1, 2)
@@ -229,3 +230,16 @@ def test_identified_summary_text():
         "57 of 57 placement directions identified (posterior std <= 10% of the prior); "
         "0 weak, held near the prior"
     )
+
+
+@pytest.mark.parametrize(
+    "value", [np.float32(1e-3), np.float64(2e-3), np.int64(1)], ids=["float32", "float64", "int64"]
+)
+def test_prior_accepts_numpy_numbers(value):
+    assert Prior(position=value).position == value
+
+
+def test_prior_refuses_a_bool():
+    # True is an int in Python, but no std
+    with pytest.raises(InvalidValueError, match=r"^prior position = True is invalid"):
+        Prior(position=True)

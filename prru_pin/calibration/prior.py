@@ -50,7 +50,8 @@ class Prior:
             ("orientation", self.orientation),
             ("reflector", self.reflector),
         ):
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            number = isinstance(value, (int, float, np.integer, np.floating))
+            if isinstance(value, bool) or not (number and np.isfinite(value) and value > 0):
                 raise InvalidValueError(f"prior {name}", value, "a finite std > 0 [m or rad]")
 
     def sigma(self, units: tuple[str, ...], reflector: tuple[bool, ...] = ()) -> np.ndarray:

@@ -1,0 +1,209 @@
+"""Tests of the residual diagnostics (``prru_pin.calibration.diagnostics``): outlying rows, the
+noise check (reduced chi-square and the noise it suggests) and the warning lines of a fit.
+
+Residuals here are synthetic normalised residuals (divided by the given noise): seeded standard
+normal draws, scaled or shifted to plant a known noise or known outliers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from prru_pin.calibration.diagnostics import (
+    CHI2_FACTOR,
+    OUTLIER_THRESHOLD,
+    NoiseCheck,
+    Outlier,
+    check_noise,
+    outliers,
+    robust_scale,
+    warnings_of,
+)
+
+POINT_UNITS = ("m", "m", "m")
+POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+NOISE = {"m": 1e-5, "rad": 2e-5}
+#: Rows (0-based) of the planted outliers among 100.
+PLANTED = np.array([3, 17, 42, 64, 99])
+#: A plausible noise check (chi-square 1), for the warning tests.
+FINE = NoiseCheck(1.0, 240, {"m": 1e-5}, True)
+
+
+def _gaussian(rows: int, dim: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(rows, dim))
+
+
+def _with_outliers(base: np.ndarray, shift: float, seed: int) -> np.ndarray:
+    """A copy of (rows, dim) residuals with one component of each PLANTED row moved by
+    ``shift`` (in stds of the base), with a random sign."""
+    rng = np.random.default_rng(seed)
+    out = base.copy()
+    cols = rng.integers(0, base.shape[1], len(PLANTED))
+    out[PLANTED, cols] += shift * rng.choice([-1.0, 1.0], len(PLANTED))
+    return out
+
+
+def test_constants():
+    assert OUTLIER_THRESHOLD == 5.0
+    assert CHI2_FACTOR == 4.0
+
+
+# --------------------------------------------------------------------------- outliers
+
+
+@pytest.mark.parametrize(
+    ("dim", "units"), [(3, POINT_UNITS), (6, POSE_UNITS)], ids=["point", "pose"]
+)
+def test_outliers_finds_exactly_the_planted_rows(dim, units):
+    r = _with_outliers(_gaussian(100, dim, seed=1), 20.0, seed=2)
+    found = outliers(r.ravel(), dim, units)
+    # 1-based rows, in row order
+    assert [o.row for o in found] == list(PLANTED + 1)
+    assert all(isinstance(o, Outlier) for o in found)
+    # normalised: in stds of the given noise (a 20 sigma shift plus a standard normal draw;
+    # 4 stds of slack on each side)
+    for o in found:
+        assert 16.0 < o.normalised < 24.0
+
+
+def test_clean_gaussian_residuals_have_no_outlier():
+    # 600 standard normal components: P(any > 5) ~ 3.4e-4; the draw is seeded anyway
+    assert outliers(_gaussian(100, 6, seed=3).ravel(), 6, POSE_UNITS) == ()
+
+
+@pytest.mark.parametrize("planted", [False, True], ids=["clean", "with-outliers"])
+def test_a_uniformly_wrong_noise_is_no_outlier(planted):
+    # every residual 10 times too large (a noise given 10 times too small): the robust scale
+    # (1.4826 MAD ~ 10) absorbs it; only the planted rows stand out
+    base = _gaussian(100, 3, seed=4)
+    r = _with_outliers(base, 20.0, seed=5) if planted else base
+    found = outliers(10.0 * r.ravel(), 3, POINT_UNITS)
+    assert [o.row for o in found] == (list(PLANTED + 1) if planted else [])
+    if planted:  # still in stds of the given noise: ~10 x 20
+        assert all(o.normalised > 150.0 for o in found)
+
+
+def test_robust_scale_is_per_unit():
+    # positions at the given noise, orientations 10x it: each unit gets its own scale
+    r = _gaussian(2000, 6, seed=6)
+    r[:, 3:] *= 10.0
+    scale = robust_scale(r.ravel(), 6, POSE_UNITS)
+    # 1.4826 MAD of 6000 normal draws: relative std ~ 1.65 / sqrt(6000) = 2 %, so 10 % is > 4 stds
+    np.testing.assert_allclose(scale, [1.0, 1.0, 1.0, 10.0, 10.0, 10.0], rtol=0.1)
+    assert outliers(r.ravel(), 6, POSE_UNITS) == ()
+
+
+def test_robust_scale_of_zero_residuals_is_one():
+    np.testing.assert_array_equal(robust_scale(np.zeros(30), 3, POINT_UNITS), np.ones(3))
+
+
+# --------------------------------------------------------------------------- noise check
+
+
+@pytest.fixture(scope="module")
+def unit_residual() -> np.ndarray:
+    """(2000, 3) standard normal normalised residuals: 6000 samples at the given noise."""
+    return _gaussian(2000, 3, seed=7)
+
+
+N_UNKNOWNS = 57
+
+
+def test_check_noise_at_the_given_noise(unit_residual):
+    check = check_noise(unit_residual.ravel(), 3, POINT_UNITS, NOISE, N_UNKNOWNS)
+    assert check.dof == 6000 - N_UNKNOWNS
+    # chi-square / dof of 6000 samples: relative std sqrt(2 / 6000) = 1.8 %, so 10 % is > 5 stds
+    assert check.reduced_chi_square == pytest.approx(1.0, rel=0.1)
+    assert check.plausible
+    # rms of 6000 normal draws: relative std ~ 1 / sqrt(12000) = 0.9 %, so 5 % is > 5 stds
+    assert check.estimated == {"m": pytest.approx(NOISE["m"], rel=0.05)}
+
+
+def test_check_noise_estimates_a_wrong_noise(unit_residual):
+    # residuals of std 3 (the true noise is 3 times the given): chi-square ~ 9 > 4
+    check = check_noise(3.0 * unit_residual.ravel(), 3, POINT_UNITS, NOISE, N_UNKNOWNS)
+    assert not check.plausible
+    assert check.reduced_chi_square == pytest.approx(9.0, rel=0.1)  # as above, > 5 stds
+    assert check.estimated["m"] == pytest.approx(3.0 * NOISE["m"], rel=0.05)
+
+
+def test_check_noise_per_unit():
+    r = _gaussian(1000, 6, seed=8)
+    r[:, 3:] *= 2.0  # orientations: twice the given noise
+    check = check_noise(r.ravel(), 6, POSE_UNITS, NOISE, 60)
+    # rms of 3000 draws per unit: relative std 1.3 %, 7 % is > 5 stds
+    assert check.estimated["m"] == pytest.approx(NOISE["m"], rel=0.07)
+    assert check.estimated["rad"] == pytest.approx(2.0 * NOISE["rad"], rel=0.07)
+    # (3000 + 4 * 3000) / (6000 - 60) = 2.53: within [1/4, 4]
+    assert check.reduced_chi_square == pytest.approx(15000 / 5940, rel=0.1)
+    assert check.plausible
+
+
+def test_check_noise_excludes_outlier_rows(unit_residual):
+    r = _with_outliers(unit_residual[:100], 100.0, seed=9).ravel()
+    found = outliers(r, 3, POINT_UNITS)
+    assert [o.row for o in found] == list(PLANTED + 1)
+    n_unknowns = 20
+    # with the outliers: 5 x 100^2 over 280 dof, chi-square ~ 180: implausible
+    assert not check_noise(r, 3, POINT_UNITS, NOISE, n_unknowns).plausible
+    check = check_noise(r, 3, POINT_UNITS, NOISE, n_unknowns, found)
+    assert check.dof == 95 * 3 - n_unknowns
+    # the inlier rows are exactly the clean draws of the other 95 rows
+    inliers = np.delete(unit_residual[:100], PLANTED, axis=0)
+    assert check.reduced_chi_square == pytest.approx(np.sum(inliers**2) / check.dof, rel=1e-12)
+    assert check.plausible
+
+
+def test_check_noise_dof_at_least_one():
+    check = check_noise(np.ones(6), 3, POINT_UNITS, NOISE, 10)
+    assert check.dof == 1
+    assert check.reduced_chi_square == 6.0
+
+
+# --------------------------------------------------------------------------- warning lines
+
+
+def test_no_warning_when_all_is_well():
+    assert warnings_of((), FINE, NOISE, True, "`ftol` termination condition is satisfied.") == ()
+
+
+def test_warning_non_convergence_names_the_solver_message():
+    message = "The maximum number of function evaluations is exceeded."
+    (line,) = warnings_of((), FINE, NOISE, False, message)
+    assert "did not converge" in line
+    assert message in line
+    assert "last iterate" in line
+
+
+def test_warning_outliers_names_the_rows_and_the_robust_loss():
+    found = (Outlier(3, 25.04), Outlier(17, 61.5))
+    (line,) = warnings_of(found, FINE, NOISE, True, "")
+    assert line.startswith("2 outlier row(s) beyond 5 noise stds: rows 3 (25.0 sigma), ")
+    assert "17 (61.5 sigma)" in line
+    assert "--loss soft_l1" in line
+
+
+def test_warning_outliers_shows_ten_rows():
+    found = tuple(Outlier(k, 30.0) for k in range(1, 13))
+    (line,) = warnings_of(found, FINE, NOISE, True, "")
+    assert "rows 1 (30.0 sigma)" in line
+    assert "10 (30.0 sigma) and 2 more" in line
+    assert "11 (" not in line
+
+
+def test_warning_chi_square_names_the_estimate_and_the_option():
+    check = NoiseCheck(9.3, 243, {"m": 3.05e-5}, False)
+    (line,) = warnings_of((), check, NOISE, True, "")
+    assert line.startswith("reduced chi-square 9.3 (1 when the noise is right)")
+    assert "1e-05 m given, the residuals suggest 3.05e-05 m" in line
+    assert "--noise-position" in line
+
+
+def test_warnings_in_order():
+    check = NoiseCheck(0.1, 243, {"m": 3e-6, "rad": 5e-6}, False)
+    lines = warnings_of((Outlier(1, 9.0),), check, NOISE, False, "stopped")
+    assert len(lines) == 3
+    assert "did not converge (stopped)" in lines[0]
+    assert "rows 1 (9.0 sigma)" in lines[1]
+    assert "2e-05 rad given, the residuals suggest 5e-06 rad" in lines[2]

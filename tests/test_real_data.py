@@ -1,0 +1,418 @@
+"""End-to-end tests of what real measurements bring, through ``prru_pin.calibration.calibrate``:
+data that identify only part of the set (the prior and its MAP fit), an unknown reflector,
+outliers and robust losses, a wrong noise, a fit that does not converge, files in millimetres or
+with scalar-first quaternions, and joint columns named by URDF name with held joints.
+
+Simulations are seeded and shared through module-scoped fixtures. Figures quoted in comments
+were measured on these fixtures (default errors 1 mm / 1 mrad on every placement, noise 10 um per
+axis unless stated). Held-out errors are mean 3-D distances against the noise-free truth.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import prru_pin as pp
+from prru_pin import calibration as cal
+from prru_pin.exceptions import IdentifiabilityError, InvalidValueError, MeasurementError
+from prru_pin.measures import NOISE_POSITION, Measurements
+
+REFLECTOR = (0.12, 0.05, 0.03)
+N_TRAIN = 100
+TRAIN, TEST = np.arange(N_TRAIN), np.arange(N_TRAIN, 2 * N_TRAIN)
+DATA = Path(__file__).parent / "data"
+
+
+def _held_out(result: cal.CalibrationResult, test: Measurements) -> float:
+    """Mean 3-D error [m] of the calibrated model and device frame on held-out readings."""
+    return cal.pose_errors(result.model, test, result.device_M_base).summary().mean_position
+
+
+def _write_csv(path, header, rows) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(header)
+        writer.writerows([[repr(float(v)) for v in row] for row in rows])
+
+
+def _position_sim(clm, half_range, **kwargs) -> cal.Simulation:
+    ws = pp.kinematics.sample_workspace(clm, 2 * N_TRAIN, seed=5, half_range=half_range)
+    return cal.simulate(
+        clm, seed=5, measure="position", reflector=REFLECTOR, actuators=ws.actuators, **kwargs
+    )
+
+
+# --------------------------------------------------------------------------- shared data
+
+
+@pytest.fixture(scope="module")
+def full_range(clm):
+    """Position-only data of the 3-PRRU over the whole actuator range: (simulation, result of
+    the clean calibration on the training rows, held-out error)."""
+    sim = _position_sim(clm, None)
+    result = cal.calibrate(clm, sim.measurements.subset(TRAIN))
+    return sim, result, _held_out(result, sim.truth_measurements.subset(TEST))
+
+
+@pytest.fixture(scope="module")
+def small_box(clm):
+    """The same over +-40 mm of actuator travel: (simulation, default calibration)."""
+    sim = _position_sim(clm, 0.04)
+    return sim, cal.calibrate(clm, sim.measurements.subset(TRAIN))
+
+
+# --------------------------------------------------------------------------- partial data
+
+
+def test_small_box_without_prior_is_refused(clm, small_box):
+    sim, _ = small_box
+    with pytest.raises(IdentifiabilityError, match="identify only 56 of 57"):
+        cal.calibrate(clm, sim.measurements.subset(TRAIN), prior=None)
+
+
+def test_small_box_calibrates_with_the_prior(small_box, full_range):
+    sim, result = small_box
+    assert result.fit.converged
+    assert result.map_fit
+    assert result.prior == cal.DEFAULT_PRIOR
+    # 46 of the 51 placement directions are weak over +-40 mm (42 over the full range)
+    assert len(result.weak) > 0
+    assert all(0 < w.relative_std <= 1.0 for w in result.weak)
+    assert result.warnings == ()
+    # at the noise floor: measured 2.86 um held-out against 3.93 um for the full-range
+    # calibration (both 100 training points); 1.5x is the acceptance (the prior holds the weak
+    # directions near nominal, and the small box's held-out poses lie in the same small box)
+    small = _held_out(result, sim.truth_measurements.subset(TEST))
+    _, _, full = full_range
+    assert small < 1.5 * full
+    assert full < 2 * NOISE_POSITION  # the reference itself is at the noise floor
+
+
+# --------------------------------------------------------------------------- unknown reflector
+
+UR5_REFLECTOR = np.array([0.03, -0.02, 0.05])
+UR5_GUESS = np.array([0.0, 0.0, 0.02])
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return pp.load_model(
+        pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf"),
+        measured_frame="tool0",
+    )
+
+
+@pytest.fixture(scope="module")
+def ur5_data(ur5):
+    """UR5 position readings of an off-axis reflector, read with the default reflector (the
+    tool0 origin, on the last joint's axis): (simulation, training readings)."""
+    ws = pp.kinematics.sample_workspace(ur5, 2 * N_TRAIN, seed=3)
+    sim = cal.simulate(
+        ur5, seed=3, measure="position", reflector=UR5_REFLECTOR, actuators=ws.actuators
+    )
+    kind = sim.measurements.kind.with_reflector(None)
+    np.testing.assert_array_equal(kind.reflector, np.zeros(3))
+    train = Measurements(sim.measurements.actuators[TRAIN], sim.measurements.values[TRAIN], kind)
+    return sim, train
+
+
+@pytest.fixture(scope="module")
+def ur5_results(ur5, ur5_data):
+    """Calibrations from the default reflector and from a guess given with ``reflector=``."""
+    _, train = ur5_data
+    return {
+        "default": cal.calibrate(ur5, train),
+        "guess": cal.calibrate(ur5, train, reflector=UR5_GUESS),
+    }
+
+
+def _identified_point(result: cal.CalibrationResult, nominal) -> np.ndarray:
+    """The reflector point the fit found: the nominal one plus the measured block's values."""
+    return np.asarray(nominal) + result.params[result.unknowns.em.measured_block.slice]
+
+
+def test_ur5_wrong_reflector_without_prior_is_refused(ur5, ur5_data):
+    _, train = ur5_data
+    with pytest.raises(IdentifiabilityError, match="identify only 25 of 27"):
+        cal.calibrate(ur5, train, prior=None)
+
+
+def test_ur5_unknown_reflector_is_found(ur5_data, ur5_results):
+    sim, train = ur5_data
+    result = ur5_results["default"]
+    assert result.fit.converged
+    # every direction identified at the solution: the prior was dropped (maximum likelihood)
+    assert not result.map_fit
+    assert result.weak == ()
+    assert result.warnings == ()
+    point = _identified_point(result, np.zeros(3))
+    # measured 3.3 mm from the nominal truth: the truth also has ~1 mm errors on its own
+    # measured block and on the wrist, which the block absorbs
+    assert np.linalg.norm(point - UR5_REFLECTOR) < 5e-3
+    # against the truth's effective point (nominal + its measured-block error): measured 0.29 mm
+    # (the remainder is what the wrist-3 placement errors equivalently move)
+    effective = UR5_REFLECTOR + sim.params_true[result.unknowns.em.measured_block.slice]
+    assert np.linalg.norm(point - effective) < 1e-3
+    # validate with the calibrated kind: the calibrated model moved its measured frame onto the
+    # reflector, so its point is the frame's origin (measured 6.4 um; 10 um acceptance)
+    truth = sim.truth_measurements.subset(TEST)
+    test = Measurements(truth.actuators, truth.values, train.kind)
+    assert _held_out(result, test) < 10e-6
+
+
+def test_ur5_guess_converges_to_the_same_point(ur5_data, ur5_results):
+    sim, train = ur5_data
+    default, guess = ur5_results["default"], ur5_results["guess"]
+    assert guess.fit.converged
+    assert not guess.map_fit
+    # both are the same maximum-likelihood point: measured 1.4e-13 m apart; 1e-9 m is far below
+    # the point's std (~1 um) and far above the solvers' termination
+    np.testing.assert_allclose(
+        _identified_point(guess, UR5_GUESS), _identified_point(default, np.zeros(3)), atol=1e-9
+    )
+    truth = sim.truth_measurements.subset(TEST)
+    test = Measurements(truth.actuators, truth.values, train.kind.with_reflector(UR5_GUESS))
+    assert _held_out(guess, test) < 10e-6
+
+
+# --------------------------------------------------------------------------- outliers
+
+LOSS_IDS = ["soft_l1", "huber", "cauchy"]
+
+
+@pytest.fixture(scope="module")
+def outlier_data(full_range):
+    """The full-range training rows with 5 % of them moved by 1 mm in a random direction:
+    (readings, 1-based rows moved)."""
+    sim, _, _ = full_range
+    train = sim.measurements.subset(TRAIN)
+    rng = np.random.default_rng(11)
+    rows = np.sort(rng.choice(N_TRAIN, 5, replace=False))
+    step = rng.normal(size=(5, 3))
+    values = train.values.copy()
+    values[rows] += 1e-3 * step / np.linalg.norm(step, axis=1, keepdims=True)
+    return Measurements(train.actuators, values, train.kind), list(rows + 1)
+
+
+@pytest.fixture(scope="module")
+def outlier_results(clm, outlier_data):
+    meas, _ = outlier_data
+    return {loss: cal.calibrate(clm, meas, loss=loss) for loss in ["linear", *LOSS_IDS]}
+
+
+def test_outliers_listed_and_warned(outlier_data, outlier_results):
+    _, rows = outlier_data
+    result = outlier_results["linear"]
+    assert result.solver == "lm"
+    assert [o.row for o in result.outliers] == rows
+    (line,) = [w for w in result.warnings if "outlier" in w]
+    assert line.startswith("5 outlier row(s)")
+    for row in rows:
+        assert f" {row} (" in line
+    assert "--loss soft_l1" in line
+
+
+@pytest.mark.parametrize("loss", LOSS_IDS, ids=LOSS_IDS)
+def test_robust_loss_resists_outliers(loss, full_range, outlier_data, outlier_results):
+    sim, _, clean = full_range
+    _, rows = outlier_data
+    result = outlier_results[loss]
+    assert result.solver == "trf"
+    assert result.loss == loss
+    assert result.fit.converged
+    # still listed: the diagnostics read the residuals, whatever the loss
+    assert [o.row for o in result.outliers] == rows
+    # measured 4.17 (soft_l1), 4.04 (huber), 4.09 (cauchy) um against 3.93 um for the clean
+    # fit; the linear loss reaches 56.5 um
+    assert _held_out(result, sim.truth_measurements.subset(TEST)) < 2 * clean
+
+
+def test_linear_loss_is_pulled_by_outliers(full_range, outlier_results):
+    sim, _, clean = full_range
+    # the contrast that makes the robust test meaningful: measured 56.5 um, 14x the clean fit
+    assert _held_out(outlier_results["linear"], sim.truth_measurements.subset(TEST)) > 5 * clean
+
+
+@pytest.mark.parametrize("loss", LOSS_IDS, ids=LOSS_IDS)
+def test_lm_with_a_robust_loss_is_refused(clm, full_range, loss):
+    sim, _, _ = full_range
+    with pytest.raises(InvalidValueError, match=r"solver = 'lm' is invalid; expected trf"):
+        cal.calibrate(clm, sim.measurements.subset(TRAIN), solver="lm", loss=loss)
+
+
+# --------------------------------------------------------------------------- noise, convergence
+
+
+def test_right_noise_no_warning(full_range):
+    _, result, _ = full_range
+    assert result.fit.converged
+    assert result.outliers == ()
+    assert result.noise_check.plausible
+    # measured 1.13 (243 dof: a relative std of 9 %)
+    assert result.noise_check.reduced_chi_square == pytest.approx(1.0, abs=0.3)
+    assert result.warnings == ()
+
+
+def test_wrong_noise_is_detected(clm, full_range):
+    sim, _, _ = full_range
+    true_noise = 10 * NOISE_POSITION
+    noisy = cal.simulate(
+        clm,
+        seed=6,
+        measure="position",
+        reflector=REFLECTOR,
+        actuators=sim.measurements.actuators[TRAIN],
+        noise_position=true_noise,
+    )
+    result = cal.calibrate(clm, noisy.measurements)  # given the default noise: 10x too small
+    check = result.noise_check
+    assert not check.plausible
+    # measured 9.98e-5 m (chi-square 123); the rms of 300 residuals has a relative std of ~4 %
+    assert check.estimated["m"] == pytest.approx(true_noise, rel=0.2)
+    (line,) = result.warnings
+    assert line.startswith("reduced chi-square")
+    assert f"the residuals suggest {check.estimated['m']:.3g} m" in line
+    assert "--noise-position" in line
+
+
+def test_non_convergence_is_warned(clm, full_range):
+    sim, _, _ = full_range
+    result = cal.calibrate(clm, sim.measurements.subset(TRAIN), max_nfev=2)
+    assert not result.fit.converged
+    assert result.fit.nfev <= 2
+    line = result.warnings[0]
+    assert "did not converge" in line
+    assert result.fit.message in line
+
+
+# --------------------------------------------------------------------------- units and order
+
+POSE_COLUMNS = ["q1", "q2", "q3", "x", "y", "z", "qx", "qy", "qz", "qw"]
+#: Readings and actuators are rounded to multiples of 2**-30 m (0.93 nm, 1e-4 of the noise):
+#: such numbers survive x1000, their repr and x1e-3 exactly (1e-3's own rounding is 2e-17
+#: relative, below half an ulp of a number with <= 31 significant bits), so the metre and the
+#: millimetre file hold the same SI values bit for bit.
+_GRID = 2.0**-30
+
+
+@pytest.fixture(scope="module")
+def pose_files(clm, tmp_path_factory):
+    """Pose readings of the 3-PRRU as a metre file and a millimetre file (every length x1000:
+    the kind's x, y, z and the prismatic actuators): (in-memory readings, metre path, mm path)."""
+    sim = cal.simulate(clm, 60, seed=8)
+    acts = np.round(sim.measurements.actuators / _GRID) * _GRID
+    values = sim.measurements.values.copy()
+    values[:, :3] = np.round(values[:, :3] / _GRID) * _GRID
+    meas = Measurements(acts, values, sim.measurements.kind)
+    folder = tmp_path_factory.mktemp("pose_files")
+    metre, milli = folder / "poses_m.csv", folder / "poses_mm.csv"
+    pp.write_measurements(metre, meas)
+    scaled = np.hstack([1000 * acts, 1000 * values[:, :3], values[:, 3:]])
+    _write_csv(milli, POSE_COLUMNS, scaled)
+    return meas, metre, milli
+
+
+def test_millimetres_in_memory_are_refused(clm, pose_files):
+    meas, _, _ = pose_files
+    values = meas.values.copy()
+    values[:, :3] *= 1000
+    with pytest.raises(MeasurementError, match='look like millimetres; pass units="mm"'):
+        cal.calibrate(clm, Measurements(meas.actuators, values, meas.kind))
+
+
+def test_millimetre_file_is_refused(clm, pose_files):
+    _, _, milli = pose_files
+    # the reader's own hint (the first actuator, 74 mm read as 74 m, is beyond its limits)
+    with pytest.raises(MeasurementError, match='looks like millimetres: pass units="mm"'):
+        pp.read_measurements(milli, clm)
+
+
+def test_millimetre_positions_in_a_metre_file_are_refused(clm, pose_files, tmp_path):
+    meas, _, _ = pose_files
+    path = tmp_path / "positions_mm.csv"
+    rows = np.hstack([meas.actuators, 1000 * meas.values[:, :3], meas.values[:, 3:]])
+    _write_csv(path, POSE_COLUMNS, rows)
+    # the 100 m plausibility hint (the tracker stands 1-3 m away: 1000-3000 "m")
+    hint = r'not a plausible measured length .*looks like millimetres: pass units="mm"'
+    with pytest.raises(MeasurementError, match=hint):
+        pp.read_measurements(path, clm)
+
+
+def test_millimetre_file_with_units_mm_is_the_metre_file(clm, pose_files):
+    _, metre, milli = pose_files
+    in_m = pp.read_measurements(metre, clm)
+    in_mm = pp.read_measurements(milli, clm, units="mm")
+    np.testing.assert_array_equal(in_mm.actuators, in_m.actuators)
+    np.testing.assert_array_equal(in_mm.values, in_m.values)
+    r_m, r_mm = cal.calibrate(clm, in_m), cal.calibrate(clm, in_mm)
+    assert r_m.fit.converged
+    # the same data: the same fit, to 1e-9 relative (deterministic; any change is the reader's)
+    assert np.linalg.norm(r_mm.x - r_m.x) <= 1e-9 * np.linalg.norm(r_m.x)
+
+
+def test_scalar_first_quaternions_are_refused(clm, pose_files, tmp_path):
+    meas, _, _ = pose_files
+    swapped = np.hstack([meas.values[:, :3], np.roll(meas.values[:, 3:], 1, axis=1)])
+    path = tmp_path / "scalar_first.csv"
+    pp.write_measurements(path, Measurements(meas.actuators, swapped, meas.kind))
+    read = pp.read_measurements(path, clm)  # unit quaternions: the reader cannot tell
+    with pytest.raises(MeasurementError, match=r"scalar-first \(w, x, y, z\) than as declared"):
+        cal.calibrate(clm, read)
+
+
+# --------------------------------------------------------------------------- named, held joints
+
+HOLD = {"torso_lift": 0.2, "head_pan": 0.4, "head_tilt": -0.3}
+
+
+@pytest.fixture(scope="module")
+def mobile():
+    """A mobile-manipulator-like robot (tests/data/mobile_manipulator.urdf): a prismatic torso
+    lift, a pan-tilt head and a 6-revolute arm whose last link ``tool`` is measured."""
+    return pp.load_model(DATA / "mobile_manipulator.urdf")
+
+
+@pytest.fixture(scope="module")
+def mobile_data(mobile, tmp_path_factory):
+    """Position readings of the tool with only the arm moving (torso and head held at HOLD),
+    written with the arm joints as columns (shuffled) and an ignored ``stamp`` column:
+    (simulation, actuators of every row, path)."""
+    rng = np.random.default_rng(21)
+    limits = mobile.actuator_limits
+    acts = np.empty((2 * N_TRAIN, len(mobile.actuated_joints)))
+    for k, joint in enumerate(mobile.actuated_joints):
+        acts[:, k] = HOLD[joint] if joint in HOLD else rng.uniform(*(0.8 * limits[k]), 2 * N_TRAIN)
+    sim = cal.simulate(mobile, seed=21, measure="position", actuators=acts)
+    arm = [j for j in mobile.actuated_joints if j not in HOLD]
+    columns = list(rng.permutation(arm))
+    index = [mobile.actuated_joints.index(c) for c in columns]
+    stamp = 0.01 * np.arange(N_TRAIN)[:, None]
+    rows = np.hstack([acts[TRAIN][:, index], stamp, sim.measurements.values[TRAIN]])
+    path = tmp_path_factory.mktemp("mobile") / "arm.csv"
+    _write_csv(path, [*columns, "stamp", "x", "y", "z"], rows)
+    return sim, acts, path
+
+
+def test_mobile_robot_model(mobile):
+    assert mobile.actuated_joints[:3] == ("torso_lift", "head_pan", "head_tilt")
+    assert len(mobile.actuated_joints) == 9
+    assert mobile.measured_frame == "tool"
+
+
+def test_named_columns_and_held_joints(mobile, mobile_data):
+    sim, acts, path = mobile_data
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:6] != [j for j in mobile.actuated_joints if j not in HOLD]  # shuffled
+    meas = pp.read_measurements(path, mobile, hold=HOLD)
+    assert meas.held == tuple(HOLD.items())  # in actuated-joint order
+    # every column read by its name (a repr round trip is exact)
+    np.testing.assert_array_equal(meas.actuators, acts[TRAIN])
+    result = cal.calibrate(mobile, meas)
+    assert result.fit.converged
+    assert result.warnings == ()
+    # at the noise floor: < 3x the noise per axis (measured 3.83 um)
+    assert _held_out(result, sim.truth_measurements.subset(TEST)) < 3 * NOISE_POSITION
