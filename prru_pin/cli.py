@@ -19,12 +19,14 @@ import math
 import os
 import re
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from . import calibration as cal
 from ._json import to_json
@@ -80,15 +82,23 @@ def _model_inputs(args, clm: ClosedLoopModel) -> list[str | None]:
     return [args.urdf, args.params, source]
 
 
-def _read(path: str, clm: ClosedLoopModel) -> Measurements:
-    """``read_measurements`` of a regular file (a FIFO would block the reader for ever).
+def _read(path: str, clm: ClosedLoopModel, args=None) -> Measurements:
+    """``read_measurements`` of a regular file (a FIFO would block the reader for ever), with the
+    command's ``--units`` and ``--hold``.
 
     ``read_measurements`` refuses coordinates beyond a plausible range (values such as 1e308
     overflow the registration's least squares); any numerical failure left ends in one line too
     (``main`` catches ``ValueError``).
     """
     check_input_files({"measurement file": path})
-    return read_measurements(path, clm)
+    if args is None:
+        return read_measurements(path, clm)
+    hold = dict(args.hold)
+    if len(hold) != len(args.hold):
+        names = [n for n, _ in args.hold]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise InvalidValueError("--hold", twice, "each joint held once")
+    return read_measurements(path, clm, units=args.units, hold=hold or None)
 
 
 def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
@@ -271,7 +281,9 @@ def identifiability_payload(
 
 def cmd_identifiability(args) -> int:
     clm = _load(args)
-    payload = identifiability_payload(clm, args.measure, args.poses, args.seed, args.reflector)
+    payload = identifiability_payload(
+        clm, args.measure, args.poses, args.seed, _reflector_arg(args)
+    )
     rows = []
     for b in payload["blocks"]:
         comp = [(r["name"].split(".")[1], r) for r in b["removed"]]
@@ -362,49 +374,106 @@ def cmd_simulate(args) -> int:
 
 
 # ------------------------------------------------------------------------------------- calibrate / validate
+def _fit(args, clm: ClosedLoopModel, meas: Measurements):
+    """The calibration of ``--model`` and its report (with the predicted accuracy of a CMC
+    fit); returns (result, report, accuracy or None)."""
+    if args.model != "cmc":
+        result = cal.calibrate_conventional(clm, meas)
+        return result, cal.conventional_report(result, meas), None
+    prior = (
+        None
+        if args.no_prior
+        else cal.Prior(args.prior_position, args.prior_orientation, args.prior_reflector)
+    )
+    cmc = cal.calibrate(
+        clm,
+        meas,
+        reflector=_reflector_arg(args),
+        noise_position=args.noise_position,
+        noise_orientation=args.noise_orientation,
+        solver=args.solver,
+        loss=args.loss,
+        prior=prior,
+    )
+    accuracy = None
+    if args.accuracy_poses:
+        ws = sample_workspace(clm, args.accuracy_poses, seed=0)
+        accuracy = cal.predict_accuracy(cmc, ws.actuators)
+    return cmc, cal.cmc_report(cmc, meas, accuracy), accuracy
+
+
+def _calibration_text(args, meas, report, accuracy) -> list[str]:
+    tr, fit = report.training_errors, report.fit
+    dev = report.to_dict()["device_frame"]["base_in_device"]
+    lines = [
+        f"{args.model} calibration from {meas.n} {report.measure} measurements ({args.file})",
+        f"  unknowns: {len(report.parameters)}, iterations: {fit.iterations}, "
+        f"cost {fit.cost_initial:.4g} -> {fit.cost_final:.4g}, {fit.seconds:.2f} s",
+        f"  training errors: mean position {tr.mean_position * 1e6:.2f} um, max {tr.max_position * 1e6:.2f} um"
+        + (
+            f"; mean orientation {tr.mean_orientation * 1e6:.2f} urad"
+            if np.isfinite(tr.mean_orientation)
+            else ""
+        ),
+        f"  device frame: base at {np.round(dev['position'], 6).tolist()} m, rpy "
+        f"{np.round(dev['rpy'], 6).tolist()} rad in the device frame",
+    ]
+    details = report.details
+    if "weak_directions" in details:
+        n_place = len(report.parameters) - sum(
+            p.name.startswith("device.") for p in report.parameters
+        )
+        weak = len(details["weak_directions"])
+        check = details["noise_check"]
+        lines.append(
+            f"  identified: {n_place - weak} of {n_place} placement directions "
+            f"({weak} weak, held near the prior: see the report); reduced chi-square "
+            f"{check['reduced_chi_square']:.3g}"
+        )
+    if accuracy is not None:
+        a = accuracy.summary()
+        lines.append(
+            f"  predicted accuracy over {len(accuracy.position)} workspace poses: position std "
+            f"mean {a.mean_point * 1e6:.2f} um, max {a.max_point * 1e6:.2f} um; orientation std "
+            f"mean {a.mean_orientation * 1e6:.2f} urad"
+        )
+    return lines
+
+
+def _accuracy_png(accuracy) -> bytes:
+    """The predicted-accuracy plot as PNG bytes (written with the run's other outputs)."""
+    with tempfile.TemporaryDirectory(prefix="prru-pin-") as folder:
+        path = Path(folder) / "accuracy.png"
+        accuracy.plot(path)
+        return path.read_bytes()
+
+
 def cmd_calibrate(args) -> int:
     clm = _load(args)
-    outputs = [args.out] + ([args.report] if args.report else [])
+    outputs = [args.out] + [p for p in (args.report, args.accuracy_plot) if p]
     inputs = [args.file, *_model_inputs(args, clm)]
     check_outputs(outputs, force=args.force, inputs=inputs)  # refuse at once, before the work
-    meas = _read(args.file, clm)
-    if args.model == "cmc":
-        result = cal.calibrate(
-            clm,
-            meas,
-            reflector=args.reflector,
-            noise_position=args.noise_position,
-            noise_orientation=args.noise_orientation,
-            solver=args.solver,
+    if args.accuracy_plot and (args.model != "cmc" or not args.accuracy_poses):
+        raise InvalidValueError(
+            "--accuracy-plot", args.accuracy_plot, "a CMC fit with --accuracy-poses >= 1"
         )
-        report = cal.cmc_report(result, meas)
-    else:
-        result = cal.calibrate_conventional(clm, meas)  # type: ignore[assignment]
-        report = cal.conventional_report(result, meas)  # type: ignore[arg-type]
+    meas = _read(args.file, clm, args)
+    result, report, accuracy = _fit(args, clm, meas)
     payload = {**report.to_dict(), "urdf_out": str(args.out)}
-    texts = {args.out: urdf_string(result.model)}
+    texts: dict[str | os.PathLike[str], str | bytes] = {args.out: urdf_string(result.model)}
     if args.report:
         texts[args.report] = to_json(payload) + "\n"
+    if args.accuracy_plot:
+        texts[args.accuracy_plot] = _accuracy_png(accuracy)
     write_outputs(texts, force=args.force, inputs=inputs)
-    tr, fit = report.training_errors, report.fit
-    dev = payload["device_frame"]["base_in_device"]  # type: ignore[index]
-    text = "\n".join(
-        [
-            f"{args.model} calibration from {meas.n} {report.measure} measurements ({args.file})",
-            f"  unknowns: {len(report.parameters)}, iterations: {fit.iterations}, "
-            f"cost {fit.cost_initial:.4g} -> {fit.cost_final:.4g}, {fit.seconds:.2f} s",
-            f"  training errors: mean position {tr.mean_position * 1e6:.2f} um, max {tr.max_position * 1e6:.2f} um"
-            + (
-                f"; mean orientation {tr.mean_orientation * 1e6:.2f} urad"
-                if np.isfinite(tr.mean_orientation)
-                else ""
-            ),
-            f"  device frame: base at {np.round(dev['position'], 6).tolist()} m, rpy "
-            f"{np.round(dev['rpy'], 6).tolist()} rad in the device frame",
-            f"  wrote {args.out}" + (f" and {args.report}" if args.report else ""),
-        ]
+    for line in report.details.get("warnings", []):
+        print(f"prru-pin: warning: {line}", file=sys.stderr)
+    written = ", ".join(str(p) for p in outputs)
+    _emit(
+        args,
+        payload,
+        "\n".join([*_calibration_text(args, meas, report, accuracy), f"  wrote {written}"]),
     )
-    _emit(args, payload, text)
     return 0
 
 
@@ -436,15 +505,16 @@ def _read_device_frame(path: str) -> tuple[pin.SE3, list | None]:
         except (ValueError, TypeError):
             point = np.full(1, np.nan)
         if (
-            point.shape != (3,)
+            point.shape[-1:] != (3,)
+            or point.ndim > 2
             or not np.isfinite(point).all()
             or np.abs(point).max() > MAX_COORDINATE
         ):
             raise InvalidValueError(
                 "--device",
                 path,
-                f"a reflector of 3 finite numbers within {MAX_COORDINATE:g} m (or null); "
-                f"got {reflector!r}",
+                f"a reflector of 3 finite numbers within {MAX_COORDINATE:g} m, or a list of "
+                f"such points (or null); got {reflector!r}",
             )
         reflector = point.tolist()
     return pin.XYZQUATToSE3(xyzq), reflector
@@ -452,9 +522,9 @@ def _read_device_frame(path: str) -> tuple[pin.SE3, list | None]:
 
 def cmd_validate(args) -> int:
     clm = _load(args)
-    meas = _read(args.file, clm)
+    meas = _read(args.file, clm, args)
     dMb = None
-    reflector = args.reflector
+    reflector: ArrayLike | None = _reflector_arg(args)
     how = "fitted to the file (rigid registration of the model's predictions, 6 parameters)"
     if args.device:
         dMb, stored_reflector = _read_device_frame(args.device)
@@ -579,6 +649,25 @@ def _integer(low: int, high: int | None = None) -> Callable[[str], int]:
     return parse
 
 
+def _hold_value(text: str) -> tuple[str, float]:
+    """An argparse type: ``JOINT=VALUE`` with a finite value [m or rad]."""
+    name, sep, value = text.partition("=")
+    number = _float(value) if sep else math.nan
+    if not (sep and name.strip() and math.isfinite(number)):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is invalid; expected JOINT=VALUE with a finite value [m or rad]"
+        )
+    return name.strip(), number
+
+
+def _reflector_arg(args) -> np.ndarray | None:
+    """``--reflector`` given k times: None, a (3,) point, or a (k, 3) nest [m]."""
+    if not args.reflector:
+        return None
+    points = np.array(args.reflector, dtype=float)
+    return points[0] if len(points) == 1 else points
+
+
 _FINITE = _real()
 _SEED = _integer(0)
 _POSES = _integer(1, MAX_POSES)
@@ -609,9 +698,26 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
         "--reflector",
         type=_COORDINATE,
         nargs=3,
+        action="append",
         metavar=("X", "Y", "Z"),
         default=None,
-        help="reflector point in the measured frame [m] (position measurements)",
+        help="reflector point in the measured frame [m] (point measurements; once per reflector "
+        "of a nest)",
+    )
+    data = argparse.ArgumentParser(add_help=False)
+    data.add_argument(
+        "--units",
+        choices=("m", "mm"),
+        default="m",
+        help="unit of the file's lengths and prismatic actuators (default m; revolute: rad)",
+    )
+    data.add_argument(
+        "--hold",
+        type=_hold_value,
+        action="append",
+        default=[],
+        metavar="JOINT=VALUE",
+        help="value [m or rad] of an actuated joint the file does not list (default 0)",
     )
     noise = argparse.ArgumentParser(add_help=False)
     noise.add_argument(
@@ -630,7 +736,7 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
     )
     force = argparse.ArgumentParser(add_help=False)
     force.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    return {"common": common, "reflector": refl, "noise": noise, "force": force}
+    return {"common": common, "reflector": refl, "noise": noise, "force": force, "data": data}
 
 
 def _add_model_commands(sub, parents) -> None:
@@ -662,6 +768,59 @@ def _add_model_commands(sub, parents) -> None:
     p.set_defaults(func=cmd_identifiability)
 
 
+def _add_fit_options(p: argparse.ArgumentParser) -> None:
+    """The options of the CMC fit: solver, loss, prior, predicted accuracy."""
+    p.add_argument(
+        "--solver",
+        choices=tuple(cal.SOLVERS),
+        default=None,
+        help="least-squares solver (default lm; trf with a robust loss)",
+    )
+    p.add_argument(
+        "--loss",
+        choices=tuple(cal.LOSSES),
+        default="linear",
+        help="robust loss, its scale one noise std (default linear)",
+    )
+    prior = cal.DEFAULT_PRIOR
+    p.add_argument(
+        "--prior-position",
+        type=_real(0.0, MAX_STD_LENGTH, above=True, unit="m"),
+        default=prior.position,
+        metavar="M",
+        help="prior std of every linear placement error [m] (default %(default)g)",
+    )
+    p.add_argument(
+        "--prior-orientation",
+        type=_real(0.0, MAX_STD_ANGLE, above=True, unit="rad"),
+        default=prior.orientation,
+        metavar="RAD",
+        help="prior std of every angular placement error [rad] (default %(default)g)",
+    )
+    p.add_argument(
+        "--prior-reflector",
+        type=_real(0.0, MAX_COORDINATE, above=True, unit="m"),
+        default=prior.reflector,
+        metavar="M",
+        help="prior std of the reflector's (measured frame's) translation [m] (default %(default)g)",
+    )
+    p.add_argument(
+        "--no-prior",
+        action="store_true",
+        help="maximum likelihood only: refuse data that do not identify every parameter",
+    )
+    p.add_argument(
+        "--accuracy-poses",
+        type=_integer(0, 10_000),
+        default=50,
+        metavar="N",
+        help="workspace poses of the predicted accuracy in the report (default %(default)s; 0: none)",
+    )
+    p.add_argument(
+        "--accuracy-plot", default=None, metavar="PNG", help="plot of the predicted accuracy"
+    )
+
+
 def _add_calibration_commands(sub, parents) -> None:
     """``simulate``, ``calibrate``, ``validate``, ``demo``."""
     common, refl, noise, force = (parents[k] for k in ("common", "reflector", "noise", "force"))
@@ -691,17 +850,21 @@ def _add_calibration_commands(sub, parents) -> None:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
-        "calibrate", parents=[common, refl, noise, force], help="calibrate from a measurement file"
+        "calibrate",
+        parents=[common, refl, noise, force, parents["data"]],
+        help="calibrate from a measurement file",
     )
     p.add_argument("file", help="measurement CSV")
     p.add_argument("--out", required=True, help="calibrated URDF to write")
     p.add_argument("--report", default=None, help="JSON report to write")
     p.add_argument("--model", choices=("cmc", "conventional"), default="cmc")
-    p.add_argument("--solver", choices=tuple(cal.SOLVERS), default="lm")
+    _add_fit_options(p)
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser(
-        "validate", parents=[common, refl], help="errors of a model against a measurement file"
+        "validate",
+        parents=[common, refl, parents["data"]],
+        help="errors of a model against a measurement file",
     )
     p.add_argument("file", help="measurement CSV")
     p.add_argument(

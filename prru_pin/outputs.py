@@ -234,8 +234,9 @@ def check_input_files(inputs: Mapping[str, PathLike | None]) -> None:
             )
 
 
-def _write_temp(t: _Target, text: str) -> Path:
-    """Write text to a new temporary file beside the target, flushed to disk; its path."""
+def _write_temp(t: _Target, text: str | bytes) -> Path:
+    """Write text (UTF-8) or bytes to a new temporary file beside the target, flushed to disk;
+    its path."""
     tmp = t.path.with_name(f".{t.path.name}.{secrets.token_hex(6)}.tmp")
     try:
         # mode 0o666: the umask decides the permissions, as open() would
@@ -244,8 +245,9 @@ def _write_temp(t: _Target, text: str) -> Path:
         reason = f"no temporary file can be created in {tmp.parent} ({exc.strerror or exc})"
         raise OutputPathError(t.given, reason) from exc
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
     except BaseException as exc:
@@ -303,12 +305,15 @@ def _rename_all(targets: Sequence[_Target], temps: Sequence[Path]) -> None:
 
 
 def write_outputs(
-    outputs: Mapping[PathLike, str], *, force: bool, inputs: Sequence[PathLike | None] = ()
+    outputs: Mapping[PathLike, str | bytes],
+    *,
+    force: bool,
+    inputs: Sequence[PathLike | None] = (),
 ) -> list[Path]:
     """Write the outputs of one run, all or nothing (see the module doc for the guarantees).
 
     Args:
-        outputs: path -> text (written as UTF-8, newlines as given).
+        outputs: path -> text (written as UTF-8, newlines as given) or bytes (a plot).
         force: existing regular files may be replaced.
         inputs: the files the run read (None entries are skipped); no output may be one of them.
 
@@ -322,12 +327,13 @@ def write_outputs(
             or socket, a missing or read-only folder), or a failed write; nothing is written,
             except when a rename fails after others succeeded (the message lists those).
         OutputExistsError: an existing regular file and ``force`` is false; nothing is written.
-        InvalidValueError: a path that is not a str or os.PathLike, or a text that is not a str.
+        InvalidValueError: a path that is not a str or os.PathLike, or a content that is neither
+            str nor bytes.
     """
     items = list(outputs.items())
     for path, text in items:
-        if not isinstance(text, str):
-            raise InvalidValueError(f"text of output {path}", type(text).__name__, "a str")
+        if not isinstance(text, (str, bytes)):
+            raise InvalidValueError(f"text of output {path}", type(text).__name__, "a str or bytes")
     targets = _validate([p for p, _ in items], force, inputs)
     temps: list[Path] = []
     try:

@@ -354,9 +354,16 @@ def test_stale_temp_files_of_a_killed_run_do_not_block_a_rerun(tmp_path):
 
 
 # ------------------------------------------------------------------------------------- bad calls
+def test_bytes_are_written_as_given(tmp_path):
+    """A plot's PNG bytes go through the same all-or-nothing writer as the texts."""
+    data = bytes(range(256))
+    (written,) = write_outputs({tmp_path / "plot.png": data}, force=False)
+    assert written.read_bytes() == data
+
+
 def test_bad_arguments(tmp_path):
-    with pytest.raises(InvalidValueError, match=r"text of output .*a\.txt"):
-        write_outputs({tmp_path / "a.txt": b"bytes"}, force=False)
+    with pytest.raises(InvalidValueError, match=r"text of output .*a\.txt.*a str or bytes"):
+        write_outputs({tmp_path / "a.txt": 3.5}, force=False)
     with pytest.raises(InvalidValueError, match=r"output path = 3 is invalid"):
         write_outputs({3: "x"}, force=False)
     with pytest.raises(InvalidValueError, match=r"a non-empty text path"):
