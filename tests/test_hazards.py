@@ -637,7 +637,8 @@ CSVS = [
     device_row(
         "device-json-reflector-garbage",
         "{" + FRAME % "0" + ', "reflector": ["a", 1]}',
-        "a reflector of 3 finite numbers within 100 m, or a list of such points (or null); got ['a', 1]",
+        "a reflector of 3 finite numbers within 100 m, or a list of such points (or null); "
+        "got ['a', 1]",
     ),
     device_row(
         "device-json-binary",
