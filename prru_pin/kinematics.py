@@ -343,6 +343,8 @@ def _lu_det_sign(lu: np.ndarray, piv: np.ndarray) -> float:
     return math.copysign(1.0, math.prod(diagonal)) * (-1.0 if swaps % 2 else 1.0)
 
 
+#: Most continuation steps a forward-kinematics solve takes (100 m or rad at the default 1 cm).
+FK_MAX_STEPS = 10_000
 #: Largest passive-joint change per Newton step [rad or m]: keeps Newton on its assembly mode.
 _MAX_NEWTON_STEP = 0.2
 #: Contraction of the residual per chord step below which the LU factors are kept. A fresh
@@ -526,7 +528,19 @@ def solve_forward_kinematics(
         start = clm.q_home
     q = start
     a_start = start[ws.act]
-    n_steps = max(1, math.ceil(np.max(np.abs(target - a_start)) / max_step))
+    if not (math.isfinite(max_step) and max_step > 0):
+        raise InvalidValueError("max_step", max_step, "a finite step > 0 [m or rad]")
+    travel = float(np.max(np.abs(target - a_start)))
+    if travel / max_step > FK_MAX_STEPS:  # limits of 1e308 in a URDF must not loop for ever
+        raise ConvergenceError(
+            "forward kinematics (loop closure)",
+            math.inf,
+            0,
+            tol,
+            hint=f"the actuators are {travel:.3g} from the start, more than {FK_MAX_STEPS} "
+            f"continuation steps of {max_step:g}: give a q_guess near the solution",
+        )
+    n_steps = max(1, math.ceil(travel / max_step))
     err, sign0, sign = 0.0, 1.0, 1.0
     for k in range(1, n_steps + 1):
         a_k = a_start + (target - a_start) * (k / n_steps)
@@ -976,6 +990,8 @@ def sample_workspace(
 __all__ = [
     "CLOSURE_TOL",
     "DEFAULT_TASK",
+    "FK_MAX_STEPS",
+    "IK_MAX_STEPS",
     "Conditioning",
     "ForwardKinematics",
     "InverseKinematics",

@@ -913,3 +913,13 @@ def test_workspace_is_not_shared_by_replace_copies(clm, change):
     assert _pose_error(pin.SE3(ws_twin.data.oMf[fid]), fk.oMplatform) <= TIGHT
     assert _pose_error(pin.SE3(ws.data.oMf[fid]), home_pose) == 0.0
     assert _pose_error(home_pose, fk.oMplatform) > 1e-3  # the copy really moved
+
+
+def test_fk_continuation_is_bounded(clm):
+    """A target farther than FK_MAX_STEPS continuation steps is refused at once, not iterated."""
+    from prru_pin.kinematics import FK_MAX_STEPS
+
+    with pytest.raises(pp.ConvergenceError, match=rf"more than {FK_MAX_STEPS} continuation steps"):
+        pp.solve_forward_kinematics(clm, clm.q_home[clm.actuated_idx] + 0.05, max_step=1e-7)
+    with pytest.raises(pp.InvalidValueError, match=r"max_step = 0.0 is invalid"):
+        pp.solve_forward_kinematics(clm, clm.q_home[clm.actuated_idx], max_step=0.0)
