@@ -7,8 +7,10 @@ a subprocess to check the real exit code and that stderr holds one line and no t
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
+import math
 import re
 import subprocess
 import sys
@@ -23,7 +25,7 @@ import yourdfpy
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.cli import main
-from prru_pin.io import read_measurements
+from prru_pin.io import read_measurements, write_measurements
 
 # Closure residual of a converged forward kinematics (the solver's own tolerance, CLOSURE_TOL).
 CLOSURE_TOL = 1e-12
@@ -639,3 +641,277 @@ def test_params_with_a_plain_urdf_is_refused(capsys, tmp_path):
         capsys, "info", "--urdf", pp.locate_urdf("prru.urdf"), "--params", tmp_path / "x.yaml"
     )
     assert rc == 2 and "--params" in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------------------------- fit options
+# The CMC fit's diagnostics end to end: prior, predicted accuracy, outliers, noise check, units,
+# held joints and reflector nests. The simulated files are built once per module.
+FIT_POSES = "100"
+NEST = (("0.12", "0.05", "0.03"), ("-0.10", "0.08", "0.02"), ("0.0", "-0.12", "0.04"))
+NEST_ARGS = tuple(a for point in NEST for a in ("--reflector", *point))
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# Predicted position std of a 100-pose calibration at 10 um noise (observed mean 4.5 um): far
+# below 1e-4 m, and not zero (a degenerate covariance) either.
+PREDICTED_ACCURACY_RANGE = (1e-7, 1e-4)
+# 1-based data rows moved by 1 mm in x (of 100), and the move [m]: ~100 noise stds.
+OUTLIER_ROWS = (10, 30, 50, 70, 90)
+OUTLIER_SHIFT = 1e-3
+# Data simulated with 10x the default noise: the residuals suggest 1e-4 m; a factor 1.5 each way
+# leaves room for the estimate's own scatter (observed 9.6e-5 m).
+TRUE_NOISE_POSITION = 1e-4
+NOISE_ESTIMATE_FACTOR = 1.5
+# The same data in metres and in millimetres: x1000 then x1e-3 moves about one value in ten by one
+# ulp (~1e-16 relative), so the two fits differ by rounding only (observed 6e-12).
+UNITS_TOL = 1e-9
+HELD_LIMB3 = 0.01
+
+
+def _rewrite_csv(src: Path, dst: Path, change) -> None:
+    """Copy a CSV, ``change(header, k, row)`` applied in place to each data row (k 1-based)."""
+    with src.open(newline="") as f:
+        rows = list(csv.reader(f))
+    for k, row in enumerate(rows[1:], start=1):
+        change(rows[0], k, row)
+    with dst.open("w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(rows)
+
+
+def _warnings(err: str) -> list[str]:
+    lines = err.strip().splitlines()
+    assert all(line.startswith("prru-pin: warning: ") for line in lines), err
+    return lines
+
+
+@pytest.fixture(scope="module")
+def pose_file(tmp_path_factory) -> Path:
+    """100 simulated pose measurements (default noise), seeded."""
+    path = tmp_path_factory.mktemp("fit") / "poses.csv"
+    assert run_quiet("simulate", "--out", path, "--poses", FIT_POSES, "--seed", SEED) == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def small_range_file(tmp_path_factory, clm) -> Path:
+    """100 position measurements with every actuator within +-4 cm: too small a range to see
+    every parameter direction."""
+    path = tmp_path_factory.mktemp("small") / "small.csv"
+    ws = pp.sample_workspace(clm, 100, seed=5, half_range=0.04)
+    sim = cal.simulate(
+        clm,
+        seed=5,
+        measure="position",
+        reflector=tuple(float(r) for r in REFLECTOR),
+        actuators=ws.actuators,
+    )
+    write_measurements(path, sim.measurements)
+    return path
+
+
+@pytest.fixture(scope="module")
+def noisy_file(tmp_path_factory) -> Path:
+    """100 pose measurements with 10x the default noise."""
+    path = tmp_path_factory.mktemp("noisy") / "noisy.csv"
+    argv = ["simulate", "--out", path, "--poses", FIT_POSES, "--seed", SEED]
+    argv += ["--noise-position", TRUE_NOISE_POSITION, "--noise-orientation", "2e-4"]
+    assert run_quiet(*argv) == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def named_file(tmp_path_factory, clm) -> Path:
+    """Pose measurements whose actuators are named (limb2_p, limb1_p; limb3_p not listed: it was
+    at HELD_LIMB3 on every row), with a timestamp column the reader ignores."""
+    path = tmp_path_factory.mktemp("named") / "named.csv"
+    actuators = pp.sample_workspace(clm, int(FIT_POSES), seed=int(SEED)).actuators.copy()
+    actuators[:, 2] = HELD_LIMB3
+    meas = cal.simulate(clm, seed=int(SEED), actuators=actuators).measurements
+    assert clm.actuated_joints == ("limb1_p", "limb2_p", "limb3_p")
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(["limb2_p", "limb1_p", "x", "y", "z", "qx", "qy", "qz", "qw", "stamp"])
+        for k, (a, v) in enumerate(zip(meas.actuators, meas.values, strict=True)):
+            writer.writerow(
+                [repr(float(a[1])), repr(float(a[0]))] + [repr(float(x)) for x in v] + [k]
+            )
+    return path
+
+
+@pytest.fixture(scope="module")
+def nest(tmp_path_factory) -> dict[str, Path]:
+    """A 3-reflector nest: simulate, then calibrate with the three points (report written)."""
+    d = tmp_path_factory.mktemp("nest")
+    paths = {"csv": d / "nest.csv", "urdf": d / "nest.urdf", "report": d / "nest.json"}
+    argv = ["simulate", "--measure", "reflectors", *NEST_ARGS, "--out", paths["csv"]]
+    assert run_quiet(*argv, "--poses", "60", "--seed", SEED) == 0
+    argv = ["calibrate", paths["csv"], "--out", paths["urdf"], "--report", paths["report"]]
+    assert run_quiet(*argv, *NEST_ARGS) == 0
+    return paths
+
+
+def test_calibrate_report_details_and_accuracy_plot(capsys, pose_file, tmp_path):
+    report, png = tmp_path / "R.json", tmp_path / "A.png"
+    argv = ["calibrate", pose_file, "--out", tmp_path / "c.urdf", "--report", report]
+    rc, out, err = run(capsys, *argv, "--accuracy-plot", png)
+    assert rc == 0, err
+    assert err == ""
+    assert "predicted accuracy" in out
+    assert "identified:" in out
+    details = json.loads(report.read_text())["details"]
+    assert details["map_fit"] is True  # the default prior: a MAP fit
+    assert isinstance(details["weak_directions"], list)
+    assert details["noise_check"]["plausible"] is True
+    assert details["warnings"] == []
+    assert details["outliers"] == []
+    assert details["held_joints"] == {}
+    mean_point = details["predicted_accuracy"]["mean_point"]
+    low, high = PREDICTED_ACCURACY_RANGE
+    assert math.isfinite(mean_point) and low <= mean_point <= high
+    assert png.read_bytes().startswith(PNG_SIGNATURE)
+
+
+def test_no_prior_refuses_data_that_do_not_identify_everything(capsys, small_range_file, tmp_path):
+    urdf = tmp_path / "c.urdf"
+    argv = ["calibrate", small_range_file, "--out", urdf, "--reflector", *REFLECTOR]
+    rc, out, err = run(capsys, *argv, "--no-prior")
+    assert_one_line_error(rc, out, err, "prru-pin: error: the poses identify only ")
+    assert not urdf.exists()
+    # with the prior (the default), the weak directions are held near it: the fit goes through
+    rc, out, err = run(capsys, *argv)
+    assert rc == 0, err
+    assert urdf.is_file()
+
+
+def test_outlier_rows_are_reported_and_a_robust_loss_helps(capsys, pose_file, tmp_path):
+    csv_path = tmp_path / "outliers.csv"
+
+    def shift(header, k, row):
+        if k in OUTLIER_ROWS:
+            x = header.index("x")
+            row[x] = repr(float(row[x]) + OUTLIER_SHIFT)
+
+    _rewrite_csv(pose_file, csv_path, shift)
+    means = {}
+    for loss in ("linear", "soft_l1"):
+        report = tmp_path / f"{loss}.json"
+        argv = ["calibrate", csv_path, "--out", tmp_path / f"{loss}.urdf", "--report", report]
+        rc, _, err = run(capsys, *argv, "--loss", loss, "--accuracy-poses", "0")
+        assert rc == 0, err
+        lines = [w for w in _warnings(err) if "outlier row(s)" in w]
+        assert len(lines) == 1, err
+        line = lines[0]
+        assert line.startswith(f"prru-pin: warning: {len(OUTLIER_ROWS)} outlier row(s) "), line
+        named = tuple(int(r) for r in re.findall(r"(\d+) \([0-9.]+ sigma\)", line))
+        assert named == OUTLIER_ROWS, line
+        assert "--loss soft_l1" in line
+        r = json.loads(report.read_text())
+        assert [o["row"] for o in r["details"]["outliers"]] == list(OUTLIER_ROWS)
+        assert r["details"]["loss"] == loss
+        means[loss] = r["training_errors"]["mean_position"]
+    assert means["soft_l1"] < means["linear"]
+
+
+def test_wrong_noise_is_warned_with_its_estimate(capsys, noisy_file, tmp_path):
+    report = tmp_path / "n.json"
+    argv = ["calibrate", noisy_file, "--out", tmp_path / "n.urdf", "--report", report]
+    rc, _, err = run(capsys, *argv, "--accuracy-poses", "0")
+    assert rc == 0, err
+    lines = [w for w in _warnings(err) if "reduced chi-square" in w]
+    assert len(lines) == 1, err
+    check = json.loads(report.read_text())["details"]["noise_check"]
+    assert check["plausible"] is False
+    estimate = check["estimated_noise"]["m"]
+    factor = NOISE_ESTIMATE_FACTOR
+    assert TRUE_NOISE_POSITION / factor < estimate < TRUE_NOISE_POSITION * factor
+    assert f"the residuals suggest {estimate:.3g} m" in lines[0]
+    assert "--noise-position" in lines[0]
+
+
+def test_lm_with_a_robust_loss_is_refused(capsys, noisy_file, tmp_path):
+    urdf = tmp_path / "n.urdf"
+    rc, out, err = run(
+        capsys, "calibrate", noisy_file, "--out", urdf, "--solver", "lm", "--loss", "soft_l1"
+    )
+    assert_one_line_error(rc, out, err, "trf")
+    assert not urdf.exists()
+
+
+def test_units_mm(capsys, pose_file, clm, tmp_path):
+    mm = tmp_path / "mm.csv"
+    lengths = [f"q{k}" for k in range(1, 4)] + ["x", "y", "z"]
+    assert all(clm.joint_kind(j) == "prismatic" for j in clm.actuated_joints)
+
+    def to_mm(header, _k, row):
+        for name in lengths:
+            col = header.index(name)
+            row[col] = repr(float(row[col]) * 1000.0)
+
+    _rewrite_csv(pose_file, mm, to_mm)
+    urdf = tmp_path / "mm.urdf"
+    rc, out, err = run(capsys, "calibrate", mm, "--out", urdf)
+    assert_one_line_error(rc, out, err, "looks like millimetres")
+    assert "--units mm" in err
+    reports = {}
+    for name, path, units in (("mm", mm, "mm"), ("m", pose_file, "m")):
+        reports[name] = tmp_path / f"{name}.json"
+        argv = ["calibrate", path, "--out", tmp_path / f"{name}.urdf", "--report", reports[name]]
+        rc, out, err = run(capsys, *argv, "--units", units, "--accuracy-poses", "0")
+        assert rc == 0, err
+    a, b = (json.loads(reports[k].read_text()) for k in ("mm", "m"))
+    assert [p["name"] for p in a["parameters"]] == [p["name"] for p in b["parameters"]]
+    np.testing.assert_allclose(
+        [p["value"] for p in a["parameters"]],
+        [p["value"] for p in b["parameters"]],
+        rtol=0,
+        atol=UNITS_TOL,
+    )
+
+
+def test_named_actuators_and_hold(capsys, named_file, tmp_path):
+    urdf, report = tmp_path / "h.urdf", tmp_path / "h.json"
+    argv = ["calibrate", named_file, "--out", urdf]
+    rc, out, err = run(capsys, *argv, "--report", report, "--hold", f"limb3_p={HELD_LIMB3}")
+    assert rc == 0, err
+    r = json.loads(report.read_text())
+    assert r["poses"] == int(FIT_POSES)
+    assert r["details"]["held_joints"] == {"limb3_p": HELD_LIMB3}
+    assert r["training_errors"]["mean_position"] < CALIBRATED_MEAN_POSITION
+    urdf.unlink()
+    rc, out, err = run(capsys, *argv, "--hold", "limb3_p=0.01", "--hold", "limb3_p=0.02")
+    assert_one_line_error(rc, out, err, "--hold")
+    assert "limb3_p" in err and "each joint held once" in err
+    rc, out, err = run(capsys, *argv, "--hold", "nope=1")
+    assert_one_line_error(rc, out, err, "unknown actuated joint 'nope'")
+    assert not urdf.exists()
+
+
+def test_reflector_nest_needs_its_points(capsys, nest, tmp_path):
+    with nest["csv"].open(newline="") as f:
+        header = next(csv.reader(f))
+    assert header == ["q1", "q2", "q3"] + [f"{c}{k}" for k in (1, 2, 3) for c in "xyz"]
+    urdf = tmp_path / "c.urdf"
+    rc, out, err = run(capsys, "calibrate", nest["csv"], "--out", urdf)
+    assert_one_line_error(rc, out, err, "are not given")
+    assert "--reflector" in err
+    assert not urdf.exists()
+    # the fixture's calibration with the three points
+    r = json.loads(nest["report"].read_text())
+    assert r["measure"] == "reflectors"
+    assert r["poses"] == 60
+    assert r["training_errors"]["mean_position"] < CALIBRATED_MEAN_POSITION
+
+
+def test_validate_reads_the_nest_from_the_report(capsys, nest):
+    rc, _, err = run(capsys, "validate", nest["csv"], "--device", nest["report"])
+    assert rc == 0, err
+    # the calibrated model in the report's frame, the nest from the report: its training errors
+    d = run_json(
+        capsys, "validate", nest["csv"], "--urdf", nest["urdf"], "--device", nest["report"]
+    )
+    assert d["measure"] == "reflectors"
+    report = json.loads(nest["report"].read_text())
+    np.testing.assert_allclose(
+        d["mean_position"],
+        report["training_errors"]["mean_position"],
+        rtol=0,
+        atol=EXPORT_FK_TOL,
+    )

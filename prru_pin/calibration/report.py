@@ -59,7 +59,8 @@ class CalibrationReport:
         training_errors: errors on the training rows, device frame.
         condition_number, observability_index: of the weighted Jacobian at the solution (CMC).
         details: model-specific data (plain JSON values).
-        reflector: (3,) [m] the reflector point of a point measurement, else None.
+        reflector: [m] the reflector point of a point measurement, the points of a nest, else
+            None.
     """
 
     model: str
@@ -73,7 +74,7 @@ class CalibrationReport:
     condition_number: float | None = None
     observability_index: float | None = None
     details: dict[str, object] = field(default_factory=dict)
-    reflector: tuple[float, ...] | None = None
+    reflector: list | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain data: the JSON schema of every calibration report."""
@@ -91,7 +92,7 @@ class CalibrationReport:
             "condition_number": self.condition_number,
             "observability_index": self.observability_index,
             "training_errors": self.training_errors.to_dict(),
-            "reflector": None if self.reflector is None else list(self.reflector),
+            "reflector": self.reflector,
             "details": self.details,
         }
 
@@ -100,10 +101,11 @@ class CalibrationReport:
         return to_json(self.to_dict())
 
 
-def _reflector(kind) -> tuple[float, ...] | None:
-    """The reflector point(s) of a kind that measures some, flattened, else None."""
+def _reflector(kind) -> list | None:
+    """The reflector point of a kind that measures one ([x, y, z] [m]), the points of a nest
+    ([[x, y, z], ...]), else None."""
     point = getattr(kind, "reflector", getattr(kind, "reflectors", None))
-    return None if point is None else tuple(float(v) for v in np.ravel(point))
+    return None if point is None else np.asarray(point, dtype=float).tolist()
 
 
 def _estimates(names, values, stds, units) -> tuple[ParameterEstimate, ...]:
@@ -212,7 +214,7 @@ class TruthReport:
     parameters: dict[str, float]
     units: dict[str, str]
     device_M_base: pin.SE3
-    reflector: tuple[float, ...] | None
+    reflector: list | None
 
     @classmethod
     def of(cls, sim: Simulation) -> TruthReport:
@@ -235,7 +237,7 @@ class TruthReport:
             "parameter_convention": "M_j -> M_j exp(d_j), d_j = (vx, vy, vz [m], wx, wy, wz "
             "[rad]) in the placement's local frame; point blocks translate the measured frame [m]",
             "device_frame": {"base_in_device": pose_payload(self.device_M_base)},
-            "reflector": None if self.reflector is None else list(self.reflector),
+            "reflector": self.reflector,
         }
 
     def to_json(self) -> str:
