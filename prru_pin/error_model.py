@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -86,6 +87,13 @@ class ParameterBlock:
         """Number of entries."""
         return len(self.components)
 
+    @functools.cached_property
+    def selector(self) -> np.ndarray:
+        """(6, size) the columns of the 6x6 identity for the block's components (read-only)."""
+        cols = np.eye(6)[:, list(self.components)]
+        cols.setflags(write=False)
+        return cols
+
     @property
     def slice(self) -> slice:
         """The block's entries in a parameter vector."""
@@ -125,7 +133,7 @@ class ErrorModel:
     kind: MeasurementKind
     blocks: tuple[ParameterBlock, ...]
 
-    @property
+    @functools.cached_property
     def n(self) -> int:
         """Number of (full) error parameters."""
         return self.blocks[-1].start + self.blocks[-1].size
@@ -294,12 +302,12 @@ def twist_jacobian(
         Rb = pin.computeFrameKinematicRegressor(model, data, c.frame_b_id, LOCAL)
         D = c.jacobian(aMb)
         G_p[rows, :n_joint_params] = D @ (Rb - aMb.inverse().action @ Ra)
-        G_p[rows, anchor.slice] += D[:, list(anchor.components)]
+        G_p[rows, anchor.slice] += D if anchor.size == 6 else D @ anchor.selector
     fid = clm.measured_frame_id
     Y_p = np.zeros((6, em.n))
     Y_p[:, :n_joint_params] = pin.computeFrameKinematicRegressor(model, data, fid, LOCAL)
     measured = em.measured_block
-    Y_p[:, measured.slice] = np.eye(6)[:, list(measured.components)]
+    Y_p[:, measured.slice] = measured.selector
     pas = clm.passive_idx
     if not len(pas):
         return chain_exp(em, params, Y_p)
@@ -325,6 +333,8 @@ def identification_jacobian(
         point: d(reflector point in ``base``)/d(params) [m per m or rad].
     """
     J = twist_jacobian(em, clm, q, params)
+    if em.kind.reads_local_twist:  # a pose: the reading's derivative is the twist's, exactly
+        return J
     return em.kind.reading_jacobian(pin.SE3(workspace(clm).measured)) @ J
 
 

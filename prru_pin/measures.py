@@ -74,6 +74,9 @@ class MeasurementKind(ABC):
     block_labels: ClassVar[tuple[str, ...]]
     #: Device-registration directions (indices into ``vx .. wz``) the measurement determines.
     device_components: ClassVar[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
+    #: The reading's derivative is the measured frame's local twist itself
+    #: (:meth:`reading_jacobian` is the identity): the identification Jacobian skips it.
+    reads_local_twist: ClassVar[bool] = False
 
     def _key(self) -> tuple[bytes, ...]:
         return tuple(
@@ -304,6 +307,7 @@ class PoseMeasurement(MeasurementKind):
     """
 
     name: ClassVar[str] = "pose"
+    reads_local_twist: ClassVar[bool] = True
     columns: ClassVar[tuple[str, ...]] = ("x", "y", "z", "qx", "qy", "qz", "qw")
     column_units: ClassVar[tuple[str, ...]] = ("m", "m", "m", "", "", "", "")
     dim: ClassVar[int] = 6

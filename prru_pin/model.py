@@ -156,7 +156,7 @@ class ClosedLoopModel:
         """Number of scalar closure equations (the sum of the closures' dimensions)."""
         return sum(c.dim for c in self.closures)
 
-    @property
+    @functools.cached_property
     def constraint_rows(self) -> tuple[slice, ...]:
         """The rows of each closure in the stacked closure residual."""
         rows, start = [], 0
