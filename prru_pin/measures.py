@@ -188,6 +188,12 @@ class MeasurementKind(ABC):
                 f"the measured points spread {d_meas / d_pred:.0f} times more than the model "
                 'predicts: the positions look like millimetres; pass units="mm" (--units mm)'
             )
+        if d_pred > _MIN_SPREAD and d_meas * _SCALE_HINT < d_pred:
+            return (
+                f"the measured points spread {d_pred / max(d_meas, 1e-300):.0f} times less than "
+                "the model predicts: the positions look like metres read in other units; read "
+                'them as metres (units="m", no --units mm)'
+            )
         return None
 
     def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:

@@ -411,3 +411,14 @@ def test_detect_kind_names_the_closest_partial_kind():
         r"\(position measurements\) or none \(height\)$",
     ):
         detect_kind(["q1", "x", "z"], "f")
+
+
+def test_diagnose_points_that_spread_too_little(clm):
+    """Readings 1000 times closer together than the predictions: metres read in other units."""
+    fks = pp.solve_forward_kinematics_batch(clm, pp.sample_workspace(clm, 20, seed=3).actuators)
+    frames = [fk.oMplatform for fk in fks]
+    kind = PointMeasurement(REFLECTOR)
+    values = np.array([kind.predict(P) for P in frames])
+    assert kind.diagnose(frames, values) is None
+    assert "times less than the model predicts" in kind.diagnose(frames, values / 1000)
+    assert "look like millimetres" in kind.diagnose(frames, values * 1000)

@@ -416,3 +416,25 @@ def test_named_columns_and_held_joints(mobile, mobile_data):
     assert result.warnings == ()
     # at the noise floor: < 3x the noise per axis (measured 3.83 um)
     assert _held_out(result, sim.truth_measurements.subset(TEST)) < 3 * NOISE_POSITION
+
+
+def test_metres_read_as_millimetres_name_the_units(clm, tmp_path):
+    """A metre file read with units="mm": the actuators shrink 1000 times, the poses barely move
+    and the fit cannot assemble the robot; the error says why and names the option."""
+    sim = cal.simulate(clm, 100, seed=0)
+    path = tmp_path / "metres.csv"
+    pp.write_measurements(path, sim.measurements)
+    meas = pp.read_measurements(path, clm, units="mm")
+    with pytest.raises(
+        pp.ConvergenceError,
+        match=r"the actuators barely move \(at most 0\.\d+% of their range\).*--units mm reads "
+        r"prismatic actuators in millimetres",
+    ):
+        cal.calibrate(clm, meas)
+
+
+def test_one_pose_repeated_is_calibrated_with_a_travel_warning(clm):
+    row = cal.simulate(clm, 1, seed=5).measurements.actuators
+    sim = cal.simulate(clm, seed=5, actuators=np.repeat(row, 30, axis=0))
+    res = cal.calibrate(clm, sim.measurements)
+    assert any(w.startswith("the actuators barely move") for w in res.warnings), res.warnings

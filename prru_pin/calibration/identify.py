@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 from ..conventional import ConventionalResult, build_conventional_model, identify_conventional
 from ..conventions import DEVICE_PARAMETERS
 from ..error_model import ErrorModel, build_error_model, chain_exp, twist_jacobian
-from ..exceptions import InvalidValueError, MeasurementError
+from ..exceptions import ConvergenceError, InvalidValueError, MeasurementError
 from ..identifiability import (
     MinimalParameters,
     RemovedParameter,
@@ -573,9 +573,25 @@ def calibrate(
     r0 = problem.residual(np.zeros(problem.unknowns.n))
     if unknowns == "identifiable":
         problem = _identifiable_problem(problem)
-    stages = _fit(problem, chosen, loss, prior, max_nfev)
+    travel = _travel_note(clm, meas)
+    try:
+        stages = _fit(problem, chosen, loss, prior, max_nfev)
+    except ConvergenceError as exc:  # the solver stepped where the loops no longer close
+        raise ConvergenceError(
+            f"calibration ({exc.what})",
+            exc.residual,
+            exc.iterations,
+            exc.tolerance,
+            hint=(f"{travel}; " if travel else "")
+            + "the fit left the region where the robot assembles: the data do not fit the "
+            "model; check the units (--units), the quaternion order, the actuator columns and "
+            "the noise",
+        ) from exc
     objective, x, sol, weak = stages
-    return _result(problem, objective, x, sol, weak, r0, chosen, loss, prior, t0)
+    result = _result(problem, objective, x, sol, weak, r0, chosen, loss, prior, t0)
+    if travel:
+        result = dataclasses.replace(result, warnings=(*result.warnings, travel))
+    return result
 
 
 def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation):
@@ -601,6 +617,33 @@ def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientat
         device_M_base,
         noise_position=noise_position,
         noise_orientation=noise_orientation,
+    )
+
+
+#: Actuators that move over less than this fraction of their range cannot calibrate the robot.
+_MIN_TRAVEL = 0.01
+
+
+def _travel_note(clm: ClosedLoopModel, meas: Measurements) -> str | None:
+    """A note when the actuators barely move (often: metres read as millimetres), else None."""
+    lim = clm.actuator_limits
+    span = lim[:, 1] - lim[:, 0]
+    moved = np.ptp(meas.actuators, axis=0)
+    held = {name for name, _ in meas.held}
+    free = [
+        k
+        for k, name in enumerate(clm.actuated_joints)
+        if name not in held and np.isfinite(span[k]) and span[k] > 0
+    ]
+    if not free:
+        return None
+    worst = max(moved[k] / span[k] for k in free)
+    if worst >= _MIN_TRAVEL:
+        return None
+    return (
+        f"the actuators barely move (at most {worst:.2%} of their range): the poses see little "
+        "of the robot (read in the wrong units? --units mm reads prismatic actuators in "
+        "millimetres)"
     )
 
 
