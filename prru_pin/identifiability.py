@@ -18,6 +18,7 @@ parallel robot with ``6(limbs - 1)`` passive joints gives ``4r + 2p + 6`` over a
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -342,6 +343,80 @@ class RankStudy:
     prismatic: int
     lost_directions: tuple[str, ...] = ()
 
+    @property
+    def agree(self) -> bool:
+        """The numerical rank equals the analytic count (the derivation explains the data)."""
+        return self.numeric_rank == self.n_analytic
+
+
+class Cause(enum.Enum):
+    """Why the numerical rank falls short of the analytic count."""
+
+    POSES = "poses"  #: a richer pose set identifies the whole analytic set
+    ARCHITECTURE = "architecture"  #: it does not: the derivation over-counts the mechanism
+
+
+@dataclass(frozen=True)
+class Disagreement:
+    """The analytic count and the numerical rank differ, and why.
+
+    Attributes:
+        cause: the poses, or the architecture (checked with a richer pose set).
+        analytic, numeric: the two counts over the given poses.
+        richer_rank: the numerical rank over the richer pose set.
+        richer_poses: its size.
+        lost_directions: the minimal-parameter combinations the richer set does not see either
+            (architecture) or the given poses miss (poses), dominant terms first.
+    """
+
+    cause: Cause
+    analytic: int
+    numeric: int
+    richer_rank: int
+    richer_poses: int
+    lost_directions: tuple[str, ...]
+
+    def message(self) -> str:
+        """One line for people."""
+        if self.cause is Cause.POSES:
+            return (
+                f"the poses identify {self.numeric} of the {self.analytic} analytic directions; "
+                f"{self.richer_poses} poses over the whole range identify all {self.analytic}: "
+                "the poses are the limit, not the mechanism"
+            )
+        return (
+            f"the derivation over-counts this mechanism: analytic {self.analytic}, numeric "
+            f"{self.numeric}, and still {self.richer_rank} over {self.richer_poses} poses over "
+            "the whole range; the analytic set is wrong here (steps 1 and 2 do not see every "
+            "symmetry, e.g. a passive spherical cluster); a calibration with the default prior "
+            "holds the directions the data do not see near it"
+        )
+
+
+def explain_disagreement(
+    em: ErrorModel,
+    study: RankStudy,
+    richer_configurations: np.ndarray,
+    minimal: MinimalParameters | None = None,
+) -> Disagreement | None:
+    """Why a rank study disagrees with the derivation (None when it agrees).
+
+    The poses are blamed only when a richer pose set (``richer_configurations``, e.g. several
+    times as many poses over the whole actuator range) restores the analytic count.
+    """
+    if study.agree:
+        return None
+    richer = rank_study(em, richer_configurations, minimal)
+    poses = richer.numeric_rank == study.n_analytic
+    return Disagreement(
+        cause=Cause.POSES if poses else Cause.ARCHITECTURE,
+        analytic=study.n_analytic,
+        numeric=study.numeric_rank,
+        richer_rank=richer.numeric_rank,
+        richer_poses=len(richer_configurations),
+        lost_directions=study.lost_directions if poses else richer.lost_directions,
+    )
+
 
 def _rank(sv: np.ndarray) -> int:
     return int(np.sum(sv > RANK_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
@@ -417,7 +492,10 @@ def rank_study(
         gap_decades=gap,
         null_space_angle=angle,
         minimal_rank=minimal_rank,
-        minimal_condition=float(svm_full[0] / svm_full[-1]) if svm_full[-1] > 0 else np.inf,
+        # a rank-deficient minimal model has no finite condition number (rounding is no scale)
+        minimal_condition=float(svm_full[0] / svm_full[-1])
+        if minimal_rank == minimal.n
+        else np.inf,
         lost_directions=lost,
         revolute=r,
         prismatic=p,
@@ -497,6 +575,8 @@ def describe_direction(v: np.ndarray, names: tuple[str, ...]) -> str:
 
 __all__ = [
     "RANK_RTOL",
+    "Cause",
+    "Disagreement",
     "MinimalParameters",
     "NullDirection",
     "RankStudy",
@@ -505,6 +585,7 @@ __all__ = [
     "base_frame_directions",
     "check_identifiable",
     "describe_direction",
+    "explain_disagreement",
     "formula_count",
     "identifiable_columns",
     "minimal_parameters",

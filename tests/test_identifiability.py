@@ -13,11 +13,12 @@ import re
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 
 import prru_pin as pp
 from prru_pin.error_model import twist_jacobian
 from prru_pin.exceptions import IdentifiabilityError
-from prru_pin.identifiability import RANK_RTOL, formula_count
+from prru_pin.identifiability import RANK_RTOL, Cause, explain_disagreement, formula_count
 
 #: Reflector point in the measured frame [m] for the position measure (non-zero on purpose).
 REFLECTOR = np.array([0.05, 0.02, 0.03])
@@ -620,3 +621,44 @@ def test_rank_study_names_the_directions_too_few_poses_cannot_see(clm, workspace
     assert all(re.match(r"[+-]\d\.\d\d \w+\.\w+", d) for d in study.lost_directions)
     full = pp.rank_study(em, workspace.q)
     assert full.lost_directions == ()
+
+
+# --------------------------------------------------------------------------------------------
+# When the derivation and the numbers disagree, say why (never blame the poses by default)
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def prs(tmp_path_factory) -> pp.ClosedLoopModel:
+    """A 3-PRS written as the shipped xacro with link 2 of length 0: R2, R3 and R4 then meet at
+    one point, a passive spherical joint made of three revolutes (THEORY.md: 42, not 60)."""
+    params = yaml.safe_load(pp.locate_urdf("prru_params.yaml").read_text())
+    params["link2_length"] = 0.0
+    path = tmp_path_factory.mktemp("prs") / "prs.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return pp.load_model(pp.locate_urdf("prru.urdf.xacro"), xacro_args={"params": str(path)})
+
+
+def test_spherical_cluster_disagreement_is_the_architecture(prs):
+    em = pp.build_error_model(prs)
+    study = pp.rank_study(em, pp.sample_workspace(prs, 60, seed=0).q)
+    # measured: analytic 60 (4r + 2p + 6), numeric 42, a gap of 10.7 decades
+    assert (study.n_analytic, study.numeric_rank) == (60, 42) and not study.agree
+    assert study.gap_decades > 8 and study.minimal_condition == np.inf
+    why = explain_disagreement(em, study, pp.sample_workspace(prs, 180, seed=1).q)
+    assert why is not None and why.cause is Cause.ARCHITECTURE
+    assert (why.richer_rank, why.richer_poses, len(why.lost_directions)) == (42, 180, 18)
+    assert "the derivation over-counts this mechanism" in why.message()
+
+
+def test_few_poses_disagreement_is_the_poses(clm):
+    em = pp.build_error_model(clm)
+    study = pp.rank_study(em, pp.sample_workspace(clm, 6, seed=0).q)
+    assert not study.agree  # 6 poses, 36 rows: at most 36 of 60
+    why = explain_disagreement(em, study, pp.sample_workspace(clm, 60, seed=1).q)
+    assert why is not None and why.cause is Cause.POSES and why.richer_rank == 60
+    assert "the poses are the limit, not the mechanism" in why.message()
+
+
+def test_agreement_needs_no_explanation(clm, workspace):
+    em = pp.build_error_model(clm)
+    study = pp.rank_study(em, workspace.q)
+    assert study.agree and explain_disagreement(em, study, workspace.q) is None
