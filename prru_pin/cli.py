@@ -20,6 +20,7 @@ import os
 import re
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -29,10 +30,11 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from . import calibration as cal
+from . import studies
 from ._json import to_json
 from .error_model import Placement, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError
-from .identifiability import minimal_parameters, rank_study
+from .identifiability import Cause, explain_disagreement, minimal_parameters, rank_study
 from .io import measurements_csv, read_measurements, urdf_string
 from .kinematics import (
     DEFAULT_TASK,
@@ -228,6 +230,28 @@ def cmd_ik(args) -> int:
 
 
 # ------------------------------------------------------------------------------------- identifiability
+#: Exit status of ``identifiability`` when the analytic count and the numerical rank differ.
+EXIT_DISAGREE = 3
+
+
+def _disagreement(clm, em, study, minimal, poses: int, seed: int) -> dict | None:
+    """Why the study disagrees with the derivation: a pose set 3 times larger over the whole
+    actuator range decides between the poses and the architecture (None when they agree)."""
+    if study.agree:
+        return None
+    richer = sample_workspace(clm, 3 * poses, seed=seed + 1)
+    why = explain_disagreement(em, study, richer.q, minimal)
+    if why is None:
+        return None
+    return {
+        "cause": why.cause.value,
+        "message": why.message(),
+        "richer_rank": why.richer_rank,
+        "richer_poses": why.richer_poses,
+        "lost_directions": list(why.lost_directions),
+    }
+
+
 def identifiability_payload(
     clm: ClosedLoopModel, measure: str, poses: int, seed: int, reflector
 ) -> dict:
@@ -276,6 +300,8 @@ def identifiability_payload(
         "singular_values": st.singular_values.tolist(),
         "blocks": joints,
         "minimal_parameters": list(minimal.names),
+        "agree": st.agree,
+        "disagreement": _disagreement(clm, em, st, minimal, poses, seed),
     }
 
 
@@ -320,10 +346,17 @@ def cmd_identifiability(args) -> int:
             f"minimal model: rank {payload['minimal_rank']} of {len(payload['minimal_parameters'])}, "
             f"condition number {payload['minimal_condition_number']:.3e} (unit-norm columns)",
         ]
-        + [f"  unseen by these poses: {d}" for d in payload["lost_directions"]]
     )
+    why = payload["disagreement"]
+    if why is None:
+        text += "\nthe derivation and the numerical rank agree"
+    else:
+        poses = why["cause"] == Cause.POSES.value
+        label = "unseen by these poses" if poses else "lost by the mechanism"
+        text += "\n" + "\n".join(f"  {label}: {d}" for d in why["lost_directions"])
+        print(f"prru-pin: warning: {why['message']}", file=sys.stderr)
     _emit(args, payload, text)
-    return 0
+    return 0 if why is None else EXIT_DISAGREE
 
 
 # ------------------------------------------------------------------------------------- simulate
@@ -570,6 +603,201 @@ def cmd_demo(args) -> int:
         trials=args.trials,
         force=args.force,
         progress=not args.json,
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- studies
+#: Largest ``--workers``: more local processes than this is a typo.
+MAX_WORKERS = 1024
+_STUDY_FILES = ("trials.csv", "summary.json", "accuracy_vs_noise.png", "accuracy_vs_poses.png")
+
+
+def _backend(args) -> dict:
+    """``backend``, ``workers``, ``scheduler`` of :func:`prru_pin.studies.parallel_map` from
+    ``--workers`` and ``--scheduler``."""
+    if args.scheduler is None:
+        return {"backend": "local", "workers": args.workers or 1, "scheduler": None}
+    if args.workers is not None:
+        raise InvalidValueError(
+            "--workers",
+            args.workers,
+            "left out with --scheduler (the cluster's workers run the jobs)",
+        )
+    return {"backend": "dask", "workers": 1, "scheduler": args.scheduler}
+
+
+def _backend_text(backend: dict) -> str:
+    if backend["scheduler"] is not None:
+        return f"Dask scheduler {backend['scheduler']}"
+    k = backend["workers"]
+    return "this process" if k == 1 else f"{k} local processes"
+
+
+def _check_folder_outputs(args, names: Sequence[str], inputs) -> tuple[Path, list[Path]]:
+    """``--out`` a folder (or missing) and its outputs writable (refused before the work)."""
+    folder = check_output_folder(args.out)
+    paths = [Path(args.out) / n for n in names]
+    if folder.is_dir():
+        check_outputs(paths, force=args.force, inputs=inputs)
+    return folder, paths
+
+
+def _spread_cell(s: dict | None) -> str:
+    if s is None:
+        return "-"
+    return f"{s['median'] * 1e6:.2f} [{s['p10'] * 1e6:.2f}, {s['p90'] * 1e6:.2f}]"
+
+
+def _study_text(payload: dict) -> str:
+    models = ("nominal", "conventional", "cmc")
+    lines = [
+        f"Monte Carlo: {payload['trials']} trials ({payload['design']['trials_per_level']} random "
+        f"robots per level, seed {payload['seed']}), {payload['design']['kind']} measurements, "
+        f"{payload['design']['test_poses']} held-out poses; run on {payload['run_on']}",
+        "held-out mean position error against the noise-free truth [um]: median [10 %, 90 %]",
+    ]
+    for axis, first in (("noise", "noise [um]"), ("poses", "poses")):
+        rows = [
+            (
+                f"{e['noise_position'] * 1e6:g}" if axis == "noise" else e["poses"],
+                e["poses"] if axis == "noise" else f"{e['noise_position'] * 1e6:g}",
+                *(_spread_cell(e["mean_position"][m]) for m in models),
+                "-"
+                if e["cmc_better_than_conventional"] is None
+                else f"{e['cmc_better_than_conventional']}/{e['trials']}",
+            )
+            for e in payload[axis]
+        ]
+        other = "poses" if axis == "noise" else "noise [um]"
+        lines += ["", _table(rows, (first, other, *models[:2], "CMC", "CMC better"))]
+    lines += [
+        "",
+        f"CMC fits converged: {payload['converged']} of {payload['trials']}; failed fits: "
+        f"{payload['failed_fits']} (see the error column)",
+        f"wrote {', '.join(payload['outputs'])} ({payload['seconds']:.1f} s)",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_montecarlo(args) -> int:
+    t0 = time.perf_counter()
+    clm = _load(args)
+    inputs = _model_inputs(args, clm)
+    folder, paths = _check_folder_outputs(args, _STUDY_FILES, inputs)
+    backend = _backend(args)
+    studies.check_plotting()  # before the work, not after it
+    specs = studies.study_design(
+        args.trials,
+        args.seed,
+        noise_levels=args.noise_levels,
+        pose_counts=args.pose_counts,
+        poses=args.poses,
+        kind=args.measure,
+        test_poses=args.test_poses,
+    )
+    source = studies.ModelSource.of(clm)
+    rows = studies.run_trials(specs, source=source, progress=not args.json, **backend)
+    payload = {
+        "seed": args.seed,
+        "design": {
+            "trials_per_level": args.trials,
+            "noise_levels": list(args.noise_levels),
+            "orientation_per_position": studies.ORIENTATION_PER_POSITION,
+            "pose_counts": list(args.pose_counts),
+            "poses": args.poses,
+            "kind": args.measure,
+            "test_poses": args.test_poses,
+        },
+        "run_on": _backend_text(backend),
+        **studies.summarize_study(rows),
+        "trials_csv_columns": list(studies.TRIAL_COLUMNS),
+        "outputs": [str(p) for p in paths],
+    }
+    pngs = [studies.plot_study(payload, axis) for axis in studies.AXES]
+    payload["seconds"] = time.perf_counter() - t0
+    texts: dict[str | os.PathLike[str], str | bytes] = {
+        paths[0]: studies.trials_csv(rows),
+        paths[1]: to_json(payload) + "\n",
+        paths[2]: pngs[0],
+        paths[3]: pngs[1],
+    }
+    folder.mkdir(parents=True, exist_ok=True)
+    write_outputs(texts, force=args.force, inputs=inputs)
+    _emit(args, payload, _study_text(payload))
+    return 0
+
+
+def _fleet_names(files: Sequence[str]) -> list[str]:
+    names = [Path(f).stem for f in files]
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise InvalidValueError(
+            "CSV", twice, "files with distinct names (the outputs are DIR/<name>.json and .urdf)"
+        )
+    return names
+
+
+def cmd_calibrate_many(args) -> int:
+    t0 = time.perf_counter()
+    clm = _load(args)
+    names = _fleet_names(args.files)
+    outputs = [f"{n}{ext}" for n in names for ext in (".json", ".urdf")] + ["fleet.csv"]
+    inputs = [*args.files, *_model_inputs(args, clm)]
+    folder, paths = _check_folder_outputs(args, outputs, inputs)
+    backend = _backend(args)
+    robots = [(n, _read(f, clm)) for n, f in zip(names, args.files, strict=True)]  # all, first
+    results = studies.calibrate_fleet(
+        robots, source=studies.ModelSource.of(clm), progress=not args.json, **backend
+    )
+    texts: dict[str | os.PathLike[str], str | bytes] = {}
+    for k, r in enumerate(results):
+        report, urdf = paths[2 * k], paths[2 * k + 1]
+        texts[report] = to_json({**r["report"], "urdf_out": str(urdf)}) + "\n"
+        texts[urdf] = r["urdf"]
+    rows = [r["row"] for r in results]
+    texts[paths[-1]] = studies.fleet_csv(rows)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_outputs(texts, force=args.force, inputs=inputs)
+    for r in results:
+        for line in r["warnings"]:
+            print(f"prru-pin: warning: {r['row']['robot']}: {line}", file=sys.stderr)
+    table = [
+        (
+            row["robot"],
+            row["rows"],
+            row["kind"],
+            row["unknowns"],
+            f"{row['training_mean_position'] * 1e6:.2f}",
+            "yes" if row["converged"] else "no",
+            row["warnings"],
+        )
+        for row in rows
+    ]
+    header = (
+        "robot",
+        "rows",
+        "kind",
+        "unknowns",
+        "training mean pos [um]",
+        "converged",
+        "warnings",
+    )
+    seconds = time.perf_counter() - t0
+    payload = {
+        "robots": rows,
+        "run_on": _backend_text(backend),
+        "outputs": [str(p) for p in paths],
+        "seconds": seconds,
+    }
+    text = "\n".join(
+        [
+            f"CMC calibration of {len(rows)} robots on {_backend_text(backend)}",
+            _table(table, header),
+            f"wrote {len(rows)} reports (<robot>.json), {len(rows)} calibrated URDFs "
+            f"(<robot>.urdf) and {paths[-1]} ({seconds:.1f} s)",
+        ]
     )
     _emit(args, payload, text)
     return 0
@@ -889,12 +1117,90 @@ def _add_calibration_commands(sub, parents) -> None:
     p.set_defaults(func=cmd_demo)
 
 
+def _add_study_commands(sub, parents) -> None:
+    """``montecarlo``, ``calibrate-many``."""
+    common, force = parents["common"], parents["force"]
+    run = argparse.ArgumentParser(add_help=False)
+    run.add_argument(
+        "--workers",
+        type=_integer(1, MAX_WORKERS),
+        default=None,
+        metavar="K",
+        help="local processes (default 1: this process); not with --scheduler",
+    )
+    run.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a running Dask scheduler (tcp://HOST:PORT) whose workers run the jobs "
+        f"({studies.CLUSTER_EXTRA}; connection timeout {studies.CONNECT_TIMEOUT})",
+    )
+    p = sub.add_parser(
+        "montecarlo",
+        parents=[common, force, run],
+        help="Monte Carlo study: accuracy against the noise level and the number of poses",
+    )
+    p.add_argument(
+        "--trials",
+        type=_integer(1, MAX_TRIALS),
+        required=True,
+        metavar="N",
+        help="random true robots per level",
+    )
+    p.add_argument("--seed", type=_SEED, required=True, help="seed of the study (robot seeds)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder of the outputs")
+    p.add_argument(
+        "--noise-levels",
+        type=_real(0.0, MAX_STD_LENGTH, above=True, unit="m"),
+        nargs="+",
+        default=list(studies.NOISE_LEVELS),
+        metavar="M",
+        help="position noise std per axis of the noise sweep [m] (orientation: "
+        f"{studies.ORIENTATION_PER_POSITION:g} rad per m of it; default %(default)s)",
+    )
+    p.add_argument(
+        "--pose-counts",
+        type=_POSES,
+        nargs="+",
+        default=list(studies.POSE_COUNTS),
+        metavar="N",
+        help="training poses of the poses sweep (at the default noise; default %(default)s)",
+    )
+    p.add_argument(
+        "--poses",
+        type=_POSES,
+        default=studies.BASE_POSES,
+        help="training poses of the noise sweep (default %(default)s)",
+    )
+    p.add_argument(
+        "--test-poses",
+        type=_POSES,
+        default=studies.TEST_POSES,
+        metavar="N",
+        help="held-out poses per trial (default %(default)s)",
+    )
+    p.add_argument("--measure", choices=measurement_kinds(), default="pose")
+    p.set_defaults(func=cmd_montecarlo)
+
+    p = sub.add_parser(
+        "calibrate-many",
+        parents=[common, force, run],
+        help="CMC calibration of a fleet: one measurement file per robot",
+    )
+    p.add_argument("files", nargs="+", metavar="CSV", help="measurement files, one per robot")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="folder of the reports, URDFs and fleet.csv"
+    )
+    p.set_defaults(func=cmd_calibrate_many)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="prru-pin", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     parents = _shared_options()
     _add_model_commands(sub, parents)
     _add_calibration_commands(sub, parents)
+    _add_study_commands(sub, parents)
     _accept_negative_exponents([parser, *sub.choices.values()])
     return parser
 

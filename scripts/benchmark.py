@@ -17,6 +17,11 @@ Figures:
 2. ``fk_warm``: ``solve_forward_kinematics(clm, a_next, q_prev)`` along a random walk of 1 mm
    actuator steps (closure to 1e-12); mean Newton iterations in the notes. Target <= 50 us.
 3. ``fk_home``: forward kinematics with continuation from home, random workspace actuators.
+   ``fk_batch``: ``solve_forward_kinematics_batch`` of the first 300 targets of the walk in one
+   call (the calibration's hot path), per pose; ``dls_warm`` / ``dls_home``: a plain-Pinocchio
+   baseline on the targets of ``fk_warm`` / ``fk_home`` (see :func:`make_dls_fk`), warm-started
+   along the walk and direct Newton from home; the largest |q - prru_pin's q| in the notes
+   (checked < 1e-9).
 4. ``ik_warm`` / ``ik_home``: ``solve_inverse_kinematics`` of the default task (z, rx, ry) with
    ``q_guess`` = the previous configuration of the walk, and from home for workspace targets.
 5. ``platform_jacobian``.
@@ -56,6 +61,12 @@ WALK_BOX = 0.09
 REFLECTOR = np.array([0.12, 0.05, 0.03])
 FD_STEP = 1e-6
 TARGETS = {"fk_warm": 50e-6, "id_jacobian": 100e-6, "calibrate_pose": 0.3}
+#: Targets of one ``solve_forward_kinematics_batch`` call (``fk_batch``).
+BATCH = 300
+#: Damping of the plain-Pinocchio least-squares Newton baseline, and the largest |q| difference
+#: from prru_pin's solutions that it may show.
+DLS_DAMPING = 1e-12
+DLS_AGREEMENT = 1e-9
 
 
 # ------------------------------------------------------------------------------------------
@@ -120,6 +131,60 @@ def fd_identification_jacobian(em, a: np.ndarray, q: np.ndarray) -> np.ndarray:
     return J
 
 
+def make_dls_fk(clm: pp.ClosedLoopModel, tol: float = CLOSURE_TOL, max_iter: int = 50):
+    """Closed-loop FK as a plain Pinocchio user writes it: the baseline of ``dls_*``.
+
+    One ``pin.RigidConstraintModel`` (CONTACT_6D, LOCAL) per 6-D loop closure, on the parent
+    joints and placements of its two frames; the error is ``log6(c1Mc2)`` (``calc``), its
+    Jacobian ``-Jlog6(c1Mc2) Ad(c2Mc1) J`` with ``J`` from ``pin.getConstraintsJacobian`` (the
+    velocity of c1 minus that of c2, in c1; Pinocchio 4 has no ``computeConstraintJacobian``);
+    damped least-squares Newton on the passive joints, full steps, ``pin.integrate``. Nothing of
+    prru_pin's solvers is used. Returns ``solve(actuators, q_start) -> (q, residual, iterations)``
+    (iterations: Jacobian evaluations, i.e. Newton steps).
+    """
+    model, data = clm.model, clm.model.createData()
+    cms, cds = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+    for c in clm.closures:
+        fa, fb = model.frames[c.frame_a_id], model.frames[c.frame_b_id]
+        cm = pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_6D,
+            model,
+            fa.parentJoint,
+            fa.placement,
+            fb.parentJoint,
+            fb.placement,
+            pin.ReferenceFrame.LOCAL,
+        )
+        cms.append(cm)
+        cds.append(cm.createData())
+    act, pas = list(clm.actuated_idx), list(clm.passive_idx)
+    damping = DLS_DAMPING * np.eye(6 * len(cms))
+
+    def solve(actuators, q_start):
+        q, v = q_start.copy(), np.zeros(model.nv)
+        q[act] = actuators
+        for it in range(max_iter + 1):
+            pin.computeJointJacobians(model, data, q)  # forward kinematics and joint Jacobians
+            for cm, cd in zip(cms, cds, strict=True):
+                cm.calc(model, data, cd)
+            err_vec = np.concatenate([pin.log6(cd.c1Mc2).vector for cd in cds])
+            err = np.abs(err_vec).max()
+            if err <= tol or it == max_iter:
+                break
+            J = pin.getConstraintsJacobian(model, data, cms, cds)
+            for k, cd in enumerate(cds):
+                rows = slice(6 * k, 6 * k + 6)
+                J[rows] = -pin.Jlog6(cd.c1Mc2) @ cd.c1Mc2.inverse().action @ J[rows]
+            Jp = J[:, pas]
+            v[pas] = -Jp.T @ np.linalg.solve(Jp @ Jp.T + damping, err_vec)
+            q = pin.integrate(model, q, v)
+        if err > tol:
+            raise RuntimeError(f"DLS baseline: closure residual {err:.1e} after {it} iterations")
+        return q, err, it
+
+    return solve
+
+
 # ------------------------------------------------------------------------------------------
 # Figures
 # ------------------------------------------------------------------------------------------
@@ -149,9 +214,10 @@ class Figures:
 
 def forward_figures(
     figs: Figures, clm: pp.ClosedLoopModel, rng: np.random.Generator, repeat: int
-) -> tuple[np.ndarray, pp.WorkspaceSamples]:
-    """Figures 1-3 (raw FK, warm FK, FK from home); returns the walk's configurations and the
-    workspace samples that the later figures reuse."""
+) -> tuple[np.ndarray, pp.WorkspaceSamples, dict]:
+    """Figures 1-3 (raw FK, warm FK, FK from home); returns the walk's configurations, the
+    workspace samples that the later figures reuse, and the targets and solutions of the warm and
+    home figures (for the baselines)."""
     # 1. raw Pinocchio forward kinematics (reference unit), on its own Pinocchio data
     q = clm.q_home.copy()
     data = clm.model.createData()
@@ -162,7 +228,8 @@ def forward_figures(
 
     # 2. warm-started FK along a 1 mm random walk
     n_walk = 100 * repeat
-    acts = walk(clm, n_walk + 10, rng)  # the first 10 steps are the warm-up
+    # the first 10 steps are the warm-up; a longer walk (for fk_batch) starts the same way
+    acts = walk(clm, max(n_walk, BATCH) + 10, rng)
     qs = [clm.q_home]
     for a in acts[1:11]:
         qs.append(pp.solve_forward_kinematics(clm, a, qs[-1], tol=CLOSURE_TOL).q)
@@ -173,7 +240,7 @@ def forward_figures(
         state["q"] = fk.q
         return fk
 
-    times, fks = time_calls(fk_step, list(acts[11:]), warmup=0)
+    times, fks = time_calls(fk_step, list(acts[11 : 11 + n_walk]), warmup=0)
     iters = np.array([fk.iterations for fk in fks])
     worst = max(fk.closure_residual for fk in fks)
     walk_q = np.array([fk.q for fk in fks])
@@ -182,6 +249,7 @@ def forward_figures(
         times,
         f"{iters.mean():.2f} Newton it/solve, closure <= {worst:.0e}",
         mean_iterations=float(iters.mean()),
+        mean=float(times.mean()),
     )
 
     # 3. FK from home (continuation)
@@ -197,7 +265,71 @@ def forward_figures(
         f"{iters[2:].mean():.1f} Newton it/solve",
         mean_iterations=float(iters[2:].mean()),
     )
-    return walk_q, samples
+    ref = {
+        "walk": acts,
+        "walk_q": walk_q,
+        "home_targets": samples.actuators[2:],
+        "home_q": np.array([fk.q for fk in fks[2:]]),
+    }
+    return walk_q, samples, ref
+
+
+def baseline_figures(figs: Figures, clm: pp.ClosedLoopModel, ref: dict, repeat: int) -> None:
+    """Figures 3b: ``fk_batch`` and the plain-Pinocchio baseline ``dls_warm`` / ``dls_home`` on the
+    targets of ``fk_warm`` / ``fk_home``, checked against prru_pin's solutions."""
+    acts, walk_q = ref["walk"], ref["walk_q"]
+    medians = {f["name"]: f["median"] for f in figs.rows}
+    warm_mean = next(f["mean"] for f in figs.rows if f["name"] == "fk_warm")
+    batch = acts[11 : 11 + BATCH]
+    per_pose, fks = time_calls(
+        lambda _: pp.solve_forward_kinematics_batch(clm, batch), [None] * (5 * repeat), warmup=1
+    )
+    n = min(len(walk_q), BATCH)
+    dev = np.abs(np.array([fk.q for fk in fks[0][:n]]) - walk_q[:n]).max()
+    figs.add(
+        "fk_batch",
+        per_pose / BATCH,
+        f"{BATCH} walk targets per call, per pose (fk_warm's mean: {fmt_time(warm_mean)}); "
+        f"max |q - fk_warm's q| {dev:.1e}",
+        max_q_difference=float(dev),
+    )
+
+    dls = make_dls_fk(clm)
+    q = clm.q_home
+    for a in acts[1:11]:  # the same warm-up steps as fk_warm, on the baseline's own solutions
+        q = dls(a, q)[0]
+    state = {"q": q}
+
+    def dls_step(a):
+        out = dls(a, state["q"])
+        state["q"] = out[0]
+        return out
+
+    cases = (
+        ("dls_warm", "fk_warm", dls_step, acts[11 : 11 + len(walk_q)], walk_q, 0),
+        (
+            "dls_home",
+            "fk_home",
+            lambda a: dls(a, clm.q_home),
+            ref["home_targets"],
+            ref["home_q"],
+            2,
+        ),
+    )
+    for name, ours, fn, targets, q_ours, warmup in cases:
+        times, outs = time_calls(fn, list(targets), warmup=warmup)
+        iters = np.array([o[2] for o in outs])
+        dev = np.abs(np.array([o[0] for o in outs]) - q_ours).max()
+        if not dev < DLS_AGREEMENT:
+            raise AssertionError(f"{name}: max |q - prru_pin's q| = {dev:.1e} >= {DLS_AGREEMENT}")
+        figs.add(
+            name,
+            times,
+            f"{iters.mean():.2f} DLS it/solve, max |q - {ours}'s q| {dev:.1e}, "
+            f"{np.median(times) / medians[ours]:.2f}x {ours}",
+            mean_iterations=float(iters.mean()),
+            max_q_difference=float(dev),
+        )
 
 
 def inverse_figures(
@@ -309,7 +441,8 @@ def run(repeat: int, progress) -> tuple[dict, list[dict]]:
     em = pp.build_error_model(clm)
     rng = np.random.default_rng(SEED)
     figs = Figures(progress)
-    walk_q, samples = forward_figures(figs, clm, rng, repeat)
+    walk_q, samples, ref = forward_figures(figs, clm, rng, repeat)
+    baseline_figures(figs, clm, ref, repeat)
     inverse_figures(figs, clm, walk_q, samples)
     jacobian_figures(figs, clm, em, walk_q, samples, repeat)
     calibration_figures(figs, clm, repeat)

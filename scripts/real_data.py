@@ -11,8 +11,12 @@ Run: ``.venv/bin/python scripts/real_data.py`` (about a minute on 2 cores).
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
+import yaml
 
 import prru_pin as pp
 from prru_pin import calibration as cal
@@ -125,6 +129,22 @@ def nest_and_gauge(clm):
     )
 
 
+def spherical_cluster(tmp: Path):
+    """A 3-PRS: the shipped xacro with link 2 of length 0 (R2, R3, R4 meet at one point)."""
+    params = yaml.safe_load(pp.locate_urdf("prru_params.yaml").read_text())
+    params["link2_length"] = 0.0
+    (tmp / "prs.yaml").write_text(yaml.safe_dump(params))
+    prs = pp.load_model(
+        pp.locate_urdf("prru.urdf.xacro"), xacro_args={"params": str(tmp / "prs.yaml")}
+    )
+    train, truth = split(cal.simulate(prs, 200, seed=2))
+    res = cal.calibrate(prs, train)
+    yield (
+        "3-PRS (spherical cluster: 42 of 60 identifiable)",
+        (f"{held_out(res, truth) * 1e6:.2f} um; {len(res.weak)} weak directions"),
+    )
+
+
 def main() -> None:
     clm = pp.load_model()
     rows = [
@@ -134,6 +154,8 @@ def main() -> None:
         *wrong_noise(clm),
         *nest_and_gauge(clm),
     ]
+    with tempfile.TemporaryDirectory() as folder:
+        rows += list(spherical_cluster(Path(folder)))
     width = max(len(name) for name, _ in rows)
     print(f"{'case':<{width}}  held-out mean position error (or what happened)")
     for name, value in rows:

@@ -96,6 +96,7 @@ LAYERS: dict[str, float] = {
     "calibration": 7.4,
     "io": 8,
     "outputs": 8,  # all-or-nothing writing of a run's outputs (beside io, which it does not import)
+    "studies": 8.5,  # Monte Carlo and fleet calibration on processes or Dask (above io, outputs)
     "cli": 9,
     "demo": 9,
     "zoo": 9,

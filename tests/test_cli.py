@@ -915,3 +915,33 @@ def test_validate_reads_the_nest_from_the_report(capsys, nest):
         rtol=0,
         atol=EXPORT_FK_TOL,
     )
+
+
+# ------------------------------------------------------------------------------------- never lies
+@pytest.fixture(scope="module")
+def prs_params(tmp_path_factory):
+    """The shipped xacro with link 2 of length 0: a 3-PRS (R2, R3, R4 meet: a spherical joint)."""
+    import yaml
+
+    params = yaml.safe_load(pp.locate_urdf("prru_params.yaml").read_text())
+    params["link2_length"] = 0.0
+    path = tmp_path_factory.mktemp("prs") / "prs.yaml"
+    path.write_text(yaml.safe_dump(params))
+    return path
+
+
+def test_identifiability_disagreement_is_loud(capsys, prs_params):
+    code = main(["identifiability", "--params", str(prs_params), "--poses", "30", "--json"])
+    captured = capsys.readouterr()
+    assert code == 3  # the documented exit status of a disagreement
+    d = json.loads(captured.out)
+    assert (d["identifiable_analytic"], d["identifiable_numeric"], d["agree"]) == (60, 42, False)
+    assert d["disagreement"]["cause"] == "architecture" and d["disagreement"]["richer_poses"] == 90
+    assert captured.err.startswith("prru-pin: warning: the derivation over-counts this mechanism")
+    assert captured.err.count("\n") == 1
+
+
+def test_identifiability_agreement_exits_0(capsys):
+    code = main(["identifiability", "--poses", "30", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and d["agree"] and d["disagreement"] is None

@@ -1,0 +1,277 @@
+"""Monte Carlo studies and fleet calibration: ``prru_pin.studies``, ``prru-pin montecarlo`` and
+``prru-pin calibrate-many``.
+
+The claim under test: a study's ``trials.csv`` is byte-identical whichever backend ran it (this
+process, two local processes, a Dask ``LocalCluster`` reached through ``--scheduler``); the wall
+times are not in it (they are in ``summary.json``). The study is small (2 robots, two noise levels
+and one pose count, 40 training and 20 held-out poses: 6 trials of about half a second).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+
+import distributed
+import pytest
+
+import prru_pin as pp
+from prru_pin import calibration as cal
+from prru_pin import studies
+from prru_pin.cli import main
+from prru_pin.io import write_measurements
+
+# 2 robots x (2 noise levels + 1 pose count); the pose count's noise (10 um) is neither level.
+STUDY = (
+    "--trials", "2", "--seed", "5", "--noise-levels", "5e-6", "2e-5",
+    "--pose-counts", "40", "--poses", "40", "--test-poses", "20",
+)  # fmt: skip
+N_TRIALS = 6
+# Held-out mean position error bounds [m]: the CMC at 5-20 um noise and 40 poses stays well
+# below 50 um (observed 3-15 um); an uncalibrated 3-PRRU is off by millimetres (observed 2-6 mm).
+CMC_MAX = 5e-5
+NOMINAL_MIN = 5e-4
+# An unreachable scheduler fails after the 3 s connection timeout: 15 s leaves room for a slow CI.
+UNREACHABLE_MAX_SECONDS = 15.0
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def run(capsys, *argv) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of the CLI run in-process."""
+    rc = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return rc, captured.out, captured.err
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    return list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"))))
+
+
+@pytest.fixture(scope="module")
+def study_in_process(tmp_path_factory) -> Path:
+    """The study run in this process (``--workers 1``): the reference outputs."""
+    out = tmp_path_factory.mktemp("study") / "one"
+    assert main(["montecarlo", *STUDY, "--out", str(out), "--json"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """A Dask cluster of two worker processes (one thread each); its scheduler's address."""
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+    )
+    try:
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# ------------------------------------------------------------------------------------- montecarlo
+def test_study_outputs(study_in_process):
+    files = sorted(p.name for p in study_in_process.iterdir())
+    assert files == sorted(
+        ["trials.csv", "summary.json", "accuracy_vs_noise.png", "accuracy_vs_poses.png"]
+    )
+    for png in ("accuracy_vs_noise.png", "accuracy_vs_poses.png"):
+        assert (study_in_process / png).read_bytes().startswith(PNG_MAGIC)
+    rows = read_csv(study_in_process / "trials.csv")
+    assert list(rows[0]) == list(studies.TRIAL_COLUMNS)  # no timing column
+    assert [int(r["index"]) for r in rows] == list(range(N_TRIALS))
+    assert [r["study"] for r in rows] == ["noise"] * 4 + ["poses"] * 2
+    assert [float(r["noise_position"]) for r in rows] == [5e-6, 5e-6, 2e-5, 2e-5, 1e-5, 1e-5]
+    assert {r["poses"] for r in rows} == {"40"} and {r["kind"] for r in rows} == {"pose"}
+    seeds = studies.trial_seeds(5, 2)
+    assert [int(r["seed"]) for r in rows] == seeds * 3  # the same robots at every level
+    for r in rows:
+        assert r["converged"] == "1" and r["error"] == ""
+        assert float(r["cmc_mean_position"]) < CMC_MAX < NOMINAL_MIN
+        assert float(r["cmc_mean_position"]) < float(r["conventional_mean_position"])
+        assert float(r["nominal_mean_position"]) > NOMINAL_MIN
+    summary = json.loads((study_in_process / "summary.json").read_text(encoding="utf-8"))
+    assert summary["trials"] == N_TRIALS and summary["converged"] == N_TRIALS
+    assert [e["noise_position"] for e in summary["noise"]] == [5e-6, 2e-5]
+    assert [e["poses"] for e in summary["poses"]] == [40]
+    cmc = [e["mean_position"]["cmc"] for e in summary["noise"]]
+    assert all(s["p10"] <= s["median"] <= s["p90"] for s in cmc)
+    assert cmc[0]["median"] < cmc[1]["median"]  # more noise, less accuracy
+    per_trial = summary["timing"]["per_trial"]
+    assert [t["index"] for t in per_trial] == list(range(N_TRIALS))
+    assert all(t["cmc_seconds"] > 0 and t["conventional_seconds"] > 0 for t in per_trial)
+
+
+def test_two_processes_give_the_identical_csv(study_in_process, tmp_path):
+    out = tmp_path / "two"
+    assert main(["montecarlo", *STUDY, "--workers", "2", "--out", str(out), "--json"]) == 0
+    reference = (study_in_process / "trials.csv").read_bytes()
+    assert (out / "trials.csv").read_bytes() == reference
+
+
+def test_dask_cluster_gives_the_identical_csv(study_in_process, scheduler, tmp_path, capsys):
+    out = tmp_path / "dask"
+    rc, stdout, err = run(capsys, "montecarlo", *STUDY, "--scheduler", scheduler, "--out", out)
+    assert rc == 0, err
+    assert f"run on Dask scheduler {scheduler}" in stdout
+    assert (out / "trials.csv").read_bytes() == (study_in_process / "trials.csv").read_bytes()
+
+
+def test_dask_without_a_scheduler_starts_a_local_cluster():
+    # the nanny limits BLAS to one thread per worker, as the local backend does for its processes
+    got = studies.parallel_map(os.getenv, [("OPENBLAS_NUM_THREADS",)] * 2, backend="dask")
+    assert got == ["1", "1"]
+
+
+def test_outputs_are_not_replaced_without_force(study_in_process, capsys):
+    before = (study_in_process / "trials.csv").read_bytes()
+    rc, _, err = run(capsys, "montecarlo", *STUDY, "--out", study_in_process)
+    assert rc == 2 and "exists; pass --force" in err
+    assert (study_in_process / "trials.csv").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--trials", "0"), "argument --trials: '0' is invalid; expected an integer >= 1"),
+        (("--workers", "0"), "argument --workers: '0' is invalid; expected an integer >= 1"),
+        (("--noise-levels", "-1e-05"), "argument --noise-levels: '-1e-05' is invalid"),
+        (("--workers", "2", "--scheduler", "tcp://127.0.0.1:1"), "--workers = 2 is invalid"),
+        (("--noise-levels", "1e-5", "1e-5"), "noise_levels = [1e-05, 1e-05] is invalid"),
+    ],
+)
+def test_bad_numbers_are_refused(tmp_path, capsys, argv, message):
+    out = tmp_path / "bad"
+    rc, _, err = run(capsys, "montecarlo", *STUDY, *argv, "--out", out)
+    assert rc == 2
+    assert err.count("\n") == 1 and message in err, err
+    assert not out.exists()  # refused before any work or folder
+
+
+def test_out_must_be_a_folder(tmp_path, capsys):
+    out = tmp_path / "a_file"
+    out.write_text("keep me\n", encoding="utf-8")
+    rc, _, err = run(capsys, "montecarlo", *STUDY, "--out", out)
+    assert rc == 2 and "the files go into a folder" in err and err.count("\n") == 1
+    assert out.read_text(encoding="utf-8") == "keep me\n"
+
+
+def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
+    address = f"tcp://127.0.0.1:{free_port()}"  # nothing listens there
+    t0 = time.perf_counter()
+    rc, _, err = run(capsys, "montecarlo", *STUDY, "--scheduler", address, "--out", tmp_path / "x")
+    assert time.perf_counter() - t0 < UNREACHABLE_MAX_SECONDS
+    assert rc == 2 and err.count("\n") == 1, err
+    assert f"scheduler = '{address}' is invalid" in err and "within 3s" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_missing_distributed_names_the_extra(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    with pytest.raises(pp.InvalidValueError, match=r'pip install "prru_pin\[cluster\]"'):
+        studies.parallel_map(print, [(1,)], backend="dask")
+    rc, _, err = run(
+        capsys, "montecarlo", *STUDY, "--scheduler", "tcp://127.0.0.1:1", "--out", tmp_path
+    )
+    assert rc == 2 and 'pip install "prru_pin[cluster]"' in err and err.count("\n") == 1
+
+
+# ------------------------------------------------------------------------------------- library
+def test_seeds_and_design():
+    assert studies.trial_seeds(5, 3)[:2] == studies.trial_seeds(5, 2)  # more trials keep these
+    assert studies.trial_seeds(5, 2) != studies.trial_seeds(6, 2)
+    specs = studies.study_design(3, 0)
+    levels = len(studies.NOISE_LEVELS) + len(studies.POSE_COUNTS)
+    assert [s.index for s in specs] == list(range(3 * levels))
+    assert all(
+        math.isclose(s.noise_orientation, studies.ORIENTATION_PER_POSITION * s.noise_position)
+        for s in specs
+    )
+    with pytest.raises(pp.InvalidValueError, match="trials = 0"):
+        studies.study_design(0, 0)
+    with pytest.raises(pp.InvalidValueError, match="kind = 'laser'"):
+        studies.study_design(1, 0, kind="laser")
+    with pytest.raises(pp.InvalidValueError, match="backend = 'mpi'"):
+        studies.run_trials(specs[:1], backend="mpi")
+
+
+def test_failures_of_a_trial(clm):
+    source = studies.ModelSource.of(clm)
+    # too few height readings for the CMC unknowns: the fit fails, the row records it
+    spec = studies.TrialSpec(0, "own", 7, 1e-5, 2e-5, poses=20, kind="height", test_poses=5)
+    (row,) = studies.run_trials([spec], source=source)
+    assert row["converged"] == 0 and row["error"].startswith("cmc: ")
+    assert math.isnan(row["cmc_mean_position"]) and math.isnan(row["conventional_mean_position"])
+    # a simulation that cannot run stops the study, naming the trial
+    bad = studies.TrialSpec(3, "own", 7, 1e-5, 2e-5, poses=20, kind="laser")
+    with pytest.raises(pp.PrruError, match=r"trial 3 \(seed 7\): unknown measurement kind"):
+        studies.run_trials([bad], source=source)
+
+
+# ------------------------------------------------------------------------------------- fleet
+@pytest.fixture(scope="module")
+def fleet_files(clm, tmp_path_factory) -> list[Path]:
+    """Two simulated robots: pose readings, and one reflector's positions."""
+    folder = tmp_path_factory.mktemp("fleet")
+    pose = cal.simulate(clm, 40, seed=11)
+    point = cal.simulate(clm, 40, seed=12, measure="position", reflector=studies.REFLECTOR)
+    paths = [folder / "robot_a.csv", folder / "robot_b.csv"]
+    write_measurements(paths[0], pose.measurements)
+    write_measurements(paths[1], point.measurements)
+    return paths
+
+
+def test_calibrate_many(clm, fleet_files, tmp_path, capsys):
+    out = tmp_path / "fleet_out"
+    rc, stdout, err = run(capsys, "calibrate-many", *fleet_files, "--workers", "2", "--out", out)
+    assert rc == 0, err
+    assert "robot_a" in stdout and "training mean pos [um]" in stdout
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["fleet.csv", "robot_a.json", "robot_a.urdf", "robot_b.json", "robot_b.urdf"]
+    )
+    rows = read_csv(out / "fleet.csv")
+    assert [r["robot"] for r in rows] == ["robot_a", "robot_b"]
+    assert [r["kind"] for r in rows] == ["pose", "position"]
+    assert [r["unknowns"] for r in rows] == ["60", "57"]
+    assert all(r["rows"] == "40" and r["converged"] == "1" for r in rows)
+    assert all(float(r["training_mean_position"]) < CMC_MAX for r in rows)
+    # the schema of calibrate --report
+    rc, _, err = run(
+        capsys, "calibrate", fleet_files[0], "--out", tmp_path / "a.urdf",
+        "--report", tmp_path / "a.json",
+    )  # fmt: skip
+    assert rc == 0, err
+    single = json.loads((tmp_path / "a.json").read_text(encoding="utf-8"))
+    report = json.loads((out / "robot_a.json").read_text(encoding="utf-8"))
+    assert sorted(report) == sorted(single)
+    assert report["urdf_out"] == str(out / "robot_a.urdf")
+    assert report["parameters"] == single["parameters"]  # the same deterministic fit
+    calibrated = pp.load_model(out / "robot_a.urdf")
+    assert calibrated.actuated_joints == clm.actuated_joints
+
+
+def test_calibrate_many_refusals(fleet_files, tmp_path, capsys):
+    other = tmp_path / "again" / fleet_files[0].name
+    other.parent.mkdir()
+    other.write_bytes(fleet_files[0].read_bytes())
+    rc, _, err = run(capsys, "calibrate-many", fleet_files[0], other, "--out", tmp_path / "o")
+    assert rc == 2 and "CSV = ['robot_a'] is invalid" in err
+    out = tmp_path / "existing"
+    out.mkdir()
+    (out / "fleet.csv").write_text("old\n", encoding="utf-8")
+    rc, _, err = run(capsys, "calibrate-many", *fleet_files, "--out", out)
+    assert rc == 2 and "fleet.csv exists; pass --force" in err
+    assert sorted(p.name for p in out.iterdir()) == ["fleet.csv"]
+    rc, _, err = run(capsys, "calibrate-many", *fleet_files, "--out", fleet_files[0])
+    assert rc == 2 and "the files go into a folder" in err
