@@ -32,14 +32,15 @@ from numpy.typing import ArrayLike
 from . import calibration as cal
 from . import studies
 from ._json import to_json
+from .conventions import POSE_COMPONENTS
 from .error_model import Placement, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError
 from .identifiability import Cause, explain_disagreement, minimal_parameters, rank_study
 from .io import measurements_csv, read_measurements, urdf_string
 from .kinematics import (
-    DEFAULT_TASK,
     closure_residual,
     conditioning,
+    default_task,
     sample_workspace,
     solve_forward_kinematics,
     solve_inverse_kinematics,
@@ -75,7 +76,7 @@ def _load(args) -> ClosedLoopModel:
         if not str(urdf).endswith(".xacro"):
             raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
         xacro_args = {"params": str(Path(args.params).resolve())}
-    return load_model(urdf, xacro_args=xacro_args)
+    return load_model(urdf, xacro_args=xacro_args, measured_frame=args.measured_frame)
 
 
 def _model_inputs(args, clm: ClosedLoopModel) -> list[str | None]:
@@ -154,9 +155,9 @@ def cmd_info(args) -> int:
             _table(rows, ("joint", "kind", "role", "home")),
             "closures: "
             + ", ".join(f"{c.name} ({c.type}: {c.frame_a} = {c.frame_b})" for c in clm.closures),
-            "actuator limits [m]: "
+            "actuator limits: "
             + ", ".join(
-                f"{n} [{lo:+.3f}, {hi:+.3f}]"
+                f"{n} [{lo:+.3f}, {hi:+.3f}] {_unit(clm, n)}"
                 for n, (lo, hi) in zip(clm.actuated_joints, lim, strict=True)
             ),
             f"closure condition number at home: {cond.closure_condition:.2f}",
@@ -167,10 +168,15 @@ def cmd_info(args) -> int:
 
 
 # ------------------------------------------------------------------------------------- fk / ik
+def _unit(clm: ClosedLoopModel, joint: str) -> str:
+    """The unit of a joint's coordinate: m (prismatic) or rad (revolute)."""
+    return "m" if clm.joint_kind(joint) == "prismatic" else "rad"
+
+
 def cmd_fk(args) -> int:
     clm = _load(args)
     fk = solve_forward_kinematics(clm, np.array(args.actuators))
-    res = float(np.max(np.abs(closure_residual(clm, fk.q))))
+    res = float(np.max(np.abs(closure_residual(clm, fk.q)), initial=0.0))  # 0: no closure
     cond = conditioning(clm, fk.q)
     payload = {
         "actuators": list(args.actuators),
@@ -202,10 +208,19 @@ def cmd_fk(args) -> int:
 
 def cmd_ik(args) -> int:
     clm = _load(args)
-    target = np.array([args.z, args.rx, args.ry])
-    ik = solve_inverse_kinematics(clm, target, task=DEFAULT_TASK)
+    task = default_task(clm) if args.task is None else args.task
+    target = np.array(args.target)
+    if len(task) != len(clm.actuated_joints) or len(target) != len(task):
+        raise InvalidValueError(
+            "--task / target",
+            f"task {','.join(task)}, {len(target)} values",
+            f"{len(clm.actuated_joints)} task components (one per actuator: "
+            f"{', '.join(clm.actuated_joints)}; fewer leave the pose under-determined) and as "
+            "many target values",
+        )
+    ik = solve_inverse_kinematics(clm, target, task=task)
     payload = {
-        "task": list(DEFAULT_TASK),
+        "task": list(task),
         "target": target.tolist(),
         "actuators": ik.actuators.tolist(),
         "platform": cal.pose_payload(ik.oMplatform),
@@ -216,12 +231,27 @@ def cmd_ik(args) -> int:
     p, rv = ik.oMplatform.translation, pin.log3(ik.oMplatform.rotation)
     text = "\n".join(
         [
-            f"target z = {args.z:+.6f} m, rx = {args.rx:+.6f} rad, ry = {args.ry:+.6f} rad",
-            _table(
-                [(n, f"{v:+.9f}") for n, v in zip(clm.actuated_joints, ik.actuators, strict=True)],
-                ("actuator", "position [m]"),
+            "target "
+            + ", ".join(
+                f"{c} = {v:+.6f} {'m' if c in ('x', 'y', 'z') else 'rad'}"
+                for c, v in zip(task, target, strict=True)
             ),
-            f"parasitic motion: x = {p[0]:+.3e} m, y = {p[1]:+.3e} m, rz = {rv[2]:+.3e} rad",
+            _table(
+                [
+                    (n, f"{v:+.9f}", _unit(clm, n))
+                    for n, v in zip(clm.actuated_joints, ik.actuators, strict=True)
+                ],
+                ("actuator", "position", "unit"),
+            ),
+            "free (parasitic) motion: "
+            + (
+                ", ".join(
+                    f"{c} = {v:+.3e}"
+                    for c, v in zip(POSE_COMPONENTS, np.r_[p, rv], strict=True)
+                    if c not in task
+                )
+                or "none (the task prescribes the whole pose)"
+            ),
             f"residual {ik.residual:.2e} after {ik.iterations} iterations",
         ]
     )
@@ -877,6 +907,16 @@ def _integer(low: int, high: int | None = None) -> Callable[[str], int]:
     return parse
 
 
+def _task_names(text: str) -> tuple[str, ...]:
+    """An argparse type: comma-separated distinct pose components (``z,rx,ry``)."""
+    names = tuple(c.strip() for c in text.split(","))
+    if not names or any(c not in POSE_COMPONENTS for c in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is invalid; expected distinct names among {','.join(POSE_COMPONENTS)}"
+        )
+    return names
+
+
 def _hold_value(text: str) -> tuple[str, float]:
     """An argparse type: ``JOINT=VALUE`` with a finite value [m or rad]."""
     name, sep, value = text.partition("=")
@@ -919,6 +959,12 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
         default=None,
         metavar="YAML",
         help="geometry parameters for the xacro (default: the shipped prru_params.yaml)",
+    )
+    common.add_argument(
+        "--measured-frame",
+        default=None,
+        metavar="LINK",
+        help="the measured link (default: the file's <measured_frame>, else 'platform')",
     )
     common.add_argument("--json", action="store_true", help="machine-readable output")
     refl = argparse.ArgumentParser(add_help=False)
@@ -979,10 +1025,24 @@ def _add_model_commands(sub, parents) -> None:
     p.add_argument("actuators", type=_FINITE, nargs="+", metavar="Q", help="actuator positions [m]")
     p.set_defaults(func=cmd_fk)
 
-    p = sub.add_parser("ik", parents=[common], help="inverse kinematics: z, rx, ry -> actuators")
-    p.add_argument("z", type=_FINITE, help="platform height in base [m]")
-    p.add_argument("rx", type=_FINITE, help="rotation-vector x component of the platform [rad]")
-    p.add_argument("ry", type=_FINITE, help="rotation-vector y component of the platform [rad]")
+    p = sub.add_parser(
+        "ik", parents=[common], help="inverse kinematics: task target (z, rx, ry) -> actuators"
+    )
+    p.add_argument(
+        "target",
+        type=_FINITE,
+        nargs="+",
+        metavar="VALUE",
+        help="values of the task components [m, rad] (the 3-PRRU: z rx ry)",
+    )
+    p.add_argument(
+        "--task",
+        type=_task_names,
+        default=None,
+        metavar="C1,C2,..",
+        help="prescribed pose components among x,y,z,rx,ry,rz, one per actuator (default: the "
+        "model's <ik_task>)",
+    )
     p.set_defaults(func=cmd_ik)
 
     p = sub.add_parser(

@@ -633,11 +633,14 @@ def pose_components(oMplatform: pin.SE3) -> np.ndarray:
 def default_task(clm: ClosedLoopModel) -> tuple[str, ...]:
     """Task components prescribed by inverse kinematics when none are given.
 
-    3 actuators: ``("z", "rx", "ry")`` (the 3-PRRU's 1T2R motion); 6: the full pose.
+    The model's declaration (``<ik_task components="z rx ry"/>``, :attr:`ClosedLoopModel.task`)
+    first; else 3 actuators: ``("z", "rx", "ry")`` (the 3-PRRU's 1T2R motion), 6: the full pose.
 
     Raises:
         InvalidValueError: any other actuator count (give ``task`` explicitly).
     """
+    if clm.task:
+        return clm.task
     n = len(clm.actuated_joints)
     if n == 3:
         return DEFAULT_TASK

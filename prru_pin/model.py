@@ -32,6 +32,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from .closures import LoopClosure, closure_class, closure_types
+from .conventions import POSE_COMPONENTS
 from .exceptions import ActuatorLimitError, InvalidValueError, UnknownNameError, UrdfError
 
 #: Pinocchio joint models with one coordinate that prru_pin handles, by their shortname prefix.
@@ -107,6 +108,8 @@ class ClosedLoopModel:
         measured_frame: the name of the measured frame (a link).
         q_home: (nq,) [m or rad] the home configuration (assembled: see
             :func:`prru_pin.loading.load_model`), read-only.
+        task: the pose components an inverse-kinematics target prescribes by default, as declared
+            by ``<ik_task components="z rx ry"/>`` (empty: none declared).
     """
 
     model: pin.Model
@@ -117,6 +120,7 @@ class ClosedLoopModel:
     closures: tuple[LoopClosure, ...]
     measured_frame: str
     q_home: np.ndarray = field(repr=False)
+    task: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         # frozen: object.__setattr__ is the documented way to normalise a field
@@ -269,7 +273,26 @@ def build_model(
         closures=tuple(closures),
         measured_frame=str(frame),
         q_home=pin.neutral(model),
+        task=_ik_task(root, len(actuated), source),
     )
+
+
+def _ik_task(root: ET.Element, n_actuated: int, source: str) -> tuple[str, ...]:
+    """The ``<ik_task components="..">`` declaration: one distinct pose component per actuator."""
+    declared = root.findall("ik_task")
+    if not declared:
+        return ()
+    if len(declared) > 1:
+        raise UrdfError(source, f"{len(declared)} <ik_task> elements; declare one")
+    names = tuple((declared[0].get("components") or "").split())
+    bad = [n for n in names if n not in POSE_COMPONENTS]
+    if bad or len(set(names)) != len(names) or len(names) != n_actuated:
+        raise UrdfError(
+            source,
+            f"<ik_task components={' '.join(names)!r}>: expected {n_actuated} distinct names "
+            f"(one per actuated joint) among {', '.join(POSE_COMPONENTS)}",
+        )
+    return names
 
 
 def _parse_root(xml: str, source: str) -> ET.Element:

@@ -138,7 +138,7 @@ def test_info_table(capsys, clm):
     assert all(rows[n][1] == "prismatic" for n in clm.actuated_joints)
     for c in clm.closures:
         assert c.name in out
-    assert "actuator limits [m]" in out
+    assert "actuator limits: limb1_p [-0.100, +0.100] m" in out
     assert not out.lstrip().startswith("{")
 
 
@@ -204,7 +204,7 @@ def test_ik_fk_round_trip(capsys, target):
 def test_ik_table(capsys):
     rc, out, err = run(capsys, "ik", "0.40", "0.05", "-0.03")
     assert rc == 0, err
-    assert "parasitic motion" in out
+    assert "free (parasitic) motion: x = " in out
     for name in ("limb1_p", "limb2_p", "limb3_p"):
         assert name in out
 
@@ -945,3 +945,60 @@ def test_identifiability_agreement_exits_0(capsys):
     code = main(["identifiability", "--poses", "30", "--json"])
     d = json.loads(capsys.readouterr().out)
     assert code == 0 and d["agree"] and d["disagreement"] is None
+
+
+# ------------------------------------------------------------------------------ any robot's CLI
+@pytest.fixture(scope="module")
+def ur5_urdf() -> str:
+    return str(pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf"))
+
+
+def test_fk_on_a_serial_arm_with_a_measured_frame(capsys, ur5_urdf):
+    q = ["0.1", "-1.2", "1.3", "-0.4", "0.5", "0.6"]
+    d = run_json(capsys, "fk", *q, "--urdf", ur5_urdf, "--measured-frame", "tool0")
+    assert d["closure_residual"] == 0.0 and d["closure_condition_number"] == 1.0
+    clm = pp.load_model(ur5_urdf, measured_frame="tool0")
+    expected = pp.solve_forward_kinematics(clm, [float(v) for v in q]).oMplatform
+    np.testing.assert_allclose(d["platform"]["position"], expected.translation, atol=1e-12)
+
+
+def test_ik_with_a_named_task_on_a_serial_arm(capsys, ur5_urdf):
+    """Six actuators: the whole pose by default; the solution reaches it (FK of the result)."""
+    target = ["0.3", "0.2", "0.4", "0.1", "0.2", "0.3"]
+    d = run_json(capsys, "ik", *target, "--urdf", ur5_urdf, "--measured-frame", "tool0")
+    assert d["task"] == ["x", "y", "z", "rx", "ry", "rz"] and d["residual"] <= 1e-12
+    clm = pp.load_model(ur5_urdf, measured_frame="tool0")
+    reached = pp.pose_components(pp.solve_forward_kinematics(clm, d["actuators"]).oMplatform)
+    np.testing.assert_allclose(reached, [float(v) for v in target], atol=1e-9)
+
+
+def test_ik_task_is_declared_by_the_model(capsys):
+    d = run_json(capsys, "ik", "0.40", "0.02", "-0.01")
+    assert d["task"] == ["z", "rx", "ry"]  # <ik_task components="z rx ry"/> in prru.urdf
+    reordered = run_json(capsys, "ik", "0.02", "0.40", "-0.01", "--task", "rx,z,ry")
+    np.testing.assert_allclose(reordered["actuators"], d["actuators"], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["ik", "0.40", "0.02", "--task", "z,rx"], r"fewer leave the pose under-determined"),
+        (["ik", "0.40", "0.02"], r"3 task components .* and as many target values"),
+        (["ik", "0.4", "0", "0", "--task", "z,z,rx"], r"expected distinct names among"),
+        (["ik", "0.4", "0", "0", "--task", "z,tilt,rx"], r"expected distinct names among"),
+        (["fk", "0", "0", "0", "--measured-frame", "nope"], r"measured frame 'nope' is not a link"),
+    ],
+    ids=["under-determined", "too-few-values", "repeated", "unknown", "bad-frame"],
+)
+def test_task_and_frame_errors(capsys, args, match):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(match, err), err
+
+
+def test_info_prints_actuator_units_by_joint_type(capsys, ur5_urdf):
+    assert main(["info", "--urdf", ur5_urdf, "--measured-frame", "tool0"]) == 0
+    out = capsys.readouterr().out
+    assert "shoulder_pan_joint [-3.142, +3.142] rad" in out
+    assert main(["info"]) == 0
+    assert "limb1_p [-0.100, +0.100] m" in capsys.readouterr().out

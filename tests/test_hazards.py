@@ -224,8 +224,8 @@ NUMERIC = [
     positional("fk-nan", ["fk", "nan", "0", "0"], "Q", "nan"),
     positional("fk-inf", ["fk", "0", "inf", "0"], "Q", "inf"),
     positional("fk-minus-inf", ["fk", "0", "0", "-inf"], "Q", "-inf"),
-    positional("ik-nan", ["ik", "nan", "0", "0"], "z", "nan"),
-    positional("ik-inf-tilt", ["ik", "0.4", "0", "inf"], "ry", "inf"),
+    positional("ik-nan", ["ik", "nan", "0", "0"], "VALUE", "nan"),
+    positional("ik-inf-tilt", ["ik", "0.4", "0", "inf"], "VALUE", "inf"),
     case(
         "fk-1e308",
         lambda e: ["fk", "1e308", "0", "0"],

@@ -216,4 +216,6 @@
   </joint>
   <loop_closure frame_a="limb2_end" frame_b="platform_anchor2" name="limb2_closure" type="6d"/>
   <loop_closure frame_a="limb3_end" frame_b="platform_anchor3" name="limb3_closure" type="6d"/>
+  <!-- the 1T2R task of inverse kinematics: height and the two tilts (x, y, rz are parasitic) -->
+  <ik_task components="z rx ry"/>
 </robot>

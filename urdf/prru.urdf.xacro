@@ -130,4 +130,6 @@
 
   <loop_closure name="limb2_closure" type="6d" frame_a="limb2_end" frame_b="platform_anchor2"/>
   <loop_closure name="limb3_closure" type="6d" frame_a="limb3_end" frame_b="platform_anchor3"/>
+  <!-- the 1T2R task of inverse kinematics: height and the two tilts (x, y, rz are parasitic) -->
+  <ik_task components="z rx ry"/>
 </robot>
