@@ -496,9 +496,10 @@ def solve_forward_kinematics(
 ) -> ForwardKinematics:
     """Forward kinematics: actuator positions -> platform pose and full configuration.
 
-    With ``q_guess`` the solve is warm-started from it (one Newton solve; if that fails, a
-    continuation from it). Without, it continues from home in actuator steps of at most
-    ``max_step``. Each solve starts with a first-order predictor along the closure.
+    One Newton solve from ``q_guess`` (or from home when None); if that fails (or, from home,
+    lands on another assembly mode than home's), a continuation from the same start in actuator
+    steps of at most ``max_step``. Each solve starts with a first-order predictor along the
+    closure.
 
     Args:
         clm: the model.
@@ -518,14 +519,12 @@ def solve_forward_kinematics(
     """
     ws = workspace(clm)
     target = _actuators(clm, ws, actuators)
-    iterations = 0
-    if q_guess is not None:
-        start = _configuration(clm, q_guess)
-        q_sol, err, iterations, sign0, sign = _newton_closure(ws, start, target, tol, 30)
-        if err <= tol:
-            return _finish(ws, q_sol, err, iterations, sign0, sign, check_assembly_mode)
-    else:
-        start = clm.q_home
+    start = clm.q_home if q_guess is None else _configuration(clm, q_guess)
+    # a direct Newton first (from home too: about 4 steps where the continuation takes 30); the
+    # continuation only when it fails or leaves the start's assembly mode
+    q_sol, err, iterations, sign0, sign = _newton_closure(ws, start, target, tol, 30)
+    if err <= tol and (q_guess is not None or sign0 == sign):
+        return _finish(ws, q_sol, err, iterations, sign0, sign, check_assembly_mode)
     q = start
     a_start = start[ws.act]
     if not (math.isfinite(max_step) and max_step > 0):

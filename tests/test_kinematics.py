@@ -274,7 +274,9 @@ def test_fk_warm_start_agrees_with_continuation(clm, workspace):
         assert np.abs(pp.closure_residual(clm, warm.q)).max() <= CLOSURE_TOL
         # same solution on the same branch: both within 1e-12 residual, conditioning ~20
         np.testing.assert_allclose(warm.q, cold.q, rtol=0, atol=ROUND_TRIP)
-        assert warm.iterations < cold.iterations  # one Newton solve versus a continuation
+        # both are one Newton solve (from home too, since the direct attempt comes first; the
+        # 1 cm continuation took ~30 steps): measured 4-6 iterations
+        assert warm.iterations <= 10 and cold.iterations <= 10
 
 
 def test_fk_warm_start_at_solution_needs_no_iteration(clm, workspace):
@@ -915,11 +917,35 @@ def test_workspace_is_not_shared_by_replace_copies(clm, change):
     assert _pose_error(home_pose, fk.oMplatform) > 1e-3  # the copy really moved
 
 
-def test_fk_continuation_is_bounded(clm):
-    """A target farther than FK_MAX_STEPS continuation steps is refused at once, not iterated."""
+def test_fk_continuation_is_bounded(clm, monkeypatch):
+    """A continuation longer than FK_MAX_STEPS steps is refused at once, not iterated (here the
+    direct Newton is made to fail, so the continuation is needed)."""
+    import prru_pin.kinematics as kin
     from prru_pin.kinematics import FK_MAX_STEPS
 
+    monkeypatch.setattr(kin, "_newton_closure", lambda ws, g, a, tol, it: (g, 1.0, it, 1.0, 1.0))
     with pytest.raises(pp.ConvergenceError, match=rf"more than {FK_MAX_STEPS} continuation steps"):
         pp.solve_forward_kinematics(clm, clm.q_home[clm.actuated_idx] + 0.05, max_step=1e-7)
     with pytest.raises(pp.InvalidValueError, match=r"max_step = 0.0 is invalid"):
         pp.solve_forward_kinematics(clm, clm.q_home[clm.actuated_idx], max_step=0.0)
+
+
+def test_fk_from_home_falls_back_to_the_continuation(clm, monkeypatch):
+    """When the direct Newton from home fails, the continuation still solves (and agrees)."""
+    import prru_pin.kinematics as kin
+
+    target = clm.q_home[clm.actuated_idx] + np.array([0.06, -0.05, 0.04])
+    direct = pp.solve_forward_kinematics(clm, target)
+    real = kin._newton_closure
+    calls = []
+
+    def failing_first(ws, guess, actuators, tol, max_iter):
+        calls.append(1)
+        if len(calls) == 1:  # the direct attempt: pretend it did not converge
+            return guess, 1.0, max_iter, 1.0, 1.0
+        return real(ws, guess, actuators, tol, max_iter)
+
+    monkeypatch.setattr(kin, "_newton_closure", failing_first)
+    fallback = pp.solve_forward_kinematics(clm, target)
+    assert len(calls) > 2  # the continuation's steps ran
+    np.testing.assert_allclose(fallback.q, direct.q, rtol=0, atol=ROUND_TRIP)
