@@ -36,7 +36,7 @@ from .conventions import POSE_COMPONENTS
 from .error_model import Placement, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError
 from .identifiability import Cause, explain_disagreement, minimal_parameters, rank_study
-from .io import measurements_csv, read_measurements, urdf_string
+from .io import PLAUSIBLE_RANGE, measurements_csv, read_measurements, urdf_string
 from .kinematics import (
     closure_residual,
     conditioning,
@@ -57,7 +57,7 @@ MAX_STD_ANGLE = math.pi
 #: Largest coordinate accepted [m] in a reflector point and a device frame (``--device``): the
 #: plausible range of a measured length in ``read_measurements``; larger values are unit or
 #: typing errors, and values near 1e308 overflow the solvers (their squares are inf).
-MAX_COORDINATE = 100.0
+MAX_COORDINATE = PLAUSIBLE_RANGE
 #: Largest ``--poses`` and ``--trials``: guards against a typo that would run for days.
 MAX_POSES = 100_000
 MAX_TRIALS = 10_000

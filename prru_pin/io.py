@@ -85,7 +85,7 @@ _MAX_LINE = 1 << 20
 _UNITS = {"m": 1.0, "mm": 1e-3}
 # Largest plausible |length| [m] of a measured coordinate: no laser tracker or camera measures a
 # robot 100 m away, so a larger value is a file in other units (millimetres, most likely).
-_PLAUSIBLE_RANGE = 100.0
+PLAUSIBLE_RANGE = 100.0
 _MM_HINT = 'the file looks like millimetres: pass units="mm" (--units mm)'
 
 
@@ -411,15 +411,15 @@ def _check_values(
         raise MeasurementError(source, message)
     for k in layout.lengths:
         value = float(v[k])
-        if abs(value) <= _PLAUSIBLE_RANGE:
+        if abs(value) <= PLAUSIBLE_RANGE:
             continue
         message = (
             f"{where}, column {layout.names[k]!r}: {value!r} m is not a plausible measured "
-            f"length (more than {_PLAUSIBLE_RANGE!r} m from the device)"
+            f"length (more than {PLAUSIBLE_RANGE!r} m from the device)"
         )
         if in_mm:
             message += f" even read as millimetres (the file's {float(raw[k])!r}); check its units"
-        elif abs(value) * mm <= _PLAUSIBLE_RANGE:
+        elif abs(value) * mm <= PLAUSIBLE_RANGE:
             message += f"; {_MM_HINT}"
         else:
             message += "; check the file's units"
@@ -897,6 +897,7 @@ def write_urdf(clm: ClosedLoopModel, path: str | Path, *, force: bool = False) -
 
 __all__ = [
     "DEFAULT_MAX_BYTES",
+    "PLAUSIBLE_RANGE",
     "read_measurements",
     "urdf_string",
     "write_json",

@@ -286,10 +286,6 @@ def missing_columns(columns: Sequence[str]) -> tuple[str, ...]:
 
 def kinds_description() -> str:
     """Every registered kind with its columns, for messages."""
-    return _kinds_text()
-
-
-def _kinds_text() -> str:
     return "; ".join(f"{k.name}: {k.columns_text()}" for k in _REGISTRY.values())
 
 
@@ -492,7 +488,7 @@ class Measurements:
     def __post_init__(self) -> None:
         src = str(self.source)
         if not isinstance(self.kind, MeasurementKind):
-            raise InvalidValueError("kind", self.kind, f"a MeasurementKind ({_kinds_text()})")
+            raise InvalidValueError("kind", self.kind, f"a MeasurementKind ({kinds_description()})")
         act = _matrix(self.actuators, "actuators", None, None, src)
         values = _matrix(self.values, "values", act.shape[0], self.kind.width, src)
         object.__setattr__(self, "source", src)

@@ -207,8 +207,7 @@ def pose_jacobian(result: CalibrationResult, q: np.ndarray, oMplatform: pin.SE3)
     """
     cp = result.unknowns
     J_place = twist_jacobian(cp.em, result.model, q, result.params)[:, cp.indices]
-    xi = np.zeros(6)
-    xi[list(cp.device_components)] = result.x[len(cp.indices) :]
+    _, xi = cp.split(result.x)
     # device_M_base exp(eta) moves the predicted frame by Ad(oMp^-1) eta
     J_dev = oMplatform.inverse().action @ pin.Jexp6(xi)[:, list(cp.device_components)]
     return np.hstack([J_place, J_dev])
