@@ -466,10 +466,10 @@ def local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) ->
     pas = clm.passive_idx
     if not len(pas):
         return Y_p
-    # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp
-    dqp_dp = _solve_passive(G_q[:, pas], -G_p)
+    # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp, so the measured frame moves by
+    # Jm_pas G_pas^-1 (-G_p) dp: its 6 rows solved first (6 right-hand sides, not n_local)
     Jm = pin.getFrameJacobian(model, data, fid, LOCAL)
-    return Y_p + Jm[:, pas] @ dqp_dp
+    return Y_p - _passive_rows(G_q[:, pas], Jm[:, pas]) @ G_p
 
 
 def _closure_jacobians(
@@ -503,21 +503,23 @@ def _closure_jacobians(
     return G_q, G_p
 
 
-def _solve_passive(G_pas: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """``G_pas^-1 rhs`` for a square closure system, else its least-squares solution.
+def _passive_rows(G_pas: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``rows G_pas^-1`` (k, n_eq) for a square closure system, else ``rows pinv(G_pas)``.
 
-    A redundant system's rows are dependent; for an admissible right-hand side (in the range of
-    ``G_pas``) the least-squares solution is the exact one, unique since ``G_pas`` has full
-    column rank at an assembled, non-singular configuration.
+    A redundant system's rows are dependent; for an admissible right-hand side r (in the range
+    of ``G_pas``) the least-squares solution ``pinv(G_pas) r`` is the exact one, unique since
+    ``G_pas`` has full column rank at an assembled, non-singular configuration. Solved as the
+    transposed system ``G_pas^T X = rows^T`` (the minimum-norm solution when ``G_pas`` is tall:
+    ``X^T = rows pinv(G_pas)``).
     """
     if G_pas.shape[0] == G_pas.shape[1]:
-        _, _, x, info = dgesv(G_pas, rhs)
+        _, _, x, info = dgesv(G_pas.T, rows.T)
         if info == 0:
-            return x
+            return x.T
     else:
-        x, _, rank, _ = np.linalg.lstsq(G_pas, rhs, rcond=None)
+        x, _, rank, _ = np.linalg.lstsq(G_pas.T, rows.T, rcond=None)
         if rank == G_pas.shape[1]:
-            return x
+            return x.T
     raise InvalidValueError("configuration", "singular closure", "a non-singular configuration")
 
 

@@ -195,3 +195,25 @@ class OutputPathError(PrruError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"cannot write {self.path}: {reason}")
+
+
+class PrruWarning(UserWarning):
+    """Base class of every warning issued by prru_pin."""
+
+
+class CompiledSolverWarning(PrruWarning):
+    """The compiled closure solver disagreed with Pinocchio on a model when it was built; the
+    model's closure solves run in Python instead (correct, slower). Please report it.
+
+    Attributes:
+        deviation: largest difference found [m, rad, or per m or rad].
+        tolerance: the agreement required.
+    """
+
+    def __init__(self, deviation: float, tolerance: float):
+        self.deviation = deviation
+        self.tolerance = tolerance
+        super().__init__(
+            f"the compiled closure solver disagrees with Pinocchio by {deviation:.3g} (allowed "
+            f"{tolerance:g}); this model's closures are solved in Python"
+        )

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import math
 import operator
+import os
+import warnings
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -30,9 +32,11 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgetrf, dgetri
 
+from . import _kernel
 from .conventions import POSE_COMPONENTS
 from .exceptions import (
     AssemblyModeError,
+    CompiledSolverWarning,
     ConvergenceError,
     InvalidValueError,
     UnreachablePoseError,
@@ -163,7 +167,8 @@ _F64 = np.dtype(np.float64)
 
 def _configuration(clm: ClosedLoopModel, q) -> np.ndarray:
     """``clm.check_configuration``, with a fast path for a float64 (nq,) array (returned as is)."""
-    if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (clm.model.nq,) and _all_finite(q):
+    # dtype ==, not is: arrays made by numba carry an equal dtype object of their own
+    if type(q) is np.ndarray and q.dtype == _F64 and q.shape == (clm.model.nq,) and _all_finite(q):
         return q
     return clm.check_configuration(q)
 
@@ -173,7 +178,7 @@ def _actuators(clm: ClosedLoopModel, ws: Workspace, actuators) -> np.ndarray:
     limits (returned as is); anything else goes through the full check, which raises."""
     if (
         type(actuators) is np.ndarray
-        and actuators.dtype is _F64
+        and actuators.dtype == _F64
         and actuators.shape == ws.act.shape
     ):
         values = actuators.tolist()
@@ -228,6 +233,10 @@ class Workspace:
             space of the passive closure Jacobian at ``q_reference`` (None until first needed).
         last: the linearisation at the configuration last returned by a closure solve, or None.
         home: the linearisation at the start of the last forward kinematics from home, or None.
+        kernel: the compiled closure solver (:mod:`prru_pin._kernel`), or None where it does not
+            apply, is switched off (``PRRU_PIN_COMPILED=0``) or disagreed with Pinocchio when
+            built (then a :class:`~prru_pin.exceptions.CompiledSolverWarning` said so): the
+            closure solves then run in Python.
     """
 
     __slots__ = (
@@ -241,6 +250,7 @@ class Workspace:
         "gather",
         "gather_permuted",
         "home",
+        "kernel",
         "last",
         "measured",
         "model",
@@ -280,6 +290,7 @@ class Workspace:
         self.basis: tuple[np.ndarray, np.ndarray] | None = None
         self.last: _Linearization | None = None
         self.home: _Linearization | None = None
+        self.kernel = _compiled_solver(self, clm, np.array(masks)) if self.closures else None
 
 
 _WORKSPACES: weakref.WeakKeyDictionary[ClosedLoopModel, Workspace] = weakref.WeakKeyDictionary()
@@ -295,6 +306,58 @@ def workspace(clm: ClosedLoopModel) -> Workspace:
     if ws is None:
         ws = _WORKSPACES[clm] = Workspace(clm)
     return ws
+
+
+#: Environment variable that switches the compiled closure solver off ("0"): every closure solve
+#: then runs in Python (for comparison and debugging; read when a model's workspace is created).
+COMPILED_ENV = "PRRU_PIN_COMPILED"
+#: Largest difference [m, rad, and per m or rad] between the compiled solver's residual and
+#: Jacobian and Pinocchio's at its build check. Values of order 1 agree to rounding (~1e-15),
+#: except that Pinocchio 4.1's Jlog3, which the reference Jacobian uses, is itself off by up to
+#: 3e-9 near 2e-4 rad (a cancellation in its closed form; measured against 40-digit arithmetic,
+#: where the compiled series is exact to 2e-16); a wrong placement, axis or sign shows as 1e-3
+#: or more.
+_KERNEL_AGREEMENT = 1e-7
+
+
+def _compiled_solver(ws: Workspace, clm: ClosedLoopModel, support: np.ndarray):
+    """The model's compiled closure solver, checked against Pinocchio, or None (see
+    ``Workspace.kernel``).
+
+    The check, at a seeded configuration 0.05 rad or m (normal) from home, generic (every joint
+    moved, no closure closed): the residual against Pinocchio's, and the Jacobian of the compiled
+    Newton steps' residual against the same one built from Pinocchio's joint Jacobians
+    (:func:`_kernel.newton_jacobian_factor`). A disagreement warns and leaves the solves to
+    Python.
+    """
+    if os.environ.get(COMPILED_ENV, "1") == "0":
+        return None
+    basis = None if ws.square else _reference_basis(ws)
+    kernel = _kernel.compile_closures(
+        clm, support, basis, (_MAX_NEWTON_STEP, _MAX_PREDICTOR_STEP, _RANK_RTOL)
+    )
+    if kernel is None:
+        return None
+    q_far = clm.q_home + 0.05 * np.random.default_rng(0).standard_normal(clm.nq)
+    ours = kernel.linearize(q_far)
+    if ours is None:  # a closure rotation near pi at the check: no verdict, Python solves
+        return None
+    res, _ = _residual_and_jacobian(ws, q_far)  # leaves ws.data's joint Jacobians there
+    dJ = ws.data.J.dot(ws.gather)
+    nv = clm.model.nv
+    deviation = float(np.max(np.abs(ours[0] - res)))
+    for k, (rows, closure, oMa, oMb) in enumerate(ws.closures):
+        D = _kernel.newton_jacobian_factor(closure, oMa.actInv(oMb))
+        jac = D.dot(oMb.actionInverse).dot(dJ[:, k * nv : (k + 1) * nv])
+        deviation = max(deviation, float(np.max(np.abs(ours[2][rows] - jac))))
+    R, p = kernel.measured_pose(q_far)  # the batch's poses
+    oMm = ws.data.oMf[clm.measured_frame_id]
+    deviation = max(deviation, float(np.max(np.abs(R - oMm.rotation))))
+    deviation = max(deviation, float(np.max(np.abs(p - oMm.translation))))
+    if not deviation <= _KERNEL_AGREEMENT:
+        warnings.warn(CompiledSolverWarning(deviation, _KERNEL_AGREEMENT), stacklevel=3)
+        return None
+    return kernel
 
 
 def _closure_residual(closures, extra: int = 0) -> np.ndarray:
@@ -577,10 +640,22 @@ def _newton_closure(
     slowly for its factors to be kept (:func:`_keep_factors`), except that a fresh Jacobian is
     first trusted for one step (Newton near the solution contracts quadratically).
 
-    Leaves ws.data's frames at the returned q. Returns (q, residual inf-norm, iterations,
-    det sign at the guess, det sign of the last factors).
+    The compiled solver (``ws.kernel``, same rules with fresh factors at every point) runs first
+    when there is no ``start``; what it does not close is solved here from the same guess.
+
+    Leaves ws.data's frames at the returned q. Returns (q, residual inf-norm, iterations (both
+    solvers'), det sign at the guess, det sign of the last factors).
     """
     act = ws.act
+    spent = 0
+    if ws.kernel is not None and start is None:
+        solved = ws.kernel.newton(guess, actuators, tol, max_iter)
+        # None: a case the compiled solver leaves to this one; not closed (from a guess far from
+        # any solution, where the two solvers' paths differ): this one tries from the same guess
+        if solved is not None and solved[1] <= tol:
+            pin.framesForwardKinematics(ws.model, ws.data, solved[0])
+            return solved
+        spent = 0 if solved is None else solved[2]
     q = guess.copy()
     q[act] = actuators
     if not ws.closures:  # a serial or tree robot: nothing to close
@@ -633,7 +708,7 @@ def _newton_closure(
         pin.framesForwardKinematics(ws.model, ws.data, q)
     if err <= tol:  # for a warm start from this solution, if the factors still fit it
         ws.last = lin if exact else (None if renew else lin.at(q, res, err))
-    return q, float(err), it, sign0, lin.sign
+    return q, float(err), it + spent, sign0, lin.sign
 
 
 def _backtrack(ws: Workspace, q, step, err):
@@ -715,8 +790,9 @@ def solve_forward_kinematics(
     """
     ws = workspace(clm)
     target = _actuators(clm, ws, actuators)
-    if q_guess is None:
-        start, lin = clm.q_home, _home_linearization(ws, clm.q_home)
+    if q_guess is None:  # the compiled solver linearises home itself (cheaper than a lookup)
+        start = clm.q_home
+        lin = None if ws.kernel is not None else _home_linearization(ws, start)
     else:
         start, lin = _configuration(clm, q_guess), None
     # a direct Newton first (from home too: about 4 steps where the continuation takes 30); the
@@ -906,7 +982,10 @@ def solve_forward_kinematics_batch(
         ActuatorLimitError, ConvergenceError, AssemblyModeError: as
             :func:`solve_forward_kinematics`, for the first row that fails.
     """
-    rows = np.atleast_2d(np.asarray(actuators, dtype=float))
+    rows = np.ascontiguousarray(np.atleast_2d(np.asarray(actuators, dtype=float)))
+    ws = workspace(clm)
+    if ws.kernel is not None and len(rows):
+        return _compiled_batch(clm, ws, ws.kernel, rows, warm)
     if warm is None:
         out, q = [], clm.q_home
         for a in rows:
@@ -914,7 +993,6 @@ def solve_forward_kinematics_batch(
             out.append(fk)
             q = fk.q
         return out
-    ws = workspace(clm)
     fits = len(warm._rows) == len(rows) and all(q.shape == (clm.nq,) for q, _ in warm._rows)
     if not fits:  # every row from home: its linearisation once, in ws.home, for all of them
         _home_linearization(ws, clm.q_home)
@@ -927,6 +1005,41 @@ def solve_forward_kinematics_batch(
         kept.append((fk.q, last if last is not None and last.key == fk.q.tobytes() else None))
         out.append(fk)
     warm._rows = kept
+    return out
+
+
+def _compiled_batch(
+    clm: ClosedLoopModel,
+    ws: Workspace,
+    kernel: _kernel.CompiledClosure,
+    rows: np.ndarray,
+    warm: WarmStarts | None,
+) -> list[ForwardKinematics]:
+    """:func:`solve_forward_kinematics_batch` with the compiled solver: the rows in one call;
+    a row it does not close on its guess's assembly mode (and, along a trajectory, every row
+    after it) is solved by :func:`solve_forward_kinematics` from the same guess, which continues,
+    raises or solves in Python as it would alone."""
+    for a in rows:  # the limits first: the same error as the row's own solve would raise
+        _actuators(clm, ws, a)
+    previous = [] if warm is None else warm._rows
+    fits = len(previous) == len(rows) and all(q.shape == (clm.nq,) for q, _ in previous)
+    chain = warm is None  # along a trajectory: row 0 from home, each row from the one before
+    if fits:
+        guesses = np.array([q for q, _ in previous])
+    else:
+        guesses = np.repeat(clm.q_home[None, :], 1 if chain else len(rows), axis=0)
+    Q, errs, its, solved, oR, op = kernel.solve_rows(rows, guesses, chain, CLOSURE_TOL, 30)
+    out: list[ForwardKinematics] = []
+    for k, a in enumerate(rows):
+        if solved[k]:
+            out.append(ForwardKinematics(Q[k], pin.SE3(oR[k], op[k]), float(errs[k]), int(its[k])))
+            continue
+        guess = (clm.q_home if k == 0 else out[-1].q) if chain else guesses[k]
+        out.append(solve_forward_kinematics(clm, a, guess))
+    if solved[-1]:  # ws.data at the last row's solution, as after its own solve
+        pin.framesForwardKinematics(ws.model, ws.data, out[-1].q)
+    if warm is not None:
+        warm._rows = [(fk.q, None) for fk in out]
     return out
 
 

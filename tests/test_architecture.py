@@ -79,6 +79,7 @@ LAYERS: dict[str, float] = {
     "onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (URDF text -> text)
     "sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model/kinematics)
     "model": 2,
+    "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
     "kinematics": 3,
     "loading": 4,
     "library": 4.5,  # the mechanism library: locates and loads shipped models (above loading)

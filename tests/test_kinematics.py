@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import os
 import re
 import time
 import xml.etree.ElementTree as ET
@@ -681,14 +682,16 @@ def test_ik_bad_target(clm, target):
 
 
 def test_solve_closure_convergence_error(clm):
-    """One Newton step from a guess 0.5 rad away cannot close the loops to 1e-12."""
+    """One Newton step from a guess 0.5 rad away cannot close the loops to 1e-12; the error
+    counts the steps of both solvers (the compiled one's, then Python's from the same guess)."""
     guess = clm.q_home.copy()
     guess[clm.passive_idx] += 0.5
+    steps = 2 if workspace(clm).kernel is not None else 1
     with pytest.raises(
-        pp.ConvergenceError, match=r"loop closure did not converge: .* after 1 iterations"
+        pp.ConvergenceError, match=rf"loop closure did not converge: .* after {steps} iterations"
     ) as exc:
         pp.solve_closure(clm, guess, max_iter=1)
-    assert exc.value.iterations == 1
+    assert exc.value.iterations == steps
     assert exc.value.residual > CLOSURE_TOL
     # the same guess converges with the default iteration budget
     assert pp.solve_closure(clm, guess).closure_residual <= CLOSURE_TOL
@@ -1248,11 +1251,47 @@ def test_batch_rows_are_single_solves(clm, workspace):
             )
 
 
+@pytest.fixture
+def python_solver(clm, monkeypatch):
+    """The Python closure solver only: off for the shared model and for every model made during
+    the test (their workspaces are created with PRRU_PIN_COMPILED=0)."""
+    import prru_pin.kinematics as kin
+
+    monkeypatch.setenv(kin.COMPILED_ENV, "0")
+    monkeypatch.setattr(kin.workspace(clm), "kernel", None)
+
+
 @pytest.mark.parametrize("scale", [1e-5, 1e-3], ids=["lm-step", "first-step"])
-def test_warm_starts_solve_each_row_on_the_changed_model(clm, workspace, scale, monkeypatch):
-    """With WarmStarts, rows solved again on a model a step away are that model's solutions:
-    closed to the tolerance on it, equal to cold solves on it, on the same assembly mode; the
-    chord steps from the previous factors do the work (no fallback to a full solve)."""
+def test_compiled_warm_starts_solve_each_row_on_the_changed_model(clm, workspace, scale):
+    """With the compiled solver, WarmStarts start each row from its previous solution (no
+    factors kept: it linearises there itself); the rows are the changed model's cold solutions."""
+    import prru_pin.kinematics as kin
+
+    if os.environ.get(kin.COMPILED_ENV) == "0":
+        pytest.skip(reason="the compiled solver is switched off (the Python solver's run)")
+    assert kin.workspace(clm).kernel is not None
+    rng = np.random.default_rng(55)
+    acts = workspace.actuators[:15]
+    warm = WarmStarts()
+    pp.solve_forward_kinematics_batch(clm, acts, warm=warm)
+    model = clm
+    for _ in range(3):
+        model = _perturbed(model, rng, scale)
+        again = pp.solve_forward_kinematics_batch(model, acts, warm=warm)
+        for fk, a in zip(again, acts, strict=True):
+            assert np.abs(pp.closure_residual(model, fk.q)).max() <= CLOSURE_TOL
+            cold = pp.solve_forward_kinematics(model, a)
+            np.testing.assert_allclose(fk.q, cold.q, rtol=0, atol=ROUND_TRIP)
+
+
+@pytest.mark.parametrize("scale", [1e-5, 1e-3], ids=["lm-step", "first-step"])
+def test_warm_starts_solve_each_row_on_the_changed_model(
+    clm, workspace, scale, monkeypatch, python_solver
+):
+    """Python solver: with WarmStarts, rows solved again on a model a step away are that
+    model's solutions: closed to the tolerance on it, equal to cold solves on it, on the same
+    assembly mode; the chord steps from the previous factors do the work (no fallback to a full
+    solve)."""
     import prru_pin.kinematics as kin
 
     real, chords = kin._chord_from, []
@@ -1293,9 +1332,11 @@ def test_warm_starts_of_another_row_count_start_from_home(clm, workspace):
         np.testing.assert_array_equal(fk.q, pp.solve_forward_kinematics(clm, a, clm.q_home).q)
 
 
-def test_warm_starts_fall_back_when_the_factors_do_not_fit(clm, workspace, monkeypatch):
-    """A row whose chord steps fail is solved again from its previous solution, as
-    solve_forward_kinematics would (here the chord attempt is made to fail every time)."""
+def test_warm_starts_fall_back_when_the_factors_do_not_fit(
+    clm, workspace, monkeypatch, python_solver
+):
+    """Python solver: a row whose chord steps fail is solved again from its previous solution,
+    as solve_forward_kinematics would (here the chord attempt is made to fail every time)."""
     import prru_pin.kinematics as kin
 
     acts = workspace.actuators[:4]

@@ -589,11 +589,18 @@ def cassie_leg():
     [-2.44, -0.61]: the file's pose (the home) puts the foot at 0, outside them and 1 deg from
     the flat pose of the foot's parallelogram (crank 55 mm, rod 350 mm), where its two assembly
     modes meet. The walk there closes the loops every 0.01 rad (pp.solve_closure: forward
-    kinematics refuses actuators outside their limits) and stays on the parallelogram branch."""
+    kinematics refuses actuators outside their limits) and stays on the parallelogram branch:
+    each guess turns the crank with the foot, as the parallelogram does. (Without that, a guess
+    between the branches where they meet, past the flat pose, may close on either: measured at
+    foot -0.03, the Python solver's chord steps kept the parallelogram, whose reduced determinant
+    changes sign through the flat pose, and the compiled solver's fresh factors the crossed
+    branch, with the guess's sign.)"""
     clm = pp.load_model_from_string(cassie_urdf())
     q = clm.q_home.copy()
     foot = clm.model.idx_qs[clm.model.getJointId("left-foot-op")]
+    crank = clm.model.idx_qs[clm.model.getJointId("left-tarsus-crank-joint")]
     for value in np.linspace(0.0, -0.7, 71)[1:]:
+        q[crank] += value - q[foot]
         q[foot] = value
         q = pp.solve_closure(clm, q).q
     return clm, q

@@ -1,0 +1,817 @@
+"""Compiled loop-closure Newton solver (numba): the forward-kinematics hot path.
+
+A warm closed-loop forward kinematics in Python costs about 70 raw forward-kinematics passes,
+almost all of it call overhead on 3-vectors and small matrices (README, "Where the FK time
+goes"). This module compiles the whole closure solve into one call: forward kinematics of the
+tree from the model's placements, the closure residuals and their Jacobians, the Newton steps
+(LU for a square system; for an overconstrained one, the normal equations while well conditioned,
+else the truncated SVD), the first-order predictor, step clipping, backtracking and the
+assembly-mode signs, with the rules of the Python solver in :mod:`prru_pin.kinematics`.
+
+What it covers (else :func:`compile_closures` returns None and the Python solver runs): joints of
+one coordinate (revolute or prismatic, any axis), the closure types ``6d``, ``3d`` and
+``revolute`` of :mod:`prru_pin.closures` (exact classes: a subclass may change the residual). The
+kinematics module checks every compiled model against Pinocchio when it builds it.
+
+The 6-D closure's residual is ``log6(aMb)`` (the convergence test, as in Python); its Newton
+steps solve ``r6 = [p_ab, log3(R_ab)]``, which vanishes exactly where log6 does and has the exact,
+cheap Jacobian ``[[R_ab, 0], [0, Jlog3(R_ab)]]`` for a right perturbation of aMb (Jlog6 differs
+from it by O(|log6|): Newton on r6 converges quadratically to the same solution); steps are
+accepted on r6's inf-norm.
+
+Frames: joint placements are Pinocchio's ``parent_M_joint``; a joint's world Jacobian column is
+its motion subspace in WORLD (linear part at the world origin, as Pinocchio's ``data.J``); a
+closure's relative twist is frame_b's local twist with respect to frame_a,
+``xi_b = Ad(bMo) (J_b - J_a) dq``, linear then angular. Arrays: ``q`` (nv,) [m or rad], residuals
+(n_eq,) [m and rad], Jacobians (n_eq, nv) [per m or rad].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from .closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
+from .exceptions import InvalidValueError, PrruError
+from .model import ClosedLoopModel
+
+try:  # numba is a dependency; without it (a broken install) the Python solver runs
+    import numba
+
+    _HAVE_NUMBA = True
+    # cache: the machine code is kept beside the module (about 15 s to compile once)
+    _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+except ImportError:  # pragma: no cover - installations without numba only
+    _HAVE_NUMBA = False
+
+    def _jit(function):
+        return function  # never called: compile_closures returns None without numba
+
+
+#: Status codes returned by :func:`_newton`: the kernel solved (converged or not: the residual
+#: says), or met a case it leaves to the Python solver (a closure rotation within 1e-3 rad of pi,
+#: where its log3 is not implemented; a non-finite value).
+OK, FALLBACK = 0, 1
+#: Closure type codes, and the (exact) classes they stand for.
+CODE_6D, CODE_3D, CODE_REVOLUTE = 0, 1, 2
+_CLOSURE_CODES = {Closure6D: CODE_6D, Closure3D: CODE_3D, ClosureRevolute: CODE_REVOLUTE}
+#: Factorisations of the passive closure Jacobian (see ``_factorize``).
+MODE_PINV, MODE_LU, MODE_NORMAL = 0, 1, 2
+#: Smallest Cholesky pivot of an overconstrained system's normal equations, relative to their
+#: largest diagonal element, below which the SVD is used instead: about cond(J_p) <= 1e4, where
+#: the normal equations lose at most 1e-8 of relative accuracy in a step (Newton's iterations
+#: absorb it); the workspace's configurations have cond(J_p) ~ 20 to 1e3.
+_NORMAL_RTOL = 1e-8
+#: Joint type codes.
+REVOLUTE, PRISMATIC = 0, 1
+#: Angle [rad] below which the series of the log3 and log6 factors are used (their relative
+#: truncation error is then below theta^4 / 100 ~ 1e-18 of the leading term).
+_SMALL_ANGLE = 1e-4
+#: Closure rotations closer than this to pi [rad] are left to the Python solver (Pinocchio's
+#: log3): the compiled log3's axis from the antisymmetric part loses accuracy as 1 / sin there.
+_NEAR_PI = 1e-3
+
+
+def available() -> bool:
+    """Whether numba imported (else the Python solver is the only one)."""
+    return _HAVE_NUMBA
+
+
+@_jit
+def _rodrigues(axis, angle, out):
+    """out (3, 3) = exp(angle [axis]x), axis a unit vector."""
+    x, y, z = axis[0], axis[1], axis[2]
+    s, c = math.sin(angle), math.cos(angle)
+    t = 1.0 - c
+    out[0, 0] = c + t * x * x
+    out[0, 1] = t * x * y - s * z
+    out[0, 2] = t * x * z + s * y
+    out[1, 0] = t * x * y + s * z
+    out[1, 1] = c + t * y * y
+    out[1, 2] = t * y * z - s * x
+    out[2, 0] = t * x * z - s * y
+    out[2, 1] = t * y * z + s * x
+    out[2, 2] = c + t * z * z
+
+
+@_jit
+def _forward(q, parents, jM, kind, axis, iq, oR, op, motion, lR):
+    """World placements (oR (nj, 3, 3), op (nj, 3)) of every joint of the tree at q; motion
+    and lR are (3, 3) scratch."""
+    for j in range(parents.shape[0]):
+        # local placement parent_M_joint * joint motion: rotation lR, translation lt
+        if kind[j] == REVOLUTE:
+            _rodrigues(axis[j], q[iq[j]], motion)
+            for r in range(3):
+                for c in range(3):
+                    lR[r, c] = (
+                        jM[j, r, 0] * motion[0, c]
+                        + jM[j, r, 1] * motion[1, c]
+                        + jM[j, r, 2] * motion[2, c]
+                    )
+            lt0, lt1, lt2 = jM[j, 0, 3], jM[j, 1, 3], jM[j, 2, 3]
+        else:
+            x = q[iq[j]]
+            for r in range(3):
+                for c in range(3):
+                    lR[r, c] = jM[j, r, c]
+            a0, a1, a2 = x * axis[j, 0], x * axis[j, 1], x * axis[j, 2]
+            lt0 = jM[j, 0, 3] + jM[j, 0, 0] * a0 + jM[j, 0, 1] * a1 + jM[j, 0, 2] * a2
+            lt1 = jM[j, 1, 3] + jM[j, 1, 0] * a0 + jM[j, 1, 1] * a1 + jM[j, 1, 2] * a2
+            lt2 = jM[j, 2, 3] + jM[j, 2, 0] * a0 + jM[j, 2, 1] * a1 + jM[j, 2, 2] * a2
+        p = parents[j]
+        if p < 0:
+            for r in range(3):
+                for c in range(3):
+                    oR[j, r, c] = lR[r, c]
+            op[j, 0], op[j, 1], op[j, 2] = lt0, lt1, lt2
+        else:
+            for r in range(3):
+                for c in range(3):
+                    oR[j, r, c] = (
+                        oR[p, r, 0] * lR[0, c] + oR[p, r, 1] * lR[1, c] + oR[p, r, 2] * lR[2, c]
+                    )
+                op[j, r] = op[p, r] + oR[p, r, 0] * lt0 + oR[p, r, 1] * lt1 + oR[p, r, 2] * lt2
+
+
+@_jit
+def _frames(fjoint, fM, oR, op, fR, fp):
+    """World placements of the listed frames: oMf = oMi[parent] * parent_M_frame."""
+    for f in range(fjoint.shape[0]):
+        j = fjoint[f]
+        if j < 0:
+            fR[f] = fM[f, :, :3]
+            fp[f] = fM[f, :, 3]
+            continue
+        for r in range(3):
+            for c in range(3):
+                fR[f, r, c] = (
+                    oR[j, r, 0] * fM[f, 0, c]
+                    + oR[j, r, 1] * fM[f, 1, c]
+                    + oR[j, r, 2] * fM[f, 2, c]
+                )
+            fp[f, r] = (
+                op[j, r]
+                + oR[j, r, 0] * fM[f, 0, 3]
+                + oR[j, r, 1] * fM[f, 1, 3]
+                + oR[j, r, 2] * fM[f, 2, 3]
+            )
+
+
+@_jit
+def _log3(R, w):
+    """Rotation vector of R into w; the angle, or -1 within _NEAR_PI of pi (not handled)."""
+    a0, a1, a2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    s = 0.5 * math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    theta = math.atan2(s, c)
+    if theta > math.pi - _NEAR_PI:
+        return -1.0
+    factor = 0.5 + theta * theta / 12.0 if theta < _SMALL_ANGLE else theta / (2.0 * s)
+    w[0], w[1], w[2] = factor * a0, factor * a1, factor * a2
+    return theta
+
+
+@_jit
+def _jlog3_apply(w, theta, x, out):
+    """out = Jlog3(w) x: I + [w]x / 2 + (1/theta^2 - (1 + cos) / (2 theta sin)) [w]x^2."""
+    if theta < _SMALL_ANGLE:
+        k = 1.0 / 12.0 + theta * theta / 720.0
+    else:
+        k = 1.0 / (theta * theta) - (1.0 + math.cos(theta)) / (2.0 * theta * math.sin(theta))
+    # [w]x x and [w]x^2 x = w (w.x) - theta^2 x
+    c0 = w[1] * x[2] - w[2] * x[1]
+    c1 = w[2] * x[0] - w[0] * x[2]
+    c2 = w[0] * x[1] - w[1] * x[0]
+    wx = w[0] * x[0] + w[1] * x[1] + w[2] * x[2]
+    t2 = theta * theta
+    out[0] = x[0] + 0.5 * c0 + k * (w[0] * wx - t2 * x[0])
+    out[1] = x[1] + 0.5 * c1 + k * (w[1] * wx - t2 * x[1])
+    out[2] = x[2] + 0.5 * c2 + k * (w[2] * wx - t2 * x[2])
+
+
+@_jit
+def _log6_linear(w, theta, p, out):
+    """Linear part of log6: V(w)^-1 p = alpha p - [w]x p / 2 + beta w (w.p)."""
+    if theta < _SMALL_ANGLE:
+        t2 = theta * theta
+        alpha = 1.0 - t2 / 12.0 - t2 * t2 / 720.0
+        beta = 1.0 / 12.0 + t2 / 720.0
+    else:
+        # sin / (1 - cos) as cot(theta / 2): 1 - cos cancels (relative error eps / theta^2)
+        cot = 1.0 / math.tan(0.5 * theta)
+        alpha = 0.5 * theta * cot
+        beta = 1.0 / (theta * theta) - cot / (2.0 * theta)
+    wp = w[0] * p[0] + w[1] * p[1] + w[2] * p[2]
+    out[0] = alpha * p[0] - 0.5 * (w[1] * p[2] - w[2] * p[1]) + beta * w[0] * wp
+    out[1] = alpha * p[1] - 0.5 * (w[2] * p[0] - w[0] * p[2]) + beta * w[1] * wp
+    out[2] = alpha * p[2] - 0.5 * (w[0] * p[1] - w[1] * p[0]) + beta * w[2] * wp
+
+
+@_jit
+def _scratch(model):
+    """Work arrays of :func:`_linearize` (allocated once per solve: a dozen small allocations
+    cost as much as the forward kinematics)."""
+    nj, nf = model[0].shape[0], model[5].shape[0]
+    return (
+        np.empty((nj, 3, 3)),
+        np.empty((nj, 3)),
+        np.empty((nf, 3, 3)),
+        np.empty((nf, 3)),
+        np.empty((3, 3)),
+        np.empty((3, 3)),
+        np.empty((3, 3)),
+        np.empty((5, 3)),
+    )
+
+
+@_jit
+def _linearize(q, want_jac, model, scratch, res, step_res, jac):
+    """Closure residual at q into res (n_eq,), the residual the Newton steps use into
+    step_res, and with want_jac its Jacobian (n_eq, nv) into jac; scratch from
+    :func:`_scratch`. Returns the residual's inf-norm, or -1 when a closure rotation is too
+    close to pi (FALLBACK)."""
+    parents, jM, kind, axis, iq, fjoint, fM, ctype, crow, support = model
+    oR, op, fR, fp, motion, lR, Rab, v3 = scratch
+    pab, w, lin, ang, tmp = v3[0], v3[1], v3[2], v3[3], v3[4]
+    nj = parents.shape[0]
+    _forward(q, parents, jM, kind, axis, iq, oR, op, motion, lR)
+    _frames(fjoint, fM, oR, op, fR, fp)
+    err = 0.0
+    for k in range(ctype.shape[0]):
+        a, b, r0 = 2 * k, 2 * k + 1, crow[k]
+        d0, d1, d2 = fp[b, 0] - fp[a, 0], fp[b, 1] - fp[a, 1], fp[b, 2] - fp[a, 2]
+        for r in range(3):
+            pab[r] = fR[a, 0, r] * d0 + fR[a, 1, r] * d1 + fR[a, 2, r] * d2
+            for c in range(3):
+                Rab[r, c] = (
+                    fR[a, 0, r] * fR[b, 0, c]
+                    + fR[a, 1, r] * fR[b, 1, c]
+                    + (fR[a, 2, r] * fR[b, 2, c])
+                )
+        theta = 0.0
+        if ctype[k] == CODE_6D:
+            theta = _log3(Rab, w)
+            if theta < 0.0:
+                return -1.0
+            _log6_linear(w, theta, pab, tmp)
+            for r in range(3):
+                res[r0 + r], res[r0 + 3 + r] = tmp[r], w[r]
+                step_res[r0 + r], step_res[r0 + 3 + r] = pab[r], w[r]
+            dim = 6
+        elif ctype[k] == CODE_3D:
+            for r in range(3):
+                res[r0 + r] = step_res[r0 + r] = pab[r]
+            dim = 3
+        else:
+            for r in range(3):
+                res[r0 + r] = step_res[r0 + r] = pab[r]
+            res[r0 + 3] = step_res[r0 + 3] = Rab[0, 2]
+            res[r0 + 4] = step_res[r0 + 4] = Rab[1, 2]
+            dim = 5
+        for r in range(dim):
+            err = max(err, abs(res[r0 + r]))
+        if not want_jac:
+            continue
+        for j in range(nj):
+            jac[r0 : r0 + dim, iq[j]] = 0.0
+            sgn = support[k, j]
+            if sgn == 0.0:
+                continue
+            # the joint's WORLD motion (v at the world origin, w), then Ad(bMo) of it
+            for r in range(3):
+                tmp[r] = sgn * (
+                    oR[j, r, 0] * axis[j, 0] + oR[j, r, 1] * axis[j, 1] + oR[j, r, 2] * axis[j, 2]
+                )
+            if kind[j] == REVOLUTE:
+                wv = tmp
+                v0 = op[j, 1] * wv[2] - op[j, 2] * wv[1]
+                v1 = op[j, 2] * wv[0] - op[j, 0] * wv[2]
+                v2 = op[j, 0] * wv[1] - op[j, 1] * wv[0]
+                w0, w1, w2 = wv[0], wv[1], wv[2]
+            else:
+                v0, v1, v2 = tmp[0], tmp[1], tmp[2]
+                w0 = w1 = w2 = 0.0
+            # v - p_b x w, then both rotated by R_b^T
+            u0 = v0 - (fp[b, 1] * w2 - fp[b, 2] * w1)
+            u1 = v1 - (fp[b, 2] * w0 - fp[b, 0] * w2)
+            u2 = v2 - (fp[b, 0] * w1 - fp[b, 1] * w0)
+            for r in range(3):
+                lin[r] = fR[b, 0, r] * u0 + fR[b, 1, r] * u1 + fR[b, 2, r] * u2
+                ang[r] = fR[b, 0, r] * w0 + fR[b, 1, r] * w1 + fR[b, 2, r] * w2
+            col = iq[j]
+            for r in range(3):  # translation rows: R_ab v (every type)
+                jac[r0 + r, col] = Rab[r, 0] * lin[0] + Rab[r, 1] * lin[1] + Rab[r, 2] * lin[2]
+            if ctype[k] == CODE_6D:
+                _jlog3_apply(w, theta, ang, tmp)
+                jac[r0 + 3, col], jac[r0 + 4, col], jac[r0 + 5, col] = tmp[0], tmp[1], tmp[2]
+            elif ctype[k] == CODE_REVOLUTE:
+                jac[r0 + 3, col] = -Rab[0, 1] * ang[0] + Rab[0, 0] * ang[1]
+                jac[r0 + 4, col] = -Rab[1, 1] * ang[0] + Rab[1, 0] * ang[1]
+    return err
+
+
+@_jit
+def _lu_factor(A, lu, piv):
+    """LU with partial pivoting (full row swaps, as LAPACK) of square A into lu and piv; the
+    sign of det(A), 0 at a zero pivot (then lu is incomplete)."""
+    n = A.shape[0]
+    lu[:, :] = A
+    sign = 1.0
+    for k in range(n):
+        p, big = k, abs(lu[k, k])
+        for r in range(k + 1, n):
+            if abs(lu[r, k]) > big:
+                p, big = r, abs(lu[r, k])
+        piv[k] = p
+        if big == 0.0:
+            return 0.0
+        if p != k:
+            for c in range(n):
+                lu[k, c], lu[p, c] = lu[p, c], lu[k, c]
+            sign = -sign
+        if lu[k, k] < 0.0:
+            sign = -sign
+        inv = 1.0 / lu[k, k]
+        for r in range(k + 1, n):
+            f = lu[r, k] * inv
+            lu[r, k] = f
+            if f != 0.0:
+                for c in range(k + 1, n):
+                    lu[r, c] -= f * lu[k, c]
+    return sign
+
+
+@_jit
+def _lu_solve(lu, piv, b, x):
+    """x = A^-1 b from :func:`lu_factor`'s factors."""
+    n = lu.shape[0]
+    x[:] = b
+    for k in range(n):  # the row swaps first: the factors' L is in the final row order
+        p = piv[k]
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+    for k in range(n):
+        for r in range(k + 1, n):
+            x[r] -= lu[r, k] * x[k]
+    for k in range(n - 1, -1, -1):
+        acc = x[k]
+        for c in range(k + 1, n):
+            acc -= lu[k, c] * x[c]
+        x[k] = acc / lu[k, k]
+
+
+@_jit
+def _cholesky(A, L, rtol):
+    """Cholesky factor of symmetric A into L (lower); False when a pivot falls below rtol
+    times A's largest diagonal element (the normal equations of a poorly conditioned J)."""
+    n = A.shape[0]
+    floor = rtol * np.max(np.diag(A))
+    for k in range(n):
+        d = A[k, k]
+        for c in range(k):
+            d -= L[k, c] * L[k, c]
+        if not d > floor:
+            return False
+        L[k, k] = math.sqrt(d)
+        for r in range(k + 1, n):
+            acc = A[r, k]
+            for c in range(k):
+                acc -= L[r, c] * L[k, c]
+            L[r, k] = acc / L[k, k]
+    return True
+
+
+@_jit
+def _gram(A):
+    """A^T A (loops: numba's product of a transposed view is a slow non-contiguous one)."""
+    m, n = A.shape
+    out = np.zeros((n, n))
+    for r in range(n):
+        for c in range(r + 1):
+            acc = 0.0
+            for k in range(m):
+                acc += A[k, r] * A[k, c]
+            out[r, c] = out[c, r] = acc
+    return out
+
+
+@_jit
+def _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv):
+    """Factors of the passive closure Jacobian J_p = jac[:, pas].
+
+    Square: LU (mode LU) unless a pivot is zero. Overconstrained (Wt = W^T and V with rows):
+    the Cholesky factor of J_p^T J_p into lu (mode NORMAL) while J_p is well conditioned
+    (:data:`_NORMAL_RTOL`): J_p then has full column rank and the least-squares step is
+    unique, the minimum-norm one. Otherwise the truncated pseudo-inverse into pinv (mode
+    PINV; rank cut at rtol of the largest singular value, as the Python solver). Returns
+    (assembly-mode sign, mode): det(J_p)'s sign, or for an overconstrained system that of
+    det(W^T J_p V); 0 when singular.
+    """
+    for c in range(pas.shape[0]):
+        Jp[:, c] = jac[:, pas[c]]
+    if Wt.shape[0] == 0:
+        sign = _lu_factor(Jp, lu, piv)
+        if sign != 0.0:
+            return sign, MODE_LU
+    elif _cholesky(_gram(Jp), lu, _NORMAL_RTOL):
+        reduced = Wt @ Jp @ V
+        sign = _lu_factor(reduced, np.empty_like(reduced), np.empty(reduced.shape[0], np.int64))
+        return sign, MODE_NORMAL
+    U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
+    rank = 0
+    if s.size > 0 and s[0] > 0.0:
+        for i in range(s.size):
+            if s[i] > rtol * s[0]:
+                rank += 1
+    pinv[:, :] = np.ascontiguousarray(Vt[:rank].T / s[:rank]) @ np.ascontiguousarray(U[:, :rank].T)
+    if Wt.shape[0] == 0 or rank < Wt.shape[0]:
+        return 0.0, MODE_PINV
+    reduced = Wt @ Jp @ V
+    return _lu_factor(
+        reduced, np.empty_like(reduced), np.empty(reduced.shape[0], np.int64)
+    ), MODE_PINV
+
+
+@_jit
+def _apply(mode, Jp, lu, piv, pinv, r, out):
+    """The Newton step of residual r (the step is its negative) from :func:`factorize`."""
+    if mode == MODE_LU:
+        _lu_solve(lu, piv, r, out)
+    elif mode == MODE_NORMAL:  # L L^T x = J_p^T r
+        n = out.shape[0]
+        for c in range(n):
+            acc = 0.0
+            for k in range(r.shape[0]):
+                acc += Jp[k, c] * r[k]
+            out[c] = acc
+        for k in range(n):
+            acc = out[k]
+            for c in range(k):
+                acc -= lu[k, c] * out[c]
+            out[k] = acc / lu[k, k]
+        for k in range(n - 1, -1, -1):
+            acc = out[k]
+            for c in range(k + 1, n):
+                acc -= lu[c, k] * out[c]
+            out[k] = acc / lu[k, k]
+    else:
+        out[:] = pinv @ r
+
+
+@_jit
+def _recall(cache, q, res, sres, jac):
+    """Copy the linearisation cached at exactly q (bit for bit) into res, sres, jac; its
+    residual inf-norm, or -2 when none is cached there. cache: (q (2, nv), res (2, n_eq),
+    sres (2, n_eq), jac (2, n_eq, nv), valid (2,)); slot 0 holds the last solution, slot 1 the
+    last start linearised afresh (home, for solves from home)."""
+    cq, cres, csres, cjac, valid = cache
+    for slot in range(2):
+        if valid[slot] and np.array_equal(cq[slot], q):
+            res[:] = cres[slot]
+            sres[:] = csres[slot]
+            jac[:, :] = cjac[slot]
+            return np.max(np.abs(res))
+    return -2.0
+
+
+@_jit
+def _remember(cache, slot, q, res, sres, jac):
+    cq, cres, csres, cjac, valid = cache
+    cq[slot] = q
+    cres[slot] = res
+    csres[slot] = sres
+    cjac[slot] = jac
+    valid[slot] = 1
+
+
+@_jit
+def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, cache):
+    """Close the loops from guess with its actuated coordinates moved to target.
+
+    The rules of kinematics._newton_closure: a first-order predictor from the guess's
+    linearisation (kept when it lowers the residual below the linear estimate's), then
+    Newton with fresh factors at every point, steps clipped to limits[0] (inf-norm),
+    backtracking by halving (30 times at most). The sign returned is that of the last factors
+    (those of the step that reached the solution, one short step away), as in Python.
+    limits = (largest Newton step, longest predictor step (2-norm), rank threshold). Returns
+    (q, log6 residual inf-norm, iterations, sign at the guess, sign at q, status). cache: see
+    :func:`_recall`.
+    """
+    max_step, max_pred, rtol = limits[0], limits[1], limits[2]
+    nv, n_pas = guess.shape[0], pas.shape[0]
+    res, sres, jac = np.empty(n_eq), np.empty(n_eq), np.empty((n_eq, nv))
+    Jp, pinv = np.empty((n_eq, n_pas)), np.empty((n_pas, n_eq))
+    lu, piv = np.empty((n_pas, n_pas)), np.empty(n_pas, np.int64)
+    step = np.empty(n_pas)
+    scratch = _scratch(model)
+    q = guess.copy()
+    # a warm start from the last solution, or a solve from home, finds its start linearised
+    err = _recall(cache, q, res, sres, jac)
+    if err == -2.0:
+        err = _linearize(q, True, model, scratch, res, sres, jac)
+        if not err >= 0.0:
+            return q, err, 0, 0.0, 0.0, FALLBACK
+        _remember(cache, 1, q, res, sres, jac)
+    merit = np.max(np.abs(sres))  # steps are accepted on the residual they are Newton steps of
+    sign0, mode = _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv)
+    sign, it, moved = sign0, 0, False
+    for i in range(act.shape[0]):
+        moved = moved or target[i] != q[act[i]]
+        q[act[i]] = target[i]
+    if moved:
+        res_lin = sres.copy()
+        for i in range(act.shape[0]):
+            da = target[i] - guess[act[i]]
+            for r in range(n_eq):
+                res_lin[r] += jac[r, act[i]] * da
+        _apply(mode, Jp, lu, piv, pinv, res_lin, step)
+        accepted = False
+        if step.dot(step) <= max_pred * max_pred:  # also refuses a nan step
+            q_pred = q.copy()
+            for c in range(n_pas):
+                q_pred[pas[c]] -= step[c]
+            err_pred = _linearize(q_pred, True, model, scratch, res, sres, jac)
+            if not err_pred >= 0.0:
+                return q, err_pred, it, sign0, 0.0, FALLBACK
+            merit_pred = np.max(np.abs(sres))
+            if merit_pred < np.max(np.abs(res_lin)):
+                q, err, merit, it, accepted = q_pred, err_pred, merit_pred, 1, True
+        if not accepted:
+            err = _linearize(q, True, model, scratch, res, sres, jac)
+            if not err >= 0.0:
+                return q, err, it, sign0, 0.0, FALLBACK
+            merit = np.max(np.abs(sres))
+        if err > tol:  # else the guess's factors are the last ones (as the Python solver's)
+            sign, mode = _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv)
+    while err > tol and it < max_iter:
+        it += 1
+        _apply(mode, Jp, lu, piv, pinv, sres, step)
+        norm = np.max(np.abs(step))
+        if not math.isfinite(norm):
+            break
+        if norm > max_step:
+            step *= max_step / norm
+        q_new = q.copy()
+        for c in range(n_pas):
+            q_new[pas[c]] -= step[c]
+        err_new = _linearize(q_new, True, model, scratch, res, sres, jac)
+        merit_new = np.max(np.abs(sres))
+        halvings = 0
+        while err_new >= 0.0 and not merit_new < merit and halvings < 30:
+            halvings += 1
+            step *= 0.5
+            for c in range(n_pas):
+                q_new[pas[c]] = q[pas[c]] - step[c]
+            err_new = _linearize(q_new, True, model, scratch, res, sres, jac)
+            merit_new = np.max(np.abs(sres))
+        if not err_new >= 0.0:
+            return q, err, it, sign0, sign, FALLBACK
+        if not merit_new < merit:  # no decrease along the step: the solve failed at q
+            break
+        q, err, merit = q_new, err_new, merit_new
+        if err > tol:  # at a solution, the sign is that of the factors of its last step
+            sign, mode = _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv)
+    if err <= tol:  # res, sres and jac are q's: the start of a warm solve from it
+        _remember(cache, 0, q, res, sres, jac)
+    return q, err, it, sign0, sign, OK
+
+
+@_jit
+def _measured_pose(q, model, scratch, R, p):
+    """The measured frame's placement in the world at q (the last frame of the model's list)
+    into R (3, 3) and p (3,)."""
+    parents, jM, kind, axis, iq, fjoint, fM = model[:7]
+    oR, op, fR, fp, motion, lR = scratch[:6]
+    _forward(q, parents, jM, kind, axis, iq, oR, op, motion, lR)
+    _frames(fjoint, fM, oR, op, fR, fp)
+    R[:, :] = fR[fjoint.shape[0] - 1]
+    p[:] = fp[fjoint.shape[0] - 1]
+
+
+@_jit
+def _newton_rows(targets, guesses, chain, tol, max_iter, model, act, pas, Wt, V, n_eq, lim, cache):
+    """:func:`_newton` for each row of targets (m, n_act): from guesses[k], or with chain from
+    the previous row's solution (the first from guesses[0]).
+
+    A row counts as solved when it closed to tol on its guess's assembly mode; with chain the
+    rows stop at the first that is not (its guess is the previous solution). Returns (Q (m, nv),
+    residual inf-norms (m,), iterations (m,), solved (m,) 0/1, R (m, 3, 3), p (m, 3)): the
+    solutions and the measured frame's placements of the solved rows.
+    """
+    m, nv = targets.shape[0], guesses.shape[1]
+    Q, errs = np.empty((m, nv)), np.full(m, np.inf)
+    its, solved = np.zeros(m, np.int64), np.zeros(m, np.int64)
+    R, p = np.empty((m, 3, 3)), np.empty((m, 3))
+    scratch = _scratch(model)
+    guess = guesses[0]
+    for k in range(m):
+        if not chain:
+            guess = guesses[k]
+        q, err, it, sign0, sign, status = _newton(
+            guess, targets[k], tol, max_iter, model, act, pas, Wt, V, n_eq, lim, cache
+        )
+        if status != OK or not err <= tol or sign0 != sign:
+            if chain:
+                break
+            continue
+        Q[k], errs[k], its[k], solved[k] = q, err, it, 1
+        _measured_pose(q, model, scratch, R[k], p[k])
+        guess = Q[k]
+    return Q, errs, its, solved, R, p
+
+
+class CompiledClosure:
+    """One model's closure system as the compiled solver's arrays (built by
+    :func:`compile_closures`).
+
+    The arrays, joints numbered from 0 (Pinocchio's joint j + 1) and -1 for the universe:
+    parents (nj,); parent_M_joint (nj, 3, 4) [R | p] [m]; joint kinds (nj,) (REVOLUTE,
+    PRISMATIC); unit axes in the joint frame (nj, 3); idx_q (nj,); per closure frame_a then
+    frame_b, then the measured frame: parent joints (2K + 1,) and parent_M_frame
+    (2K + 1, 3, 4); closure codes (K,); first rows (K,); support (K, nv) (see
+    :func:`compile_closures`).
+
+    Attributes:
+        n_eq: closure equations; nv: velocity coordinates (= nq).
+    """
+
+    __slots__ = ("_act", "_arrays", "_basis", "_cache", "_limits", "_pas", "n_eq", "nv")
+
+    def __init__(
+        self,
+        arrays: tuple[np.ndarray, ...],
+        act: np.ndarray,
+        pas: np.ndarray,
+        basis: tuple[np.ndarray, np.ndarray],
+        n_eq: int,
+        limits: tuple[float, float, float],
+    ) -> None:
+        self._arrays = arrays
+        self._act = np.ascontiguousarray(act, dtype=np.int64)
+        self._pas = np.ascontiguousarray(pas, dtype=np.int64)
+        self._basis = basis
+        self._limits = np.asarray(limits, dtype=float)
+        self.n_eq, self.nv = int(n_eq), int(arrays[4].shape[0])
+        # linearisations kept between solves (the model never changes: they cannot go stale)
+        self._cache = (
+            np.zeros((2, self.nv)),
+            np.zeros((2, self.n_eq)),
+            np.zeros((2, self.n_eq)),
+            np.zeros((2, self.n_eq, self.nv)),
+            np.zeros(2, dtype=np.int64),
+        )
+
+    def newton(
+        self, guess: np.ndarray, target: np.ndarray, tol: float, max_iter: int
+    ) -> tuple[np.ndarray, float, int, float, float] | None:
+        """The closure solve of ``kinematics._newton_closure`` (same arguments and return), or
+        None for a case left to the Python solver (:data:`FALLBACK`)."""
+        Wt, V = self._basis
+        q, err, it, sign0, sign, status = _newton(
+            guess,
+            target,
+            tol,
+            max_iter,
+            self._arrays,
+            self._act,
+            self._pas,
+            Wt,
+            V,
+            self.n_eq,
+            self._limits,
+            self._cache,
+        )
+        return None if status != OK else (q, err, it, sign0, sign)
+
+    def solve_rows(
+        self, targets: np.ndarray, guesses: np.ndarray, chain: bool, tol: float, max_iter: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`newton` for many rows in one call (see ``_newton_rows``): targets (m, n_act),
+        guesses (m, nv), or (1, nv) with chain. Returns (Q (m, nv), residual inf-norms (m,),
+        iterations (m,), solved (m,), oR (m, 3, 3), op (m, 3)) [m or rad; the measured frame's
+        placement]."""
+        n = 1 if chain else len(targets)
+        if guesses.shape != (n, self.nv) or targets.shape != (len(targets), len(self._act)):
+            # the compiled loop does not check its indices: a wrong shape must not reach it
+            raise InvalidValueError(
+                "batch shapes",
+                (targets.shape, guesses.shape),
+                f"targets (m, {len(self._act)}) and guesses ({'1' if chain else 'm'}, {self.nv})",
+            )
+        Wt, V = self._basis
+        return _newton_rows(
+            targets,
+            guesses,
+            chain,
+            tol,
+            max_iter,
+            self._arrays,
+            self._act,
+            self._pas,
+            Wt,
+            V,
+            self.n_eq,
+            self._limits,
+            self._cache,
+        )
+
+    def measured_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation (3, 3), translation (3,) [m]) of the measured frame in the world at q."""
+        R, p = np.empty((3, 3)), np.empty(3)
+        q = np.ascontiguousarray(q, dtype=float)
+        _measured_pose(q, self._arrays, _scratch(self._arrays), R, p)
+        return R, p
+
+    def linearize(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(residual (n_eq,), the Newton steps' residual (n_eq,), its Jacobian (n_eq, nv)) at q
+        [m and rad; Jacobian per m or rad of q], or None when a closure rotation is near pi."""
+        res, step_res, jac = (
+            np.empty(self.n_eq),
+            np.empty(self.n_eq),
+            np.empty((self.n_eq, self.nv)),
+        )
+        q = np.ascontiguousarray(q, dtype=float)
+        err = _linearize(q, True, self._arrays, _scratch(self._arrays), res, step_res, jac)
+        return (res, step_res, jac) if err >= 0.0 else None
+
+
+def newton_jacobian_factor(closure: LoopClosure, aMb: pin.SE3) -> np.ndarray:
+    """(dim, 6) derivative of the residual that the compiled Newton steps use, for a right
+    perturbation (local twist of frame_b, linear first) of ``aMb`` (a pin.SE3): a 6-D closure's
+    ``r6 = [p_ab, log3(R_ab)]`` has ``[[R_ab, 0], [0, Jlog3(R_ab)]]``; the other types use their
+    own residual and ``closure.jacobian``. Computed with Pinocchio, as the reference of the
+    compiled Jacobian (the build check in kinematics, and the tests)."""
+    if type(closure) is Closure6D:
+        D = np.zeros((6, 6))
+        D[:3, :3] = aMb.rotation
+        D[3:, 3:] = pin.Jlog3(aMb.rotation)
+        return D
+    return closure.jacobian(aMb)
+
+
+def _placement(M: pin.SE3) -> np.ndarray:
+    """(3, 4) [R | p] of a pin.SE3."""
+    return np.hstack([M.rotation, M.translation[:, None]])
+
+
+def compile_closures(
+    clm: ClosedLoopModel,
+    support: np.ndarray,
+    basis: tuple[np.ndarray, np.ndarray] | None,
+    limits: tuple[float, float, float],
+) -> CompiledClosure | None:
+    """The compiled solver of a model's closures, or None where it does not apply (numba missing,
+    no closures, a joint of more than one coordinate, a closure type it does not implement).
+
+    Args:
+        clm: the model.
+        support: (n_closures, nv) +1 on the coordinates that move frame_b only, -1 on those that
+            move frame_a only, else 0.
+        basis: None for a square closure system, else (W (n_eq, r), V (n_pas, r)): the reference
+            bases of the overconstrained system's assembly mode.
+        limits: (largest Newton step (inf-norm) [m or rad], longest predictor step (2-norm)
+            [m or rad], relative rank threshold).
+    """
+    model = clm.model
+    if not available() or not clm.closures or model.nq != model.nv or model.nq != model.njoints - 1:
+        return None
+    if any(type(c) not in _CLOSURE_CODES for c in clm.closures):
+        return None
+    # the model's vectors read once: each attribute access copies the whole vector
+    joint_models, names = list(model.joints)[1:], list(model.names)[1:]
+    if any(jm.nq != 1 or jm.idx_q != j for j, jm in enumerate(joint_models)):
+        return None
+    try:
+        kinds = [clm.joint_kind(name) for name in names]
+    except PrruError:  # a joint type the model cannot name: the Python solver handles it
+        return None
+    frames = list(model.frames)
+    # per closure frame_a then frame_b, then the measured frame (for the batch's poses)
+    frame_ids = [f for c in clm.closures for f in (c.frame_a_id, c.frame_b_id)]
+    frame_ids.append(clm.measured_frame_id)
+    arrays = (
+        np.array(list(model.parents)[1:], dtype=np.int64) - 1,
+        np.array([_placement(M) for M in list(model.jointPlacements)[1:]]),
+        np.array([REVOLUTE if k == "revolute" else PRISMATIC for k in kinds], dtype=np.int64),
+        np.array([clm.joint_axis(name) for name in names]),
+        np.arange(model.nq, dtype=np.int64),
+        np.array([frames[f].parentJoint - 1 for f in frame_ids], dtype=np.int64),
+        np.array([_placement(frames[f].placement) for f in frame_ids]),
+        np.array([_CLOSURE_CODES[type(c)] for c in clm.closures], dtype=np.int64),
+        np.array([rows.start for rows in clm.constraint_rows], dtype=np.int64),
+        np.ascontiguousarray(support, dtype=float),
+    )
+    n_pas = len(clm.passive_idx)
+    W, V = (np.zeros((clm.n_constraints, 0)), np.zeros((n_pas, 0))) if basis is None else basis
+    # W^T contiguous: the reduced determinant's product then runs on contiguous arrays
+    return CompiledClosure(
+        arrays,
+        clm.actuated_idx,
+        clm.passive_idx,
+        (np.ascontiguousarray(W.T), np.ascontiguousarray(V)),
+        clm.n_constraints,
+        limits,
+    )
