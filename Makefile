@@ -23,10 +23,12 @@ test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
 
 # the solver-level tests again with the compiled closure solver switched off: the Python solver
-# (the reference, and the fallback for what the compiled one does not cover) stays tested
+# and error-model Jacobians (the reference, and the fallback for what the compiled one does not
+# cover) stay tested
 test-python-solver: $(VENV)/.installed-test
 	PRRU_PIN_COMPILED=0 $(BIN)/python -m pytest -q tests/test_kinematics.py tests/test_sdf.py \
-		tests/test_library.py tests/test_onshape.py tests/test_mjcf.py tests/test_model.py
+		tests/test_library.py tests/test_onshape.py tests/test_mjcf.py tests/test_model.py \
+		tests/test_error_model.py
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check prru_pin tests scripts

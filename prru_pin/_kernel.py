@@ -301,16 +301,23 @@ def _linearize(q, want_jac, model, scratch, res, step_res, jac):
             for r in range(3):
                 lin[r] = fR[b, 0, r] * u0 + fR[b, 1, r] * u1 + fR[b, 2, r] * u2
                 ang[r] = fR[b, 0, r] * w0 + fR[b, 1, r] * w1 + fR[b, 2, r] * w2
-            col = iq[j]
-            for r in range(3):  # translation rows: R_ab v (every type)
-                jac[r0 + r, col] = Rab[r, 0] * lin[0] + Rab[r, 1] * lin[1] + Rab[r, 2] * lin[2]
-            if ctype[k] == CODE_6D:
-                _jlog3_apply(w, theta, ang, tmp)
-                jac[r0 + 3, col], jac[r0 + 4, col], jac[r0 + 5, col] = tmp[0], tmp[1], tmp[2]
-            elif ctype[k] == CODE_REVOLUTE:
-                jac[r0 + 3, col] = -Rab[0, 1] * ang[0] + Rab[0, 0] * ang[1]
-                jac[r0 + 4, col] = -Rab[1, 1] * ang[0] + Rab[1, 0] * ang[1]
+            _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, jac, r0, iq[j])
     return err
+
+
+@_jit
+def _closure_rows(code, Rab, w, theta, lin, ang, tmp, out, r0, col):
+    """out[r0 : r0 + dim, col] = the Newton residual's derivative applied to a right
+    perturbation (lin, ang) of aMb (frame_b's local twist): translation rows R_ab lin (every
+    type), then Jlog3(R_ab) ang (6-D) or the two axis rows (revolute)."""
+    for r in range(3):
+        out[r0 + r, col] = Rab[r, 0] * lin[0] + Rab[r, 1] * lin[1] + Rab[r, 2] * lin[2]
+    if code == CODE_6D:
+        _jlog3_apply(w, theta, ang, tmp)
+        out[r0 + 3, col], out[r0 + 4, col], out[r0 + 5, col] = tmp[0], tmp[1], tmp[2]
+    elif code == CODE_REVOLUTE:
+        out[r0 + 3, col] = -Rab[0, 1] * ang[0] + Rab[0, 0] * ang[1]
+        out[r0 + 4, col] = -Rab[1, 1] * ang[0] + Rab[1, 0] * ang[1]
 
 
 @_jit
@@ -580,6 +587,186 @@ def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, 
 
 
 @_jit
+def _dim(code):
+    return 6 if code == CODE_6D else (3 if code == CODE_3D else 5)
+
+
+@_jit
+def _adjoint(R, p, out):
+    """out (6, 6) = Ad(M) of M = (R, p), linear rows first: [[R, [p]x R], [0, R]]."""
+    out[:, :] = 0.0
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = R[r, c]
+            out[3 + r, 3 + c] = R[r, c]
+    for c in range(3):
+        out[0, 3 + c] = p[1] * R[2, c] - p[2] * R[1, c]
+        out[1, 3 + c] = p[2] * R[0, c] - p[0] * R[2, c]
+        out[2, 3 + c] = p[0] * R[1, c] - p[1] * R[0, c]
+
+
+@_jit
+def _relative(fR, fp, f, BR, Bp, R, p):
+    """(R, p) of fMB = oMf^-1 oMB, for frame f (fR[f], fp[f]) and a world placement (BR, Bp)."""
+    d0, d1, d2 = Bp[0] - fp[f, 0], Bp[1] - fp[f, 1], Bp[2] - fp[f, 2]
+    for r in range(3):
+        p[r] = fR[f, 0, r] * d0 + fR[f, 1, r] * d1 + fR[f, 2, r] * d2
+        for c in range(3):
+            R[r, c] = fR[f, 0, r] * BR[0, c] + fR[f, 1, r] * BR[1, c] + fR[f, 2, r] * BR[2, c]
+
+
+@_jit
+def _placements_before_motion(q, kind, axis, iq, oR, op, BR, Bp, motion):
+    """oMB_j = oMi_j exp(-S_j q_j): each joint's placement in the world without its motion (the
+    frame its placement error twist acts in)."""
+    for j in range(kind.shape[0]):
+        if kind[j] == REVOLUTE:
+            _rodrigues(axis[j], -q[iq[j]], motion)
+            for r in range(3):
+                for c in range(3):
+                    BR[j, r, c] = (
+                        oR[j, r, 0] * motion[0, c]
+                        + oR[j, r, 1] * motion[1, c]
+                        + oR[j, r, 2] * motion[2, c]
+                    )
+                Bp[j, r] = op[j, r]
+        else:
+            x = q[iq[j]]
+            for r in range(3):
+                for c in range(3):
+                    BR[j, r, c] = oR[j, r, c]
+                s = oR[j, r, 0] * axis[j, 0] + oR[j, r, 1] * axis[j, 1] + oR[j, r, 2] * axis[j, 2]
+                Bp[j, r] = op[j, r] - x * s
+
+
+@_jit
+def _closure_parameter_jacobian(model, cols, scratch, BR, Bp, Gp):
+    """G_p (n_eq, n_local): the Newton residual's derivative with respect to the blocks' local
+    twists, from the frames in scratch: per closure D (s_b - s_a) Ad(bMB_j) on the joint blocks,
+    D on frame_b's block, -D Ad(bMa) on frame_a's. False at a rotation near pi."""
+    parents, ctype, crow, support = model[0], model[7], model[8], model[9]
+    fR, fp = scratch[2], scratch[3]
+    K, nj = ctype.shape[0], parents.shape[0]
+    R, p, Ad = np.empty((3, 3)), np.empty(3), np.empty((6, 6))
+    Rab, pab, w = np.empty((3, 3)), np.empty(3), np.empty(3)
+    lin, ang, tmp = np.empty(3), np.empty(3), np.empty(3)
+    Gp[:, :] = 0.0
+    for k in range(K):
+        a, b, r0 = 2 * k, 2 * k + 1, crow[k]
+        _relative(fR, fp, a, fR[b], fp[b], Rab, pab)
+        theta = _log3(Rab, w) if ctype[k] == CODE_6D else 0.0
+        if theta < 0.0:
+            return False
+        for j in range(nj):
+            sgn = support[k, j]
+            if sgn == 0.0:
+                continue
+            _relative(fR, fp, b, BR[j], Bp[j], R, p)
+            _adjoint(R, p, Ad)
+            for c in range(6):
+                for r in range(3):
+                    lin[r], ang[r] = sgn * Ad[r, c], sgn * Ad[3 + r, c]
+                _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, Gp, r0, 6 * j + c)
+        _relative(fR, fp, b, fR[a], fp[a], R, p)  # bMa
+        _adjoint(R, p, Ad)
+        b_start, a_start = cols[1 + k], cols[1 + K + k]
+        for c in range(6):
+            for r in range(3):
+                lin[r] = 1.0 if r == c else 0.0
+                ang[r] = 1.0 if r + 3 == c else 0.0
+            _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, Gp, r0, b_start + c)
+            if a_start >= 0:
+                for r in range(3):
+                    lin[r], ang[r] = -Ad[r, c], -Ad[3 + r, c]
+                _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, Gp, r0, a_start + c)
+    return True
+
+
+@_jit
+def _local_twist_jacobian(q, model, cols, pas, scratch, out):
+    """error_model.local_twist_jacobian for a square closure system at an assembled q: out
+    (6, n_local) = d(local twist of the measured frame) / d(the blocks' local twists), joint
+    blocks first, cols = (n_local, frame_b's first column per closure, frame_a's or -1).
+    Returns OK, or FALLBACK (a rotation near pi, a singular closure Jacobian)."""
+    parents, kind, axis, iq, fjoint, ctype, crow = (
+        model[0],
+        model[2],
+        model[3],
+        model[4],
+        model[5],
+        model[7],
+        model[8],
+    )
+    n_local, K, nv, nj = cols[0], ctype.shape[0], q.shape[0], parents.shape[0]
+    n_eq, n_pas = crow[K - 1] + _dim(ctype[K - 1]), pas.shape[0]
+    res, sres, jac = np.empty(n_eq), np.empty(n_eq), np.empty((n_eq, nv))
+    if n_eq != n_pas or not _linearize(q, True, model, scratch, res, sres, jac) >= 0.0:
+        return FALLBACK
+    oR, op, fR, fp = scratch[0], scratch[1], scratch[2], scratch[3]
+    BR, Bp = np.empty((nj, 3, 3)), np.empty((nj, 3))
+    _placements_before_motion(q, kind, axis, iq, oR, op, BR, Bp, scratch[4])
+    Gp = np.empty((n_eq, n_local))
+    if not _closure_parameter_jacobian(model, cols, scratch, BR, Bp, Gp):
+        return FALLBACK
+    # the measured frame: its regressor Ad(mMB_j) and its LOCAL Jacobian on the passive joints
+    m = fjoint.shape[0] - 1
+    R, p, Ad = np.empty((3, 3)), np.empty(3), np.empty((6, 6))
+    moves = np.zeros(nj, np.bool_)
+    out[:, :] = 0.0
+    j = fjoint[m]
+    while j >= 0:
+        moves[j] = True
+        _relative(fR, fp, m, BR[j], Bp[j], R, p)
+        _adjoint(R, p, Ad)
+        out[:, 6 * j : 6 * j + 6] = Ad
+        j = parents[j]
+    for r in range(6):
+        out[r, n_local - 6 + r] = 1.0
+    Jm = np.zeros((6, n_pas))
+    for c in range(n_pas):
+        j = pas[c]  # one coordinate per joint, in joint order
+        if not moves[j]:
+            continue
+        w = oR[j] @ axis[j]
+        v = np.cross(op[j], w) if kind[j] == REVOLUTE else w
+        if kind[j] != REVOLUTE:
+            w = np.zeros(3)
+        u = v - np.cross(fp[m], w)
+        for r in range(3):
+            Jm[r, c] = fR[m, 0, r] * u[0] + fR[m, 1, r] * u[1] + fR[m, 2, r] * u[2]
+            Jm[3 + r, c] = fR[m, 0, r] * w[0] + fR[m, 1, r] * w[1] + fR[m, 2, r] * w[2]
+    # implicit function theorem: out -= Jm G_pas^-1 G_p, the 6 rows X = Jm G_pas^-1 solved
+    # from G_pas^T X^T = Jm^T
+    GT = np.empty((n_pas, n_eq))
+    for r in range(n_eq):
+        for c in range(n_pas):
+            GT[c, r] = jac[r, pas[c]]
+    lu, piv = np.empty((n_pas, n_pas)), np.empty(n_pas, np.int64)
+    if _lu_factor(GT, lu, piv) == 0.0:
+        return FALLBACK
+    x = np.empty(n_eq)
+    for r in range(6):
+        _lu_solve(lu, piv, Jm[r], x)
+        for c in range(n_local):
+            acc = 0.0
+            for i in range(n_eq):
+                acc += x[i] * Gp[i, c]
+            out[r, c] -= acc
+    return OK
+
+
+@_jit
+def _local_twist_jacobians(Q, model, cols, pas, out):
+    """:func:`_local_twist_jacobian` of each row of Q (m, nv) into out (6 m, n_local); the index
+    of the first row left to Python, or -1."""
+    scratch = _scratch(model)
+    for k in range(Q.shape[0]):
+        if _local_twist_jacobian(Q[k], model, cols, pas, scratch, out[6 * k : 6 * k + 6]) != OK:
+            return k
+    return -1
+
+
+@_jit
 def _measured_pose(q, model, scratch, R, p):
     """The measured frame's placement in the world at q (the last frame of the model's list)
     into R (3, 3) and p (3,)."""
@@ -717,6 +904,25 @@ class CompiledClosure:
             self._limits,
             self._cache,
         )
+
+    def local_twist_jacobians(
+        self, Q: np.ndarray, n_local: int, closure_columns: tuple[tuple[int, int | None], ...]
+    ) -> np.ndarray | None:
+        """error_model.local_twist_jacobian of each assembled row of Q (m, nv) stacked:
+        (6 m, n_local), or None where it leaves a row to Python (an overconstrained system, a
+        singular closure Jacobian, a rotation near pi). closure_columns: the error model's
+        (frame_b's first column, frame_a's or None) per closure."""
+        if Q.ndim != 2 or Q.shape[1] != self.nv or len(closure_columns) != len(self._arrays[7]):
+            raise InvalidValueError("configurations", Q.shape, f"(m, {self.nv})")
+        cols = np.array(
+            [n_local]
+            + [b for b, _ in closure_columns]
+            + [-1 if a is None else a for _, a in closure_columns],
+            dtype=np.int64,
+        )
+        out = np.empty((6 * len(Q), n_local))
+        Q = np.ascontiguousarray(Q, dtype=float)
+        return out if _local_twist_jacobians(Q, self._arrays, cols, self._pas, out) < 0 else None
 
     def measured_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rotation (3, 3), translation (3,) [m]) of the measured frame in the world at q."""

@@ -454,8 +454,35 @@ def local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) ->
     Returns:
         (6, em.n_local) d(local twist of the measured frame) / d(local twist of each block's
         placement), 6 columns per block in block order; the same arguments as
-        :func:`twist_jacobian`.
+        :func:`twist_jacobian`. Leaves ``workspace(clm).data``'s frames at q.
     """
+    return stacked_local_twist_jacobian(em, clm, np.asarray(q, dtype=float)[None, :])
+
+
+def stacked_local_twist_jacobian(
+    em: ErrorModel, clm: ClosedLoopModel, configurations: np.ndarray
+) -> np.ndarray:
+    """:func:`local_twist_jacobian` of each assembled configuration (m, nq) [m or rad], stacked:
+    (6 m, em.n_local).
+
+    A square closure system takes the compiled solver's Jacobian (one call for all rows; it
+    differentiates the closures' Newton residual, which vanishes where theirs does: at an
+    assembled q the two agree to the closure tolerance, tested); anything else, and any row it
+    leaves (a singular closure Jacobian), Pinocchio's regressors row by row. Leaves
+    ``workspace(clm).data``'s frames at the last row.
+    """
+    ws = workspace(clm)
+    Q = np.atleast_2d(configurations)
+    if ws.kernel is not None and len(Q):
+        stacked = ws.kernel.local_twist_jacobians(Q, em.n_local, em.closure_columns)
+        if stacked is not None:
+            pin.framesForwardKinematics(clm.model, ws.data, Q[-1])
+            return stacked
+    return np.vstack([_local_twist_jacobian(em, clm, q) for q in Q])
+
+
+def _local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
+    """:func:`local_twist_jacobian` from Pinocchio's kinematic regressors."""
     G_q, G_p = _closure_jacobians(em, clm, q)
     model, data = clm.model, workspace(clm).data
     fid = clm.measured_frame_id

@@ -23,7 +23,8 @@ Our figures (prru_pin, this environment):
    in one call (the calibration's hot path), per pose; ``dls_warm`` / ``dls_home``: a
    plain-Pinocchio baseline on the targets of ``fk_warm`` / ``fk_home`` (see :func:`make_dls_fk`),
    warm-started along the walk and direct Newton from home; the largest |q - prru_pin's q| in the
-   notes (checked < 1e-9).
+   notes (checked < 1e-9); ``fk_warm_python`` / ``fk_home_python``: the same targets and starts
+   with the compiled solver switched off (``PRRU_PIN_COMPILED=0``: the Python solver).
 4. ``ik_warm`` / ``ik_home``: ``solve_inverse_kinematics`` of the default task (z, rx, ry) with
    ``q_guess`` = the previous configuration of the walk, and from home for workspace targets.
 5. ``platform_jacobian``.
@@ -57,6 +58,7 @@ identification Jacobian's earlier <= 100 us).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -73,7 +75,7 @@ import scipy
 import prru_pin as pp
 from prru_pin.calibration import calibrate, calibrate_conventional, simulate
 from prru_pin.conventions import POSE_COMPONENTS
-from prru_pin.kinematics import CLOSURE_TOL, DEFAULT_TASK, workspace
+from prru_pin.kinematics import CLOSURE_TOL, COMPILED_ENV, DEFAULT_TASK, workspace
 
 # the peers' modules import one another by their bare names (their environments have no package)
 sys.path.insert(0, str(Path(__file__).resolve().parent / "peers"))
@@ -281,6 +283,55 @@ def forward_figures(
         "home_platform": np.array([fk.oMplatform.translation for fk in fks[2:]]),
     }
     return walk_q, samples, ref
+
+
+def python_solver_figures(figs: Figures, clm: pp.ClosedLoopModel, ref: dict) -> None:
+    """Figures 3c: ``fk_warm_python`` / ``fk_home_python``: the targets and starts of ``fk_warm``
+    / ``fk_home`` with the compiled solver switched off (a copy of the model whose workspace is
+    made with PRRU_PIN_COMPILED=0: the Python solver, the reference and fallback), checked
+    against the compiled solutions."""
+    saved = os.environ.get(COMPILED_ENV)
+    os.environ[COMPILED_ENV] = "0"
+    try:
+        twin = dataclasses.replace(clm)
+        if workspace(twin).kernel is not None:
+            raise RuntimeError(f"{COMPILED_ENV}=0 did not switch the compiled solver off")
+    finally:
+        if saved is None:
+            del os.environ[COMPILED_ENV]
+        else:
+            os.environ[COMPILED_ENV] = saved
+    acts, walk_q = ref["walk"], ref["walk_q"]
+    q = clm.q_home
+    for a in acts[1:11]:  # the warm-up steps of fk_warm
+        q = pp.solve_forward_kinematics(twin, a, q).q
+    state = {"q": q}
+
+    def step(a):
+        fk = pp.solve_forward_kinematics(twin, a, state["q"])
+        state["q"] = fk.q
+        return fk
+
+    def from_home(a):
+        return pp.solve_forward_kinematics(twin, a)
+
+    from_home(ref["home_targets"][0])  # warm-up (the home linearisation, cached)
+    cases = (
+        ("fk_warm_python", "fk_warm", step, acts[11 : 11 + len(walk_q)], walk_q),
+        ("fk_home_python", "fk_home", from_home, ref["home_targets"], ref["home_q"]),
+    )
+    medians = {f["name"]: f["median"] for f in figs.rows}
+    for name, ours, fn, targets, q_ours in cases:
+        times, fks = time_calls(fn, list(targets), warmup=0)
+        dev = float(np.abs(np.array([fk.q for fk in fks]) - q_ours).max())
+        iters = np.mean([fk.iterations for fk in fks])
+        figs.add(
+            name,
+            times,
+            f"PRRU_PIN_COMPILED=0; {iters:.2f} Newton it/solve, max |q - {ours}'s q| {dev:.1e}, "
+            f"{np.median(times) / medians[ours]:.2f}x {ours}",
+            max_q_difference=dev,
+        )
 
 
 def baseline_figures(figs: Figures, clm: pp.ClosedLoopModel, ref: dict, repeat: int) -> None:
@@ -581,6 +632,7 @@ def run(repeat: int, progress, only_peers: bool = False) -> dict:
     if not only_peers:
         em = pp.build_error_model(clm)
         baseline_figures(figs, clm, ref, repeat)
+        python_solver_figures(figs, clm, ref)
         inverse_figures(figs, clm, walk_q, samples)
         jacobian_figures(figs, clm, em, walk_q, samples, repeat)
         calibration_figures(figs, clm, repeat)

@@ -137,3 +137,16 @@ def test_targets_pass_at_their_limit_and_fail_beyond_with_the_factor():
     missing = benchmark.evaluate_targets([], {"detail": "not installed: pip", "rows": []})
     assert {t["verdict"] for t in missing} == {"NOT RUN"}
     assert missing[-1]["why"] == "not installed: pip"
+
+
+def test_fk_profile_prints_every_piece(capsys):
+    """scripts/fk_profile.py (README, "Where the FK time goes") runs and prints each row with a
+    time and a ratio to raw FK (a few calls: the figures themselves are not tested)."""
+    import fk_profile
+
+    fk_profile.main(["--calls", "20"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("3-PRRU") and lines[-1].startswith("iterations of the solve: 2")
+    table = {line[:52].strip(): line[52:].split() for line in lines[1:-1]}
+    assert len(table) == 9 and table["raw FK (pin.forwardKinematics)"][1] == "1.0"
+    assert all(float(us) > 0 and float(ratio) > 0 for us, ratio in table.values())

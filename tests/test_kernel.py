@@ -405,3 +405,28 @@ def test_batch_shapes_are_checked_before_the_compiled_loop(clm):
         kernel.solve_rows(rows, np.zeros((1, 15)), False, kin.CLOSURE_TOL, 30)
     with pytest.raises(pp.InvalidValueError, match=r"targets \(m, 3\)"):
         kernel.solve_rows(np.zeros((4, 2)), np.zeros((1, 15)), True, kin.CLOSURE_TOL, 30)
+
+
+# --------------------------------------------------------------------------------------------
+# The identification Jacobian
+# --------------------------------------------------------------------------------------------
+def test_local_twist_jacobian_matches_pinocchio_regressors(mechanism):
+    """At assembled configurations the compiled Jacobian (one call for all rows) is the one
+    built from Pinocchio's kinematic regressors (error_model's Python path): they differentiate
+    two residuals with the same zeros, equal to the closure tolerance at a solution. Where the
+    closure system is overconstrained the compiled one declines (None) and Python computes."""
+    from prru_pin import error_model as E
+
+    em = pp.build_error_model(mechanism)
+    Q = pp.sample_workspace(mechanism, 4, seed=17, half_range=0.05).q
+    ours = kin.workspace(mechanism).kernel.local_twist_jacobians(Q, em.n_local, em.closure_columns)
+    theirs = np.vstack([E._local_twist_jacobian(em, mechanism, q) for q in Q])
+    if mechanism.n_constraints != len(mechanism.passive_idx):
+        assert ours is None
+        np.testing.assert_array_equal(E.stacked_local_twist_jacobian(em, mechanism, Q), theirs)
+        return
+    # entries up to ~4 (lever arms of 0.1-0.5 m over condition numbers ~20); rounding ~1e-14
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(
+        E.stacked_local_twist_jacobian(em, mechanism, Q), theirs, rtol=0, atol=1e-11
+    )

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from ..conventional import ConventionalResult, build_conventional_model, identify_conventional
 from ..conventions import DEVICE_PARAMETERS
-from ..error_model import ErrorModel, build_error_model, chain_exp, local_twist_jacobian
+from ..error_model import ErrorModel, build_error_model, chain_exp, stacked_local_twist_jacobian
 from ..exceptions import ConvergenceError, InvalidValueError, MeasurementError
 from ..identifiability import (
     ALL_STEPS,
@@ -253,7 +253,9 @@ class CalibrationProblem:
         J_twist = chain_exp(
             self.em,
             ev.params,
-            np.vstack([local_twist_jacobian(self.em, ev.model, fk.q) for fk in ev.solutions]),
+            stacked_local_twist_jacobian(
+                self.em, ev.model, np.array([fk.q for fk in ev.solutions])
+            ),
         )[:, cp.indices]
         Jexp_dev = pin.Jexp6(ev.xi)[:, list(cp.device_components)]
         rows = []
