@@ -301,7 +301,16 @@ def _linearize(q, want_jac, model, scratch, res, step_res, jac):
             for r in range(3):
                 lin[r] = fR[b, 0, r] * u0 + fR[b, 1, r] * u1 + fR[b, 2, r] * u2
                 ang[r] = fR[b, 0, r] * w0 + fR[b, 1, r] * w1 + fR[b, 2, r] * w2
-            _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, jac, r0, iq[j])
+            # _closure_rows inline (a call per column doubles the linearisation's time)
+            col = iq[j]
+            for r in range(3):  # translation rows: R_ab v (every type)
+                jac[r0 + r, col] = Rab[r, 0] * lin[0] + Rab[r, 1] * lin[1] + Rab[r, 2] * lin[2]
+            if ctype[k] == CODE_6D:
+                _jlog3_apply(w, theta, ang, tmp)
+                jac[r0 + 3, col], jac[r0 + 4, col], jac[r0 + 5, col] = tmp[0], tmp[1], tmp[2]
+            elif ctype[k] == CODE_REVOLUTE:
+                jac[r0 + 3, col] = -Rab[0, 1] * ang[0] + Rab[0, 0] * ang[1]
+                jac[r0 + 4, col] = -Rab[1, 1] * ang[0] + Rab[1, 0] * ang[1]
     return err
 
 
