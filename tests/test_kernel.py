@@ -415,18 +415,20 @@ def test_local_twist_jacobian_matches_pinocchio_regressors(mechanism):
     built from Pinocchio's kinematic regressors (error_model's Python path): they differentiate
     two residuals with the same zeros, equal to the closure tolerance at a solution. Where the
     closure system is overconstrained the compiled one declines (None) and Python computes."""
-    from prru_pin import error_model as E
+    from prru_pin import error_model
 
     em = pp.build_error_model(mechanism)
     Q = pp.sample_workspace(mechanism, 4, seed=17, half_range=0.05).q
     ours = kin.workspace(mechanism).kernel.local_twist_jacobians(Q, em.n_local, em.closure_columns)
-    theirs = np.vstack([E._local_twist_jacobian(em, mechanism, q) for q in Q])
+    theirs = np.vstack([error_model._local_twist_jacobian(em, mechanism, q) for q in Q])
     if mechanism.n_constraints != len(mechanism.passive_idx):
         assert ours is None
-        np.testing.assert_array_equal(E.stacked_local_twist_jacobian(em, mechanism, Q), theirs)
+        np.testing.assert_array_equal(
+            error_model.stacked_local_twist_jacobian(em, mechanism, Q), theirs
+        )
         return
     # entries up to ~4 (lever arms of 0.1-0.5 m over condition numbers ~20); rounding ~1e-14
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-11)
     np.testing.assert_allclose(
-        E.stacked_local_twist_jacobian(em, mechanism, Q), theirs, rtol=0, atol=1e-11
+        error_model.stacked_local_twist_jacobian(em, mechanism, Q), theirs, rtol=0, atol=1e-11
     )

@@ -233,20 +233,25 @@ def test_a_user_mechanism_from_the_macros(tmp_path):
 
 def test_every_shipped_file_is_package_data():
     """The wheel ships what the library names: each shipped file (and the macros) matches a glob
-    of pyproject's package-data for prru_pin.urdf (read from the text: tomllib is Python 3.11+)."""
+    of pyproject's package-data for its package (``prru_pin.urdf``, or for the mechanisms folder
+    ``prru_pin.urdf.mechanisms``, which is listed among the packages; read from the text:
+    tomllib is Python 3.11+)."""
     import fnmatch
     import re
     from pathlib import Path
 
     text = (Path(__file__).parents[1] / "pyproject.toml").read_text()
-    (line,) = [ln for ln in text.splitlines() if ln.startswith('"prru_pin.urdf" = [')]
-    globs = re.findall(r'"([^"]+)"', line.split("=", 1)[1])
+
+    def globs(package: str) -> list[str]:
+        (line,) = [ln for ln in text.splitlines() if ln.startswith(f'"{package}" = [')]
+        return re.findall(r'"([^"]+)"', line.split("=", 1)[1])
+
+    (packages,) = [ln for ln in text.splitlines() if ln.startswith("packages = [")]
+    assert '"prru_pin.urdf.mechanisms"' in packages
     files = {m.file for m in MECHANISMS if not m.serial} | {"mechanisms/macros.xacro"}
-
-    def matches(path: str, glob: str) -> bool:  # setuptools' globs: "*" never crosses a "/"
-        parts, pattern = path.split("/"), glob.split("/")
-        return len(parts) == len(pattern) and all(map(fnmatch.fnmatch, parts, pattern))
-
     for f in sorted(files):
-        assert any(matches(f, g) for g in globs), (f, globs)
-    assert not matches("mechanisms/prs.urdf.xacro", "*.xacro")  # the matcher can fail
+        folder, name = f.rsplit("/", 1) if "/" in f else ("", f)
+        package = "prru_pin.urdf" + (f".{folder}" if folder else "")
+        # setuptools' globs: "*" never crosses a "/", and the names here have none
+        assert any(fnmatch.fnmatch(name, g) for g in globs(package)), (f, package)
+    assert not any(fnmatch.fnmatch("prs.urdf.xacro", g) for g in globs("prru_pin"))  # can fail
