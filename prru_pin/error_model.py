@@ -483,8 +483,11 @@ def stacked_local_twist_jacobian(
 
 def _local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
     """:func:`local_twist_jacobian` from Pinocchio's kinematic regressors."""
-    G_q, G_p = _closure_jacobians(em, clm, q)
     model, data = clm.model, workspace(clm).data
+    if clm.closures:
+        G_q, G_p = _closure_jacobians(em, clm, q)  # leaves data at q
+    else:  # a serial or tree robot: the regressor needs the placements only
+        pin.framesForwardKinematics(model, data, q)
     fid = clm.measured_frame_id
     Y_p = np.zeros((6, em.n_local))
     # joint blocks come first, one per joint in joint order: the regressor's columns as they are

@@ -986,6 +986,8 @@ def solve_forward_kinematics_batch(
     ws = workspace(clm)
     if ws.kernel is not None and len(rows):
         return _compiled_batch(clm, ws, ws.kernel, rows, warm)
+    if not ws.closures:  # nothing to close: each row is the actuators and one FK pass
+        return _serial_batch(clm, ws, rows, warm)
     if warm is None:
         out, q = [], clm.q_home
         for a in rows:
@@ -1005,6 +1007,24 @@ def solve_forward_kinematics_batch(
         kept.append((fk.q, last if last is not None and last.key == fk.q.tobytes() else None))
         out.append(fk)
     warm._rows = kept
+    return out
+
+
+def _serial_batch(
+    clm: ClosedLoopModel, ws: Workspace, rows: np.ndarray, warm: WarmStarts | None
+) -> list[ForwardKinematics]:
+    """:func:`solve_forward_kinematics_batch` of a robot without closures: every coordinate is
+    actuated, so each row's solution is its actuators, whatever the start (what its own solve
+    returns, without the per-call overhead)."""
+    out = []
+    model, data, act = ws.model, ws.data, ws.act
+    for a in rows:
+        q = clm.q_home.copy()
+        q[act] = _actuators(clm, ws, a)
+        pin.framesForwardKinematics(model, data, q)
+        out.append(ForwardKinematics(q, ws.measured.copy(), 0.0, 0))
+    if warm is not None:
+        warm._rows = [(fk.q, None) for fk in out]
     return out
 
 

@@ -1415,3 +1415,26 @@ def test_conditioning_without_a_task_uses_the_whole_pose():
     assert 1.0 <= cond.task_condition < 1e3
     with pytest.raises(pp.InvalidValueError, match=r"task"):
         pp.conditioning(panda, panda.q_home, task=("x", "y"))
+
+
+@pytest.mark.parametrize("warm", [False, True], ids=["trajectory", "warm-starts"])
+def test_serial_batch_rows_are_single_solves(warm):
+    """A robot without closures: each batch row is what its own solve returns (the actuators,
+    one FK pass), along a trajectory or with WarmStarts; a row outside the limits raises as its
+    own solve does."""
+    from prru_pin.library import load_mechanism
+
+    ur5 = load_mechanism("UR5")
+    rows = ur5.q_home[ur5.actuated_idx] + np.outer(np.arange(4), np.full(6, 0.05))
+    starts = WarmStarts() if warm else None
+    out = pp.solve_forward_kinematics_batch(ur5, rows, warm=starts)
+    for fk, a in zip(out, rows, strict=True):
+        single = pp.solve_forward_kinematics(ur5, a)
+        np.testing.assert_array_equal(fk.q, single.q)
+        assert fk.oMplatform == single.oMplatform
+        assert (fk.closure_residual, fk.iterations) == (0.0, 0)
+    assert len(starts or [None] * 4) == 4
+    bad = rows.copy()
+    bad[2, 0] = 1e3
+    with pytest.raises(pp.ActuatorLimitError):
+        pp.solve_forward_kinematics_batch(ur5, bad)
