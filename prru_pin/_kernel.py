@@ -649,6 +649,17 @@ def _placements_before_motion(q, kind, axis, iq, oR, op, BR, Bp, motion):
 
 
 @_jit
+def _product_into(D, Ad, scale, dim, out, r0, c0):
+    """out[r0 : r0 + dim, c0 : c0 + 6] = scale D[:dim] Ad (D (6, 6), Ad (6, 6))."""
+    for r in range(dim):
+        for c in range(6):
+            acc = 0.0
+            for i in range(6):
+                acc += D[r, i] * Ad[i, c]
+            out[r0 + r, c0 + c] = scale * acc
+
+
+@_jit
 def _closure_parameter_jacobian(model, cols, scratch, BR, Bp, Gp):
     """G_p (n_eq, n_local): the Newton residual's derivative with respect to the blocks' local
     twists, from the frames in scratch: per closure D (s_b - s_a) Ad(bMB_j) on the joint blocks,
@@ -660,34 +671,31 @@ def _closure_parameter_jacobian(model, cols, scratch, BR, Bp, Gp):
     Rab, pab, w = np.empty((3, 3)), np.empty(3), np.empty(3)
     lin, ang, tmp = np.empty(3), np.empty(3), np.empty(3)
     Gp[:, :] = 0.0
+    D = np.empty((6, 6))
     for k in range(K):
-        a, b, r0 = 2 * k, 2 * k + 1, crow[k]
+        a, b, r0, dim = 2 * k, 2 * k + 1, crow[k], _dim(ctype[k])
         _relative(fR, fp, a, fR[b], fp[b], Rab, pab)
         theta = _log3(Rab, w) if ctype[k] == CODE_6D else 0.0
         if theta < 0.0:
             return False
+        for c in range(6):  # D (dim, 6): the residual's derivative, column by column
+            for r in range(3):
+                lin[r] = 1.0 if r == c else 0.0
+                ang[r] = 1.0 if r + 3 == c else 0.0
+            _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, D, 0, c)
+        Gp[r0 : r0 + dim, cols[1 + k] : cols[1 + k] + 6] = D[:dim]
         for j in range(nj):
             sgn = support[k, j]
             if sgn == 0.0:
                 continue
             _relative(fR, fp, b, BR[j], Bp[j], R, p)
             _adjoint(R, p, Ad)
-            for c in range(6):
-                for r in range(3):
-                    lin[r], ang[r] = sgn * Ad[r, c], sgn * Ad[3 + r, c]
-                _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, Gp, r0, 6 * j + c)
-        _relative(fR, fp, b, fR[a], fp[a], R, p)  # bMa
-        _adjoint(R, p, Ad)
-        b_start, a_start = cols[1 + k], cols[1 + K + k]
-        for c in range(6):
-            for r in range(3):
-                lin[r] = 1.0 if r == c else 0.0
-                ang[r] = 1.0 if r + 3 == c else 0.0
-            _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, Gp, r0, b_start + c)
-            if a_start >= 0:
-                for r in range(3):
-                    lin[r], ang[r] = -Ad[r, c], -Ad[3 + r, c]
-                _closure_rows(ctype[k], Rab, w, theta, lin, ang, tmp, Gp, r0, a_start + c)
+            _product_into(D, Ad, sgn, dim, Gp, r0, 6 * j)
+        a_start = cols[1 + K + k]
+        if a_start >= 0:
+            _relative(fR, fp, b, fR[a], fp[a], R, p)  # bMa
+            _adjoint(R, p, Ad)
+            _product_into(D, Ad, -1.0, dim, Gp, r0, a_start)
     return True
 
 
