@@ -11,6 +11,10 @@ Conventions:
   rows: planar mechanisms, parallelograms): the solvers then take least-squares (minimum-norm)
   steps, and the assembly mode is the sign of a reduced determinant (see
   :func:`solve_forward_kinematics`).
+- Closure solves run in the compiled solver (:mod:`prru_pin._kernel`, ``Workspace.kernel``)
+  where it applies and in Python otherwise (``PRRU_PIN_COMPILED=0`` forces Python): the same
+  rules, the same solutions (tests/test_kernel.py); what the compiled one does not close, Python
+  solves from the same guess.
 - ``oMplatform``: the measured frame in ``base`` (Pinocchio's world).
 - Platform twists are in the measured frame's LOCAL frame (linear, angular) unless stated.
 - Pose components used as inverse-kinematics targets: ``x, y, z`` = position of the measured frame

@@ -432,3 +432,24 @@ def test_local_twist_jacobian_matches_pinocchio_regressors(mechanism):
     np.testing.assert_allclose(
         error_model.stacked_local_twist_jacobian(em, mechanism, Q), theirs, rtol=0, atol=1e-11
     )
+
+
+@pytest.mark.parametrize("name", ["3-PRRU", "3-PRS-ball", "Delta"], ids=str)
+def test_perturbed_models_solve_as_in_python(name):
+    """The models a calibration builds (every placement off by ~1 mm / 1 mrad, a new compiled
+    model each, its home re-assembled): the compiled solutions from home are the Python
+    solver's, on the same assembly mode."""
+    nominal = load_mechanism(name)
+    em = pp.build_error_model(nominal)
+    rng = np.random.default_rng(18)
+    targets = pp.sample_workspace(nominal, 3, seed=19, half_range=0.05).actuators
+    for _ in range(2):
+        model = em.apply(rng.normal(0.0, 1e-3, em.n))
+        ws = kin.workspace(model)
+        assert ws.kernel is not None
+        for a in targets:
+            ours = ws.kernel.newton(model.q_home, a, kin.CLOSURE_TOL, 30)
+            theirs = _python_solve(ws, model.q_home, a)
+            assert ours is not None and ours[1] <= kin.CLOSURE_TOL
+            np.testing.assert_allclose(ours[0], theirs[0], rtol=0, atol=SAME_SOLUTION)
+            assert (ours[3], ours[4]) == (theirs[3], theirs[4])
