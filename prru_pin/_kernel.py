@@ -842,7 +842,7 @@ class CompiledClosure:
         n_eq: closure equations; nv: velocity coordinates (= nq).
     """
 
-    __slots__ = ("_act", "_arrays", "_basis", "_cache", "_limits", "_pas", "n_eq", "nv")
+    __slots__ = ("_act", "_arrays", "_basis", "_cache", "_limits", "_pas", "_solver", "n_eq", "nv")
 
     def __init__(
         self,
@@ -867,27 +867,15 @@ class CompiledClosure:
             np.zeros((2, self.n_eq, self.nv)),
             np.zeros(2, dtype=np.int64),
         )
+        # the compiled solves' arguments after (guess or targets, ..., tol, max_iter)
+        self._solver = (arrays, self._act, self._pas, *basis, self.n_eq, self._limits, self._cache)
 
     def newton(
         self, guess: np.ndarray, target: np.ndarray, tol: float, max_iter: int
     ) -> tuple[np.ndarray, float, int, float, float] | None:
         """The closure solve of ``kinematics._newton_closure`` (same arguments and return), or
         None for a case left to the Python solver (:data:`FALLBACK`)."""
-        Wt, V = self._basis
-        q, err, it, sign0, sign, status = _newton(
-            guess,
-            target,
-            tol,
-            max_iter,
-            self._arrays,
-            self._act,
-            self._pas,
-            Wt,
-            V,
-            self.n_eq,
-            self._limits,
-            self._cache,
-        )
+        q, err, it, sign0, sign, status = _newton(guess, target, tol, max_iter, *self._solver)
         return None if status != OK else (q, err, it, sign0, sign)
 
     def solve_rows(
@@ -905,22 +893,7 @@ class CompiledClosure:
                 (targets.shape, guesses.shape),
                 f"targets (m, {len(self._act)}) and guesses ({'1' if chain else 'm'}, {self.nv})",
             )
-        Wt, V = self._basis
-        return _newton_rows(
-            targets,
-            guesses,
-            chain,
-            tol,
-            max_iter,
-            self._arrays,
-            self._act,
-            self._pas,
-            Wt,
-            V,
-            self.n_eq,
-            self._limits,
-            self._cache,
-        )
+        return _newton_rows(targets, guesses, chain, tol, max_iter, *self._solver)
 
     def local_twist_jacobians(
         self, Q: np.ndarray, n_local: int, closure_columns: tuple[tuple[int, int | None], ...]

@@ -1261,47 +1261,32 @@ def python_solver(clm, monkeypatch):
     monkeypatch.setattr(kin.workspace(clm), "kernel", None)
 
 
-@pytest.mark.parametrize("scale", [1e-5, 1e-3], ids=["lm-step", "first-step"])
-def test_compiled_warm_starts_solve_each_row_on_the_changed_model(clm, workspace, scale):
-    """With the compiled solver, WarmStarts start each row from its previous solution (no
-    factors kept: it linearises there itself); the rows are the changed model's cold solutions."""
-    import prru_pin.kinematics as kin
-
-    if os.environ.get(kin.COMPILED_ENV) == "0":
-        pytest.skip(reason="the compiled solver is switched off (the Python solver's run)")
-    assert kin.workspace(clm).kernel is not None
-    rng = np.random.default_rng(55)
-    acts = workspace.actuators[:15]
-    warm = WarmStarts()
-    pp.solve_forward_kinematics_batch(clm, acts, warm=warm)
-    model = clm
-    for _ in range(3):
-        model = _perturbed(model, rng, scale)
-        again = pp.solve_forward_kinematics_batch(model, acts, warm=warm)
-        for fk, a in zip(again, acts, strict=True):
-            assert np.abs(pp.closure_residual(model, fk.q)).max() <= CLOSURE_TOL
-            cold = pp.solve_forward_kinematics(model, a)
-            np.testing.assert_allclose(fk.q, cold.q, rtol=0, atol=ROUND_TRIP)
-
-
+@pytest.mark.parametrize("solver", ["compiled", "python"])
 @pytest.mark.parametrize("scale", [1e-5, 1e-3], ids=["lm-step", "first-step"])
 def test_warm_starts_solve_each_row_on_the_changed_model(
-    clm, workspace, scale, monkeypatch, python_solver
+    clm, workspace, scale, solver, monkeypatch, request
 ):
-    """Python solver: with WarmStarts, rows solved again on a model a step away are that
-    model's solutions: closed to the tolerance on it, equal to cold solves on it, on the same
-    assembly mode; the chord steps from the previous factors do the work (no fallback to a full
-    solve)."""
+    """With WarmStarts, rows solved again on a model a step away are that model's solutions:
+    closed to the tolerance on it, equal to cold solves on it, on the same assembly mode. The
+    Python solver does it with chord steps from the previous factors (no fallback to a full
+    solve); the compiled one keeps no factors (it linearises at each previous solution)."""
     import prru_pin.kinematics as kin
 
-    real, chords = kin._chord_from, []
+    chords: list[bool] = []
+    if solver == "python":
+        request.getfixturevalue("python_solver")
+        real = kin._chord_from
 
-    def counting(*args):
-        fk = real(*args)
-        chords.append(fk is not None)
-        return fk
+        def counting(*args):
+            fk = real(*args)
+            chords.append(fk is not None)
+            return fk
 
-    monkeypatch.setattr(kin, "_chord_from", counting)
+        monkeypatch.setattr(kin, "_chord_from", counting)
+    elif os.environ.get(kin.COMPILED_ENV) == "0":
+        pytest.skip(reason="the compiled solver is switched off (the Python solver's run)")
+    else:
+        assert kin.workspace(clm).kernel is not None
     rng = np.random.default_rng(55)
     acts = workspace.actuators[:15]
     warm = WarmStarts()
@@ -1319,7 +1304,8 @@ def test_warm_starts_solve_each_row_on_the_changed_model(
             cold = pp.solve_forward_kinematics(model, a)
             np.testing.assert_allclose(fk.q, cold.q, rtol=0, atol=ROUND_TRIP)
             assert _pose_error(fk.oMplatform, cold.oMplatform) <= ROUND_TRIP
-    assert len(chords) == 3 * len(acts) and all(chords)
+    if solver == "python":
+        assert len(chords) == 3 * len(acts) and all(chords)
 
 
 def test_warm_starts_of_another_row_count_start_from_home(clm, workspace):
