@@ -301,7 +301,9 @@ def _linearize(q, want_jac, model, scratch, res, step_res, jac):
             for r in range(3):
                 lin[r] = fR[b, 0, r] * u0 + fR[b, 1, r] * u1 + fR[b, 2, r] * u2
                 ang[r] = fR[b, 0, r] * w0 + fR[b, 1, r] * w1 + fR[b, 2, r] * w2
-            # _closure_rows inline (a call per column doubles the linearisation's time)
+            # _closure_rows and the joint twist inline: measured on the 3-PRRU, calling them (or
+            # _relative for aMb, or a per-closure D matrix from _closure_rows) takes a
+            # linearisation from 1.4 to 2.6-2.9 us
             col = iq[j]
             for r in range(3):  # translation rows: R_ab v (every type)
                 jac[r0 + r, col] = Rab[r, 0] * lin[0] + Rab[r, 1] * lin[1] + Rab[r, 2] * lin[2]
@@ -842,7 +844,7 @@ class CompiledClosure:
         n_eq: closure equations; nv: velocity coordinates (= nq).
     """
 
-    __slots__ = ("_act", "_arrays", "_basis", "_cache", "_limits", "_pas", "_solver", "n_eq", "nv")
+    __slots__ = ("_act", "_arrays", "_pas", "_solver", "n_eq", "nv")
 
     def __init__(
         self,
@@ -856,19 +858,19 @@ class CompiledClosure:
         self._arrays = arrays
         self._act = np.ascontiguousarray(act, dtype=np.int64)
         self._pas = np.ascontiguousarray(pas, dtype=np.int64)
-        self._basis = basis
-        self._limits = np.asarray(limits, dtype=float)
         self.n_eq, self.nv = int(n_eq), int(arrays[4].shape[0])
         # linearisations kept between solves (the model never changes: they cannot go stale)
-        self._cache = (
+        cache = (
             np.zeros((2, self.nv)),
             np.zeros((2, self.n_eq)),
             np.zeros((2, self.n_eq)),
             np.zeros((2, self.n_eq, self.nv)),
             np.zeros(2, dtype=np.int64),
         )
-        # the compiled solves' arguments after (guess or targets, ..., tol, max_iter)
-        self._solver = (arrays, self._act, self._pas, *basis, self.n_eq, self._limits, self._cache)
+        # the compiled solves' arguments after (guess or targets, ..., tol, max_iter): (arrays,
+        # act, pas, Wt, V, n_eq, limits, cache)
+        limits_array = np.asarray(limits, dtype=float)
+        self._solver = (arrays, self._act, self._pas, *basis, self.n_eq, limits_array, cache)
 
     def newton(
         self, guess: np.ndarray, target: np.ndarray, tol: float, max_iter: int

@@ -30,13 +30,13 @@ import warnings
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgetrf, dgetri
 
-from . import _kernel
 from .conventions import POSE_COMPONENTS
 from .exceptions import (
     AssemblyModeError,
@@ -46,6 +46,9 @@ from .exceptions import (
     UnreachablePoseError,
 )
 from .model import ClosedLoopModel
+
+if TYPE_CHECKING:
+    from . import _kernel
 
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD = pin.ReferenceFrame.WORLD
@@ -336,6 +339,9 @@ def _compiled_solver(ws: Workspace, clm: ClosedLoopModel, support: np.ndarray):
     """
     if os.environ.get(COMPILED_ENV, "1") == "0":
         return None
+    # imported here: numba costs ~0.3 s and ~70 MB, which commands that close no loop never pay
+    from . import _kernel
+
     basis = None if ws.square else _reference_basis(ws)
     kernel = _kernel.compile_closures(
         clm, support, basis, (_MAX_NEWTON_STEP, _MAX_PREDICTOR_STEP, _RANK_RTOL)
@@ -999,7 +1005,7 @@ def solve_forward_kinematics_batch(
             out.append(fk)
             q = fk.q
         return out
-    fits = len(warm._rows) == len(rows) and all(q.shape == (clm.nq,) for q, _ in warm._rows)
+    fits = _warm_rows_fit(clm, warm, len(rows))
     if not fits:  # every row from home: its linearisation once, in ws.home, for all of them
         _home_linearization(ws, clm.q_home)
     previous = warm._rows if fits else [(clm.q_home, None)] * len(rows)
@@ -1012,6 +1018,12 @@ def solve_forward_kinematics_batch(
         out.append(fk)
     warm._rows = kept
     return out
+
+
+def _warm_rows_fit(clm: ClosedLoopModel, warm: WarmStarts, n_rows: int) -> bool:
+    """Whether ``warm`` holds a previous solution of this mechanism for each of ``n_rows`` rows
+    (else every row starts from home)."""
+    return len(warm._rows) == n_rows and all(q.shape == (clm.nq,) for q, _ in warm._rows)
 
 
 def _serial_batch(
@@ -1045,11 +1057,9 @@ def _compiled_batch(
     raises or solves in Python as it would alone."""
     for a in rows:  # the limits first: the same error as the row's own solve would raise
         _actuators(clm, ws, a)
-    previous = [] if warm is None else warm._rows
-    fits = len(previous) == len(rows) and all(q.shape == (clm.nq,) for q, _ in previous)
     chain = warm is None  # along a trajectory: row 0 from home, each row from the one before
-    if fits:
-        guesses = np.array([q for q, _ in previous])
+    if warm is not None and _warm_rows_fit(clm, warm, len(rows)):
+        guesses = np.array([q for q, _ in warm._rows])
     else:
         guesses = np.repeat(clm.q_home[None, :], 1 if chain else len(rows), axis=0)
     Q, errs, its, solved, oR, op = kernel.solve_rows(rows, guesses, chain, CLOSURE_TOL, 30)

@@ -82,7 +82,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "peers"))
 import envs
 import figaroh_ur10
 from shared import read_result as read_peer_result
-from shared import time_batches, time_calls, write_targets
+from shared import time_batches, time_calls, time_walk, write_targets
 
 SEED = 20240611
 #: Actuator step of the warm-start trajectory [m] and the box it stays in (limits are +-0.1 m).
@@ -239,17 +239,13 @@ def forward_figures(
     n_walk = 100 * repeat
     # the first 10 steps are the warm-up; a longer walk (for fk_batch) starts the same way
     acts = walk(clm, max(n_walk, BATCH) + 10, rng)
-    qs = [clm.q_home]
-    for a in acts[1:11]:
-        qs.append(pp.solve_forward_kinematics(clm, a, qs[-1], tol=CLOSURE_TOL).q)
-    state = {"q": qs[-1]}
-
-    def fk_step(a):
-        fk = pp.solve_forward_kinematics(clm, a, state["q"], tol=CLOSURE_TOL)
-        state["q"] = fk.q
-        return fk
-
-    times, walk_fks = time_calls(fk_step, list(acts[11 : 11 + n_walk]), warmup=0)
+    times, walk_fks = time_walk(
+        lambda a, q: pp.solve_forward_kinematics(clm, a, q, tol=CLOSURE_TOL),
+        clm.q_home,
+        acts[1:11],
+        acts[11 : 11 + n_walk],
+        q_of=lambda fk: fk.q,
+    )
     iters = np.array([fk.iterations for fk in walk_fks])
     worst = max(fk.closure_residual for fk in walk_fks)
     walk_q = np.array([fk.q for fk in walk_fks])
@@ -302,27 +298,23 @@ def python_solver_figures(figs: Figures, clm: pp.ClosedLoopModel, ref: dict) -> 
         else:
             os.environ[COMPILED_ENV] = saved
     acts, walk_q = ref["walk"], ref["walk_q"]
-    q = clm.q_home
-    for a in acts[1:11]:  # the warm-up steps of fk_warm
-        q = pp.solve_forward_kinematics(twin, a, q).q
-    state = {"q": q}
-
-    def step(a):
-        fk = pp.solve_forward_kinematics(twin, a, state["q"])
-        state["q"] = fk.q
-        return fk
-
-    def from_home(a):
-        return pp.solve_forward_kinematics(twin, a)
-
-    from_home(ref["home_targets"][0])  # warm-up (the home linearisation, cached)
+    # the warm-up steps of fk_warm, then its walk; from home after one untimed solve
+    walk_timed = time_walk(
+        lambda a, q: pp.solve_forward_kinematics(twin, a, q),
+        clm.q_home,
+        acts[1:11],
+        acts[11 : 11 + len(walk_q)],
+        q_of=lambda fk: fk.q,
+    )
+    home_timed = time_calls(
+        lambda a: pp.solve_forward_kinematics(twin, a), list(ref["home_targets"]), warmup=1
+    )
     cases = (
-        ("fk_warm_python", "fk_warm", step, acts[11 : 11 + len(walk_q)], walk_q),
-        ("fk_home_python", "fk_home", from_home, ref["home_targets"], ref["home_q"]),
+        ("fk_warm_python", "fk_warm", walk_timed, walk_q),
+        ("fk_home_python", "fk_home", home_timed, ref["home_q"]),
     )
     medians = {f["name"]: f["median"] for f in figs.rows}
-    for name, ours, fn, targets, q_ours in cases:
-        times, fks = time_calls(fn, list(targets), warmup=0)
+    for name, ours, (times, fks), q_ours in cases:
         dev = float(np.abs(np.array([fk.q for fk in fks]) - q_ours).max())
         iters = np.mean([fk.iterations for fk in fks])
         figs.add(
@@ -355,29 +347,14 @@ def baseline_figures(figs: Figures, clm: pp.ClosedLoopModel, ref: dict, repeat: 
     )
 
     dls = make_dls_fk(clm)
-    q = clm.q_home
-    for a in acts[1:11]:  # the same warm-up steps as fk_warm, on the baseline's own solutions
-        q = dls(a, q)[0]
-    state = {"q": q}
-
-    def dls_step(a):
-        out = dls(a, state["q"])
-        state["q"] = out[0]
-        return out
-
+    # the same warm-up steps as fk_warm, on the baseline's own solutions
+    walk_timed = time_walk(dls, clm.q_home, acts[1:11], acts[11 : 11 + len(walk_q)])
+    home_timed = time_calls(lambda a: dls(a, clm.q_home), list(ref["home_targets"]), warmup=2)
     cases = (
-        ("dls_warm", "fk_warm", dls_step, acts[11 : 11 + len(walk_q)], walk_q, 0),
-        (
-            "dls_home",
-            "fk_home",
-            lambda a: dls(a, clm.q_home),
-            ref["home_targets"],
-            ref["home_q"],
-            2,
-        ),
+        ("dls_warm", "fk_warm", walk_timed, walk_q),
+        ("dls_home", "fk_home", home_timed, ref["home_q"]),
     )
-    for name, ours, fn, targets, q_ours, warmup in cases:
-        times, outs = time_calls(fn, list(targets), warmup=warmup)
+    for name, ours, (times, outs), q_ours in cases:
         iters = np.array([o[2] for o in outs])
         dev = np.abs(np.array([o[0] for o in outs]) - q_ours).max()
         if not dev < DLS_AGREEMENT:

@@ -104,11 +104,11 @@ def main(argv: list[str] | None = None) -> None:
     start = pp.solve_forward_kinematics(clm, a0 + 0.01 * rng.uniform(-1, 1, a0.size)).q
     target = start[clm.actuated_idx] + 1e-3 * rng.normal(size=a0.size) / np.sqrt(a0.size)
     model, data = clm.model, ws.data
-    arrays, Wt, V = kernel._arrays, *kernel._basis
+    arrays, act, pas, Wt, V, n_eq, limits, cache = kernel._solver
     res, sres, jac = np.empty(kernel.n_eq), np.empty(kernel.n_eq), np.empty((kernel.n_eq, clm.nq))
     _kernel._linearize(start, True, arrays, _kernel._scratch(arrays), res, sres, jac)
     fk = pp.solve_forward_kinematics(clm, target, start)
-    newton_args = (kernel._act, kernel._pas, Wt, V, kernel.n_eq, kernel._limits, kernel._cache)
+    newton_args = (act, pas, Wt, V, n_eq, limits, cache)
     lin_args = (start, True, arrays, res, sres, jac)
     eval_args = (start, False, arrays, res, sres, jac)
     rows = [
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> None:
         ("    evaluation (FK, frames, residual)", _compiled(10 * N, _loop_linearize, *eval_args)),
         (
             "    factorisation (12 x 12 LU and sign)",
-            _compiled(10 * N, _loop_factorize, jac, kernel._pas, Wt, V),
+            _compiled(10 * N, _loop_factorize, jac, pas, Wt, V),
         ),
         (
             "  argument checks",

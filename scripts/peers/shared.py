@@ -66,6 +66,25 @@ def time_calls(fn, inputs, warmup: int = 3) -> tuple[np.ndarray, list]:
     return np.array(times), outs
 
 
+def time_walk(solve, start, warmup, targets, q_of=lambda out: out[0]) -> tuple[np.ndarray, list]:
+    """Time ``solve(a, q)`` along a walk: the ``warmup`` targets solved first, untimed, from
+    ``start``, then each target from the previous solution (``q_of(output)``).
+
+    Returns :func:`time_calls`' (n,) per-call seconds and the outputs.
+    """
+    q = start
+    for a in warmup:
+        q = q_of(solve(a, q))
+    state = {"q": q}
+
+    def step(a):
+        out = solve(a, state["q"])
+        state["q"] = q_of(out)
+        return out
+
+    return time_calls(step, list(targets), warmup=0)
+
+
 def time_batches(fn, samples: int, number: int, warmup: int = 100) -> np.ndarray:
     """Per-call seconds of ``fn()``, each sample the mean of a batch of ``number`` calls."""
     for _ in range(warmup):
@@ -208,17 +227,8 @@ def fk_rows(t: dict, solve, check, raw_fk, raw_note: str, how: str) -> list[dict
     """
     raw = row("raw_fk", time_batches(raw_fk, RAW_SAMPLES * t["repeat"], RAW_CALLS), None, raw_note)
     home = t["q_home"]
-    q = home
-    for a in t["warm"]["warmup"]:  # the warm-up steps of prru_pin's fk_warm, on own solutions
-        q = solve(a, q)[0]
-    state = {"q": q}
-
-    def step(a):
-        out = solve(a, state["q"])
-        state["q"] = out[0]
-        return out
-
-    times, outs = time_calls(step, list(t["warm"]["targets"]), warmup=0)
+    # the warm-up steps of prru_pin's fk_warm, on the peer's own solutions
+    times, outs = time_walk(solve, home, t["warm"]["warmup"], t["warm"]["targets"])
     warm = _solution_row("fk_warm", times, outs, t["warm"], check, raw["median"], how)
     times, outs = time_calls(lambda a: solve(a, home), list(t["cold"]["targets"]), warmup=2)
     cold = _solution_row(
