@@ -22,9 +22,10 @@ import re
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 import pinocchio as pin
@@ -35,7 +36,7 @@ from . import studies
 from ._json import to_json
 from .conventions import POSE_COMPONENTS
 from .error_model import build_error_model
-from .exceptions import InvalidValueError, OutputExistsError, PrruError
+from .exceptions import InvalidValueError, OutputExistsError, PrruError, PrruWarning
 from .identifiability import (
     Cause,
     IdentifiabilityTable,
@@ -44,7 +45,7 @@ from .identifiability import (
     minimal_parameters,
     rank_study,
 )
-from .io import PLAUSIBLE_RANGE, measurements_csv, read_measurements, urdf_string
+from .io import ORIENTATIONS, PLAUSIBLE_RANGE, measurements_csv, read_measurements, urdf_string
 from .kinematics import (
     closure_residual,
     conditioning,
@@ -55,9 +56,16 @@ from .kinematics import (
     solve_inverse_kinematics,
 )
 from .loading import load_model
-from .measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, measurement_kinds
+from .measures import (
+    NOISE_ORIENTATION,
+    NOISE_POSITION,
+    MeasurementKind,
+    Measurements,
+    measurement_kinds,
+)
 from .model import ClosedLoopModel, locate_urdf
 from .outputs import check_input_files, check_output_folder, check_outputs, write_outputs
+from .reflectors import ReflectorsMeasurement
 
 #: Largest noise and error standard deviations accepted [m, rad]: a larger one is no measurement
 #: noise nor manufacturing error (and an angle above pi wraps around).
@@ -92,7 +100,7 @@ def _load(args) -> ClosedLoopModel:
         if not str(urdf).endswith(".xacro"):
             raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
         xacro_args = {"params": str(Path(args.params).resolve())}
-    return load_model(
+    clm = load_model(
         urdf,
         xacro_args=xacro_args,
         measured_frame=args.measured_frame,
@@ -101,7 +109,12 @@ def _load(args) -> ClosedLoopModel:
         actuated=[j for j in (args.actuated or "").split(",") if j],
         locked=args.lock,
         root_link=args.root,
+        # the values of joints the model holds; the reader takes those of the joints it keeps
+        hold=dict(getattr(args, "hold", [])),
     )
+    for note in clm.notes:
+        print(f"prru-pin: note: {note}", file=sys.stderr)
+    return clm
 
 
 def _closure_types(values: list[str]) -> dict[str, str] | None:
@@ -125,21 +138,36 @@ def _model_inputs(args, clm: ClosedLoopModel) -> list[str | None]:
 
 def _read(path: str, clm: ClosedLoopModel, args=None) -> Measurements:
     """``read_measurements`` of a regular file (a FIFO would block the reader for ever), with the
-    command's ``--units`` and ``--hold``.
+    command's ``--units``, ``--angles``, ``--orientation`` and ``--hold``; the reader's notes and
+    warnings go to stderr, one line each (``prru-pin: note: ...``, ``prru-pin: warning: ...``).
 
     ``read_measurements`` refuses coordinates beyond a plausible range (values such as 1e308
     overflow the registration's least squares); any numerical failure left ends in one line too
     (``main`` catches ``ValueError``).
     """
     check_input_files({"measurement file": path})
-    if args is None:
-        return read_measurements(path, clm)
-    hold = dict(args.hold)
-    if len(hold) != len(args.hold):
-        names = [n for n, _ in args.hold]
-        twice = sorted({n for n in names if names.count(n) > 1})
-        raise InvalidValueError("--hold", twice, "each joint held once")
-    return read_measurements(path, clm, units=args.units, hold=hold or None)
+    options: dict[str, Any] = {}
+    if args is not None:
+        hold = dict(args.hold)
+        if len(hold) != len(args.hold):
+            names = [n for n, _ in args.hold]
+            twice = sorted({n for n in names if names.count(n) > 1})
+            raise InvalidValueError("--hold", twice, "each joint held once")
+        options = {"units": args.units, "hold": hold or None, "angles": args.angles}
+        options["orientation"] = args.orientation
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PrruWarning)
+        meas = read_measurements(path, clm, **options)
+    warned = set()
+    for w in caught:
+        if issubclass(w.category, PrruWarning):
+            warned.add(str(w.message))
+        else:  # not the reader's: shown as Python would have
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    for note in meas.notes:
+        line = f"{meas.source}: {note}"
+        print(f"prru-pin: {'warning' if line in warned else 'note'}: {line}", file=sys.stderr)
+    return meas
 
 
 def _table(rows: Sequence[Sequence[object]], header: Sequence[str]) -> str:
@@ -321,7 +349,7 @@ def _disagreement(clm, em, study, minimal, poses: int, seed: int) -> dict | None
 
 
 def identifiability_payload(
-    clm: ClosedLoopModel, measure: str, poses: int, seed: int, reflector
+    clm: ClosedLoopModel, measure: str | MeasurementKind, poses: int, seed: int, reflector
 ) -> dict:
     """The identifiability study as plain data (shared by the CLI and the demo)."""
     em = build_error_model(clm, measure, reflector=reflector)
@@ -358,9 +386,18 @@ def identifiability_payload(
 
 def cmd_identifiability(args) -> int:
     clm = _load(args)
-    payload = identifiability_payload(
-        clm, args.measure, args.poses, args.seed, _reflector_arg(args)
-    )
+    measure: str | MeasurementKind = args.measure
+    reflector = _reflector_arg(args)
+    if args.unknown_points:
+        if args.measure != "reflectors" or reflector is None:
+            raise InvalidValueError(
+                "--unknown-points",
+                f"--measure {args.measure}" + ("" if reflector is not None else ", no --reflector"),
+                "--measure reflectors with a guess of each point (--reflector X Y Z, once per "
+                "marker)",
+            )
+        measure, reflector = ReflectorsMeasurement(reflector, points_known=False), None
+    payload = identifiability_payload(clm, measure, args.poses, args.seed, reflector)
     # the same table the payload holds, as text: kept components, then each step's removals
     rows = [
         (
@@ -484,11 +521,14 @@ def _fit(args, clm: ClosedLoopModel, meas: Measurements):
     prior = (
         None
         if args.no_prior
-        else cal.Prior(args.prior_position, args.prior_orientation, args.prior_reflector)
+        else cal.Prior(
+            args.prior_position,
+            args.prior_orientation,
+            args.prior_reflector,
+            args.prior_frame_orientation,
+        )
     )
-    cmc = cal.calibrate(
-        clm,
-        meas,
+    options = dict(
         reflector=_reflector_arg(args),
         noise_position=args.noise_position,
         noise_orientation=args.noise_orientation,
@@ -496,11 +536,17 @@ def _fit(args, clm: ClosedLoopModel, meas: Measurements):
         loss=args.loss,
         prior=prior,
     )
+    selection = None
+    if args.level is None:  # the model size from the data
+        selection = cal.select_model(clm, meas, **options)
+        cmc = selection.result
+    else:
+        cmc = cal.calibrate(clm, meas, level=args.level, **options)
     accuracy = None
     if args.accuracy_poses:
         ws = sample_workspace(clm, args.accuracy_poses, seed=0)
         accuracy = cal.predict_accuracy(cmc, ws.actuators)
-    return cmc, cal.cmc_report(cmc, meas, accuracy), accuracy
+    return cmc, cal.cmc_report(cmc, meas, accuracy, selection), accuracy
 
 
 def _calibration_text(args, meas, report, accuracy) -> list[str]:
@@ -520,6 +566,10 @@ def _calibration_text(args, meas, report, accuracy) -> list[str]:
         f"{np.round(dev['rpy'], 6).tolist()} rad in the device frame",
     ]
     details = report.details
+    if "noise_estimate" in details:
+        lines.append("  noise: " + _noise_text(details))
+    if details.get("model_selection"):
+        lines.extend(_selection_text(details["model_selection"]))
     if "weak_directions" in details:
         n_place = len(report.parameters) - sum(
             p.name.startswith("device.") for p in report.parameters
@@ -539,6 +589,49 @@ def _calibration_text(args, meas, report, accuracy) -> list[str]:
             f"mean {a.mean_orientation * 1e6:.2f} urad"
         )
     return lines
+
+
+def _noise_text(details: dict) -> str:
+    """The noise line: per unit the estimate, and the given value when one was given."""
+    scale = {"m": (1e6, "um"), "rad": (1e6, "urad")}
+    parts = []
+    for unit, estimate in details["noise_estimate"].items():
+        factor, shown = scale[unit]
+        given = details["noise_given"].get(unit)
+        parts.append(
+            f"{estimate * factor:.3g} {shown} estimated"
+            + ("" if given is None else f" ({given * factor:.3g} {shown} given, used)")
+        )
+    rounds = details["noise_rounds"]
+    return f"{', '.join(parts)} ({rounds} fit{'s' if rounds > 1 else ''})"
+
+
+def _selection_text(selection: dict) -> list[str]:
+    """The model-size table: per level unknowns, training and cross-validated RMS, the choice."""
+    header = ("level", "unknowns", "train pos [um]", "CV pos [um]", "CV score", "kept")
+
+    def cell(value: float | None, factor: float = 1e6) -> str:
+        return "-" if value is None or not np.isfinite(value) else f"{value * factor:.3g}"
+
+    rows = [
+        (
+            r["level"],
+            r["unknowns"],
+            cell(r["training_rms_position"]),
+            cell(r["cv_rms_position"]),
+            "-"
+            if r["score"] is None or not np.isfinite(r["score"])
+            else f"{r['score']:.3g} +- {r['standard_error']:.2g}",
+            "yes" if r["chosen"] else "",
+        )
+        for r in selection["table"]
+    ]
+    kept = next(r for r in selection["table"] if r["chosen"])
+    return [
+        f"  model size ({selection['folds']}-fold cross-validation by pose, seed "
+        f"{selection['seed']}): kept {selection['level']}: {kept['why']}",
+        *("    " + line for line in _table(rows, header).splitlines()),
+    ]
 
 
 def _accuracy_png(accuracy) -> bytes:
@@ -561,6 +654,14 @@ def cmd_calibrate(args) -> int:
     meas = _read(args.file, clm, args)
     result, report, accuracy = _fit(args, clm, meas)
     payload = {**report.to_dict(), "urdf_out": str(args.out)}
+    if clm.held_joints or clm.notes:  # what the model took out of the published file
+        payload["details"] = {
+            **payload["details"],
+            "model_held_joints": [
+                {"joint": n, "value": v, "reason": r} for n, v, r in clm.held_joints
+            ],
+            "model_notes": list(clm.notes),
+        }
     texts: dict[str | os.PathLike[str], str | bytes] = {args.out: urdf_string(result.model)}
     if args.report:
         texts[args.report] = to_json(payload) + "\n"
@@ -633,7 +734,7 @@ def cmd_validate(args) -> int:
             reflector = stored_reflector  # the point the report was calibrated with
         how = f"from {args.device}"
     errors, dMb = cal.validate(clm, meas, device_M_base=dMb, reflector=reflector)
-    s = errors.summary().to_dict()
+    s = errors.summary()
     payload = {
         "urdf": clm.source,
         "file": args.file,
@@ -641,23 +742,80 @@ def cmd_validate(args) -> int:
         "measure": meas.kind.name,
         "device_frame_source": how,
         "device_M_base": cal.pose_payload(dMb),
-        **s,
+        **s.to_dict(),
     }
-    text = "\n".join(
-        [
-            f"{clm.source} against {args.file} ({meas.n} {meas.kind.name} measurements; device frame {how})",
-            f"  position error    mean {s['mean_position'] * 1e6:10.2f} um   max {s['max_position'] * 1e6:10.2f} um",
-        ]
-        + (
-            [
-                f"  orientation error mean {s['mean_orientation'] * 1e6:10.2f} urad max {s['max_orientation'] * 1e6:10.2f} urad"
-            ]
-            if np.isfinite(s["mean_orientation"])
-            else []
+    lines = [
+        f"{clm.source} against {args.file} ({meas.n} {meas.kind.name} measurements; "
+        f"device frame {how})"
+    ]
+    summaries = [("model", s)]
+    if args.baseline is not None:
+        base = _load(
+            argparse.Namespace(
+                **{**vars(args), "urdf": args.baseline, "params": None, "robot": None}
+            )
         )
-    )
-    _emit(args, payload, text)
+        if base.actuated_joints != clm.actuated_joints:
+            raise InvalidValueError(
+                "--baseline",
+                args.baseline,
+                f"a model with the actuated joints of the validated one "
+                f"({', '.join(clm.actuated_joints)}); it has {', '.join(base.actuated_joints)}",
+            )
+        # the fair reference: its own rigid registration (and marker points, when fitted)
+        base_errors, base_dMb = cal.validate(base, meas, reflector=reflector)
+        b = base_errors.summary()
+        payload["baseline"] = {
+            "urdf": base.source,
+            "device_frame_source": "fitted to the file (rigid registration, 6 parameters)",
+            "device_M_base": cal.pose_payload(base_dMb),
+            **b.to_dict(),
+        }
+        lines.append(f"baseline {base.source}: device frame fitted to the file (6 parameters)")
+        summaries.append(("baseline", b))
+    lines.append(_error_table(summaries))
+    _emit(args, payload, "\n".join(lines))
     return 0
+
+
+#: Units of the validation table: (small unit, its scale, large unit, its scale) per quantity
+#: kind; the large one where a model's median error reaches 1 of it (a real robot's mm errors).
+_ERROR_UNITS = {"m": ("um", 1e6, "mm", 1e3), "rad": ("urad", 1e6, "mrad", 1e3)}
+
+
+def _error_quantities(summary: cal.ErrorSummary) -> dict[tuple[str, str], cal.ErrorStatistics]:
+    """The rows of :func:`_error_table` of one model: (name, SI unit) -> statistics."""
+    rows: dict[tuple[str, str], cal.ErrorStatistics | None] = {}
+    if len(summary.points) > 1:
+        rows.update(((name, "m"), stats) for name, stats in summary.points)
+        rows["all markers", "m"] = summary.position
+    else:
+        rows["position", "m"] = summary.position
+    if summary.orientation is not None and summary.orientation.count:
+        rows["orientation", "rad"] = summary.orientation
+    nan = cal.ErrorStatistics.of([])
+    return {key: nan if stats is None else stats for key, stats in rows.items()}
+
+
+def _error_table(summaries: Sequence[tuple[str, cal.ErrorSummary]]) -> str:
+    """RMS, mean, median, 95th percentile and max of each model's errors, side by side: per
+    point (each marker of a set), all points together, orientation; in um and urad, or mm and
+    mrad where a model's median error is 1 mm or 1 mrad or more."""
+    nan = cal.ErrorStatistics.of([])
+    tables = [(model, _error_quantities(summary)) for model, summary in summaries]
+    rows = []
+    for name, si in tables[0][1]:
+        stats = [quantities.get((name, si), nan) for _, quantities in tables]
+        small, small_scale, large, large_scale = _ERROR_UNITS[si]
+        medians = [s.median for s in stats if math.isfinite(s.median)]
+        big = max(medians, default=0.0) >= 1 / large_scale
+        unit, scale, digits = (large, large_scale, 3) if big else (small, small_scale, 2)
+        for k, ((model, _), s) in enumerate(zip(tables, stats, strict=True)):
+            values = (s.rms, s.mean, s.median, s.p95, s.max)
+            label = f"{name} [{unit}]" if k == 0 else ""
+            rows.append([label, model] + [f"{v * scale:.{digits}f}" for v in values])
+    header = ["", "", "RMS", "mean", "median", f"{cal.PERCENTILE:g}%", "max"]
+    return "\n".join("  " + line for line in _table(rows, header).splitlines())
 
 
 def cmd_demo(args) -> int:
@@ -1006,6 +1164,43 @@ def _accept_negative_exponents(parsers) -> None:
             p._negative_number_matcher = _NEGATIVE_NUMBER
 
 
+def _data_options() -> argparse.ArgumentParser:
+    """The parent parser of the options that say how to read a measurement file."""
+    data = argparse.ArgumentParser(add_help=False)
+    data.add_argument(
+        "--units",
+        choices=("m", "mm"),
+        default="m",
+        help="unit of the file's lengths and prismatic actuators (default m)",
+    )
+    data.add_argument(
+        "--angles",
+        choices=("rad", "deg"),
+        default="rad",
+        help="unit of the file's revolute actuators and roll-pitch-yaw or rotation-vector "
+        "columns (default rad)",
+    )
+    data.add_argument(
+        "--orientation",
+        choices=ORIENTATIONS,
+        default=None,
+        help="convention of a pose's orientation columns (default: from the header): xyzw "
+        "(qx, qy, qz, qw by name), wxyz (the 4 quaternion columns in file order are w, x, y, z), "
+        "rpy (phix, phiy, phiz; roll, pitch, yaw; or rx, ry, rz: pinocchio.rpy, R = Rz(yaw) "
+        "Ry(pitch) Rx(roll), fixed axes), rotvec (rvx, rvy, rvz or rx, ry, rz: axis times "
+        "angle); a number suffix as in x1, .., phiz1 is one pose",
+    )
+    data.add_argument(
+        "--hold",
+        type=_hold_value,
+        action="append",
+        default=[],
+        metavar="JOINT=VALUE",
+        help="value [m or rad] of a joint the file does not list, or of a held one; repeatable",
+    )
+    return data
+
+
 def _shared_options() -> dict[str, argparse.ArgumentParser]:
     """Parent parsers of options that several subcommands share."""
     common = argparse.ArgumentParser(add_help=False)
@@ -1055,7 +1250,7 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
         action="append",
         default=[],
         metavar="PATTERN",
-        help="SDF: joints (fnmatch patterns) made fixed, e.g. springs; repeatable",
+        help="joints (fnmatch patterns) held fixed at --hold, else 0 or mid-limits; repeatable",
     )
     common.add_argument("--root", default=None, metavar="LINK", help="SDF: the tree's root link")
     common.add_argument("--json", action="store_true", help="machine-readable output")
@@ -1070,21 +1265,7 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
         help="reflector point in the measured frame [m] (point measurements; once per reflector "
         "of a nest)",
     )
-    data = argparse.ArgumentParser(add_help=False)
-    data.add_argument(
-        "--units",
-        choices=("m", "mm"),
-        default="m",
-        help="unit of the file's lengths and prismatic actuators (default m; revolute: rad)",
-    )
-    data.add_argument(
-        "--hold",
-        type=_hold_value,
-        action="append",
-        default=[],
-        metavar="JOINT=VALUE",
-        help="value [m or rad] of an actuated joint the file does not list (default 0)",
-    )
+    data = _data_options()
     noise = argparse.ArgumentParser(add_help=False)
     noise.add_argument(
         "--noise-position",
@@ -1143,6 +1324,12 @@ def _add_model_commands(sub, parents) -> None:
         help="the identifiable parameters",
     )
     p.add_argument("--measure", choices=measurement_kinds(), default="pose")
+    p.add_argument(
+        "--unknown-points",
+        action="store_true",
+        help="--measure reflectors: the points are identified, 3 unknowns each, in place of the "
+        "measured frame's twist (the --reflector points are where they are guessed)",
+    )
     p.add_argument("--poses", type=_POSES, default=60, help="workspace poses of the rank study")
     p.add_argument("--seed", type=_SEED, default=0)
     p.set_defaults(func=cmd_identifiability)
@@ -1186,7 +1373,29 @@ def _add_model_commands(sub, parents) -> None:
 
 
 def _add_fit_options(p: argparse.ArgumentParser) -> None:
-    """The options of the CMC fit: solver, loss, prior, predicted accuracy."""
+    """The options of the CMC fit: noise, model size, solver, loss, prior, predicted accuracy."""
+    p.add_argument(
+        "--noise-position",
+        type=_real(0.0, MAX_STD_LENGTH, above=True, unit="m"),
+        default=None,
+        metavar="M",
+        help="position noise std per axis [m] (default: estimated from the residuals)",
+    )
+    p.add_argument(
+        "--noise-orientation",
+        type=_real(0.0, MAX_STD_ANGLE, above=True, unit="rad"),
+        default=None,
+        metavar="RAD",
+        help="orientation noise std per axis [rad] (default: estimated from the residuals)",
+    )
+    p.add_argument(
+        "--level",
+        choices=cal.LEVELS,
+        default=None,
+        help="unknowns: registration (device and measured frames), offsets (+ joint zero "
+        "offsets), full (+ every placement, with the prior); default: chosen by "
+        "cross-validation",
+    )
     p.add_argument(
         "--solver",
         choices=tuple(cal.SOLVERS),
@@ -1197,7 +1406,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         "--loss",
         choices=tuple(cal.LOSSES),
         default="linear",
-        help="robust loss, its scale one noise std (default linear)",
+        help="robust loss, its scale the MAD of the residuals (default linear)",
     )
     prior = cal.DEFAULT_PRIOR
     p.add_argument(
@@ -1220,6 +1429,14 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         default=prior.reflector,
         metavar="M",
         help="prior std of the reflector's (measured frame's) translation [m] (default %(default)g)",
+    )
+    p.add_argument(
+        "--prior-frame-orientation",
+        type=_real(0.0, MAX_STD_ANGLE, above=True, unit="rad"),
+        default=prior.frame_orientation,
+        metavar="RAD",
+        help="prior std of the measured frame's own rotation (a camera or marker frame on the "
+        "tool) [rad] (default %(default)g: never binds)",
     )
     p.add_argument(
         "--no-prior",
@@ -1268,7 +1485,7 @@ def _add_calibration_commands(sub, parents) -> None:
 
     p = sub.add_parser(
         "calibrate",
-        parents=[common, refl, noise, force, parents["data"]],
+        parents=[common, refl, force, parents["data"]],
         help="calibrate from a measurement file",
     )
     p.add_argument("file", help="measurement CSV")
@@ -1289,6 +1506,14 @@ def _add_calibration_commands(sub, parents) -> None:
         default=None,
         help="calibration report JSON whose device frame to use (it belongs to the model "
         "that calibration produced: with another model, leave it out to fit the frame)",
+    )
+    p.add_argument(
+        "--baseline",
+        default=None,
+        metavar="URDF",
+        help="a reference model (the robot's nominal URDF) validated beside the model, loaded "
+        "with the same options (measured frame, --lock, --hold, ...), with its own device frame "
+        "fitted to the file (and its own marker points when they are fitted)",
     )
     p.set_defaults(func=cmd_validate)
 

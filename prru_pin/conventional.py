@@ -349,7 +349,13 @@ def _limb_chain(clm: ClosedLoopModel, actuator: str) -> tuple[int, int, int, int
     parents = list(model.parents)
     jid = model.getJointId(actuator)
     chain = [jid]
-    topology = "a P-R-R-R-R chain from the base for every actuated joint"
+    topology = (
+        "the conventional model is the 3-PRRU's inverse-kinematics limb model: every actuated "
+        "joint starts a limb from the base (a prismatic rail, then two links and a U joint: "
+        "P-R-R-R-R) closed on the platform, and its parameters are the rails, links and U "
+        "centres of those limbs; a robot without such limbs (a serial arm, another mechanism) "
+        "has no conventional model: use --model cmc"
+    )
     if parents[jid] != 0 or clm.joint_kind(actuator) != "prismatic":
         raise InvalidValueError("limb topology", actuator, topology)
     for _ in range(4):

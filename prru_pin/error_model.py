@@ -14,7 +14,12 @@ Error parameters (see README, "Error model"):
 - the measured frame gets the components its measurement kind sees
   (:attr:`prru_pin.measures.MeasurementKind.block_components`): a pose all six; a point its three
   translations ``x, y, z`` [m], which move the reflector point (a point has no orientation, so the
-  frame's rotations about it are invisible).
+  frame's rotations about it are invisible). A marker set whose points are unknown
+  (:attr:`prru_pin.measures.MeasurementKind.points_unknown`) has the points instead, 3 per marker
+  (``marker1.x`` .. [m], displacements in the measured frame): a rigid motion of all of them is a
+  change of the measured frame, so the frame's twist is not kept besides them. They move no
+  frame of the robot (:meth:`ErrorModel.apply` leaves them out, their twist-Jacobian columns are
+  zero): they move the readings, through :meth:`ErrorModel.measure`.
 
 An overconstrained (redundant) closure system, whose equations are dependent (planar mechanisms,
 parallelograms), assembles only for errors that keep the equations consistent: a component of a
@@ -81,8 +86,10 @@ class ParameterBlock:
         placement: what it perturbs (a joint or a frame placement).
         index: Pinocchio joint id or frame id.
         start: index of the block's first entry in the parameter vector.
-        components: indices into ``vx, vy, vz, wx, wy, wz`` of its entries.
-        labels: the entries' labels (``vx`` .. or ``x, y, z`` for a reflector point).
+        components: indices into ``vx, vy, vz, wx, wy, wz`` of its entries (the marker points of
+            a measured block whose points are unknown: ``x, y, z`` of each marker, 0 1 2 each).
+        labels: the entries' labels (``vx`` .. or ``x, y, z`` for a reflector point,
+            ``marker1.x`` .. for unknown marker points).
     """
 
     name: str
@@ -157,8 +164,39 @@ class ErrorModel:
 
     @functools.cached_property
     def names(self) -> tuple[str, ...]:
-        """Parameter names, ``"limb2_r3.wy"`` style."""
-        return tuple(f"{b.name}.{label}" for b in self.blocks for label in b.labels)
+        """Parameter names, ``"limb2_r3.wy"`` style; unknown marker points ``"marker1.x"``."""
+        points = self.measured_block if self.kind.points_unknown else None
+        return tuple(
+            label if b is points else f"{b.name}.{label}" for b in self.blocks for label in b.labels
+        )
+
+    def measure(self, params: ArrayLike | None) -> MeasurementKind:
+        """The measurement kind of the robot ``nominal + params``: ``kind`` with its marker
+        points moved by the measured block when they are unknown, else ``kind`` itself.
+
+        Args:
+            params: (n,) [m, rad] full parameter vector, or None (nominal).
+        """
+        if params is None or not self.kind.points_unknown:
+            return self.kind
+        p = self.check_parameters(params)
+        return self.kind.with_points_moved(p[self.measured_block.slice])
+
+    def points_jacobian(
+        self, kind: MeasurementKind, dMm: pin.SE3, measured: np.ndarray
+    ) -> np.ndarray:
+        """(kind.dim, n) d residual / d params of the unknown marker points (zero columns
+        elsewhere) at a prediction ``dMm``: what the twist Jacobian does not carry.
+
+        Args:
+            kind: :meth:`measure` at the parameters.
+            dMm: the predicted measured frame in the device frame.
+            measured: (kind.width,) the reading.
+        """
+        out = np.zeros((kind.dim, self.n))
+        if self.kind.points_unknown:
+            out[:, self.measured_block.slice] = kind.points_jacobian(dMm, measured)
+        return out
 
     @functools.cached_property
     def units(self) -> tuple[str, ...]:
@@ -216,7 +254,8 @@ class ErrorModel:
 
         A point block (position measure) moves the measured frame by ``(x, y, z)`` in its own axes,
         which moves the reflector point by the same vector: the whole calibrated robot then lives
-        in the Pinocchio model (and in an exported URDF).
+        in the Pinocchio model (and in an exported URDF). Unknown marker points are no part of
+        the robot: they are left out (see :meth:`measure`).
 
         Args:
             params: (n,) [m, rad] full parameter vector.
@@ -226,7 +265,10 @@ class ErrorModel:
         """
         p = self.check_parameters(params)
         model = pin.Model(self.clm.model)
+        points = self.measured_block if self.kind.points_unknown else None
         for b in self.blocks:
+            if b is points:
+                continue
             error = b.error(p[b.slice])
             if b.placement is Placement.JOINT:
                 model.jointPlacements[b.index] = model.jointPlacements[b.index] * error
@@ -405,7 +447,8 @@ def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.
     with respect to ``d``: each block's six columns are right-multiplied by the block's columns of
     ``Jexp6(d)``. At ``d = 0`` (or for a block without rotation: translations commute) that is
     picking the block's components. A block with only some components needs all six columns
-    (``Jexp6`` mixes them), hence the local layout.
+    (``Jexp6`` mixes them), hence the local layout. Unknown marker points move no frame: their
+    columns are zero (see :meth:`ErrorModel.points_jacobian`).
 
     Args:
         em: the error model.
@@ -417,9 +460,13 @@ def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.
         (rows, n) the Jacobian with respect to ``params``.
     """
     out = jac[:, em.local_index]
+    if em.kind.points_unknown:
+        out[:, em.measured_block.slice] = 0.0
     if params is None:
         return out
     for k, b in enumerate(em.blocks):
+        if em.kind.points_unknown and b is em.measured_block:
+            continue
         values = params[b.slice]
         if b.size and max(b.components) >= 3 and np.any(values):
             Jexp = pin.Jexp6(b.twist(values))
@@ -564,12 +611,17 @@ def identification_jacobian(
 
     Returns:
         (kind.dim, n): pose: d(local twist of the measured frame)/d(params), linear rows first;
-        point: d(reflector point in ``base``)/d(params) [m per m or rad].
+        point: d(reflector point in ``base``)/d(params) [m per m or rad] (a marker set: each
+        marker's, the unknown points' columns included).
     """
     J = twist_jacobian(em, clm, q, params)
     if em.kind.reads_local_twist:  # a pose: the reading's derivative is the twist's, exactly
         return J
-    return em.kind.reading_jacobian(pin.SE3(workspace(clm).measured)) @ J
+    kind, oMm = em.measure(params), pin.SE3(workspace(clm).measured)
+    J = kind.reading_jacobian(oMm) @ J
+    if kind.points_unknown:  # the reading moves with the points: minus the residual's derivative
+        J -= em.points_jacobian(kind, oMm, kind.predict(oMm))
+    return J
 
 
 def stacked_jacobian(
@@ -601,11 +653,11 @@ def simulate_measurement(
         q_guess: warm start for the forward kinematics.
 
     Returns:
-        (reading in ``base`` as ``em.kind.predict``, forward kinematics).
+        (reading in ``base`` as ``em.measure(params).predict``, forward kinematics).
     """
     clm = em.apply(params) if clm is None else clm
     fk = solve_forward_kinematics(clm, np.asarray(actuators, dtype=float), q_guess, tol=CLOSURE_TOL)
-    return em.kind.predict(fk.oMplatform), fk
+    return em.measure(params).predict(fk.oMplatform), fk
 
 
 __all__ = [

@@ -4,7 +4,8 @@ The model is described by :mod:`prru_pin.model` (parsing, declarations) and its 
 :mod:`prru_pin.kinematics`; this module joins the two, which is why it sits above both. Loops in
 other conventions become ``<loop_closure>`` declarations on the way: onshape-to-robot's
 ``closing_`` frames (:mod:`prru_pin.onshape`) and the loop joints of an SDF (:mod:`prru_pin.sdf`,
-which also writes the SDF as URDF).
+which also writes the SDF as URDF). A published description is then reduced to what moves the
+measured frame (:mod:`prru_pin.reduction`) before Pinocchio builds the tree.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from .exceptions import InvalidValueError, UrdfError
 from .kinematics import assemble_home
 from .model import ClosedLoopModel, build_model, locate_urdf
 from .onshape import declare_onshape_closures
+from .reduction import reduce_description
 from .sdf import sdf_to_urdf
 
 
@@ -58,8 +60,20 @@ def load_model(
     locked: Sequence[str] = (),
     root_link: str | None = None,
     ik_task: Sequence[str] = (),
+    hold: Mapping[str, float] | None = None,
+    prune: bool = True,
 ) -> ClosedLoopModel:
     """Load a closed-loop robot from a URDF, xacro or SDF file.
+
+    The description is loaded as published: ``continuous`` joints become revolute with limits
+    -2 pi .. 2 pi rad, ``floating`` and ``planar`` joints (a mobile base) are held at their file
+    pose, and every joint that cannot move the measured frame (off the path from the root link
+    and off every loop acting on it: grippers, a head, the other arm, wheels) is held, with its
+    transmission ignored and the closures of its loops dropped. A held joint is fixed at its
+    ``hold`` value, else 0 within its limits, else the midpoint of its limits; the model lists
+    them (:attr:`ClosedLoopModel.held_joints`, :attr:`ClosedLoopModel.notes`) and its export is
+    the published file with calibrated origins (:func:`prru_pin.io.urdf_string`). See
+    :mod:`prru_pin.reduction`.
 
     Args:
         urdf: path of a ``.urdf``, ``.xacro`` or ``.sdf`` file; None loads the shipped 3-PRRU
@@ -73,21 +87,30 @@ def load_model(
             (:func:`prru_pin.sdf.sdf_to_urdf`'s ``closure_types``).
         mjcf: the MJCF exported beside an onshape-to-robot URDF (its ``<equality>`` elements
             type the loops).
-        actuated, locked, root_link, ik_task: SDF only (an SDF has no transmissions): the
-            actuated joints in actuator order, joints (or fnmatch patterns) made fixed, the
-            tree's root, the ``<ik_task>`` components; see :func:`prru_pin.sdf.sdf_to_urdf`.
+        locked: joint names or ``fnmatch`` patterns of joints held (every format; an SDF's are
+            fixed at its file pose by :func:`prru_pin.sdf.sdf_to_urdf`, whatever ``hold`` says).
+        actuated, root_link, ik_task: SDF only (an SDF has no transmissions): the actuated
+            joints in actuator order, the tree's root, the ``<ik_task>`` components; see
+            :func:`prru_pin.sdf.sdf_to_urdf`.
+        hold: ``{joint: value [m or rad]}`` at which held joints are fixed (other names are the
+            measurement reader's: the values of joints the model keeps; it refuses unknown ones).
+        prune: hold every joint that cannot move the measured frame (False: keep every
+            revolute, prismatic and continuous joint).
 
     Returns:
         The closed-loop model, with its home configuration assembled.
 
     Raises:
-        UrdfError: missing or malformed file, or declarations that do not fit the tree.
+        UrdfError: missing or malformed file, declarations that do not fit the tree, or a
+            ``mimic`` joint that moves the measured frame.
+        UnknownNameError: a ``locked`` pattern that matches no movable joint.
+        InvalidValueError: a ``hold`` value outside its joint's limits.
         ConvergenceError: the loops cannot be closed near the zero configuration.
     """
     sdf = _is_sdf(urdf)
     if sdf and (mjcf is not None or xacro_args):
         raise InvalidValueError("mjcf / xacro_args", "given for an SDF", "URDF or xacro only")
-    sdf_only = {"actuated": actuated, "locked": locked, "root_link": root_link, "ik_task": ik_task}
+    sdf_only = {"actuated": actuated, "root_link": root_link, "ik_task": ik_task}
     given = sorted(k for k, v in sdf_only.items() if v)
     if given and not sdf:
         raise InvalidValueError(", ".join(given), "given for a URDF", "an .sdf file (SDF only)")
@@ -106,6 +129,9 @@ def load_model(
         measured_frame=measured_frame,
         closures=None if sdf else closures,
         mjcf=mjcf,
+        locked=() if sdf else locked,
+        hold=hold,
+        prune=prune,
     )
 
 
@@ -116,10 +142,16 @@ def load_model_from_string(
     measured_frame: str | None = None,
     closures: Mapping[str, str] | None = None,
     mjcf: str | Path | None = None,
+    locked: Sequence[str] = (),
+    hold: Mapping[str, float] | None = None,
+    prune: bool = True,
 ) -> ClosedLoopModel:
     """Load a closed-loop robot from URDF text; see :func:`load_model`."""
     if closures or mjcf is not None or "closing_" in xml:  # else nothing to declare: skip a parse
         xml = declare_onshape_closures(xml, types=closures, mjcf=mjcf, source=source)
+    xml = reduce_description(
+        xml, source=source, measured_frame=measured_frame, locked=locked, hold=hold, prune=prune
+    )
     return assemble_home(build_model(xml, source=source, measured_frame=measured_frame))
 
 

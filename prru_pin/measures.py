@@ -14,7 +14,9 @@ measured frame in the device's frame, every kind provides:
   follows from it (``device_M_base -> device_M_base exp(xi)`` moves ``dMm`` by
   ``nu = Ad(oMm^-1) xi``), and so does the identification Jacobian of any error parameter;
 - ``block_components``: the components of the measured frame's own error twist the kind can see
-  (a pose: all six; a point: the three translations, which move the reflector point);
+  (a pose: all six; a point: the three translations, which move the reflector point); a marker
+  set whose points are unknown (:attr:`MeasurementKind.points_unknown`) has the points instead,
+  3 per marker, and :meth:`MeasurementKind.points_jacobian` their derivative;
 - the helpers that registration, simulation and validation need (points for a rigid
   registration, simulated noise, error norms).
 
@@ -112,6 +114,22 @@ class MeasurementKind(ABC):
     def with_reflector(self, reflector: ArrayLike | None) -> MeasurementKind:
         """The same kind measuring another point of the measured frame (kinds of a point)."""
         return self
+
+    @property
+    def points_unknown(self) -> bool:
+        """Whether the measured block holds the kind's own unknowns, the points of its markers
+        in the measured frame (3 per marker), instead of a twist of the frame (default: no)."""
+        return False
+
+    def with_points_moved(self, displacements: np.ndarray) -> MeasurementKind:
+        """The kind with its marker points moved by (3 k,) [m] displacements in the measured
+        frame (kinds whose points are unknown; the others have none: returned as they are)."""
+        return self
+
+    def points_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        """(dim, 3 k) d residual / d (marker point displacements) for kinds whose points are
+        unknown; (dim, 0) for the others."""
+        return np.zeros((self.dim, 0))
 
     @abstractmethod
     def predict(self, dMm: pin.SE3) -> np.ndarray:
@@ -474,6 +492,9 @@ class Measurements:
         source: where they come from (a file path, or ``"<array>"``).
         held: actuated joints the source did not list, with the value [m or rad] they were held
             at (their column of ``actuators`` holds it on every row).
+        notes: what the reader of the source noted, one line each (columns it did not use, held
+            joints, dropped duplicate markers, readings set to a limit; see
+            :func:`prru_pin.io.read_measurements`).
 
     Raises:
         MeasurementError: arrays of inconsistent shapes, no rows, or non-finite values.
@@ -484,6 +505,7 @@ class Measurements:
     kind: MeasurementKind = dataclasses.field(default_factory=PoseMeasurement)
     source: str = "<array>"
     held: tuple[tuple[str, float], ...] = ()
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         src = str(self.source)

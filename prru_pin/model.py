@@ -12,6 +12,10 @@ Declarations read from the file (never from Python):
 The Pinocchio model holds the kinematic tree (one joint per movable URDF joint; fixed joints are
 merged into frames). Its configuration ``q`` has one coordinate per joint, in Pinocchio's order.
 
+A published description (continuous, floating, planar and mimic joints, grippers, a second arm)
+is first reduced to what moves the measured frame by :mod:`prru_pin.reduction` (one layer down,
+text to text); the model lists what that held (``held_joints``, ``notes``).
+
 This module only describes: it parses and validates, and it never solves. Assembling the home
 configuration needs the kinematics, so :func:`prru_pin.loading.load_model` (one layer up) builds
 the model here and then closes its loops.
@@ -34,6 +38,7 @@ from numpy.typing import ArrayLike
 from .closures import LoopClosure, closure_class, closure_types
 from .conventions import POSE_COMPONENTS
 from .exceptions import ActuatorLimitError, InvalidValueError, UnknownNameError, UrdfError
+from .reduction import reduction_record
 
 #: Pinocchio joint models with one coordinate that prru_pin handles, by their shortname prefix.
 _SUPPORTED_JOINTS = {"JointModelR": "revolute", "JointModelP": "prismatic"}
@@ -110,6 +115,11 @@ class ClosedLoopModel:
             :func:`prru_pin.loading.load_model`), read-only.
         task: the pose components an inverse-kinematics target prescribes by default, as declared
             by ``<ik_task components="z rx ry"/>`` (empty: none declared).
+        held_joints: ``(joint, value [m or rad], reason)`` of each joint of the published file
+            that the model holds fixed (locked, a mobile base, or one that does not move the
+            measured frame: :mod:`prru_pin.reduction`), in file order.
+        notes: one line per change from the published file (joints held, continuous joints made
+            revolute, transmissions ignored, closures dropped).
     """
 
     model: pin.Model
@@ -121,6 +131,8 @@ class ClosedLoopModel:
     measured_frame: str
     q_home: np.ndarray = field(repr=False)
     task: tuple[str, ...] = ()
+    held_joints: tuple[tuple[str, float, str], ...] = ()
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         # frozen: object.__setattr__ is the documented way to normalise a field
@@ -239,13 +251,17 @@ def build_model(
     """Parse URDF text and its declarations into a model whose home is the zero configuration.
 
     The home is not assembled here (that needs the kinematics): use
-    :func:`prru_pin.loading.load_model_from_string`, which calls this and closes the loops.
+    :func:`prru_pin.loading.load_model_from_string`, which reduces a published description
+    (:func:`prru_pin.reduction.reduce_description`: continuous, floating, planar and mimic joints,
+    joints that do not move the measured frame), calls this and closes the loops. The held joints
+    and notes are read from the text's reduction annotations.
 
     Raises:
         UrdfError: malformed XML, a tree Pinocchio cannot build, unsupported joints, or
             declarations that do not fit the tree.
     """
     root = _parse_root(xml, source)
+    held, notes = reduction_record(root)
     model = _build_tree(xml, root, source)
     movable = list(model.names)[1:]
     actuated = _actuated_joints(root, movable, source)
@@ -279,6 +295,8 @@ def build_model(
         measured_frame=str(frame),
         q_home=pin.neutral(model),
         task=_ik_task(root, len(actuated), source),
+        held_joints=held,
+        notes=notes,
     )
 
 
@@ -418,7 +436,10 @@ def _build_tree(xml: str, root: ET.Element, source: str) -> pin.Model:
             _joint_kind(model.joints[model.getJointId(name)])
         except InvalidValueError as exc:
             raise UrdfError(
-                source, f"joint {name!r} has URDF type {urdf_types.get(name)!r}: {exc}"
+                source,
+                f"joint {name!r} has URDF type {urdf_types.get(name)!r}: {exc} (load it with "
+                "prru_pin.load_model, which makes continuous joints revolute and holds floating "
+                "and planar ones)",
             ) from exc
     return model
 

@@ -29,10 +29,14 @@ the order of the specs (sorted by trial index), whatever finished first. Spawned
 the caller's main module: a script that runs with ``workers > 1`` needs the
 ``if __name__ == "__main__":`` guard (the ``prru-pin`` command has it).
 
-**Identity across backends.** A trial's numbers depend only on its spec: :func:`trials_csv`
-(floats written with ``repr``) is byte-identical whichever backend and worker count ran it, with
-the same library versions on one kind of machine (``tests/test_studies.py``: this process, two
-local processes and a two-process Dask cluster, whose BLAS runs one thread per worker). The wall
+**Agreement across backends.** A trial's numbers depend only on its spec, up to rounding:
+:func:`trials_csv` (floats written with ``repr``) has the same columns, rows and texts whichever
+backend and worker count ran it, and its floats agree to a relative 1e-9 (``tests/test_studies.py``
+compares this process, two local processes and a two-process Dask cluster to that tolerance), not
+to the bit: the workers run BLAS on one thread each (the local pool sets
+``OMP/OPENBLAS/MKL_NUM_THREADS=1``, Dask's nanny does the same), this process (``workers=1``) on
+as many threads as it has, and a threaded BLAS sums in another order; another CPU or library
+version changes the last digits too. Compare results across processes with a tolerance. The wall
 times of the fits (:data:`TIMING_COLUMNS`) are in the rows :func:`run_trials` returns but
 not in ``trials.csv``: they go to the summary (:func:`summarize_study`, ``timing``).
 

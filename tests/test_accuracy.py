@@ -97,6 +97,26 @@ def test_prediction_scales_with_noise(clm, pose_case):
     assert s.mean_orientation / small.mean_orientation == pytest.approx(10, rel=0.3)
 
 
+def test_prediction_at_a_wrong_given_noise_is_at_the_residuals_noise(clm):
+    # 1 mm of noise, given as the tracker's 10 um, 20 poses (a MAP fit: weak directions held
+    # by the prior): the prediction follows the residuals (the data rows scaled by the reduced
+    # chi-square, the prior at its own std), not the given noise, nor the prior inflated by
+    # the chi-square (that doubled it here: 1.15 mm against 0.60 mm)
+    sim = cal.simulate(clm, 160, seed=SEED, noise_position=1e-3, noise_orientation=2e-3)
+    train, truth_test = sim.measurements.subset(np.arange(20)), sim.truth_measurements.subset(TEST)
+    predicted = {}
+    for name, noise in (("given", {"noise_position": 1e-5, "noise_orientation": 2e-5}), ("", {})):
+        result = cal.calibrate(clm, train, **noise)
+        assert result.map_fit
+        predicted[name] = predict_accuracy(result, truth_test.actuators).summary().mean_position
+        errors = cal.pose_errors(result.model, truth_test, result.device_M_base)
+        ratio = np.mean(errors.position) / predicted[name]
+        assert RATIO_RANGE[0] < ratio < RATIO_RANGE[1], (name, ratio)
+    # measured 0.565 mm given, 0.598 mm estimated: the same noise, the same prediction; the
+    # two fits differ (different weights on the prior), 25 % allows it
+    assert predicted["given"] == pytest.approx(predicted[""], rel=0.25)
+
+
 def _predicted_poses(problem, x):
     ev = problem.evaluate(x)
     return [ev.device_M_base * fk.oMplatform for fk in ev.solutions]

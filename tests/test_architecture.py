@@ -78,6 +78,7 @@ LAYERS: dict[str, float] = {
     "mjcf": 1.5,  # MJCF equality constraints between sites (text in, closures' vocabulary out)
     "onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (URDF text -> text)
     "sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model/kinematics)
+    "reduction": 1.5,  # a published URDF reduced to what moves the measured frame (text -> text)
     "model": 2,
     "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
     "kinematics": 3,
@@ -97,6 +98,7 @@ LAYERS: dict[str, float] = {
     "calibration.accuracy": 7.2,
     "calibration.compensate": 7.2,
     "calibration.poses": 7.2,
+    "calibration.selection": 7.25,  # nested models scored by cross-validation (above identify)
     "calibration.report": 7.3,
     "calibration": 7.4,
     "io": 8,

@@ -586,18 +586,15 @@ def test_validate_and_pose_errors(clm, pose_sim, pose_cal):
     errors, dMb = cal.validate(pose_cal.model, test, device_M_base=pose_cal.device_M_base)
     assert dMb is pose_cal.device_M_base
     s = errors.summary()
-    assert set(s.to_dict()) == {
-        "mean_position",
-        "max_position",
-        "mean_orientation",
-        "max_orientation",
-    }
-    assert s.to_dict() == {
+    flat = {
         "mean_position": s.mean_position,
         "max_position": s.max_position,
         "mean_orientation": s.mean_orientation,
         "max_orientation": s.max_orientation,
     }
+    # the four flat figures, then the statistics of each quantity (tests/test_validate.py)
+    assert set(s.to_dict()) == {*flat, "position", "orientation", "points"}
+    assert {k: s.to_dict()[k] for k in flat} == flat
     assert s.mean_position == pytest.approx(np.mean(errors.position), rel=1e-15)
     assert s.max_position == np.max(errors.position)
     assert s.mean_orientation == pytest.approx(np.mean(errors.orientation), rel=1e-15)
@@ -772,3 +769,84 @@ def test_calibrate_conventional_needs_orientations(clm, position_sim):
         r"holds position readings: use --model cmc for them\)",
     ):
         cal.calibrate_conventional(clm, position_sim.measurements)
+
+
+def test_calibrate_conventional_says_it_is_the_prru_limb_model_first():
+    ur5 = pp.load_model(
+        pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf"),
+        measured_frame="tool0",
+    )
+    # position readings: the robot is refused before the readings are (nothing to fix there)
+    meas = cal.simulate(ur5, 3, seed=1, measure="position").measurements
+    with pytest.raises(
+        InvalidValueError,
+        match=r"the conventional model is the 3-PRRU's inverse-kinematics limb model.*a robot "
+        r"without such limbs \(a serial arm, another mechanism\) has no conventional model: use "
+        r"--model cmc",
+    ):
+        cal.calibrate_conventional(ur5, meas)
+
+
+# --------------------------------------------------------------------------- noise from the data
+
+
+@pytest.fixture(scope="module")
+def millimetre_sim(clm) -> cal.Simulation:
+    """A mocap's noise: 1 mm, 2 mrad per axis, 60 training poses (seeded)."""
+    return cal.simulate(clm, 90, seed=5, noise_position=1e-3, noise_orientation=2e-3)
+
+
+def test_noise_is_estimated_from_the_residuals(clm, millimetre_sim):
+    result = cal.calibrate(clm, millimetre_sim.measurements.subset(np.arange(60)))
+    assert result.noise_given == {"m": None, "rad": None}
+    # 60 poses x 3 rows per unit, the effective unknowns removed: the estimate's spread is
+    # ~ 1 / sqrt(2 * 180) = 5 %; 20 % is 4 of those (the start was the nominal model's
+    # residual rms, not the 10 um of the tracker default)
+    assert result.noise_estimate["m"] == pytest.approx(1e-3, rel=0.2)
+    assert result.noise_estimate["rad"] == pytest.approx(2e-3, rel=0.2)
+    # settled: the fit weighs with its own estimate, within the stated tolerance
+    for unit, used in result.noise.items():
+        assert used == pytest.approx(result.noise_estimate[unit], rel=cal.identify.NOISE_RTOL)
+    assert 1 < result.noise_rounds <= cal.NOISE_ROUNDS
+    assert result.noise_check.plausible
+    assert result.warnings == ()
+    # a MAP fit pays for fewer unknowns than it has
+    assert result.map_fit and result.effective_unknowns < result.unknowns.n
+
+
+def test_a_given_noise_is_kept_and_judged(clm, millimetre_sim):
+    train = millimetre_sim.measurements.subset(np.arange(60))
+    result = cal.calibrate(clm, train, noise_position=1e-5, noise_orientation=2e-5)
+    assert result.noise == {"m": 1e-5, "rad": 2e-5}
+    assert result.noise_given == {"m": 1e-5, "rad": 2e-5}
+    assert result.noise_rounds == 1
+    # the estimate is still reported (measured 0.94 mm: 20 % as by default), and the warning
+    # names it and how to get it by default
+    assert result.noise_estimate["m"] == pytest.approx(1e-3, rel=0.2)
+    (line,) = [w for w in result.warnings if "reduced chi-square" in w]
+    assert "leave --noise-position and --noise-orientation out" in line
+
+
+def test_robust_loss_with_outliers_at_an_unknown_noise(clm, millimetre_sim):
+    train = millimetre_sim.measurements.subset(np.arange(60))
+    truth = millimetre_sim.truth_measurements.subset(np.arange(60, 90))
+    rows = [4, 19, 33, 47]
+    values = train.values.copy()
+    values[rows, 0] += 0.05  # 50 mm: 50 noise stds along x
+    dirty = Measurements(train.actuators, values, train.kind, "outliers")
+    clean = cal.calibrate(clm, train)
+    robust = cal.calibrate(clm, dirty, loss="soft_l1")
+    assert [o.row - 1 for o in robust.outliers] == rows
+    (line,) = [w for w in robust.warnings if "outlier row(s)" in w]
+    assert "the robust loss (soft_l1) down-weighted them" in line
+    assert "--loss" not in line
+    # the MAD ignores the 4 gross rows: the noise within 25 % (the MAD's spread at 180 rows is
+    # ~ 1.65 / sqrt(180) = 12 %: 2 of those)
+    assert robust.noise_estimate["m"] == pytest.approx(1e-3, rel=0.25)
+    assert robust.loss_scale == 1.0  # every unit estimated: the weights carry the scale
+
+    def held(result):
+        return float(np.mean(cal.pose_errors(result.model, truth, result.device_M_base).position))
+
+    # held out: measured robust 0.33 mm, clean linear 0.30 mm; 1.5 x allows the lost rows
+    assert held(robust) < 1.5 * held(clean)

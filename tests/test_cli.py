@@ -661,6 +661,8 @@ OUTLIER_SHIFT = 1e-3
 # leaves room for the estimate's own scatter (observed 9.6e-5 m).
 TRUE_NOISE_POSITION = 1e-4
 NOISE_ESTIMATE_FACTOR = 1.5
+#: The level forced where the model size is not the subject of a test.
+FULL = ("--level", "full")
 # The same data in metres and in millimetres: x1000 then x1e-3 moves about one value in ten by one
 # ulp (~1e-16 relative), so the two fits differ by rounding only (observed 6e-12).
 UNITS_TOL = 1e-9
@@ -803,7 +805,11 @@ def test_outlier_rows_are_reported_and_a_robust_loss_helps(capsys, pose_file, tm
         assert line.startswith(f"prru-pin: warning: {len(OUTLIER_ROWS)} outlier row(s) "), line
         named = tuple(int(r) for r in re.findall(r"(\d+) \([0-9.]+ sigma\)", line))
         assert named == OUTLIER_ROWS, line
-        assert "--loss soft_l1" in line
+        if loss == "linear":
+            assert "--loss soft_l1" in line
+        else:  # no advice to use the option already in use
+            assert "--loss" not in line
+            assert "the robust loss (soft_l1) down-weighted them" in line
         r = json.loads(report.read_text())
         assert [o["row"] for o in r["details"]["outliers"]] == list(OUTLIER_ROWS)
         assert r["details"]["loss"] == loss
@@ -814,17 +820,65 @@ def test_outlier_rows_are_reported_and_a_robust_loss_helps(capsys, pose_file, tm
 def test_wrong_noise_is_warned_with_its_estimate(capsys, noisy_file, tmp_path):
     report = tmp_path / "n.json"
     argv = ["calibrate", noisy_file, "--out", tmp_path / "n.urdf", "--report", report]
-    rc, _, err = run(capsys, *argv, "--accuracy-poses", "0")
+    # a given noise (the laser tracker's) 10 times too small: kept, and warned about
+    given = ["--noise-position", "1e-5", "--noise-orientation", "2e-5", "--level", "full"]
+    rc, _, err = run(capsys, *argv, "--accuracy-poses", "0", *given)
     assert rc == 0, err
     lines = [w for w in _warnings(err) if "reduced chi-square" in w]
     assert len(lines) == 1, err
-    check = json.loads(report.read_text())["details"]["noise_check"]
+    details = json.loads(report.read_text())["details"]
+    check = details["noise_check"]
     assert check["plausible"] is False
     estimate = check["estimated_noise"]["m"]
     factor = NOISE_ESTIMATE_FACTOR
     assert TRUE_NOISE_POSITION / factor < estimate < TRUE_NOISE_POSITION * factor
     assert f"the residuals suggest {estimate:.3g} m" in lines[0]
-    assert "--noise-position" in lines[0]
+    assert "leave --noise-position and --noise-orientation out" in lines[0]
+    assert details["noise_given"] == {"m": 1e-5, "rad": 2e-5}
+    assert details["noise_used"] == {"m": 1e-5, "rad": 2e-5}
+
+
+def test_default_noise_is_estimated_and_the_model_size_chosen(capsys, noisy_file, tmp_path):
+    report = tmp_path / "e.json"
+    argv = ["calibrate", noisy_file, "--out", tmp_path / "e.urdf", "--report", report]
+    rc, out, err = run(capsys, *argv, "--accuracy-poses", "0")
+    assert rc == 0, err
+    assert not [w for w in _warnings(err) if "reduced chi-square" in w], err
+    details = json.loads(report.read_text())["details"]
+    assert details["noise_given"] == {"m": None, "rad": None}
+    # 100 poses x 3 position rows, the reduced chi-square 1 by construction: the estimate's
+    # spread is ~ 1 / sqrt(2 * 300) = 4 %; 20 % is 5 of those
+    estimate = details["noise_estimate"]["m"]
+    assert estimate == pytest.approx(float(TRUE_NOISE_POSITION), rel=0.2)
+    assert details["noise_check"]["plausible"] is True
+    assert 1 <= details["noise_rounds"] <= cal.NOISE_ROUNDS
+    selection = details["model_selection"]
+    assert [r["level"] for r in selection["table"]] == list(cal.LEVELS)
+    assert sum(r["chosen"] for r in selection["table"]) == 1
+    assert details["level"] == selection["level"]
+    assert "model size (5-fold cross-validation by pose" in out
+    assert "noise: " in out and "estimated" in out
+
+
+@pytest.mark.parametrize("level", ["registration", "offsets"], ids=["registration", "offsets"])
+def test_level_forces_the_unknowns(capsys, noisy_file, tmp_path, level):
+    report = tmp_path / "l.json"
+    argv = ["calibrate", noisy_file, "--out", tmp_path / "l.urdf", "--report", report]
+    rc, _, err = run(capsys, *argv, "--accuracy-poses", "0", "--level", level)
+    assert rc == 0, err
+    r = json.loads(report.read_text())
+    assert r["details"]["level"] == level
+    assert r["details"]["model_selection"] is None  # forced: no cross-validation
+    # 6 device directions + the measured frame's 6 (+ 2 rail offsets: one of the three is a
+    # change of the device frame, dropped)
+    assert r["n_unknowns"] == {"registration": 12, "offsets": 14}[level]
+
+
+def test_unknown_level_is_refused(capsys, noisy_file, tmp_path):
+    argv = ["calibrate", noisy_file, "--out", tmp_path / "u.urdf", "--level", "most"]
+    rc, _, err = run(capsys, *argv)
+    assert rc == 2
+    assert "invalid choice: 'most'" in err
 
 
 def test_lm_with_a_robust_loss_is_refused(capsys, noisy_file, tmp_path):
@@ -855,7 +909,8 @@ def test_units_mm(capsys, pose_file, clm, tmp_path):
     for name, path, units in (("mm", mm, "mm"), ("m", pose_file, "m")):
         reports[name] = tmp_path / f"{name}.json"
         argv = ["calibrate", path, "--out", tmp_path / f"{name}.urdf", "--report", reports[name]]
-        rc, out, err = run(capsys, *argv, "--units", units, "--accuracy-poses", "0")
+        # the level forced: the units are the subject, not the model size (and it is faster)
+        rc, out, err = run(capsys, *argv, "--units", units, "--accuracy-poses", "0", *FULL)
         assert rc == 0, err
     a, b = (json.loads(reports[k].read_text()) for k in ("mm", "m"))
     assert [p["name"] for p in a["parameters"]] == [p["name"] for p in b["parameters"]]
@@ -885,20 +940,39 @@ def test_named_actuators_and_hold(capsys, named_file, tmp_path):
     assert not urdf.exists()
 
 
-def test_reflector_nest_needs_its_points(capsys, nest, tmp_path):
+def test_reflector_nest_calibrates_without_its_points(capsys, nest, tmp_path):
+    """Without --reflector the nest's points are identified (3 unknowns each) and reported."""
     with nest["csv"].open(newline="") as f:
         header = next(csv.reader(f))
     assert header == ["q1", "q2", "q3"] + [f"{c}{k}" for k in (1, 2, 3) for c in "xyz"]
-    urdf = tmp_path / "c.urdf"
-    rc, out, err = run(capsys, "calibrate", nest["csv"], "--out", urdf)
-    assert_one_line_error(rc, out, err, "are not given")
-    assert "--reflector" in err
-    assert not urdf.exists()
+    urdf, report = tmp_path / "c.urdf", tmp_path / "c.json"
+    rc, _, err = run(capsys, "calibrate", nest["csv"], "--out", urdf, "--report", report)
+    assert rc == 0, err
+    r = json.loads(report.read_text())
+    names = {p["name"] for p in r["parameters"]}
+    assert {f"marker{k}.{c}" for k in (1, 2, 3) for c in "xyz"} <= names
+    # the points up to a rigid motion of the nest (a change of the measured frame) that the
+    # model's 1 mm / 1 mrad errors set: measured 0.96 mm
+    points = np.array(r["reflector"])
+    assert np.abs(points - np.array(NEST, dtype=float)).max() < 10e-3
+    assert r["training_errors"]["mean_position"] < CALIBRATED_MEAN_POSITION
     # the fixture's calibration with the three points
     r = json.loads(nest["report"].read_text())
     assert r["measure"] == "reflectors"
     assert r["poses"] == 60
     assert r["training_errors"]["mean_position"] < CALIBRATED_MEAN_POSITION
+
+
+def test_identifiability_of_a_nest_with_unknown_points(capsys):
+    """3 points in place of the frame's twist: 4r + 2p + 3k = 48 + 6 + 9 on the 3-PRRU, and
+    the derivation and the numerical rank agree."""
+    argv = ("identifiability", "--measure", "reflectors", *NEST_ARGS, "--poses", "30")
+    d = run_json(capsys, *argv, "--unknown-points")
+    counts = (d["identifiable_formula"], d["identifiable_analytic"], d["identifiable_numeric"])
+    assert counts == (63, 63, 63) and d["agree"]
+    assert "marker3.z" in d["minimal_parameters"]
+    rc, out, err = run(capsys, "identifiability", "--unknown-points")
+    assert_one_line_error(rc, out, err, "--measure reflectors with a guess of each point")
 
 
 def test_validate_reads_the_nest_from_the_report(capsys, nest):

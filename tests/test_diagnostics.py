@@ -16,6 +16,7 @@ from prru_pin.calibration.diagnostics import (
     NoiseCheck,
     Outlier,
     check_noise,
+    estimate_noise,
     outliers,
     robust_scale,
     warnings_of,
@@ -207,3 +208,66 @@ def test_warnings_in_order():
     assert "did not converge (stopped)" in lines[0]
     assert "rows 1 (9.0 sigma)" in lines[1]
     assert "2e-05 rad given, the residuals suggest 5e-06 rad" in lines[2]
+
+
+# --------------------------------------------------------------------------- noise estimate
+
+
+def test_estimate_noise_makes_the_reduced_chi_square_one(unit_residual):
+    # residuals of std 3 in units of the given noise: the estimate is 3 given noises, with the
+    # degrees of freedom the unknowns use (a fraction 57 / 6000 of the rows)
+    r = 3.0 * unit_residual.ravel()
+    est = estimate_noise(r, 3, POINT_UNITS, NOISE, N_UNKNOWNS)
+    expected = NOISE["m"] * np.sqrt(np.sum(r**2) / (r.size - N_UNKNOWNS))
+    assert est == {"m": pytest.approx(expected, rel=1e-12)}
+    # re-weighted with it, the reduced chi-square is 1
+    check = check_noise(r * NOISE["m"] / est["m"], 3, POINT_UNITS, est, N_UNKNOWNS)
+    assert check.reduced_chi_square == pytest.approx(1.0, rel=1e-12)
+
+
+def test_estimate_noise_with_few_rows_counts_the_unknowns():
+    # 30 rows, 20 unknowns: the rms underestimates the noise by sqrt(10 / 30)
+    r = np.ones(30)
+    est = estimate_noise(r, 3, POINT_UNITS, NOISE, 20)
+    assert est["m"] == pytest.approx(NOISE["m"] * np.sqrt(3.0), rel=1e-12)
+
+
+def test_estimate_noise_robust_ignores_outliers(unit_residual):
+    r = _with_outliers(unit_residual[:100], 1000.0, seed=9).ravel()
+    robust = estimate_noise(r, 3, POINT_UNITS, NOISE, 20, robust=True)
+    plain = estimate_noise(r, 3, POINT_UNITS, NOISE, 20)
+    # the MAD of 300 normal draws: relative spread ~ 1.65 / sqrt(300) = 10 %; 30 % is 3 of those
+    assert robust["m"] == pytest.approx(NOISE["m"], rel=0.3)
+    assert plain["m"] > 50 * NOISE["m"]  # 5 rows at 1000 sigma dominate the rms
+    # excluding the outlier rows makes the rms right too
+    found = outliers(r, 3, POINT_UNITS)
+    clean = estimate_noise(r, 3, POINT_UNITS, NOISE, 20, excluded=found)
+    assert clean["m"] == pytest.approx(NOISE["m"], rel=0.2)
+
+
+def test_estimate_noise_keeps_rows_when_most_are_flagged():
+    # a misfit flags most rows: they are the model's error, not outliers, and stay counted
+    r = np.ones(30)
+    flagged = tuple(Outlier(k, 1.0) for k in range(1, 9))  # 8 of 10 rows
+    est = estimate_noise(r, 3, POINT_UNITS, NOISE, 0, excluded=flagged)
+    assert est["m"] == pytest.approx(NOISE["m"], rel=1e-12)
+
+
+def test_warning_outliers_under_a_robust_loss_advise_nothing():
+    found = (Outlier(3, 25.04),)
+    (line,) = warnings_of(found, FINE, NOISE, True, "", loss="huber")
+    assert line.endswith("the robust loss (huber) down-weighted them")
+    assert "--loss" not in line
+
+
+def test_no_chi_square_warning_for_an_estimated_noise():
+    check = NoiseCheck(9.3, 243, {"m": 3.05e-5}, False)
+    assert warnings_of((), check, NOISE, True, "", estimated=("m",)) == ()
+
+
+def test_chi_square_warning_without_an_estimate_says_so():
+    # every row an outlier: no inlier is left to estimate the noise from
+    check = NoiseCheck(0.0, 1, {}, False)
+    (line,) = warnings_of((), check, NOISE, True, "")
+    assert "(no inlier row is left to estimate it from)" in line
+    assert "()" not in line

@@ -18,6 +18,7 @@ from prru_pin.error_model import Placement
 from prru_pin.exceptions import InvalidValueError, UnknownNameError
 from prru_pin.kinematics import CLOSURE_TOL, workspace
 from prru_pin.measures import PointMeasurement, PoseMeasurement
+from prru_pin.reflectors import ReflectorsMeasurement
 
 #: Reflector point in the measured frame [m]: non-zero, so the point terms -skew(p) are exercised.
 REFLECTOR = np.array([0.05, 0.02, 0.03])
@@ -566,3 +567,79 @@ def test_admissibility_has_a_finite_check():
     rng = np.random.default_rng(8)
     for _ in range(5):
         em.apply(rng.normal(0.0, 1e-3, em.n))
+
+
+# ------------------------------------------------------------ a marker set with unknown points
+#: Three markers about 10 cm apart on the platform [m] (off one line: the set fixes the frame).
+MARKERS = np.array([[0.12, 0.05, 0.03], [-0.10, 0.08, 0.02], [0.0, -0.12, 0.04]])
+
+
+@pytest.fixture(scope="module")
+def em_markers(clm) -> pp.ErrorModel:
+    return pp.build_error_model(clm, ReflectorsMeasurement(MARKERS, points_known=False))
+
+
+def test_unknown_marker_points_replace_the_measured_frame_twist(clm, em_markers):
+    em = em_markers
+    block = em.measured_block
+    # 108 - the frame's 6 twist components + 3 per marker
+    assert em.n == 108 - 6 + 9 and block.size == 9
+    assert (block.name, block.placement, block.index) == (
+        clm.measured_frame,
+        FRAME,
+        clm.measured_frame_id,
+    )
+    assert em.names[block.slice] == tuple(f"marker{i}.{c}" for i in (1, 2, 3) for c in "xyz")
+    assert em.units[block.slice] == ("m",) * 9
+    assert not any(n.startswith(f"{clm.measured_frame}.") for n in em.names)
+
+
+def test_marker_points_move_the_readings_not_the_robot(em_markers, rng):
+    em = em_markers
+    params = np.zeros(em.n)
+    params[em.measured_block.slice] = rng.normal(0, 1e-3, 9)
+    # the robot is the nominal one, bit for bit: the points are no placement
+    for a, b in zip(_placements(em.clm), _placements(em.apply(params)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    moved = em.measure(params)
+    assert moved.points_unknown
+    np.testing.assert_allclose(
+        moved.reflectors, MARKERS + params[em.measured_block.slice].reshape(3, 3), rtol=0, atol=0
+    )
+    assert em.measure(None) is em.kind and em.measure(np.zeros(em.n)) == em.kind
+
+
+@pytest.mark.parametrize("perturbed", [False, True], ids=["nominal", "perturbed-1e-3"])
+def test_marker_points_jacobian_matches_finite_differences(em_markers, workspace, perturbed):
+    """The identification Jacobian of a marker set with unknown points, point columns included,
+    against central differences of the readings of ``em.measure(p)`` on ``em.apply(p)``."""
+    em = em_markers
+    rng = np.random.default_rng(41 if perturbed else 40)
+    params = _random_params(em, rng, 1e-3) if perturbed else np.zeros(em.n)
+    pick = rng.choice(len(workspace.q), 4, replace=False)
+    cal0 = em.apply(params)
+
+    def readings(p: np.ndarray, q_guess: list[np.ndarray]) -> list[np.ndarray]:
+        model, kind = em.apply(p), em.measure(p)
+        return [
+            kind.predict(pp.solve_forward_kinematics(model, a, q).oMplatform)
+            for a, q in zip(workspace.actuators[pick], q_guess, strict=True)
+        ]
+
+    fk0 = [
+        pp.solve_forward_kinematics(cal0, a, q)
+        for a, q in zip(workspace.actuators[pick], workspace.q[pick], strict=True)
+    ]
+    warm = [f.q for f in fk0]
+    fd = np.zeros((len(pick), em.kind.dim, em.n))
+    for i in range(em.n):
+        plus, minus = params.copy(), params.copy()
+        plus[i] += FD_STEP
+        minus[i] -= FD_STEP
+        for k, (rp, rm) in enumerate(zip(readings(plus, warm), readings(minus, warm), strict=True)):
+            fd[k][:, i] = (rp - rm) / (2 * FD_STEP)
+    for f0, J_fd in zip(fk0, fd, strict=True):
+        J = pp.identification_jacobian(em, cal0, f0.q, params if perturbed else None)
+        points = J[:, em.measured_block.slice]
+        assert np.abs(points).max() > 0.5  # R of the measured frame: the columns are there
+        assert np.linalg.norm(J - J_fd) / np.linalg.norm(J) <= FD_RTOL

@@ -588,6 +588,24 @@ CSVS = [
     ),
     csv_row("csv-empty", lambda e: ["validate", e.csv("")], "the file is empty (no header row)"),
     csv_row(
+        "csv-rx-ry-rz-without-orientation",
+        lambda e: ["validate", e.csv("q1,q2,q3,x,y,z,rx,ry,rz\n0,0,0,0.1,0.2,0.3,0,0,0\n")],
+        "columns rx, ry, rz may hold roll-pitch-yaw angles or a rotation vector (a UR "
+        "controller's pose); say which: orientation='rpy' or 'rotvec' (--orientation rpy, "
+        "--orientation rotvec)",
+    ),
+    csv_row(
+        "csv-some-roll-pitch-yaw-columns",
+        lambda e: ["validate", e.csv("q1,q2,q3,x1,y1,z1,phix1,phiy1\n0,0,0,0.1,0.2,0.3,0,0\n")],
+        "only some orientation columns: has phix1, phiy1, missing phiz1; give all of phix1, "
+        "phiy1, phiz1 or none",
+    ),
+    csv_row(
+        "csv-actuator-just-beyond-the-end-stop-slack",
+        lambda e: ["validate", e.edited_csv(1, "q1", "0.1011")],
+        f"{ROW1}, column 'q1' (actuator limb1_p): 0.1011 is outside its limits [-0.1, 0.1]",
+    ),
+    csv_row(
         "csv-header-only",
         lambda e: ["calibrate", e.csv("q1,q2,q3,x,y,z\n"), "--out", e.tmp / "c.urdf"],
         "no data rows after the header ['q1', 'q2', 'q3', 'x', 'y', 'z']",
@@ -684,7 +702,7 @@ def _ctrl_c_while_parsing(env: Env) -> list:
 
 def _ctrl_c_calibrating(env: Env) -> list:
     argv = _calibrate(env, "--report", env.tmp / "r.json")
-    env.interrupt(cal, "calibrate")
+    env.interrupt(cal, "select_model")  # the default calibrate chooses the model size
     env.notes["expected"] = ["m.csv"]
     return argv
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import time
 import tracemalloc
@@ -15,6 +16,7 @@ import pytest
 import yourdfpy
 
 import prru_pin as pp
+from prru_pin import cli
 from prru_pin.exceptions import OutputExistsError, UnknownNameError
 from prru_pin.io import (
     DEFAULT_MAX_BYTES,
@@ -285,8 +287,9 @@ BAD_FILES = {
         {},
         r"missing column\(s\) q3, z; the header has \['q1', 'q2', 'x', 'y', 'w'\]; "
         r"required: q1, q2, q3 \(actuators .*\) and the columns of one measurement kind "
-        r"\(pose: x, y, z, qx, qy, qz, qw; position: x, y, z; height: z; "
-        r"reflectors: x1, y1, z1, x2, \.\.\., zk \(k reflectors\)\)",
+        # the kinds in their registration order (the package's imports): either of the two last
+        r"\(pose: x, y, z, qx, qy, qz, qw; position: x, y, z; "
+        r"(height: z; )?reflectors: x1, y1, z1, x2, \.\.\., zk \(k reflectors\)(; height: z)?\)",
     ),
     "some-quaternion-columns": (
         "q1,q2,q3,x,y,z,qx,qy\n0,0,0,0,0,0,0,0\n",
@@ -590,6 +593,7 @@ def test_csv_two_joints_held_in_actuated_order(clm, tmp_path):
 
 
 MM_HINT = r'the file looks like millimetres: pass units="mm" \(--units mm\)'
+DEG_HINT = r'the joints look like degrees: pass angles="deg" \(--angles deg\)'
 NAMED_HEAD = "limb1_p,limb2_p,limb3_p,x,y,z\n"
 BAD_NAMED_FILES = {
     "mixed-styles": (
@@ -647,19 +651,21 @@ BAD_NAMED_FILES = {
         NAMED_HEAD + "0,0,0,0.1,0.2,0.3\n20.0,-35.5,12.0,100.0,200.0,300.0\n",
         {},
         r"data row 2 \(1-based, header not counted; file line 3\), column 'limb1_p' \(actuator "
-        r"limb1_p\): 20.0 is outside its limits \[-0.1, 0.1\]; " + MM_HINT + "$",
+        r"limb1_p\): 20.0 is outside its limits \[-0.1, 0.1\]; read as m, column 'limb1_p' spans "
+        r"0 .. 20 m; read as mm, 0 .. 0.02 m, within its limits: " + MM_HINT + "$",
     ),
     "numbered-actuator-in-mm": (
         HEAD + ROW + "0,50,0,0.1,0.2,0.3,0,0,0,1\n",
         {},
         r"data row 2 .*column 'q2' \(actuator limb2_p\): 50.0 is outside its limits "
-        r"\[-0.1, 0.1\]; " + MM_HINT,
+        r"\[-0.1, 0.1\]; read as m, .* " + MM_HINT,
     ),
     "length-beyond-100-m": (
         "q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n0.01,0,0,150.0,-250.0,393.0\n",
         {},
         r"data row 2 \(1-based, header not counted; file line 3\), column 'x': 150.0 m is not a "
-        r"plausible measured length \(more than 100.0 m from the device\); " + MM_HINT + "$",
+        r"plausible measured length \(more than 100.0 m from the device\); read as m, the "
+        r"coordinates reach 393 m from the device; read as mm, 0.393 m: " + MM_HINT + "$",
     ),
     "negative-length-beyond-100-m": (
         HEAD + "0,0,0,0.1,-100.5,0.3,0,0,0,1\n",
@@ -818,29 +824,42 @@ def test_csv_in_millimetres_keeps_revolute_actuators_in_rad(tmp_path):
     got = read_measurements(path, arm, units="mm")
     np.testing.assert_allclose(got.actuators, [[0.5, 0.075]], rtol=1e-15)
     np.testing.assert_allclose(got.values, [[0.1, -0.02, 0.3]], rtol=1e-15)
-    # a revolute actuator gets no millimetre hint: units="mm" would not scale it
+    # a revolute actuator gets no millimetre hint (units="mm" would not scale it), but 5 read as
+    # degrees fits its limits: the degrees hint, with both readings
     path.write_text("j1,j2,x,y,z\n5.0,0.07,0.1,0.2,0.3\n")
     with pytest.raises(
         pp.MeasurementError,
-        match=r"column 'j1' \(actuator j1\): 5.0 is outside its limits "
-        r"\[-1.0, 1.0\]$",
-    ):
+        match=r"column 'j1' \(actuator j1\): 5.0 is outside its limits \[-1.0, 1.0\]; read as "
+        r"rad, column 'j1' spans 5 .. 5 rad; read as degrees, 0.0872665 .. 0.0872665 rad, within "
+        r"its limits: " + DEG_HINT + "$",
+    ) as err:
         read_measurements(path, arm)
+    assert "--units" not in str(err.value)
 
 
-def test_csv_held_by_default_outside_limits(tmp_path):
-    arm = pp.load_model_from_string(ARM_LIMITED)
+@pytest.mark.parametrize(
+    ("urdf", "value", "why"),
+    [
+        (ARM_URDF, 0.0, "the model's home"),
+        (ARM_LIMITED, 0.5 * (0.05 + 0.1), "the middle of its limits"),
+    ],
+    ids=["home-inside", "home-outside-midpoint"],
+)
+def test_csv_held_by_default_within_limits(tmp_path, urdf, value, why):
+    arm = pp.load_model_from_string(urdf)
     path = tmp_path / "arm.csv"
     path.write_text("j1,x,y,z\n0.5,0.1,0.2,0.3\n")
-    with pytest.raises(
-        pp.MeasurementError,
-        match=r"actuated joint j2 is not in the file, so it is held, at 0.0 by default, which is "
-        r"outside its limits \[0.05, 0.1\]; give its value with hold=\{'j2': value\}",
-    ):
-        read_measurements(path, arm)
+    got = read_measurements(path, arm)
+    assert got.held == (("j2", value),)
+    np.testing.assert_array_equal(got.actuators, [[0.5, value]])
+    assert got.notes == (
+        f"actuated joint(s) not in the file, held: j2 at {value!r} m ({why}); give other values "
+        "with hold={'j2': value} (--hold j2=VALUE, once per joint)",
+    )
     got = read_measurements(path, arm, hold={"j2": 0.06})
     assert got.held == (("j2", 0.06),)
     np.testing.assert_array_equal(got.actuators, [[0.5, 0.06]])
+    assert "j2 at 0.06 m (given)" in got.notes[0]
 
 
 @pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"], ids=["lf", "crlf", "cr"])
@@ -914,3 +933,444 @@ def test_csv_endless_line_refused_fast_in_bounded_memory(clm, tmp_path, where):
     assert seconds < 2.0
     # one line of MAX_LINE characters (1 MiB as ASCII) plus the decoder's chunks: far below 3 MB
     assert peak < 2.5 * MAX_LINE, peak
+
+
+# ---------------------------------------------------------------------------------------------
+# Measurement CSV as recorders write them: orientation conventions, degrees, notes, end stops,
+# marker sets (excerpts of FIGAROH's real files, Apache-2.0: tests/data holds them whole)
+# ---------------------------------------------------------------------------------------------
+
+# Conversions of an orientation to a quaternion and back: a few rounding errors of rpy/exp3.
+ROTATION_TOL = 1e-12
+# Degrees -> radians: one multiplication, a few ulps of the angle.
+DEGREES_RTOL = 1e-14
+# The first five rows of FIGAROH's examples/ur10 data: a wrist camera on a chessboard, the pose
+# as x1, y1, z1 and roll-pitch-yaw phix1, phiy1, phiz1 (pinocchio.rpy), joints by URDF name.
+UR10_CSV = (
+    "x1,y1,z1,phix1,phiy1,phiz1,shoulder_pan_joint,shoulder_lift_joint,elbow_joint,wrist_1_joint,wrist_2_joint,wrist_3_joint\n"
+    "0.9088284523365023,0.34156959335807885,1.2526995668918641,-1.1869330161318221,-0.5109858420062574,-2.3796294050596307,1.589200496673584,0.5775748926350097,-1.6754097938537598,0.3514515596577148,1.7841835021972656,2.2316081523895264\n"
+    "0.8336461596485296,0.055304275170191736,1.2315894824158893,-1.0918541089119014,-0.6319663733515775,-1.8322620419643252,-1.5186460653888147,-2.500038286248678,-1.357466220855713,1.486621542567871,1.865706443786621,-0.615701977406637\n"
+    "1.0544778848611158,-0.38596065533572615,1.3904879698575892,-1.509607449442753,0.19176980009114475,-0.47379457275101355,-1.842262093220846,-2.500002523461813,-0.901115894317627,-1.7826057873167933,-2.4999998251544397,-1.8787840048419397\n"
+    "1.0088223442826263,0.11403354317143219,0.9909117297753285,0.2638163592961053,0.574907855610336,0.16385475115816384,-1.1719420591937464,-2.500014921227926,-1.3738675117492676,-1.23031838357959,-0.6652663389789026,-1.8458026091205042\n"
+    "0.9960108122920874,0.246480859892738,1.0426227776916939,0.5756645669168771,-0.6034733513554363,1.7638750803830319,1.5472111701965332,-0.6509369176677247,1.4555519262896937,1.9685517984577636,-1.6296079794513147,-2.4915908018695276\n"
+)
+# The first five rows of FIGAROH's examples/tiago data: 4 mocap markers (the 4th repeats the 3rd,
+# distances constant to 3e-8 m: a rigid body), row 3's torso 0.18 mm past its 0.35 m limit.
+TIAGO_CSV = (
+    "x1,y1,z1,x2,y2,z2,x3,y3,z3,x4,y4,z4,torso_lift_joint,arm_1_joint,arm_2_joint,arm_3_joint,arm_4_joint,arm_5_joint,arm_6_joint,arm_7_joint\n"
+    "0.3802504553584805,0.4808042433875588,0.33573083726689873,0.22705099030701575,0.44798492722273475,0.31354159590444125,0.227100716517536,0.5437951195369471,0.33144339599041744,0.227100716517536,0.5437951195369471,0.33144339599041744,0.2373524122292595,1.2206949209222415,-0.44314653852643854,-0.6674132138857782,2.037083566245839,-0.4723698387479684,0.6191721908727333,-0.5069349330703629\n"
+    "0.43535531831857593,0.5290988233840825,0.5001725952504219,0.32975125760139185,0.5337282117641229,0.3824190693451217,0.30151054297769114,0.606529776136532,0.4407496901335307,0.30151054297769114,0.606529776136532,0.4407496901335307,0.19379935882398935,1.348461875469788,-0.11634293669177315,-1.0788323183359156,2.039630008130206,-0.646834310341679,0.7791139356087583,-0.6637995580635146\n"
+    "0.5000782165303774,-0.010653663487675352,0.10827256009661923,0.4875683766946705,0.1415847361140765,0.14958249580117977,0.5303930320986385,0.14552425526106258,0.06211474976943532,0.5303930320986385,0.14552425526106258,0.06211474976943532,0.35018375166158416,0.5782399055055301,-0.6454966282655048,-0.5596956541747841,1.1147040236849775,0.12676455011961504,0.06679267335049946,0.12794243868587812\n"
+    "0.6393368360487843,-0.13747055690590526,0.253262772367095,0.615293765089074,-0.14977469013570627,0.09734585283905434,0.7033011495956267,-0.10830516550206072,0.1032660076157988,0.7033011495956267,-0.10830516550206072,0.1032660076157988,0.1448119477676128,0.3822405804660296,-0.15272944361778823,-0.742594609520011,1.2134476767552809,-0.47898975510874925,0.6550749648459614,-1.136913566719626\n"
+    "0.6799470636585863,-0.11969095086597405,0.5657329437588743,0.6851343040551077,-0.21884932843593236,0.4425247772086026,0.7469763516296497,-0.14799909984033027,0.41691495542749646,0.7469763516296497,-0.14799909984033027,0.41691495542749646,0.05379623113613261,0.4120002024881497,0.649123629753486,-1.0042185031216924,1.120763328168863,-1.2677550722255702,0.9740590587848572,-0.3284300297667963\n"
+)
+
+
+@pytest.fixture(scope="module")
+def ur10() -> pp.ClosedLoopModel:
+    path = pp.locate_example_robot("ur_description/urdf/ur10_robot.urdf")
+    return pp.load_model(path, measured_frame="tool0")
+
+
+@pytest.fixture(scope="module")
+def tiago() -> pp.ClosedLoopModel:
+    path = pp.locate_example_robot("tiago_description/robots/tiago.urdf")
+    return pp.load_model(path, measured_frame="arm_tool_link")
+
+
+def _rotations(values: np.ndarray) -> np.ndarray:
+    """(m, 3, 3) the rotations of pose readings (x, y, z, qx, qy, qz, qw)."""
+    return np.array([pin.XYZQUATToSE3(v).rotation for v in values])
+
+
+def _orientation_columns(rotations: np.ndarray, convention: str) -> np.ndarray:
+    """(m, 3 or 4) the orientation of rotations written in a convention [rad]."""
+    if convention == "rpy":
+        return np.array([pin.rpy.matrixToRpy(R) for R in rotations])
+    if convention == "rotvec":
+        return np.array([pin.log3(R) for R in rotations])
+    quats = np.array([pin.Quaternion(R).coeffs() for R in rotations])  # x, y, z, w
+    return quats if convention == "xyzw" else np.roll(quats, 1, axis=1)  # w, x, y, z
+
+
+# header of the orientation, the convention its values are written in, the option passed
+ORIENTATION_FILES = {
+    "figaroh-phi": (["phix", "phiy", "phiz"], "rpy", None),
+    "roll-pitch-yaw": (["roll", "pitch", "yaw"], "rpy", None),
+    "rx-as-rpy": (["rx", "ry", "rz"], "rpy", "rpy"),
+    "rotation-vector": (["rvx", "rvy", "rvz"], "rotvec", None),
+    "rx-as-rotation-vector": (["rx", "ry", "rz"], "rotvec", "rotvec"),
+    # named scalar first: read by name, no option needed
+    "quaternion-named-scalar-first": (["qw", "qx", "qy", "qz"], "wxyz", None),
+    # a header that says x, y, z, w over scalar-first values: the option reads them by position
+    "quaternion-mislabelled-scalar-first": (["qx", "qy", "qz", "qw"], "wxyz", "wxyz"),
+    "quaternion-explicit-xyzw": (["qx", "qy", "qz", "qw"], "xyzw", "xyzw"),
+}
+
+
+@pytest.mark.parametrize("suffix", ["", "1"], ids=["plain", "numbered"])
+@pytest.mark.parametrize(
+    ("columns", "convention", "orientation"), ORIENTATION_FILES.values(), ids=ORIENTATION_FILES
+)
+def test_csv_orientation_conventions_read_as_the_pose(
+    clm, tmp_path, rng, columns, convention, orientation, suffix
+):
+    meas = _random_measurements(clm, rng, 6, "pose")
+    rotations = _rotations(meas.values)
+    header = ["q1", "q2", "q3", *(c + suffix for c in ["x", "y", "z", *columns])]
+    rows = np.hstack(
+        [meas.actuators, meas.values[:, :3], _orientation_columns(rotations, convention)]
+    )
+    path = tmp_path / "m.csv"
+    path.write_text(_csv_text(header, rows))
+    got = read_measurements(path, clm, orientation=orientation)
+    assert isinstance(got.kind, PoseMeasurement)
+    np.testing.assert_array_equal(got.values[:, :3], meas.values[:, :3])
+    np.testing.assert_allclose(_rotations(got.values), rotations, rtol=0, atol=ROTATION_TOL)
+    # a note names the convention whenever the values are not a scalar-last quaternion by name
+    noted = [n for n in got.notes if n.startswith("orientation read from")]
+    assert bool(noted) == (orientation == "wxyz" or convention in ("rpy", "rotvec"))
+
+
+def test_csv_roll_pitch_yaw_convention_is_pinocchio_rpy(clm, tmp_path):
+    """R = Rz(yaw) Ry(pitch) Rx(roll): one angle at a time is the rotation about its own axis,
+    and the three compose in that order (not x-y-z moving axes)."""
+    roll, pitch, yaw = 0.3, -0.2, 0.5
+    path = tmp_path / "m.csv"
+    path.write_text(f"q1,q2,q3,x,y,z,phix,phiy,phiz\n0,0,0,0.1,0.2,0.3,{roll},{pitch},{yaw}\n")
+    R = _rotations(read_measurements(path, clm).values)[0]
+    axis = {k: np.eye(3)[k] for k in range(3)}
+    expected = pin.exp3(yaw * axis[2]) @ pin.exp3(pitch * axis[1]) @ pin.exp3(roll * axis[0])
+    np.testing.assert_allclose(R, expected, rtol=0, atol=ROTATION_TOL)
+
+
+def test_csv_orientation_in_degrees(clm, tmp_path, rng):
+    meas = _random_measurements(clm, rng, 5, "pose")
+    rotations = _rotations(meas.values)
+    rpy = _orientation_columns(rotations, "rpy")
+    header = ["q1", "q2", "q3", "x", "y", "z", "roll", "pitch", "yaw"]
+    path = tmp_path / "m.csv"
+    path.write_text(
+        _csv_text(header, np.hstack([meas.actuators, meas.values[:, :3], np.degrees(rpy)]))
+    )
+    # prismatic actuators stay in metres: angles="deg" scales angles only
+    got = read_measurements(path, clm, angles="deg")
+    np.testing.assert_array_equal(got.actuators, meas.actuators)
+    np.testing.assert_allclose(_rotations(got.values), rotations, rtol=0, atol=ROTATION_TOL)
+    assert got.notes[0].startswith("orientation read from roll, pitch, yaw as roll, pitch, yaw as ")
+    assert got.notes[0].endswith("R = Rz(yaw) Ry(pitch) Rx(roll) [deg]")
+
+
+def test_figaroh_ur10_file_reads_as_poses(ur10, tmp_path):
+    path = tmp_path / "ur10.csv"
+    path.write_text(UR10_CSV)
+    got = read_measurements(path, ur10)
+    raw = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert isinstance(got.kind, PoseMeasurement) and got.n == 5 and got.held == ()
+    np.testing.assert_array_equal(got.actuators, raw[:, 6:])
+    np.testing.assert_array_equal(got.values[:, :3], raw[:, :3])
+    expected = np.array([pin.rpy.rpyToMatrix(*r) for r in raw[:, 3:6]])
+    np.testing.assert_allclose(_rotations(got.values), expected, rtol=0, atol=ROTATION_TOL)
+    assert got.notes == (
+        "orientation read from phix1, phiy1, phiz1 as roll, pitch, yaw as pinocchio.rpy: "
+        "R = Rz(yaw) Ry(pitch) Rx(roll) [rad]",
+    )
+    # the same file with its joints and angles in degrees: refused with the hint, read with it
+    degrees = tmp_path / "ur10_deg.csv"
+    degrees.write_text(
+        _csv_text(
+            UR10_CSV.splitlines()[0].split(","), np.hstack([raw[:, :3], np.degrees(raw[:, 3:])])
+        )
+    )
+    with pytest.raises(pp.MeasurementError, match=r"read as degrees, .* " + DEG_HINT + "$"):
+        read_measurements(degrees, ur10)
+    in_deg = read_measurements(degrees, ur10, angles="deg")
+    np.testing.assert_allclose(in_deg.actuators, got.actuators, rtol=DEGREES_RTOL, atol=0)
+    np.testing.assert_allclose(in_deg.values, got.values, rtol=0, atol=ROTATION_TOL)
+
+
+def test_revolute_actuators_in_degrees(tmp_path):
+    arm = pp.load_model_from_string(ARM_URDF)
+    path = tmp_path / "arm.csv"
+    path.write_text("j1,j2,x,y,z\n45.0,0.05,0.1,0.2,0.3\n-30.0,-0.05,0.1,0.2,0.4\n")
+    got = read_measurements(path, arm, angles="deg")
+    np.testing.assert_allclose(got.actuators[:, 0], np.radians([45.0, -30.0]), rtol=DEGREES_RTOL)
+    np.testing.assert_array_equal(got.actuators[:, 1], [0.05, -0.05])  # prismatic: metres
+    path.write_text("j1,j2,x,y,z\n80.0,0.05,0.1,0.2,0.3\n")
+    with pytest.raises(
+        pp.MeasurementError,
+        match=r"column 'j1' \(actuator j1\): 1.39626\d+ \(the file's 80.0 deg\) is outside "
+        r"its limits \[-1.0, 1.0\]$",
+    ):
+        read_measurements(path, arm, angles="deg")
+
+
+BAD_ORIENTATION_FILES = {
+    "rx-ambiguous": (
+        "q1,q2,q3,x,y,z,rx,ry,rz\n0,0,0,0.1,0.2,0.3,0,0,0\n",
+        {},
+        r"columns rx, ry, rz may hold roll-pitch-yaw angles or a rotation vector \(a UR "
+        r"controller's pose\); say which: orientation='rpy' or 'rotvec' \(--orientation rpy, "
+        r"--orientation rotvec\)$",
+    ),
+    "some-rpy-columns": (
+        "q1,q2,q3,x,y,z,phix,phiy\n0,0,0,0.1,0.2,0.3,0,0\n",
+        {},
+        r"only some orientation columns: has phix, phiy, missing phiz; give all of phix, phiy, "
+        r"phiz or none$",
+    ),
+    "rpy-without-position": (
+        "q1,q2,q3,x,y,z,phix1,phiy1,phiz1\n0,0,0,0.1,0.2,0.3,0,0,0\n",
+        {},
+        r"orientation columns phix1, phiy1, phiz1 without their position: missing column\(s\) "
+        r"x1, y1, z1; a pose is x1, y1, z1, phix1, phiy1, phiz1$",
+    ),
+    "two-conventions": (
+        "q1,q2,q3,x,y,z,qx,qy,qz,qw,roll,pitch,yaw\n0,0,0,0.1,0.2,0.3,0,0,0,1,0,0,0\n",
+        {},
+        r"the header has 2 sets of orientation columns \(qx, qy, qz, qw; roll, pitch, yaw\); "
+        r"one pose per row is read: choose the convention with orientation= \(--orientation, "
+        r"one of xyzw, wxyz, rpy, rotvec\), or remove the other columns$",
+    ),
+    "rotation-vector-overflow": (
+        "q1,q2,q3,x,y,z,rvx,rvy,rvz\n0,0,0,0.1,0.2,0.3,1e200,0,0\n",
+        {},
+        r"data row 1 \(1-based, header not counted; file line 2\): orientation \(rvx, rvy, rvz\) "
+        r"= \(1e\+200, 0.0, 0.0\) \[rad\] converts to no rotation \(not finite\)$",
+    ),
+    "option-without-its-columns": (
+        "q1,q2,q3,x,y,z,qx,qy,qz,qw\n0,0,0,0.1,0.2,0.3,0,0,0,1\n",
+        {"orientation": "rotvec"},
+        r"orientation='rotvec' reads a rotation vector \(axis times angle: R = exp3\(v\)\), from "
+        r"columns rvx, rvy, rvz; rx, ry, rz \(with the same number suffix as x, y, z, if any\); "
+        r"the header has \['q1', ",
+    ),
+}
+
+
+@pytest.mark.parametrize(
+    ("text", "kwargs", "match"), BAD_ORIENTATION_FILES.values(), ids=BAD_ORIENTATION_FILES
+)
+def test_bad_orientation_columns(clm, tmp_path, text, kwargs, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(pp.MeasurementError, match=match):
+        read_measurements(path, clm, **kwargs)
+
+
+def test_two_conventions_chosen_by_the_option(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text(BAD_ORIENTATION_FILES["two-conventions"][0])
+    got = read_measurements(path, clm, orientation="rpy")
+    assert got.notes[-1] == "columns not used: qx, qy, qz, qw"
+    np.testing.assert_array_equal(got.values, [[0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (
+            {"orientation": "zyx"},
+            r"orientation = 'zyx' is invalid; expected None \(from the header\) "
+            r"or one of 'xyzw': ",
+        ),
+        ({"orientation": 1}, r"orientation = 1 is invalid"),
+        (
+            {"angles": "grad"},
+            r"angles = 'grad' is invalid; expected one of 'rad', 'deg' \(the unit "
+            r"of the revolute joints and of the roll-pitch-yaw and rotation-vector columns\)",
+        ),
+    ],
+    ids=["orientation-unknown", "orientation-not-text", "angles-unknown"],
+)
+def test_bad_orientation_and_angle_options(clm, tmp_path, kwargs, match):
+    path = tmp_path / "m.csv"
+    path.write_text(HEAD + ROW)
+    with pytest.raises(pp.InvalidValueError, match=match):
+        read_measurements(path, clm, **kwargs)
+
+
+def test_unused_columns_are_noted(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("stamp,q1,q2,q3,limb1_r1,x,y,z,,label\n0.1,0,0,0,0.5,0.1,0.2,0.3,,a\n")
+    got = read_measurements(path, clm)
+    assert got.notes == ("columns not used: stamp, limb1_r1, label, 1 unnamed column(s)",)
+    # the standard columns alone: nothing to note
+    path.write_text(HEAD + ROW)
+    assert read_measurements(path, clm).notes == ()
+
+
+def test_joints_the_loader_held_need_no_column(tmp_path):
+    # a joint the loader held (as --lock or a joint off the measured frame's path): not actuated
+    arm = dataclasses.replace(
+        pp.load_model_from_string(ARM_URDF), held_joints=(("wheel", 0.25, "locked"),)
+    )
+    path = tmp_path / "arm.csv"
+    path.write_text("j1,j2,wheel,x,y,z\n0.5,0.05,0.25,0.1,0.2,0.3\n")
+    got = read_measurements(path, arm, hold={"wheel": 0.25})  # accepted: already applied
+    assert got.held == ()
+    assert got.notes == ("columns not used: wheel (a joint the model holds)",)
+    # another value than the loader's: noted, not applied (the model is built with its value)
+    got = read_measurements(path, arm, hold={"wheel": 0.3})
+    assert got.notes[0] == (
+        "hold['wheel'] = 0.3 is not applied: the model holds wheel at 0.25 (locked); load the "
+        "model with that value to change it"
+    )
+    with pytest.raises(pp.InvalidValueError, match=r"hold\['wheel'\] = nan is invalid"):
+        read_measurements(path, arm, hold={"wheel": float("nan")})
+    with pytest.raises(UnknownNameError, match=r"valid: j1, j2, wheel"):
+        read_measurements(path, arm, hold={"nope": 0.0})
+
+
+# The 3-PRRU's actuators are prismatic in [-0.1, 0.1] m: the end-stop slack is 1 mm.
+END_STOPS = {
+    "just-past-upper": ("0.1004", 0.1, "upper limit 0.1, excess 0.0004 m"),
+    "just-past-lower": ("-0.1009", -0.1, "lower limit -0.1, excess 0.0009 m"),
+}
+
+
+@pytest.mark.parametrize(("text", "clipped", "worst"), END_STOPS.values(), ids=END_STOPS)
+def test_readings_at_an_end_stop_are_set_to_the_limit(clm, tmp_path, text, clipped, worst):
+    path = tmp_path / "m.csv"
+    path.write_text(f"q1,q2,q3,x,y,z\n0,{text},0.1,0.1,0.2,0.3\n0,0,0,0.1,0.2,0.4\n")
+    with pytest.warns(pp.PrruWarning, match=r"1 actuator reading\(s\) beyond") as caught:
+        got = read_measurements(path, clm)
+    assert len(caught) == 1
+    np.testing.assert_array_equal(got.actuators, [[0.0, clipped, 0.1], [0.0, 0.0, 0.0]])
+    warning = got.notes[0]
+    assert str(caught[0].message) == f"{path}: {warning}"
+    assert warning == (
+        "1 actuator reading(s) beyond their joint's limit by no more than the end-stop slack (5% "
+        "of the range, at most 0.001 m or 0.01 rad) set to the limit; the worst: data row 1 "
+        "(1-based, header not counted; file line 2), column 'q2' (actuator limb2_p) "
+        f"{float(text)!r} m, {worst}"
+    )
+
+
+def test_readings_beyond_the_slack_are_refused_without_a_unit_hint(clm, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("q1,q2,q3,x,y,z\n0,0.1011,0,0.1,0.2,0.3\n")
+    # 1.1 mm past: beyond the slack, far from an order of magnitude: no millimetre hint
+    with pytest.raises(
+        pp.MeasurementError,
+        match=r"column 'q2' \(actuator limb2_p\): 0.1011 is outside its limits \[-0.1, 0.1\]$",
+    ):
+        read_measurements(path, clm)
+
+
+def test_figaroh_tiago_file_marker_set(tiago, tmp_path):
+    path = tmp_path / "tiago.csv"
+    path.write_text(TIAGO_CSV)
+    with pytest.warns(pp.PrruWarning) as caught:
+        got = read_measurements(path, tiago)
+    raw = np.loadtxt(path, delimiter=",", skiprows=1)
+    # the 4th marker repeats the 3rd: dropped; the points are unknown (to be identified)
+    assert got.kind.name == "reflectors" and got.kind.count == 3
+    assert got.kind.reflectors.shape == (0, 3)
+    np.testing.assert_array_equal(got.values, raw[:, :9])
+    # row 3's torso is 0.18 mm past its 0.35 m limit: set to the limit with a warning
+    torso = tiago.actuated_joints.index("torso_lift_joint")
+    assert raw[2, 12] > 0.35 and got.actuators[2, torso] == 0.35
+    warnings = [str(w.message) for w in caught]
+    assert len(warnings) == 2
+    assert warnings[0].endswith(
+        "column 'torso_lift_joint' (actuator torso_lift_joint) 0.35018375166158416 m, upper "
+        "limit 0.35, excess 0.000184 m"
+    )
+    assert warnings[1] == (
+        f"{path}: marker 4 (x4, y4, z4) repeats marker 3 on every row (to 1e-09 m): dropped, 3 "
+        "marker(s) kept"
+    )
+    assert [f"{path}: {n}" for n in got.notes[:2]] == warnings
+    assert got.notes[2].startswith("the 3 markers keep their distances to 3.")
+    assert got.notes[2].endswith(
+        "e-08 m (the largest std over the 5 rows, below 1e-06 m): a rigid body exported by the "
+        "motion-capture software, not raw markers; their errors are correlated (one error of the "
+        "body's pose per row), not independent"
+    )
+    assert len(got.notes) == 3
+
+
+def _marker_file(path: Path, points: np.ndarray) -> None:
+    """(m, k, 3) marker readings with 3 actuator columns of the 3-PRRU."""
+    m, k, _ = points.shape
+    header = ["q1", "q2", "q3", *(f"{c}{i}" for i in range(1, k + 1) for c in "xyz")]
+    acts = np.column_stack([np.linspace(-0.05, 0.05, m), np.zeros(m), np.zeros(m)])
+    path.write_text(_csv_text(header, np.hstack([acts, points.reshape(m, -1)])))
+
+
+def test_repeated_middle_marker_renumbers_the_rest(clm, tmp_path, rng):
+    points = rng.normal(0.0, 0.3, (6, 4, 3))
+    points[:, 1] = points[:, 0] + 1e-10  # marker 2 repeats marker 1 (to rounding)
+    path = tmp_path / "m.csv"
+    _marker_file(path, points)
+    with pytest.warns(
+        pp.PrruWarning,
+        match=r"marker 2 \(x2, y2, z2\) repeats marker 1 on every row \(to 1e-09 m\): dropped, "
+        r"3 marker\(s\) kept, read in order \(marker 3 as 2, 4 as 3\)$",
+    ):
+        got = read_measurements(path, clm)
+    assert got.kind.count == 3
+    np.testing.assert_array_equal(got.values, points[:, [0, 2, 3]].reshape(6, -1))
+    # random markers move apart row to row: not a rigid body
+    assert not any("rigid body" in n for n in got.notes)
+
+
+@pytest.mark.parametrize(
+    ("noise", "rigid"), [(0.0, True), (1e-7, True), (1e-5, False)], ids=["exact", "1e-7", "1e-5"]
+)
+def test_rigid_body_export_is_noted(clm, tmp_path, rng, noise, rigid):
+    cluster = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.07, 0.01]])
+    rows = []
+    for _ in range(8):
+        frame = pin.SE3(pin.exp3(rng.normal(0, 1, 3)), rng.normal(0, 0.3, 3))
+        rows.append([frame.act(p) for p in cluster])
+    points = np.array(rows) + rng.normal(0.0, noise, (8, 3, 3))
+    path = tmp_path / "m.csv"
+    _marker_file(path, points)
+    got = read_measurements(path, clm)
+    assert got.kind.count == 3 and got.kind.reflectors.shape == (0, 3)
+    assert (
+        any("a rigid body exported by the motion-capture software" in n for n in got.notes) is rigid
+    )
+
+
+# Two validations of the same readings written in two conventions: the registration's least
+# squares see inputs equal to ROTATION_TOL, far below this [m].
+CLI_VALIDATE_TOL = 1e-9
+
+
+def test_cli_reads_roll_pitch_yaw_in_degrees_and_prints_the_notes(clm, tmp_path, capsys):
+    sim = pp.calibration.simulate(clm, 12, seed=5).measurements
+    rpy = np.degrees(_orientation_columns(_rotations(sim.values), "rpy"))
+    acts = sim.actuators.copy()
+    acts[0, 0] = 0.1004  # 0.4 mm past an end stop: set to the limit, with a warning
+    header = ["q1", "q2", "q3", "x", "y", "z", "rx", "ry", "rz", "stamp"]
+    stamp = np.arange(sim.n, dtype=float)[:, None]
+    path = tmp_path / "rpy.csv"
+    path.write_text(_csv_text(header, np.hstack([acts, sim.values[:, :3], rpy, stamp])))
+    argv = ["validate", str(path), "--json", "--orientation", "rpy", "--angles", "deg"]
+    assert cli.main(argv) == 0
+    out, err = capsys.readouterr()
+    lines = err.splitlines()
+    assert len(lines) == 3, err
+    assert lines[0] == (
+        f"prru-pin: note: {path}: orientation read from rx, ry, rz as roll, pitch, yaw as "
+        "pinocchio.rpy: R = Rz(yaw) Ry(pitch) Rx(roll) [deg]"
+    )
+    assert lines[1] == f"prru-pin: note: {path}: columns not used: stamp"
+    assert lines[2].startswith(f"prru-pin: warning: {path}: 1 actuator reading(s) beyond")
+    # the same readings as the quaternion file, but for row 1's actuator set to its limit
+    clipped = sim.actuators.copy()
+    clipped[0, 0] = 0.1
+    write_measurements(tmp_path / "clipped.csv", dataclasses.replace(sim, actuators=clipped))
+    assert cli.main(["validate", str(tmp_path / "clipped.csv"), "--json"]) == 0
+    reference, err = capsys.readouterr()
+    assert err == ""
+    got, want = json.loads(out), json.loads(reference)
+    for key in ("mean_position", "max_position", "mean_orientation"):
+        assert abs(got[key] - want[key]) <= CLI_VALIDATE_TOL, key
+    # rx, ry, rz without --orientation: one line naming the option
+    assert cli.main(["validate", str(path)]) == 2
+    _, err = capsys.readouterr()
+    assert len(err.splitlines()) == 1 and "(--orientation rpy, --orientation rotvec)" in err

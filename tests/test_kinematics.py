@@ -25,6 +25,7 @@ import yourdfpy
 import prru_pin as pp
 from prru_pin.kinematics import (
     IK_MAX_STEPS,
+    IK_RESTARTS,
     WarmStarts,
     assemble_home,
     linearize_closure,
@@ -754,6 +755,82 @@ def test_serial_arm_forward_and_inverse_kinematics_without_closures():
     # Newton on 6 pose equations from 0.05 rad away converges to rounding level
     assert np.allclose(ik.actuators, q, atol=1e-9)
     assert pp.platform_jacobian(ur5, q).shape == (6, 6)
+
+
+# Serial-arm inverse kinematics from home: UR5's zeros are its elbow and wrist singularities
+UR5_SWEEP_TARGETS = 200
+
+
+@pytest.fixture(scope="module")
+def ur5() -> pp.ClosedLoopModel:
+    path = pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf")
+    return pp.load_model(path, measured_frame="tool0")
+
+
+def _reached(clm: pp.ClosedLoopModel, ik) -> np.ndarray:
+    """(6,) pose components [m, rad] of FK at the returned actuators (the result, checked)."""
+    return pp.pose_components(pp.solve_forward_kinematics(clm, ik.actuators).oMplatform)
+
+
+def test_serial_arm_ik_from_home_reaches_every_reachable_target(ur5):
+    """200 random reachable targets (FK of uniform in-limit configurations) from home: all
+    converge, within the limits, to the pose asked for (the README example failed here)."""
+    rng = np.random.default_rng(15)
+    lower, upper = ur5.actuator_limits.T
+    for _ in range(UR5_SWEEP_TARGETS):
+        target = pp.pose_components(
+            pp.solve_forward_kinematics(ur5, rng.uniform(lower, upper)).oMplatform
+        )
+        ik = pp.solve_inverse_kinematics(ur5, target)
+        assert ik.residual <= CLOSURE_TOL
+        assert ((ik.actuators >= lower) & (ik.actuators <= upper)).all()
+        # 1e-12 on the pose equations; FK again from the actuators rounds to ~1e-15
+        np.testing.assert_allclose(_reached(ur5, ik), target, rtol=0, atol=ROUND_TRIP)
+
+
+@pytest.mark.parametrize(
+    "offset", [0.0, 1e-15, -1e-15, 1e-9], ids=["home", "+1e-15", "-1e-15", "+1e-9"]
+)
+def test_serial_arm_ik_near_a_singular_home_is_not_a_knife_edge(ur5, offset):
+    """The README's UR5 target from home and from home moved by rounding: whether Newton leaves
+    the singular home depended on the last bit (it stopped at step 1/203 on some machines)."""
+    target = [0.3, 0.2, 0.4, 0.1, 0.2, 0.3]
+    ik = pp.solve_inverse_kinematics(ur5, target, q_guess=ur5.q_home + offset)
+    assert ik.residual <= CLOSURE_TOL
+    np.testing.assert_allclose(_reached(ur5, ik), target, rtol=0, atol=ROUND_TRIP)
+
+
+def test_serial_arm_ik_moves_revolute_actuators_by_whole_turns_into_their_limits(ur5):
+    """Newton from a guess a turn away ends a turn away: the same pose, moved into the limits."""
+    q = np.array([0.3, -1.0, 1.2, -0.5, 0.8, 3.1])
+    target = pp.pose_components(pp.solve_forward_kinematics(ur5, q).oMplatform)
+    ik = pp.solve_inverse_kinematics(
+        ur5, target, q_guess=q + np.array([0, 0, 0, 0, 0, 2 * math.pi])
+    )
+    np.testing.assert_allclose(ik.actuators, q, rtol=0, atol=ROUND_TRIP)
+    assert ik.residual <= CLOSURE_TOL
+
+
+def test_serial_arm_ik_out_of_reach_fails_after_the_restarts(ur5):
+    """2 m away (the UR5 reaches 0.85 m): the continuation and every restart fail, said so."""
+    with pytest.raises(
+        pp.UnreachablePoseError, match=rf"{IK_RESTARTS} restarts from seeded configurations"
+    ):
+        pp.solve_inverse_kinematics(ur5, [2.0, 0.0, 0.3, 0.0, 0.0, 0.0])
+
+
+def test_serial_arm_ik_reachable_only_outside_the_limits(ur5):
+    """Shoulder pan limited to +-0.3 rad, a target at -2 rad (or its shoulder flip near +1.1):
+    the solutions found are all outside the limits, and the error names the actuator."""
+    model = pin.Model(ur5.model)
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    lower[0], upper[0] = -0.3, 0.3
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+    narrow = dataclasses.replace(ur5, model=model)
+    q = np.array([-2.0, -1.0, 1.2, -0.5, 0.8, 0.2])
+    target = pp.pose_components(pp.solve_forward_kinematics(ur5, q).oMplatform)
+    with pytest.raises(pp.ActuatorLimitError, match=r"shoulder_pan_joint = .* \[-0.3, 0.3\]"):
+        pp.solve_inverse_kinematics(narrow, target)
 
 
 # --------------------------------------------------------------------------------------------

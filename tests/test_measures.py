@@ -162,6 +162,14 @@ def test_block_map_shape(kind):
     assert len(kind.block_labels) == len(kind.block_components)
 
 
+def test_points_are_known_unless_a_kind_says_otherwise(kind, seed):
+    """Every shipped kind built with its point has no point unknowns: nothing moves, no columns."""
+    dMm = random_placement(np.random.default_rng(seed))
+    assert not kind.points_unknown
+    assert kind.with_points_moved(np.ones(3)) is kind
+    assert kind.points_jacobian(dMm, kind.predict(dMm)).shape == (kind.dim, 0)
+
+
 def test_add_noise_zero_is_clean(kind, seed):
     rng = np.random.default_rng(seed)
     clean = kind.predict(random_placement(rng))

@@ -116,6 +116,8 @@ FIELDS = [
     ("passive_idx", lambda clm: np.arange(12)),
     ("measured_frame_id", lambda clm: 0),
     ("actuator_limits", lambda clm: np.zeros((3, 2))),
+    ("held_joints", lambda clm: (("limb1_p", 0.0, "locked"),)),
+    ("notes", lambda clm: ("a note",)),
 ]
 
 
@@ -511,25 +513,20 @@ BAD_URDFS = [
         r"no <transmission> declares an actuated joint",
     ),
     (
-        "continuous-joint",
+        # continuous and floating joints load (tests/test_reduction.py); a coupled one does not
+        "mimic-joint-on-the-measured-path",
         lambda t: _replace_once(
             t,
             '<joint name="limb1_r1" type="revolute">',
-            '<joint name="limb1_r1" type="continuous">',
+            '<joint name="limb1_r1" type="revolute"><mimic joint="limb1_p"/>',
         ),
-        r"joint 'limb1_r1' has URDF type 'continuous': .*expected revolute or prismatic joints",
-    ),
-    (
-        "floating-joint",
-        lambda t: _replace_once(
-            t, '<joint name="limb1_r1" type="revolute">', '<joint name="limb1_r1" type="floating">'
-        ),
-        r"joint 'limb1_r1' has URDF type 'floating': .*expected revolute or prismatic joints",
+        r"joint 'limb1_r1' mimics joint 'limb1_p' and moves the measured frame; .*lock it",
     ),
     (
         "one-closure-too-few",
         lambda t: _drop_closure(t, "limb3_closure"),
-        r"1 closures give 6 equations for 12 passive joints",
+        # limb 3, no longer closed, cannot move the platform: held, so limbs 1 and 2 remain
+        r"1 closures give 6 equations for 8 passive joints",
     ),
     # refused at load, naming the element (they used to load and fail later, or print urdfdom
     # errors on stderr)
@@ -689,3 +686,32 @@ def test_urdf_path_may_be_str(urdf_text):
     clm = pp.load_model(str(path))
     assert clm.source == str(Path(path))
     assert clm.urdf_xml == urdf_text
+
+
+def test_build_model_alone_names_the_unsupported_joint_and_the_loader(urdf_text):
+    """``build_model`` does not reduce: a continuous joint there is refused, naming the joint,
+    its type and the loader that makes it revolute."""
+    text = _replace_once(
+        urdf_text,
+        '<joint name="limb1_r1" type="revolute">',
+        '<joint name="limb1_r1" type="continuous">',
+    )
+    with pytest.raises(
+        pp.UrdfError,
+        match=r"joint 'limb1_r1' has URDF type 'continuous': .*expected revolute or prismatic "
+        r"joints .*load it with prru_pin.load_model",
+    ):
+        build_model(text)
+    assert pp.load_model_from_string(text).joint_kind("limb1_r1") == "revolute"
+
+
+def test_locked_joint_on_the_shipped_urdf_is_held_and_listed(urdf_text):
+    """``locked`` works on a URDF (not only an SDF): limb 3's carriage is held at 0, its
+    transmission ignored, and the 3-PRRU keeps two actuators (its three-component <ik_task>
+    removed: it needs three)."""
+    text, n = re.subn(r"<ik_task [^>]*/>", "", urdf_text)
+    assert n == 1
+    clm = pp.load_model_from_string(text, locked=["limb3_p"])
+    assert clm.actuated_joints == ("limb1_p", "limb2_p")
+    assert clm.held_joints == (("limb3_p", 0.0, "locked"),)
+    assert any("limb3_p_transmission (limb3_p)" in n for n in clm.notes)

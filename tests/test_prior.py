@@ -10,8 +10,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.calibration.prior import (
     IDENTIFIED_FRACTION,
@@ -47,6 +49,7 @@ def _diagonal_jacobian(relative_stds, sigma, device=()) -> np.ndarray:
 def test_prior_defaults():
     prior = Prior()
     assert (prior.position, prior.orientation, prior.reflector) == (1e-3, 1e-3, 0.1)
+    assert prior.frame_orientation == 1.0
     assert cal.DEFAULT_PRIOR == prior
 
 
@@ -62,7 +65,7 @@ BAD_VALUES = [
 ]
 
 
-@pytest.mark.parametrize("field", ["position", "orientation", "reflector"])
+@pytest.mark.parametrize("field", ["position", "orientation", "reflector", "frame_orientation"])
 @pytest.mark.parametrize("value", [v for v, _ in BAD_VALUES], ids=[i for _, i in BAD_VALUES])
 def test_prior_refuses_bad_std(field, value):
     # the message starts with the field's own name: "prior position = 0 is invalid; ..."
@@ -85,6 +88,37 @@ def test_sigma_reflector_flags():
     # only the flagged translations (the measured frame's block) get the reflector's std
     sigma = PRIOR.sigma(("m", "rad", "m", "m"), (False, False, True, False))
     np.testing.assert_array_equal(sigma, [2e-3, 5e-4, 0.05, 2e-3])
+
+
+def test_sigma_measured_frame_flags():
+    # the measured frame's block registers the data: its rotations get the wide frame prior
+    sigma = Prior(frame_orientation=0.7).sigma(("m", "rad", "m", "rad"), (False, False, True, True))
+    np.testing.assert_array_equal(sigma, [1e-3, 1e-3, 0.1, 0.7])
+
+
+def test_the_measured_frame_prior_never_binds(clm):
+    # a frame rotated 50 mrad from its drawing (a wrist camera): one pose reading at 1 mrad
+    # sees its rotation with information ~ 1 / (1e-3)^2 = 1e6 per pose against the prior's
+    # 1 / 1^2: the frame's rotation is identified from 2 poses (its translation needs the
+    # platform to turn, as the device's does: not asserted)
+    em = pp.build_error_model(clm, "pose")
+    cp = cal.calibration_parameters(em)
+    block = em.measured_block
+    own = tuple(block.start <= i < block.start + block.size for i in cp.indices)
+    sigma = cal.DEFAULT_PRIOR.sigma(cp.units[: len(cp.indices)], own)
+    assert set(sigma[np.array(own)]) == {0.1, 1.0}
+    meas = cal.simulate(clm, 2, seed=1, noise_position=1e-3, noise_orientation=1e-3).measurements
+    problem = cal.CalibrationProblem(
+        cp, meas, pin.SE3.Identity(), noise_position=1e-3, noise_orientation=1e-3
+    )
+    weak = weak_directions(problem.jacobian(np.zeros(cp.n)), cp.names, sigma, len(cp.indices))
+    rotation = np.array(
+        [o and u == "rad" for o, u in zip(own, cp.units[: len(cp.indices)], strict=True)]
+    )
+    assert rotation.any()  # (one platform rotation commutes with a joint: not in the set)
+    assert weak  # 2 poses: many placement directions are weak ...
+    for w in weak:  # ... but none of the frame's rotation
+        assert np.linalg.norm(w.vector[rotation]) < 0.1, w.description
 
 
 def test_sigma_empty():

@@ -38,10 +38,71 @@ def test_columns_and_rows_follow_the_nest():
     ids=["two", "second-incomplete"],
 )
 def test_detected_from_the_columns(columns, count):
+    """A file tells how many markers there are, not where: their points are unknowns."""
     kind = detect_kind(columns, "f")
     assert isinstance(kind, ReflectorsMeasurement) and kind.count == count
-    with pytest.raises(MeasurementError, match=rf"come from {count} reflectors whose points"):
-        kind.require_configured()
+    assert kind.points_unknown and not len(kind.reflectors)
+    kind.require_configured()  # nothing missing: the calibration identifies the points
+    assert kind.block_labels == tuple(f"marker{i}.{c}" for i in range(1, count + 1) for c in "xyz")
+    np.testing.assert_array_equal(kind.points, np.zeros((count, 3)))  # the frame's origin
+
+
+def test_points_are_known_when_given():
+    assert not ReflectorsMeasurement(NEST).points_unknown
+    assert ReflectorsMeasurement(NEST).block_labels == pp.conventions.TWIST_LABELS
+    guessed = ReflectorsMeasurement(count=3).with_points_guess(NEST)
+    assert guessed.points_unknown and guessed == ReflectorsMeasurement(NEST, points_known=False)
+    assert guessed != ReflectorsMeasurement(NEST)  # the same points, other unknowns
+
+
+@pytest.mark.parametrize(
+    ("kind", "error", "match"),
+    [
+        (
+            lambda: ReflectorsMeasurement(count=3, points_known=True),
+            InvalidValueError,
+            r"the 3 points \[m\] in the measured frame when points_known=True",
+        ),
+        (
+            lambda: ReflectorsMeasurement().require_configured(),
+            MeasurementError,
+            r"no reflector: give their points .* or their count",
+        ),
+    ],
+    ids=["known-without-points", "no-marker"],
+)
+def test_a_nest_needs_points_or_a_count(kind, error, match):
+    with pytest.raises(error, match=match):
+        kind()
+
+
+def test_points_jacobian_matches_finite_differences(rng):
+    kind = ReflectorsMeasurement(NEST, points_known=False)
+    dMm = pin.exp6(rng.uniform(-1, 1, 6))
+    measured = kind.predict(dMm) + rng.normal(0, 0.05, kind.dim)
+    fd = np.column_stack(
+        [
+            (
+                kind.with_points_moved(FD_STEP * e).residual(dMm, measured)
+                - kind.with_points_moved(-FD_STEP * e).residual(dMm, measured)
+            )
+            / (2 * FD_STEP)
+            for e in np.eye(9)
+        ]
+    )
+    np.testing.assert_allclose(kind.points_jacobian(dMm, measured), fd, rtol=0, atol=FD_TOL)
+    assert np.abs(fd).max() > 0.5  # a rotation's entries: the check has something to check
+
+
+def test_block_map_moves_the_points_as_the_frame_twist(rng):
+    """A twist of the measured frame equals moving each point by the block map's share of it."""
+    kind = ReflectorsMeasurement(NEST, points_known=False)
+    dMm, nu = pin.exp6(rng.uniform(-1, 1, 6)), rng.normal(0, 1e-6, 6)
+    moved = kind.with_points_moved(kind.block_map() @ nu)
+    # first order: the gap is O(|nu|^2 |p|) ~ 1e-13, a wrong map is off by O(|nu|) ~ 1e-6
+    np.testing.assert_allclose(
+        moved.predict(dMm), kind.predict(dMm * pin.exp6(nu)), rtol=0, atol=1e-11
+    )
 
 
 def test_twist_jacobian_matches_finite_differences(rng):
@@ -98,15 +159,18 @@ def test_calibration_reaches_the_noise_floor(clm, sim):
     assert held.summary().mean_position < 8e-6, held.summary()
 
 
-def test_csv_round_trip_needs_the_points(clm, sim, tmp_path):
+def test_csv_round_trip_calibrates_with_or_without_the_points(clm, sim, tmp_path):
     path = write_measurements(tmp_path / "nest.csv", sim.measurements.subset(slice(0, 60)))
     back = read_measurements(path, clm)
     assert isinstance(back.kind, ReflectorsMeasurement) and back.kind.count == 3
+    assert back.kind.points_unknown
     np.testing.assert_array_equal(back.values, sim.measurements.values[:60])
-    with pytest.raises(MeasurementError, match=r"points in the measured frame are not given"):
-        cal.calibrate(clm, back)
-    res = cal.calibrate(clm, back, reflector=NEST)
-    assert res.fit.converged
+    known = cal.calibrate(clm, back, reflector=NEST)
+    unknown = cal.calibrate(clm, back)
+    assert known.fit.converged and unknown.fit.converged
+    # 3 points replace the 6 twist components of the measured frame: 3 more unknowns
+    assert unknown.unknowns.n == known.unknowns.n + 3
+    assert "marker3.z" in unknown.unknown_names
 
 
 def test_poses_from_reflectors_with_their_noise(clm, sim):
@@ -127,3 +191,169 @@ def test_poses_need_three_points(clm):
         poses_from_reflectors(sim2.measurements)
     with pytest.raises(MeasurementError, match=r"no reflector nest"):
         poses_from_reflectors(Measurements(np.zeros((1, 3)), np.zeros((1, 7))))
+
+
+# ------------------------------------------------ a marker cluster as it comes: points unknown
+#: Four markers of a wrist cluster, 5-11 cm from the UR5's tool0 [m], off one plane.
+CLUSTER = np.array([[0.05, 0.0, 0.02], [-0.03, 0.06, 0.04], [0.0, -0.05, 0.07], [0.04, 0.04, 0.10]])
+#: Motion-capture-like noise per axis [m] and the simulated placement errors (1 mm, 1 mrad).
+MOCAP_NOISE = 50e-6
+
+
+@pytest.fixture(scope="module")
+def ur5() -> pp.ClosedLoopModel:
+    urdf = pp.locate_example_robot("ur_description/urdf/ur5_joint_limited_robot.urdf")
+    return pp.load_model(str(urdf), measured_frame="tool0")
+
+
+def _as_read(meas: Measurements) -> Measurements:
+    """The readings as a file gives them: the number of markers, not their points."""
+    kind = ReflectorsMeasurement(count=meas.kind.count)
+    return Measurements(meas.actuators, meas.values, kind, meas.source)
+
+
+def _with_points(meas: Measurements, points: np.ndarray) -> Measurements:
+    return Measurements(meas.actuators, meas.values, ReflectorsMeasurement(points), meas.source)
+
+
+def _shape_error(points: np.ndarray, truth: np.ndarray) -> float:
+    """Largest gap [m] between two point sets once rigidly aligned (what a rigid motion of the
+    set, a change of the measured frame, leaves)."""
+    M = cal.register_points(points, truth)
+    return float(np.abs(points @ M.rotation.T + M.translation - truth).max())
+
+
+@pytest.fixture(scope="module", params=[0, 5], ids=["seed0", "seed5"])
+def cluster(request, ur5) -> cal.Simulation:
+    return cal.simulate(
+        ur5,
+        60,
+        seed=request.param,
+        measure=ReflectorsMeasurement(CLUSTER),
+        noise_position=MOCAP_NOISE,
+    )
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 4], ids=["k1", "k2", "k3", "k4"])
+def test_unknown_points_count_as_three_each(ur5, count):
+    """Formula, analytic minimal set and numeric rank agree: 4r + 2p + 3k (the UR5: 24 + 3k)."""
+    em = pp.build_error_model(ur5, ReflectorsMeasurement(CLUSTER[:count], points_known=False))
+    study = pp.identifiability.rank_study(em, pp.sample_workspace(ur5, 30, seed=2).q)
+    assert study.formula == study.n_analytic == study.numeric_rank == 24 + 3 * count
+    assert study.agree
+
+
+def test_the_points_are_guessed_from_the_data(ur5, cluster):
+    """From the frame's origin (5-11 cm off), every marker's point and the device frame fitted
+    with the nominal model: the set's shape to the noise (measured 9 and 22 um), its placement
+    within the model's errors (measured 2.1 and 1.0 mm: a change of the measured frame)."""
+    meas = _as_read(cluster.measurements.subset(slice(0, 30)))
+    guess = cal.guess_marker_points(ur5, meas)
+    assert isinstance(guess, ReflectorsMeasurement) and guess.points_unknown
+    assert _shape_error(guess.reflectors, CLUSTER) < 60e-6  # 3x the worst measured
+    assert np.linalg.norm(guess.reflectors - CLUSTER, axis=1).max() < 10e-3
+    # a guess given 30 mm off (a rough sketch of the cluster) reaches the same points
+    rough = ReflectorsMeasurement(CLUSTER + 0.03, points_known=False)
+    again = cal.guess_marker_points(ur5, meas, rough)
+    np.testing.assert_allclose(again.reflectors, guess.reflectors, rtol=0, atol=1e-9)
+
+
+def test_unknown_points_calibrate_as_well_as_known_ones(ur5, cluster):
+    """UR5, 4 markers, 1 mm / 1 mrad placement errors, 50 um noise, 30 training and 30 held-out
+    poses: the held-out error with the points identified is within 1.5x of the one with them
+    given (measured 1.07x and 1.16x, 25-28 um), and the identified set's shape is the truth's to
+    the noise (measured 9 and 22 um); its placement in the measured frame is not identified (a
+    rigid motion of the set is a change of the measured frame the chain absorbs: 1-2 mm)."""
+    train, held = cluster.measurements.subset(slice(0, 30)), slice(30, 60)
+    truth = cluster.truth_measurements.subset(held)
+    known = cal.calibrate(ur5, train, noise_position=MOCAP_NOISE)
+    unknown = cal.calibrate(ur5, _as_read(train), noise_position=MOCAP_NOISE)
+    assert unknown.fit.converged and not unknown.warnings
+    # the fit started from the data's guess (guess_marker_points), not the frame's origin
+    assert np.linalg.norm(unknown.unknowns.em.kind.reflectors - CLUSTER, axis=1).max() < 10e-3
+    points = unknown.unknowns.em.measure(unknown.params).reflectors
+    err_known = cal.pose_errors(known.model, truth, known.device_M_base).summary()
+    err_unknown = cal.pose_errors(
+        unknown.model, _with_points(truth, points), unknown.device_M_base
+    ).summary()
+    assert err_unknown.mean_position < 1.5 * err_known.mean_position, (err_unknown, err_known)
+    assert _shape_error(points, CLUSTER) < 60e-6  # 3x the worst measured
+    # the report gives the identified points, and validates with them
+    report = cal.cmc_report(unknown, train)
+    np.testing.assert_allclose(report.reflector, points, rtol=0, atol=0)
+
+
+def test_simulated_unknown_points_are_drawn_and_read(ur5):
+    """A simulation with the points unknown draws their errors (1 mm) and reads them there."""
+    kind = ReflectorsMeasurement(CLUSTER, points_known=False)
+    sim = cal.simulate(ur5, 5, seed=3, measure=kind, noise_position=0.0)
+    true_points = sim.em.measure(sim.params_true).reflectors
+    assert 1e-4 < np.abs(true_points - CLUSTER).max() < 5e-3  # drawn at 1 mm
+    assert sim.measurements.kind == kind  # the readings carry the guess, not the truth
+    errors = cal.pose_errors(
+        sim.truth, _with_points(sim.measurements, true_points), sim.device_M_base
+    )
+    assert errors.summary().max_position < 1e-12  # noise-free readings of the true points
+    np.testing.assert_array_equal(cal.TruthReport.of(sim).reflector, true_points)
+
+
+def test_predicted_accuracy_of_unknown_points_is_the_markers(clm, sim):
+    """3-PRRU, 60 poses, 10 um noise: a MAP fit (38 weak directions held by the prior), in which
+    the measured frame's own pose is a gauge (a rigid motion of the points is one): its predicted
+    std is the prior's (measured 629 um), while the markers' centroid, moved by the points' own
+    columns too, is predicted at the held-out error (measured 3.97 against 4.62 um rms)."""
+    train = _as_read(sim.measurements.subset(slice(0, 60)))
+    held = sim.truth_measurements.subset(slice(100, 200))
+    res = cal.calibrate(clm, train)
+    assert res.map_fit and res.weak
+    centroid = res.unknowns.em.measure(res.params)
+    fks = pp.solve_forward_kinematics_batch(res.model, held.actuators)
+    gaps = [
+        centroid.point(res.device_M_base * fk.oMplatform) - v.reshape(-1, 3).mean(axis=0)
+        for fk, v in zip(fks, held.values, strict=True)
+    ]
+    held_rms = float(np.sqrt(np.mean(np.sum(np.square(gaps), axis=1))))
+    pred = cal.predict_accuracy(res, held.actuators)
+    ratio = float(np.sqrt(np.mean(pred.point**2))) / held_rms
+    assert 0.5 < ratio < 2.0, ratio  # first order at the estimated noise: 0.86 measured
+    assert np.sqrt(np.mean(pred.position**2)) > 20 * held_rms  # the gauge: 136x measured
+
+
+def test_poses_need_known_points(clm, sim):
+    with pytest.raises(MeasurementError, match=r"3 reflectors' points in the measured frame are"):
+        poses_from_reflectors(_as_read(sim.measurements.subset(slice(0, 5))))
+
+
+def test_validation_fits_unknown_points_with_the_frame(clm, sim):
+    """The nominal model validated on readings without their points: the points and the frame
+    fitted to the file (the nominal model's error: measured 0.18 mm mean, 0.35 mm with the
+    points given), not the markers' distance to the frame's origin (0.13 m) that points left at
+    the origin would give."""
+    truth = sim.truth_measurements.subset(slice(0, 60))
+    errors, _ = cal.validate(clm, _as_read(truth))
+    with_points, _ = cal.validate(clm, truth)
+    mean, given = errors.summary().mean_position, with_points.summary().mean_position
+    assert mean < 1e-3
+    assert mean < given  # 9 more unknowns fitted to the file
+
+
+def test_calibration_jacobian_of_unknown_points_matches_finite_differences(ur5, cluster):
+    """The calibration's analytic Jacobian (placements, marker points, device) against central
+    differences of its weighted residual, away from the start (every unknown ~1e-3)."""
+    meas = _as_read(cluster.measurements.subset(slice(0, 8)))
+    kind = cal.guess_marker_points(ur5, meas)
+    cp = cal.calibration_parameters(pp.build_error_model(ur5, kind))
+    problem = cal.CalibrationProblem(cp, meas, cluster.device_M_base, noise_position=MOCAP_NOISE)
+    x = np.random.default_rng(8).normal(0, 1e-3, cp.n)
+    J = problem.jacobian(x)
+    fd = np.column_stack(
+        [
+            (problem.residual(x + FD_STEP * e) - problem.residual(x - FD_STEP * e)) / (2 * FD_STEP)
+            for e in np.eye(cp.n)
+        ]
+    )
+    points = [i for i, n in enumerate(cp.names) if n.startswith("marker")]
+    assert len(points) == 12 and np.abs(J[:, points]).max() > 1e3  # R / noise: present
+    # residuals of O(1e2) noise units, central differences of 1e-6: measured 1.5e-10 relative;
+    # a wrong column is O(1) off (the point columns left out: 0.43)
+    assert np.linalg.norm(J - fd) / np.linalg.norm(J) < 1e-6

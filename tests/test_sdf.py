@@ -453,8 +453,9 @@ def cassie_urdf(legs=("left",), lock_foot: bool = False) -> str:
 
 def test_cassie_loads_and_both_legs_move():
     """Both legs: 4 point closures (achilles, plantar), 10 passive joints, every motor free (the
-    closure Jacobian has full row rank on the passive joints)."""
-    clm = pp.load_model_from_string(cassie_urdf(("left", "right")))
+    closure Jacobian has full row rank on the passive joints). ``prune=False``: the right leg
+    cannot move the measured left foot, and would be held by default."""
+    clm = pp.load_model_from_string(cassie_urdf(("left", "right")), prune=False)
     assert sorted((c.name, c.type) for c in clm.closures) == [
         (f"{leg}-{j}", "3d")
         for leg in ("left", "right")
@@ -711,9 +712,9 @@ def test_load_model_reads_an_sdf_file():
     ("kwargs", "match"),
     [
         ({"actuated": ["limb1_p"]}, r"^actuated = 'given for a URDF' is invalid"),
-        ({"locked": ["x"], "root_link": "base"}, r"^locked, root_link = "),
+        ({"ik_task": ["z"], "root_link": "base"}, r"^ik_task, root_link = "),
     ],
-    ids=["actuated", "locked-root"],
+    ids=["actuated", "ik-task-root"],
 )
 def test_load_model_refuses_sdf_options_for_a_urdf(kwargs, match):
     with pytest.raises(pp.InvalidValueError, match=match):

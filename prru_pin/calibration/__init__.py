@@ -4,6 +4,7 @@
 - :mod:`.simulate`: simulated experiments (a true robot, a device, noisy readings);
 - :mod:`.identify`: the unknowns, :class:`CalibrationProblem` (residual and analytic Jacobian),
   :func:`calibrate` with a ``solver=`` choice, and :func:`calibrate_conventional`;
+- :mod:`.selection`: the model size (nested unknown sets) chosen by cross-validation;
 - :mod:`.validate`: prediction errors against readings;
 - :mod:`.compensate`: commanding targets through a model's inverse kinematics;
 - :mod:`.poses`: D-optimal pose selection;
@@ -15,7 +16,9 @@ from .compensate import CompensationResult, compensate
 from .diagnostics import NoiseCheck, Outlier
 from .identify import (
     DEFAULT_PRIOR,
+    LEVELS,
     LOSSES,
+    NOISE_ROUNDS,
     SOLVERS,
     CalibrationParameters,
     CalibrationProblem,
@@ -24,11 +27,17 @@ from .identify import (
     calibrate,
     calibrate_conventional,
     calibration_parameters,
+    level_parameters,
     min_poses,
 )
 from .poses import select_poses
 from .prior import IDENTIFIED_FRACTION, Prior, WeakDirection
-from .registration import initial_registration, refine_registration, register_points
+from .registration import (
+    guess_marker_points,
+    initial_registration,
+    refine_registration,
+    register_points,
+)
 from .report import (
     CalibrationReport,
     ParameterEstimate,
@@ -37,6 +46,7 @@ from .report import (
     conventional_report,
     pose_payload,
 )
+from .selection import LevelScore, ModelSelection, fold_indices, select_model
 from .simulate import (
     ERROR_ORIENTATION,
     ERROR_POSITION,
@@ -45,14 +55,24 @@ from .simulate import (
     random_errors,
     simulate,
 )
-from .validate import ErrorSummary, PoseErrors, pose_errors, validate
+from .validate import (
+    PERCENTILE,
+    ErrorStatistics,
+    ErrorSummary,
+    PoseErrors,
+    pose_errors,
+    validate,
+)
 
 __all__ = [
     "DEFAULT_PRIOR",
     "ERROR_ORIENTATION",
     "ERROR_POSITION",
     "IDENTIFIED_FRACTION",
+    "LEVELS",
     "LOSSES",
+    "NOISE_ROUNDS",
+    "PERCENTILE",
     "SOLVERS",
     "AccuracyPrediction",
     "AccuracySummary",
@@ -61,8 +81,11 @@ __all__ = [
     "CalibrationReport",
     "CalibrationResult",
     "CompensationResult",
+    "ErrorStatistics",
     "ErrorSummary",
     "Evaluation",
+    "LevelScore",
+    "ModelSelection",
     "NoiseCheck",
     "Outlier",
     "ParameterEstimate",
@@ -77,7 +100,10 @@ __all__ = [
     "cmc_report",
     "compensate",
     "conventional_report",
+    "fold_indices",
+    "guess_marker_points",
     "initial_registration",
+    "level_parameters",
     "min_poses",
     "pose_errors",
     "pose_jacobian",
@@ -87,6 +113,7 @@ __all__ = [
     "random_errors",
     "refine_registration",
     "register_points",
+    "select_model",
     "select_poses",
     "simulate",
     "validate",

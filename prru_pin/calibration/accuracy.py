@@ -20,7 +20,8 @@ angular [rad^2]). :func:`predict_accuracy` reports, per configuration:
 - ``position``: ``sqrt(trace(cov_pose[:3, :3]))`` [m], the std (root of the summed per-axis
   variances) of the measured frame's origin;
 - ``point``: the same for the point the measurement kind reads (a reflector ``p`` in the measured
-  frame: the twist moved to it by ``[I, -skew(p)]``); for a pose it is the origin;
+  frame: the twist moved to it by ``[I, -skew(p)]``; a marker set: their centroid, moved by the
+  unknown points too when they are identified); for a pose it is the origin;
 - ``orientation``: ``sqrt(trace(cov_pose[3:, 3:]))`` [rad], the std of the measured frame's
   rotation vector.
 
@@ -28,8 +29,13 @@ For a zero-mean Gaussian error with covariance ``cov_pose`` the expected norm of
 error is at most ``sqrt(trace)`` (about 0.92 of it for an isotropic 3-D error): the stds are the
 figures to compare with held-out mean errors.
 
-Scope (first order, the noise model of the calibration): what ``result.covariance`` holds is
-what is propagated (the rows of a prior included, when the fit used one); the unknowns it does
+Scope (first order, the noise the residuals show): what ``result.covariance`` holds is what is
+propagated: the data rows at the noise the fit's residuals estimate (the reduced chi-square of
+the data rows scales them to 1, so a noise given far too small does not shrink the prediction,
+nor inflate the prior: a MAP fit's prior rows keep their own std), the rows of a prior included
+when the fit used one. Model errors the unknowns cannot represent (a smaller level of
+:mod:`.selection`) show as noise in the residuals and are propagated as such: the prediction is
+the spread of the fitted unknowns, not the bias of a model too small. The unknowns it does
 not cover count as exact: minimal parameters held at nominal (``result.unknowns.held``) and the
 components a measurement kind has no parameter for. A point (position-only) calibration still
 predicts the orientation and the frame origin (the model is complete), but a reflector constrains
@@ -235,20 +241,32 @@ def predict_accuracy(result: CalibrationResult, actuators: ArrayLike) -> Accurac
         ConvergenceError: a forward-kinematics solve failed.
     """
     acts = np.atleast_2d(np.asarray(actuators, dtype=float))
-    kind = result.unknowns.em.kind
+    cp = result.unknowns
+    kind = cp.em.measure(result.params)  # unknown marker points: the identified ones
     p = kind.point(pin.SE3.Identity())  # the measured point in the measured frame (or None)
     to_point = None if p is None else np.hstack([np.eye(3), -pin.skew(p)])
+    # unknown marker points move the measured point (their centroid) without moving the frame:
+    # their columns, in the measured frame's axes (the frame's own pose is then only a gauge)
+    own = None
+    if p is not None and kind.points_unknown:
+        origin = pin.SE3.Identity()
+        rows = -cp.em.points_jacobian(kind, origin, kind.predict(origin))[:, cp.indices]
+        own = np.zeros((3, cp.n))
+        own[:, : len(cp.indices)] = rows.reshape(-1, 3, len(cp.indices)).mean(axis=0)
     C = result.covariance
-    covs, qs = [], []
+    covs, point_covs, qs = [], [], []
     for fk in solve_forward_kinematics_batch(result.model, acts):
         J = pose_jacobian(result, fk.q, fk.oMplatform)
         covs.append(J @ C @ J.T)
+        if to_point is not None and own is not None:
+            J_point = to_point @ J + own
+            point_covs.append(J_point @ C @ J_point.T)
         qs.append(fk.q)
     cov = np.array(covs)
     if to_point is None:
         point = np.full(len(cov), np.nan)
     else:
-        cov_point = to_point @ cov @ to_point.T
+        cov_point = to_point @ cov @ to_point.T if own is None else np.array(point_covs)
         point = np.sqrt(np.trace(cov_point, axis1=1, axis2=2))
     return AccuracyPrediction(
         actuators=acts.copy(),

@@ -9,8 +9,15 @@ normal variable:
   (1.4826 times their median absolute value: 1 when the noise is as given, and insensitive to
   the outliers themselves; with a wrong noise every row would otherwise be an outlier);
 - the **reduced chi-square** of the other rows, ``sum(r^2) / (rows - unknowns)``, is 1 when the
-  noise is as given; outside [1/4, 4] (the noise off by more than a factor 2) the fit warns and
-  estimates the noise per unit from the residual rms.
+  noise is as given; outside [1/4, 4] (the noise off by more than a factor 2) a fit at a given
+  noise warns and names the estimate.
+
+**The noise estimate** (:func:`estimate_noise`) is the std per unit (``"m"``, ``"rad"``) that
+makes the reduced chi-square 1: each unit's inlier rows lose the same fraction of degrees of
+freedom, ``1 - unknowns / rows`` (``unknowns`` the effective number of a MAP fit: the trace of its
+hat matrix), so ``sigma_u^2 = sum(res_u^2) / (rows_u (1 - unknowns / rows))``. For a robust loss
+the root mean square is replaced by the MAD (1.4826 times the median absolute residual, over every
+row: the outliers barely move it), so the loss's scale is a robust std of the residuals.
 """
 
 from __future__ import annotations
@@ -23,6 +30,8 @@ import numpy as np
 OUTLIER_THRESHOLD = 5.0
 #: The reduced chi-square outside [1 / CHI2_FACTOR, CHI2_FACTOR] means the given noise is wrong.
 CHI2_FACTOR = 4.0
+#: 1 / (the median absolute value of a standard normal): MAD to std.
+_MAD_TO_STD = 1.4826
 
 
 @dataclass(frozen=True)
@@ -44,14 +53,15 @@ class NoiseCheck:
 
     Attributes:
         reduced_chi_square: ``sum(r^2) / dof`` over the inlier rows (1: the noise is as given).
-        dof: degrees of freedom (inlier residual rows minus unknowns, at least 1).
+        dof: degrees of freedom (inlier residual rows minus the (effective) unknowns, at least
+            1; fractional for a MAP fit).
         estimated: per residual unit (``"m"``, ``"rad"``) the noise std [m or rad] that the
-            residuals suggest: the given one times the rms of the normalised residuals.
+            residuals suggest (:func:`estimate_noise` of the inlier rows).
         plausible: the reduced chi-square is within [1/4, 4].
     """
 
     reduced_chi_square: float
-    dof: int
+    dof: float
     estimated: dict[str, float]
     plausible: bool
 
@@ -64,7 +74,7 @@ def robust_scale(residual: np.ndarray, dim: int, units: tuple[str, ...]) -> np.n
     for u in dict.fromkeys(units):
         cols = unit_arr == u
         mad = float(np.median(rows[:, cols]))
-        scale[cols] = 1.4826 * mad if mad > 0 else 1.0
+        scale[cols] = _MAD_TO_STD * mad if mad > 0 else 1.0
     return scale
 
 
@@ -81,12 +91,64 @@ def outliers(residual: np.ndarray, dim: int, units: tuple[str, ...]) -> tuple[Ou
     )
 
 
+def _inliers(residual: np.ndarray, dim: int, excluded: tuple[Outlier, ...]) -> np.ndarray:
+    rows = residual.reshape(-1, dim)
+    keep = np.ones(len(rows), dtype=bool)
+    keep[[o.row - 1 for o in excluded]] = False
+    return rows[keep]
+
+
+def estimate_noise(
+    residual: np.ndarray,
+    dim: int,
+    units: tuple[str, ...],
+    noise: dict[str, float],
+    n_unknowns: float,
+    *,
+    robust: bool = False,
+    excluded: tuple[Outlier, ...] = (),
+) -> dict[str, float]:
+    """The noise std per unit that makes the reduced chi-square 1 (see the module doc).
+
+    Args:
+        residual: (m * dim,) residuals divided by the noise ``noise``.
+        dim: rows per measurement.
+        units: (dim,) unit of each row (``"m"`` or ``"rad"``).
+        noise: the noise std per unit [m or rad] the residuals were divided by.
+        n_unknowns: the (effective) number of fitted unknowns.
+        robust: the MAD of every row instead of the rms of the inlier rows.
+        excluded: the outlier rows (left out of the rms, unless they are more than half the
+            rows; the MAD keeps every row).
+
+    Returns:
+        Per unit with rows, the estimated std [m or rad].
+    """
+    # more than half the rows "outlying" is a misfit of the model, not gross errors: keep them
+    few = 2 * len(excluded) <= residual.size // dim
+    r = _inliers(residual, dim, excluded) if few and not robust else residual.reshape(-1, dim)
+    # each unit loses the same fraction of its rows to the unknowns (at least one row kept)
+    kept = max(1.0 - n_unknowns / r.size, 1.0 / r.size) if r.size else 1.0
+    unit_arr = np.array(units)
+    out = {}
+    for u in dict.fromkeys(units):
+        cols = r[:, unit_arr == u]
+        if not cols.size:
+            continue
+        spread = (
+            _MAD_TO_STD * float(np.median(np.abs(cols)))
+            if robust
+            else float(np.sqrt(np.mean(cols**2)))
+        )
+        out[u] = float(noise[u] * spread / np.sqrt(kept))
+    return out
+
+
 def check_noise(
     residual: np.ndarray,
     dim: int,
     units: tuple[str, ...],
     noise: dict[str, float],
-    n_unknowns: int,
+    n_unknowns: float,
     excluded: tuple[Outlier, ...] = (),
 ) -> NoiseCheck:
     """The reduced chi-square of a normalised residual without its outlier rows.
@@ -96,21 +158,13 @@ def check_noise(
         dim: rows per measurement.
         units: (dim,) unit of each row (``"m"`` or ``"rad"``).
         noise: the given noise std per unit [m or rad].
-        n_unknowns: the number of fitted unknowns.
+        n_unknowns: the (effective) number of fitted unknowns.
         excluded: rows left out (the outliers).
     """
-    rows = residual.reshape(-1, dim)
-    keep = np.ones(len(rows), dtype=bool)
-    keep[[o.row - 1 for o in excluded]] = False
-    r = rows[keep]
+    r = _inliers(residual, dim, excluded)
     dof = max(r.size - n_unknowns, 1)
     chi2 = float(np.sum(r**2)) / dof
-    unit_arr = np.array(units)
-    estimated = {
-        u: float(noise[u] * np.sqrt(np.mean(r[:, unit_arr == u] ** 2)))
-        for u in dict.fromkeys(units)
-        if r[:, unit_arr == u].size
-    }
+    estimated = estimate_noise(residual, dim, units, noise, n_unknowns, excluded=excluded)
     return NoiseCheck(chi2, dof, estimated, 1 / CHI2_FACTOR <= chi2 <= CHI2_FACTOR)
 
 
@@ -120,27 +174,49 @@ def warnings_of(
     noise: dict[str, float],
     converged: bool,
     message: str,
+    *,
+    loss: str = "linear",
+    estimated: tuple[str, ...] = (),
 ) -> tuple[str, ...]:
-    """The warning lines a fit owes its user (empty when all is well)."""
+    """The warning lines a fit owes its user (empty when all is well).
+
+    Args:
+        found: the outlier rows.
+        check: the noise check of the inlier rows.
+        noise: the noise std per unit [m or rad] the fit weighted with.
+        converged, message: the solver's verdict and message.
+        loss: the fit's loss: with a robust one the outliers were down-weighted (nothing to
+            advise).
+        estimated: the units whose noise was estimated from the residuals (no given value to
+            judge: the chi-square is 1 by construction).
+    """
     out = []
     if not converged:
         out.append(f"the fit did not converge ({message}); the result is the last iterate")
     if found:
         shown = ", ".join(f"{o.row} ({o.normalised:.1f} sigma)" for o in found[:10])
         more = f" and {len(found) - 10} more" if len(found) > 10 else ""
+        advice = (
+            "re-fit with a robust loss (--loss soft_l1) or without these rows"
+            if loss == "linear"
+            else f"the robust loss ({loss}) down-weighted them"
+        )
         out.append(
             f"{len(found)} outlier row(s) beyond {OUTLIER_THRESHOLD:g} noise stds: rows {shown}"
-            f"{more}; re-fit with a robust loss (--loss soft_l1) or without these rows"
+            f"{more}; {advice}"
         )
-    if not check.plausible:
+    given = [u for u in check.estimated if u not in estimated]
+    if not check.plausible and (given or not (check.estimated or estimated)):
         est = ", ".join(
-            f"{noise[u]:.3g} {u} given, the residuals suggest {v:.3g} {u}"
-            for u, v in check.estimated.items()
+            f"{noise[u]:.3g} {u} given, the residuals suggest {check.estimated[u]:.3g} {u}"
+            for u in given
         )
+        what = f"({est})" if est else "(no inlier row is left to estimate it from)"
         out.append(
             f"reduced chi-square {check.reduced_chi_square:.3g} (1 when the noise is right): "
-            f"the given noise looks wrong ({est}); pass the estimate "
-            "(--noise-position, --noise-orientation) or look for a model or data problem"
+            f"the given noise looks wrong {what}; leave --noise-position and "
+            "--noise-orientation out to estimate it from the data, or look for a model or data "
+            "problem"
         )
     return tuple(out)
 
@@ -151,6 +227,7 @@ __all__ = [
     "NoiseCheck",
     "Outlier",
     "check_noise",
+    "estimate_noise",
     "outliers",
     "robust_scale",
     "warnings_of",

@@ -10,7 +10,13 @@ equals a change of ``device_M_base``, the 6 base-frame directions are removed fr
 
 Residuals: the measurement kind's (:meth:`prru_pin.measures.MeasurementKind.residual`) of the
 predicted measured frame ``device_M_base * oMplatform`` against each reading, divided by the
-noise. Solvers are registered by name (:data:`SOLVERS`): ``"lm"`` (MINPACK Levenberg-Marquardt)
+noise. Unless it is given, the noise is estimated from the fit's own residuals
+(:func:`prru_pin.calibration.diagnostics.estimate_noise`: a reduced chi-square of 1 with the
+degrees of freedom the fit uses, the trace of its hat matrix for a MAP fit), starting from the
+residuals of the nominal model at the rigid registration, and the fit is repeated at the estimate
+until it settles (at most :data:`NOISE_ROUNDS` fits, :data:`NOISE_RTOL` relative change). A
+robust loss's scale is the MAD of the residuals (a given noise only weighs the units). Solvers
+are registered by name (:data:`SOLVERS`): ``"lm"`` (MINPACK Levenberg-Marquardt)
 and ``"trf"`` (SciPy's trust-region reflective), both through ``scipy.optimize.least_squares``.
 """
 
@@ -31,7 +37,12 @@ from numpy.typing import ArrayLike
 from ..conventional import ConventionalResult, build_conventional_model, identify_conventional
 from ..conventions import DEVICE_PARAMETERS
 from ..error_model import ErrorModel, build_error_model, chain_exp, stacked_local_twist_jacobian
-from ..exceptions import ConvergenceError, InvalidValueError, MeasurementError
+from ..exceptions import (
+    ConvergenceError,
+    IdentifiabilityError,
+    InvalidValueError,
+    MeasurementError,
+)
 from ..identifiability import (
     ALL_STEPS,
     STEP_COMMUTING,
@@ -49,14 +60,33 @@ from ..kinematics import ForwardKinematics, WarmStarts, solve_forward_kinematics
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, PoseMeasurement
 from ..model import ClosedLoopModel
 from ..results import FitSummary
-from .diagnostics import NoiseCheck, Outlier, check_noise, outliers, warnings_of
+from .diagnostics import (
+    NoiseCheck,
+    Outlier,
+    check_noise,
+    estimate_noise,
+    outliers,
+    warnings_of,
+)
 from .prior import Prior, WeakDirection, check_device, weak_directions
-from .registration import initial_registration
+from .registration import guess_marker_points, initial_registration
 
 #: Typical magnitude of an unknown (1 mm, 1 mrad): the solvers' ``x_scale``.
 _TYPICAL_ERROR = 1e-3
 #: The default prior of the placement parameters: 1 mm, 1 mrad.
 DEFAULT_PRIOR = Prior()
+#: At most this many fits when the noise is estimated (the first at the start value).
+NOISE_ROUNDS = 10
+#: The noise estimate has settled when a round changes it by at most this fraction: 5 % is
+#: about the estimate's own statistical spread at 100 rows (``1 / sqrt(2 * 100)`` = 7 %).
+NOISE_RTOL = 0.05
+#: Smallest noise estimate [m or rad]: below 1 nm / 1 nrad residuals are the rounding of the data
+#: and the closures' tolerance (1e-12) times lever arms, not a measurement noise.
+NOISE_FLOOR = 1e-9
+#: The nested unknown sets of :func:`calibrate` (``level=``), smallest first: the frames that
+#: register the data (device and measured frame); + one zero offset per actuated joint; the
+#: whole set with the prior (see :func:`level_parameters`, and :mod:`.selection` for the choice).
+LEVELS = ("registration", "offsets", "full")
 
 
 @dataclass(frozen=True)
@@ -155,6 +185,56 @@ def calibration_parameters(
     )
 
 
+def _offset_indices(em: ErrorModel) -> list[int]:
+    """Per actuated joint, the index of its zero offset in the full parameter vector: the
+    component of its own placement error along its axis (a rotation about it for a revolute, a
+    translation along it for a prismatic joint; the placement's twist is in the joint's frame at
+    zero, where the axis is). An axis off the frame's x, y, z takes its largest component."""
+    out = []
+    for name in em.clm.actuated_joints:
+        block = em.block(name)
+        axis = em.clm.joint_axis(name)
+        comp = (3 if em.clm.joint_kind(name) == "revolute" else 0) + int(np.argmax(np.abs(axis)))
+        if comp in block.components:
+            out.append(block.start + block.components.index(comp))
+    return out
+
+
+def level_parameters(cp: CalibrationParameters, level: str) -> CalibrationParameters:
+    """The unknowns of one of the nested :data:`LEVELS`.
+
+    - ``"registration"``: the device directions and the measured frame's own block (a camera or
+      marker frame on the tool, the reflector): the nominal robot, registered;
+    - ``"offsets"``: + one zero offset per actuated joint (:func:`_offset_indices`);
+    - ``"full"``: ``cp`` itself (the minimal set, its weak directions held by the prior).
+
+    :func:`calibrate` fits the smaller levels by maximum likelihood (no prior). The smaller sets
+    are taken from the complete error model, not from ``cp``: a joint offset the device frame or
+    the measured frame absorbs (the first joint's, the last one's about the tool axis) is
+    dropped by :func:`calibrate` from the Jacobian (``identifiable_columns``).
+
+    Raises:
+        InvalidValueError: an unknown level.
+    """
+    if level not in LEVELS:
+        raise InvalidValueError("level", level, ", ".join(LEVELS))
+    if level == "full":
+        return cp
+    em, block = cp.em, cp.em.measured_block
+    chosen = set(range(block.start, block.start + block.size))
+    if level == "offsets":
+        chosen |= set(_offset_indices(em))
+    idx = np.array(sorted(chosen), dtype=int)
+    device = len(cp.indices)
+    return dataclasses.replace(
+        cp,
+        indices=idx,
+        names=tuple(em.names[i] for i in idx) + cp.names[device:],
+        units=tuple(em.units[i] for i in idx) + cp.units[device:],
+        held=(),
+    )
+
+
 @dataclass(frozen=True)
 class Evaluation:
     """The robot and its predictions at one unknown vector (:meth:`CalibrationProblem.evaluate`).
@@ -225,7 +305,7 @@ class CalibrationProblem:
         full, xi = self.unknowns.split(x)
         clm = self.em.apply(full)
         dMb = self.device_M_base_initial * pin.exp6(xi)
-        kind, values = self.em.kind, self.measurements.values
+        kind, values = self.em.measure(full), self.measurements.values
         # each row from its previous solution and the factors found there (the first time from
         # home): a model one LM step away needs chord steps, not new Jacobians
         fks = solve_forward_kinematics_batch(clm, self.measurements.actuators, warm=self._warm)
@@ -248,7 +328,7 @@ class CalibrationProblem:
             return self._jac[1].copy()
         self.n_jacobians += 1
         ev = self.evaluate(x)
-        cp, kind = self.unknowns, self.em.kind
+        cp, kind = self.unknowns, self.em.measure(ev.params)
         # d(placement)/d(params) at params != 0: one block-diagonal Jexp6 product for all poses
         J_twist = chain_exp(
             self.em,
@@ -260,10 +340,14 @@ class CalibrationProblem:
         Jexp_dev = pin.Jexp6(ev.xi)[:, list(cp.device_components)]
         rows = []
         for k, (fk, value) in enumerate(zip(ev.solutions, self.measurements.values, strict=True)):
-            T = kind.twist_jacobian(ev.device_M_base * fk.oMplatform, value)
+            dMm = ev.device_M_base * fk.oMplatform
+            T = kind.twist_jacobian(dMm, value)
             # device: dMb exp(eta) moves the predicted frame by Ad(oMp^-1) eta
             J_dev = T @ fk.oMplatform.inverse().action @ Jexp_dev
-            rows.append(np.hstack([T @ J_twist[6 * k : 6 * k + 6], J_dev]) * self.weights[:, None])
+            J_place = T @ J_twist[6 * k : 6 * k + 6]
+            if kind.points_unknown:  # marker points move the readings, not the frame
+                J_place += self.em.points_jacobian(kind, dMm, value)[:, cp.indices]
+            rows.append(np.hstack([J_place, J_dev]) * self.weights[:, None])
         jac = np.vstack(rows)
         self._jac = (x.copy(), jac)
         return jac.copy()
@@ -292,9 +376,11 @@ class _CostTracker:
         x_start: np.ndarray,
         floor: float,
         rho: Callable[[np.ndarray], np.ndarray],
+        scale: float = 1.0,
     ):
         self.fun = fun
-        self.rho = rho  # the loss: the cost is 0.5 sum(rho(r^2)), as the solver's
+        self.rho = rho  # the loss: the cost is 0.5 s^2 sum(rho(r^2 / s^2)), as the solver's
+        self.scale = scale
         self.floor = floor  # below it the fit is not at the noise level yet: let the solver finish
         self.calls = 0
         self.best_x = x_start.copy()
@@ -304,7 +390,8 @@ class _CostTracker:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         r = self.fun(x)
         self.calls += 1
-        cost = 0.5 * float(np.sum(self.rho(r * r)))
+        s2 = self.scale**2
+        cost = 0.5 * s2 * float(np.sum(self.rho(r * r / s2)))
         # costs equal to rounding are ties and the later point wins: otherwise which of two
         # equally good points is returned depends on the rounding of the data (e.g. its frame)
         if cost <= self.best_cost * (1 + _COST_ROUNDING):
@@ -324,7 +411,7 @@ SOLVERS: dict[str, dict[str, object]] = {
     "trf": {"method": "trf", "tr_solver": "exact"},
 }
 #: Robust losses (``scipy.optimize.least_squares``), as ``rho(z)`` of a squared residual ``z``;
-#: the residuals are divided by the noise, so the loss's scale is one noise std.
+#: their scale is a robust std of the residuals (the MAD; see the module doc).
 LOSSES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "linear": lambda z: z,
     "soft_l1": lambda z: 2 * (np.sqrt(1 + z) - 1),
@@ -382,16 +469,19 @@ def _solve(
     loss: str,
     max_nfev: int,
     floor: float,
+    loss_scale: float = 1.0,
 ) -> _Solution:
-    """Run a registered solver with the statistical stop."""
+    """Run a registered solver with the statistical stop (``loss_scale``: the robust loss's
+    scale in units of the weighted residuals)."""
     problem = objective.problem
     n = problem.unknowns.n
     rho = LOSSES[loss]
-    tracker = _CostTracker(objective.residual, x_start, floor=floor, rho=rho)
+    tracker = _CostTracker(objective.residual, x_start, floor=floor, rho=rho, scale=loss_scale)
     jac_before = problem.n_jacobians
     options: dict = dict(SOLVERS[solver])
     if loss != "linear":
         options["loss"] = loss
+        options["f_scale"] = loss_scale
     try:
         sol = scipy.optimize.least_squares(
             tracker,
@@ -431,8 +521,10 @@ class CalibrationResult:
         unknowns: the identified parameter set.
         x: (k,) identified unknowns (placement parameters then the device twist ``xi``).
         std: (k,) their standard deviations from the covariance (noise-weighted), same units.
-        covariance: (k, k) covariance of ``x`` at the solution: ``s2 (J^T J)^-1`` with ``J`` the
-            weighted Jacobian and ``s2`` the reduced chi-square (1 when the noise is as given).
+        covariance: (k, k) covariance of ``x`` at the solution, at the noise the residuals show:
+            ``(J^T J / s2 + P^T P)^-1`` with ``J`` the weighted Jacobian, ``P`` the prior rows of
+            a MAP fit (none for ML) and ``s2`` the reduced chi-square of the data rows (1 when
+            the noise is estimated, or right).
         fit: iterations, evaluations, costs (0.5 chi-square), convergence, wall time.
         condition_number: of the weighted Jacobian with unit-norm columns at the solution.
         observability_index: O1 = (prod sigma_i)^(1/k) / sqrt(rows) of the weighted Jacobian.
@@ -448,6 +540,17 @@ class CalibrationResult:
         noise_check: the reduced chi-square of the inlier rows and the noise it suggests.
         warnings: what the user should know (non-convergence, outliers, a wrong noise), one
             line each (the weak directions are in ``weak``: they are expected, not a fault).
+        level: the unknown set (one of :data:`LEVELS`).
+        noise: per residual unit (``"m"``, ``"rad"``) the noise std the fit weighted with [m or
+            rad] (the given value, or the settled estimate).
+        noise_given: per unit the value given by the caller, None where it was estimated.
+        noise_estimate: per unit the estimate from the final residuals [m or rad] (reduced
+            chi-square 1, :func:`prru_pin.calibration.diagnostics.estimate_noise`).
+        noise_rounds: fits run (1 when the noise was given and the loss is linear).
+        effective_unknowns: the unknowns the data rows pay for: the trace of the hat matrix
+            (``k`` for ML, fewer for a MAP fit whose prior holds some directions).
+        loss_scale: a robust loss's scale in weighted-residual units (1 when the noise is
+            estimated: the weights are then the MAD's; 1 for the linear loss).
         q: (m, nq) the assembled configurations of the training rows.
     """
 
@@ -472,6 +575,13 @@ class CalibrationResult:
     outliers: tuple[Outlier, ...]
     noise_check: NoiseCheck
     warnings: tuple[str, ...]
+    level: str
+    noise: dict[str, float]
+    noise_given: dict[str, float | None]
+    noise_estimate: dict[str, float]
+    noise_rounds: int
+    effective_unknowns: float
+    loss_scale: float
     q: np.ndarray = field(repr=False)
 
     @property
@@ -485,11 +595,26 @@ class CalibrationResult:
         return self.unknowns.units
 
 
-def _identifiable_problem(problem: CalibrationProblem) -> CalibrationProblem:
-    """The problem restricted to the unknowns its weighted Jacobian identifies at the start."""
+def _identifiable_problem(
+    problem: CalibrationProblem, keep_measured: bool = False
+) -> CalibrationProblem:
+    """The problem restricted to the unknowns its weighted Jacobian identifies at the start.
+
+    ``keep_measured``: the measured frame's own block is kept before any column it makes
+    redundant (a level's joint offset about the tool axis, whose prior would bind where the
+    frame's does not), when the data identify it with the device frame.
+    """
     cp = problem.unknowns
     device_cols = tuple(range(len(cp.indices), cp.n))
-    keep = identifiable_columns(problem.jacobian(np.zeros(cp.n)), cp.names, required=device_cols)
+    J0 = problem.jacobian(np.zeros(cp.n))
+    block = cp.em.measured_block
+    own = tuple(k for k, i in enumerate(cp.indices) if block.start <= i < block.start + block.size)
+    try:
+        keep = identifiable_columns(
+            J0, cp.names, required=(own if keep_measured else ()) + device_cols
+        )
+    except IdentifiabilityError:  # the frame's block is not identified with the device's
+        keep = identifiable_columns(J0, cp.names, required=device_cols)
     return CalibrationProblem(
         cp.restricted(keep),
         problem.measurements,
@@ -497,6 +622,28 @@ def _identifiable_problem(problem: CalibrationProblem) -> CalibrationProblem:
         noise_position=problem.noise_position,
         noise_orientation=problem.noise_orientation,
     )
+
+
+def _reweighted(problem: CalibrationProblem, noise: dict[str, float]) -> CalibrationProblem:
+    """The same problem weighted with another noise (the same unknowns and registration)."""
+    return CalibrationProblem(
+        problem.unknowns,
+        problem.measurements,
+        problem.device_M_base_initial,
+        noise_position=noise["m"],
+        noise_orientation=noise["rad"],
+        warm=problem._warm,  # the rows' last solutions: the model is the same
+    )
+
+
+def _effective_unknowns(objective: _Objective, x: np.ndarray) -> float:
+    """The trace of the hat matrix of the data rows: ``tr((J^T J + P^T P)^-1 J^T J)``, the
+    number of unknowns the data pay for (``k`` without a prior)."""
+    J = objective.problem.jacobian(x)
+    if objective.prior is None:
+        return float(J.shape[1])
+    F = J.T @ J
+    return float(np.trace(np.linalg.solve(F + objective.prior.T @ objective.prior, F)))
 
 
 #: The unknown sets of :func:`calibrate`.
@@ -517,19 +664,23 @@ class _Statistics(NamedTuple):
     rms_orientation: float
 
 
-def _statistics(objective: _Objective, x: np.ndarray) -> _Statistics:
+def _statistics(objective: _Objective, x: np.ndarray, n_effective: float) -> _Statistics:
     """Standard deviations, conditioning and training rms at the solution.
 
-    The covariance is ``s2 (J^T J)^-1`` of the objective's Jacobian (with the prior rows of a MAP
-    fit: the posterior), ``s2`` the reduced chi-square of the data rows.
+    The covariance is the posterior ``(J^T J / s2 + P^T P)^-1`` (``P`` the prior rows of a MAP
+    fit), ``s2`` the reduced chi-square of the data rows with ``n_effective`` unknowns: the data
+    rows at the noise their residuals show, the prior at its own (given) std.
     """
     problem = objective.problem
     J, r = objective.jacobian(x), problem.residual(x)
     kind = problem.em.kind
-    dof = max(len(r) - problem.unknowns.n, 1)
+    dof = max(len(r) - n_effective, 1.0)
     s2 = float(r @ r) / dof  # reduced chi-square: 1 when the noise model is right
-    _, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    cov = (Vt.T / sv**2) @ Vt * s2
+    data = problem.jacobian(x) / math.sqrt(s2) if s2 > 0 else problem.jacobian(x)
+    stacked = data if objective.prior is None else np.vstack([data, objective.prior])
+    _, sv_cov, Vt = np.linalg.svd(stacked, full_matrices=False)
+    cov = (Vt.T / sv_cov**2) @ Vt
+    sv = np.linalg.svd(J, compute_uv=False)
     # the reported condition number: unit-norm columns, rounding-level ones zero (one rule)
     svs = np.linalg.svd(unit_columns(J), compute_uv=False)
     rows = r.reshape(-1, kind.dim) / problem.weights
@@ -554,14 +705,15 @@ def calibrate(
     meas: Measurements,
     *,
     reflector: ArrayLike | None = None,
-    noise_position: float = NOISE_POSITION,
-    noise_orientation: float = NOISE_ORIENTATION,
+    noise_position: float | None = None,
+    noise_orientation: float | None = None,
     device_M_base: pin.SE3 | None = None,
     max_nfev: int = 50,
     solver: str | None = None,
     loss: str = "linear",
     prior: Prior | None = DEFAULT_PRIOR,
     unknowns: str = "minimal",
+    level: str = "full",
 ) -> CalibrationResult:
     """Identify the minimal CMC parameters and the device registration from measurements.
 
@@ -576,42 +728,113 @@ def calibrate(
         meas: measurements (device frame), of any registered kind.
         reflector: (3,) [m] nominal reflector point in the measured frame (kinds of a point);
             default the one ``meas.kind`` carries.
-        noise_position, noise_orientation: measurement noise std [m], [rad] used as weights.
+        noise_position, noise_orientation: measurement noise std [m], [rad] used as weights;
+            None (default) estimates it from the residuals (see the module doc).
         device_M_base: initial registration; None computes it by rigid registration of the
             nominal model's predictions.
         max_nfev: limit of residual evaluations of the solver (per stage).
         solver: a name of :data:`SOLVERS`; None: ``"lm"``, or ``"trf"`` with a robust loss.
-        loss: a name of :data:`LOSSES` (the scale is one noise std).
-        prior: the prior of the placement parameters; None refuses data that do not identify
-            every parameter (``IdentifiabilityError``), the behaviour without a prior.
+        loss: a name of :data:`LOSSES` (its scale a robust std of the residuals).
+        prior: the prior of the placement parameters (``level="full"`` only: the smaller
+            levels are maximum-likelihood fits); None refuses data that do not identify every
+            parameter (``IdentifiabilityError``), the behaviour without a prior.
         unknowns: ``"minimal"``: the analytic minimal set; ``"identifiable"``: the part of it the
             data identify at the start (:func:`prru_pin.identifiability.identifiable_columns`,
             the device directions required), the rest held at nominal (``result.unknowns.held``).
+        level: the unknown set, one of :data:`LEVELS` (:func:`level_parameters`); ``"full"``
+            is the set ``unknowns`` names. :func:`prru_pin.calibration.selection.select_model`
+            chooses it from the data.
 
     Returns:
         The calibration result (its ``warnings`` say what to look at).
 
     Raises:
+        InvalidValueError: an unknown loss, solver, unknown set or level.
         MeasurementError: too few poses for the unknowns.
         IdentifiabilityError: the device registration is undetermined, or (``prior=None``) the
             poses cannot identify the set (names the unseen directions).
         ConvergenceError: a forward-kinematics solve failed during the fit.
     """
-    t0 = time.perf_counter()
-    chosen = _choose_solver(solver, loss)
+    t0, chosen, steps = time.perf_counter(), _choose_solver(solver, loss), _steps(unknowns, level)
+    given = {"m": noise_position, "rad": noise_orientation}
+    noise = {
+        "m": NOISE_POSITION if noise_position is None else noise_position,
+        "rad": NOISE_ORIENTATION if noise_orientation is None else noise_orientation,
+    }
+    problem = _problem(clm, meas, reflector, device_M_base, noise["m"], noise["rad"], steps, level)
+    kind = problem.em.kind
+    units = tuple(dict.fromkeys(kind.residual_units))
+    estimated = tuple(u for u in units if given[u] is None)
+    r0 = problem.residual(np.zeros(problem.unknowns.n))
+    robust = loss != "linear"
+    noise0 = noise
+    # the start: the nominal model at the rigid registration (its residuals hold the model's
+    # errors too: an upper bound the rounds come down from)
+    noise, loss_scale = _next_noise(r0, kind, noise, estimated, robust, 6.0)
+    if estimated:
+        problem = _reweighted(problem, noise)
+    if unknowns == "identifiable" or level != "full":
+        problem = _identifiable_problem(problem, keep_measured=level != "full")
+    # the smaller levels are maximum-likelihood fits: their unknowns (pruned to what the data
+    # identify) are few, and a prior on a joint offset would hold it where the data move it
+    # (a real arm's offsets are several mrad; a noise estimated large at the start keeps the
+    # prior binding round after round)
+    prior = prior if level == "full" else None
+    travel = _travel_note(clm, meas)
+    rounds = _fit_rounds(
+        problem, chosen, loss, prior, max_nfev, noise, loss_scale, estimated, travel
+    )
+    problem, (objective, x, sol, weak), noise, loss_scale = rounds[:4]
+    cost0 = _cost_at(r0, kind, noise0, problem.weights)
+    result = _result(
+        problem, objective, x, sol, weak, cost0, chosen, loss, prior, t0, level, given, estimated
+    )
+    result = dataclasses.replace(result, noise_rounds=rounds.fits, loss_scale=loss_scale)
+    notes = list(result.warnings)
+    if not rounds.settled:
+        notes.append(
+            f"the noise estimate had not settled after {NOISE_ROUNDS} fits (last change "
+            f"{rounds.change:.1%}); pass --noise-position / --noise-orientation to fix it"
+        )
+    if travel:
+        notes.append(travel)
+    return dataclasses.replace(result, warnings=tuple(notes))
+
+
+class _Rounds(NamedTuple):
+    """The last fit of the noise rounds of :func:`calibrate`, and how they ended."""
+
+    problem: CalibrationProblem
+    fit: tuple
+    noise: dict[str, float]
+    loss_scale: float
+    fits: int
+    settled: bool
+    change: float
+
+
+def _steps(unknowns: str, level: str) -> tuple[int, ...]:
+    """The derivation steps of an unknown set (checked, with the level)."""
     if unknowns not in _UNKNOWN_SETS:
         raise InvalidValueError("unknowns", unknowns, " or ".join(_UNKNOWN_SETS))
-    steps = ALL_STEPS if unknowns == "identifiable" else (STEP_COMMUTING, STEP_OFFSET)
-    problem = _problem(
-        clm, meas, reflector, device_M_base, noise_position, noise_orientation, steps
-    )
-    r0 = problem.residual(np.zeros(problem.unknowns.n))
-    if unknowns == "identifiable":
-        problem = _identifiable_problem(problem)
-    travel = _travel_note(clm, meas)
+    if level not in LEVELS:
+        raise InvalidValueError("level", level, ", ".join(LEVELS))
+    return ALL_STEPS if unknowns == "identifiable" else (STEP_COMMUTING, STEP_OFFSET)
+
+
+def _fit_rounds(
+    problem, solver, loss, prior, max_nfev, noise, loss_scale, estimated, travel
+) -> _Rounds:
+    """Fit, re-estimate the noise (``estimated`` units) and the robust scale, refit; until they
+    change by at most :data:`NOISE_RTOL`, at most :data:`NOISE_ROUNDS` fits.
+
+    Raises:
+        ConvergenceError: the solver stepped where the loops no longer close (the hint names
+            ``travel``, the note of actuators that barely move, and what to check).
+    """
     try:
-        stages = _fit(problem, chosen, loss, prior, max_nfev)
-    except ConvergenceError as exc:  # the solver stepped where the loops no longer close
+        return _noise_rounds(problem, solver, loss, prior, max_nfev, noise, loss_scale, estimated)
+    except ConvergenceError as exc:
         raise ConvergenceError(
             f"calibration ({exc.what})",
             exc.residual,
@@ -619,20 +842,80 @@ def calibrate(
             exc.tolerance,
             hint=(f"{travel}; " if travel else "")
             + "the fit left the region where the robot assembles: the data do not fit the "
-            "model; check the units (--units), the quaternion order, the actuator columns and "
-            "the noise",
+            "model; check the units (--units), the quaternion order, the actuator columns "
+            "and the noise",
         ) from exc
-    objective, x, sol, weak = stages
-    result = _result(problem, objective, x, sol, weak, r0, chosen, loss, prior, t0)
-    if travel:
-        result = dataclasses.replace(result, warnings=(*result.warnings, travel))
-    return result
 
 
-def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation, steps):
-    """The calibration problem: unknowns, data, initial registration, weights."""
+def _noise_rounds(problem, solver, loss, prior, max_nfev, noise, loss_scale, estimated) -> _Rounds:
+    """The rounds of :func:`_fit_rounds`, unwrapped."""
+    kind = problem.em.kind
+    robust = loss != "linear"
+    x = np.zeros(problem.unknowns.n)
+    count = 0
+    while True:
+        count += 1
+        fit = _fit(problem, solver, loss, prior, max_nfev, x, loss_scale)
+        objective, x = fit[0], fit[1]
+        if not (estimated or robust):
+            return _Rounds(problem, fit, noise, loss_scale, count, True, 0.0)
+        n_eff = _effective_unknowns(objective, x)
+        new_noise, new_scale = _next_noise(
+            problem.residual(x), kind, noise, estimated, robust, n_eff
+        )
+        change = max(
+            [abs(new_noise[u] / noise[u] - 1) for u in estimated]
+            + [abs(new_scale / loss_scale - 1)]
+        )
+        if change <= NOISE_RTOL or count == NOISE_ROUNDS:
+            return _Rounds(problem, fit, noise, loss_scale, count, change <= NOISE_RTOL, change)
+        noise, loss_scale = new_noise, new_scale
+        problem = _reweighted(problem, noise)
+
+
+def _next_noise(
+    residual: np.ndarray,
+    kind,
+    noise: dict[str, float],
+    estimated: tuple[str, ...],
+    robust: bool,
+    n_unknowns: float,
+) -> tuple[dict[str, float], float]:
+    """The noise of the next round (the estimated units re-estimated) and a robust loss's scale.
+
+    With every unit estimated, the weights carry the robust std and the loss's scale is 1; with
+    a given noise the scale is the robust std of the weighted residuals of the given units.
+    """
+    units = kind.residual_units
+    found = () if robust else outliers(residual, kind.dim, units)
+    est = estimate_noise(
+        residual, kind.dim, units, noise, n_unknowns, robust=robust, excluded=found
+    )
+    new = dict(noise)
+    for u in estimated:
+        new[u] = max(est.get(u, noise[u]), NOISE_FLOOR)
+    given = [k for k, u in enumerate(units) if u not in estimated]
+    if not robust or not given:
+        return new, 1.0
+    rows = residual.reshape(-1, kind.dim)[:, given]
+    kept = max(1.0 - n_unknowns / residual.size, 1.0 / residual.size)
+    mad = float(np.median(np.abs(rows)))
+    return new, max(1.4826 * mad / math.sqrt(kept), 1e-12) if mad > 0 else 1.0
+
+
+def _cost_at(r0: np.ndarray, kind, noise0: dict[str, float], weights: np.ndarray) -> float:
+    """0.5 chi-square of the start residual ``r0`` (weighted with the noise ``noise0``) at the
+    final ``weights`` (kind.dim,) [1/m, 1/rad]."""
+    raw = r0.reshape(-1, kind.dim) / kind.weights(noise0["m"], noise0["rad"])
+    r = (raw * weights).ravel()
+    return 0.5 * float(r @ r)
+
+
+def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation, steps, level):
+    """The calibration problem: unknowns (of the level), data, initial registration, weights."""
     kind = meas.kind if reflector is None else meas.kind.with_reflector(reflector)
-    cp = calibration_parameters(build_error_model(clm, kind), steps)
+    kind = guess_marker_points(clm, meas, kind)  # unknown marker points: a guess from the data
+    cp = level_parameters(calibration_parameters(build_error_model(clm, kind), steps), level)
     need = min_poses(cp.n, kind.dim)
     if meas.n < need:
         raise MeasurementError(
@@ -685,51 +968,70 @@ def _travel_note(clm: ClosedLoopModel, meas: Measurements) -> str | None:
     )
 
 
-def _fit(problem: CalibrationProblem, solver: str, loss: str, prior: Prior | None, max_nfev: int):
-    """ML, or MAP then ML once every direction is identified; see :func:`calibrate`."""
+def _fit(
+    problem: CalibrationProblem,
+    solver: str,
+    loss: str,
+    prior: Prior | None,
+    max_nfev: int,
+    x0: np.ndarray,
+    loss_scale: float,
+):
+    """ML, or MAP then ML once every direction is identified, from ``x0``; see
+    :func:`calibrate`."""
     cp = problem.unknowns
     n_place = len(cp.indices)
-    x0 = np.zeros(cp.n)
     J0 = problem.jacobian(x0)
     # the statistical stop applies at the noise level only: 0.5 chi-square / dof above 0.25
     # (noise-free data converge far below it, by the solver's own tests)
     floor = 0.25 * max(J0.shape[0] - cp.n, 1)
+    opts: dict = dict(
+        solver=solver, loss=loss, max_nfev=max_nfev, floor=floor, loss_scale=loss_scale
+    )
     ml = _Objective(problem, None)
     if prior is None:
         check_identifiable(J0, cp.names)
-        sol = _solve(ml, x0, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+        sol = _solve(ml, x0, **opts)
         return ml, sol.x, sol, ()
     check_device(J0, cp.names, list(range(n_place, cp.n)))
     block = cp.em.measured_block
-    point = {
-        f"{block.name}.{label}"
-        for c, label in zip(block.components, block.labels, strict=True)
-        if c < 3
-    }
-    sigma = prior.sigma(cp.units[:n_place], tuple(n in point for n in cp.names[:n_place]))
+    # the measured frame's own block registers the data, and a joint's zero offset is set by
+    # software, not machined (tens of mrad on real arms): their wide prior never binds (.prior)
+    own = set(range(block.start, block.start + block.size)) | set(_offset_indices(cp.em))
+    sigma = prior.sigma(cp.units[:n_place], tuple(int(i) in own for i in cp.indices))
     if not weak_directions(J0, cp.names, sigma, n_place):
-        sol = _solve(ml, x0, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+        sol = _solve(ml, x0, **opts)
         return ml, sol.x, sol, weak_directions(problem.jacobian(sol.x), cp.names, sigma, n_place)
     mapped = _Objective(problem, sigma)
-    sol = _solve(mapped, x0, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+    sol = _solve(mapped, x0, **opts)
     weak = weak_directions(problem.jacobian(sol.x), cp.names, sigma, n_place)
     if weak:  # the data still see some directions too little: keep the MAP point
         return mapped, sol.x, sol, weak
     # identified at the solution (e.g. a reflector off the axis it was guessed on): polish by ML
-    polished = _solve(ml, sol.x, solver=solver, loss=loss, max_nfev=max_nfev, floor=floor)
+    polished = _solve(ml, sol.x, **opts)
     total = polished._replace(njev=sol.njev + polished.njev, nfev=sol.nfev + polished.nfev)
     return ml, polished.x, total, ()
 
 
-def _result(problem, objective, x, sol, weak, r0, solver, loss, prior, t0) -> CalibrationResult:
+def _result(
+    problem, objective, x, sol, weak, cost0, solver, loss, prior, t0, level, given, estimated
+) -> CalibrationResult:
     """The result of a fit, with its statistics and diagnostics."""
     cp, kind = problem.unknowns, problem.em.kind
-    stats = _statistics(objective, x)
+    n_eff = _effective_unknowns(objective, x)
+    stats = _statistics(objective, x, n_eff)
     ev = problem.evaluate(x)
-    found = outliers(ev.residual, kind.dim, kind.residual_units)
+    units = kind.residual_units
+    found = outliers(ev.residual, kind.dim, units)
     noise = {"m": problem.noise_position, "rad": problem.noise_orientation}
-    check = check_noise(ev.residual, kind.dim, kind.residual_units, noise, cp.n, found)
-    notes = warnings_of(found, check, noise, sol.converged, sol.message)
+    check = check_noise(ev.residual, kind.dim, units, noise, n_eff, found)
+    robust = loss != "linear"
+    estimate = estimate_noise(
+        ev.residual, kind.dim, units, noise, n_eff, robust=robust, excluded=found
+    )
+    notes = warnings_of(
+        found, check, noise, sol.converged, sol.message, loss=loss, estimated=estimated
+    )
     return CalibrationResult(
         params=ev.params,
         model=ev.model,
@@ -742,7 +1044,7 @@ def _result(problem, objective, x, sol, weak, r0, solver, loss, prior, t0) -> Ca
         fit=FitSummary(
             iterations=sol.njev,
             nfev=sol.nfev,
-            cost_initial=0.5 * float(r0 @ r0),
+            cost_initial=cost0,
             cost_final=0.5 * float(ev.residual @ ev.residual),
             converged=sol.converged,
             message=sol.message,
@@ -760,6 +1062,13 @@ def _result(problem, objective, x, sol, weak, r0, solver, loss, prior, t0) -> Ca
         outliers=found,
         noise_check=check,
         warnings=notes,
+        level=level,
+        noise={u: noise[u] for u in dict.fromkeys(units)},
+        noise_given={u: given[u] for u in dict.fromkeys(units)},
+        noise_estimate=estimate,
+        noise_rounds=1,
+        effective_unknowns=n_eff,
+        loss_scale=1.0,
         q=problem.configurations,
     )
 
@@ -773,8 +1082,11 @@ def calibrate_conventional(
     with the conventional parameters (:func:`prru_pin.conventional.identify_conventional`).
 
     Raises:
+        InvalidValueError: a robot that is not a PRRU design (it has no conventional model),
+            said before anything is asked of the data.
         MeasurementError: readings that are not poses (the IK residual needs the orientation).
     """
+    cm = build_conventional_model(clm)
     frames = [meas.kind.measured_frame(v) for v in meas.values]
     if any(f is None for f in frames):
         raise MeasurementError(
@@ -784,7 +1096,6 @@ def calibrate_conventional(
             f"(this data holds {meas.kind.name} readings: use --model cmc for them)",
         )
     device_M_base = initial_registration(clm, meas)
-    cm = build_conventional_model(clm)
     return identify_conventional(
         cm, meas.actuators, frames, device_M_base_initial=device_M_base, max_nfev=max_nfev
     )
@@ -792,7 +1103,11 @@ def calibrate_conventional(
 
 __all__ = [
     "DEFAULT_PRIOR",
+    "LEVELS",
     "LOSSES",
+    "NOISE_FLOOR",
+    "NOISE_ROUNDS",
+    "NOISE_RTOL",
     "SOLVERS",
     "CalibrationParameters",
     "CalibrationProblem",
@@ -801,5 +1116,6 @@ __all__ = [
     "calibrate",
     "calibrate_conventional",
     "calibration_parameters",
+    "level_parameters",
     "min_poses",
 ]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..error_model import build_error_model, twist_jacobian
+from ..error_model import build_error_model, identification_jacobian
 from ..exceptions import InvalidValueError
 from ..identifiability import unit_columns
 from ..kinematics import measured_pose
@@ -53,7 +53,7 @@ def select_poses(
     for q in pool:
         oMm = measured_pose(clm, q)
         T = kind.reading_jacobian(oMm)
-        J = T @ twist_jacobian(em, clm, q)[:, cp.indices]
+        J = identification_jacobian(em, clm, q)[:, cp.indices]  # unknown marker points included
         J_dev = (T @ oMm.inverse().action)[:, comps]  # the device twist seen by the reading
         blocks.append(np.hstack([J, J_dev]) * w[:, None])
     # unit-free: columns normalised over the pool, rounding-level ones zero (the package's rule)

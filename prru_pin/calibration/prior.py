@@ -2,8 +2,11 @@
 
 Every placement parameter has a prior: zero (the nominal design) with a standard deviation of
 1 mm for a translation and 1 mrad for a rotation by default (:class:`Prior`), the size of a
-machining or assembly error. The device registration has none: it is found from the data or the
-calibration is refused.
+machining or assembly error. The frames that only register the data are not held by it: the
+device registration has no prior (it is found from the data or the calibration is refused), and
+the measured frame's own block (a reflector, a camera or a marker frame on the tool: where the
+user put it, not a machined part) has a prior too wide to bind (0.1 m, 1 rad), kept only so that a
+component the data do not see stays finite.
 
 **The rule.** In units of the prior (each parameter divided by its prior std), the data's
 information about the placement parameters is ``F = S J^T J S`` with the device directions
@@ -38,33 +41,37 @@ class Prior:
         reflector: std of the translations of the measured frame's own block [m] (default
             0.1 m): where a reflector or a probed point sits is often known to tens of
             millimetres only, and the data find it (a guess that far off must not be pulled back).
+        frame_orientation: std of the rotations of the measured frame's own block [rad] (default
+            1 rad): a camera or marker frame on the tool is mounted by hand, tens of mrad off
+            its drawing (52 mrad on a real wrist camera), and any pose reading sees its rotation
+            directly (information ``poses / noise^2``, far above this prior's ``1 / rad^2``): the
+            prior never binds; it only keeps a direction the data do not see finite.
     """
 
     position: float = 1e-3
     orientation: float = 1e-3
     reflector: float = 0.1
+    frame_orientation: float = 1.0
 
     def __post_init__(self) -> None:
         for name, value in (
             ("position", self.position),
             ("orientation", self.orientation),
             ("reflector", self.reflector),
+            ("frame_orientation", self.frame_orientation),
         ):
             number = isinstance(value, (int, float, np.integer, np.floating))
             if isinstance(value, bool) or not (number and np.isfinite(value) and value > 0):
                 raise InvalidValueError(f"prior {name}", value, "a finite std > 0 [m or rad]")
 
-    def sigma(self, units: tuple[str, ...], reflector: tuple[bool, ...] = ()) -> np.ndarray:
+    def sigma(self, units: tuple[str, ...], measured: tuple[bool, ...] = ()) -> np.ndarray:
         """(k,) the prior std of parameters with these units (``"m"`` or ``"rad"``); those
-        flagged in ``reflector`` (translations of the measured frame's block) get
-        :attr:`reflector`."""
-        flags = reflector or (False,) * len(units)
-        return np.array(
-            [
-                self.reflector if r else (self.position if u == "m" else self.orientation)
-                for u, r in zip(units, flags, strict=True)
-            ]
-        )
+        flagged in ``measured`` (entries of the measured frame's block) get :attr:`reflector`
+        (translations) or :attr:`frame_orientation` (rotations)."""
+        flags = measured or (False,) * len(units)
+        own = {"m": self.reflector, "rad": self.frame_orientation}
+        placement = {"m": self.position, "rad": self.orientation}
+        return np.array([(own if r else placement)[u] for u, r in zip(units, flags, strict=True)])
 
 
 @dataclass(frozen=True)

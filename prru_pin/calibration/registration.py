@@ -5,6 +5,10 @@ readings: a least-squares rigid fit of the points (Kabsch) when the measurement 
 then Gauss-Newton on the kind's own noise-weighted residuals, over the device directions the kind
 determines (:attr:`prru_pin.measures.MeasurementKind.device_components`). The calibration then
 refines it together with the error parameters.
+
+A marker set whose points in the measured frame are unknown gets their first guess from the data
+first (:func:`guess_marker_points`): every marker's point and the device frame common to all of
+them, fitted to the readings with the nominal model.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from ..exceptions import MeasurementError
 from ..kinematics import WarmStarts, solve_forward_kinematics_batch
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, MeasurementKind, Measurements
 from ..model import ClosedLoopModel
+from ..reflectors import ReflectorsMeasurement
 
 #: Gauss-Newton iterations of the registration, and the step [m, rad] that ends them.
 _GN_ITERATIONS = 50
@@ -130,6 +135,85 @@ def refine_registration(
     return dMb
 
 
+def guess_marker_points(
+    clm: ClosedLoopModel,
+    meas: Measurements,
+    kind: MeasurementKind | None = None,
+    *,
+    warm: WarmStarts | None = None,
+) -> MeasurementKind:
+    """A first guess of a marker set's unknown points from the data.
+
+    Each marker's point in the measured frame and the device frame, common to all markers, are
+    fitted to the readings with the nominal model by least squares (Gauss-Newton, steps that
+    lower the cost), from the kind's guess (none: the measured frame's origin) and the
+    registration of the markers' centroid on the guess's. The guess is then as far off as the
+    nominal model is from the robot (a millimetre or so), where a guess at the origin can be
+    tens of millimetres off.
+
+    Args:
+        clm: the nominal model.
+        meas: the readings (device frame).
+        kind: the kind to read them with; default ``meas.kind``.
+        warm: per-row starts that receive the forward-kinematics solutions.
+
+    Returns:
+        The kind with its points guessed (``points_known`` False); any other kind, or a marker
+        set whose points are known, as it is.
+
+    Raises:
+        MeasurementError: frame origins that are collinear over the poses (the device frame is
+            undetermined).
+    """
+    kind = meas.kind if kind is None else kind
+    if not isinstance(kind, ReflectorsMeasurement) or not kind.points_unknown:
+        return kind
+    warm = WarmStarts() if warm is None else warm
+    frames = [
+        fk.oMplatform for fk in solve_forward_kinematics_batch(clm, meas.actuators, warm=warm)
+    ]
+    readings = meas.values.reshape(meas.n, kind.count, 3)
+    points = kind.points
+    dMb = register_points([kind.point(P) for P in frames], readings.mean(axis=1))
+    res = _marker_residual(frames, readings, dMb, points)
+    for _ in range(_GN_ITERATIONS):
+        R = dMb.rotation
+        rows = []
+        for P in frames:
+            for i, p in enumerate(points):
+                row = np.zeros((3, 6 + 3 * kind.count))
+                # dMb exp(eta) moves a base point q by R (v + w x q); the marker point by R R_P
+                row[:, :6] = -R @ np.hstack([np.eye(3), -pin.skew(P.rotation @ p + P.translation)])
+                row[:, 6 + 3 * i : 9 + 3 * i] = -R @ P.rotation
+                rows.append(row)
+        step = np.linalg.lstsq(np.vstack(rows), -res, rcond=None)[0]
+        step *= min(1.0, _GN_MAX_STEP / max(np.abs(step).max(), 1e-300))
+        for _ in range(_GN_HALVINGS):
+            trial_dMb = dMb * pin.exp6(step[:6])
+            trial_points = points + step[6:].reshape(-1, 3)
+            res_trial = _marker_residual(frames, readings, trial_dMb, trial_points)
+            if res_trial @ res_trial < res @ res:
+                break
+            step *= 0.5
+        else:
+            break  # no step lowers the cost: a minimum
+        dMb, points, res = trial_dMb, trial_points, res_trial
+        if np.abs(step).max() < _GN_STEP_TOL:
+            break
+    return kind.with_points_guess(points)
+
+
+def _act(M: pin.SE3, points: np.ndarray) -> np.ndarray:
+    """(k, 3) [m] points moved by ``M``."""
+    return points @ M.rotation.T + M.translation
+
+
+def _marker_residual(frames, readings, dMb, points) -> np.ndarray:
+    return np.concatenate(
+        [(y - _act(dMb * P, points)).ravel() for P, y in zip(frames, readings, strict=True)]
+    )
+
+
 def initial_registration(
     clm: ClosedLoopModel,
     meas: Measurements,
@@ -154,6 +238,9 @@ def initial_registration(
         MeasurementError: point readings with fewer than 3 or collinear points, or readings that
             plainly do not fit (:meth:`prru_pin.measures.MeasurementKind.diagnose`: units,
             quaternion order).
+
+    A marker set whose points are unknown and not guessed is registered with its markers at
+    the frame's origin: :func:`guess_marker_points` first registers it with its points.
     """
     kind = meas.kind if kind is None else kind
     kind.require_configured()
@@ -169,4 +256,4 @@ def initial_registration(
     return refine_registration(kind, frames, meas.values, first, weights)
 
 
-__all__ = ["initial_registration", "refine_registration", "register_points"]
+__all__ = ["guess_marker_points", "initial_registration", "refine_registration", "register_points"]

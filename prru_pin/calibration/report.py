@@ -20,6 +20,7 @@ from ..results import FitSummary
 from .accuracy import AccuracyPrediction
 from .identify import CalibrationResult
 from .prior import IDENTIFIED_FRACTION
+from .selection import ModelSelection
 from .simulate import Simulation
 from .validate import ErrorSummary, pose_errors
 
@@ -120,6 +121,13 @@ def _fit_details(result: CalibrationResult) -> dict[str, object]:
     prior = result.prior
     check = result.noise_check
     return {
+        "level": result.level,
+        "noise_given": result.noise_given,
+        "noise_estimate": result.noise_estimate,
+        "noise_used": result.noise,
+        "noise_rounds": result.noise_rounds,
+        "effective_unknowns": result.effective_unknowns,
+        "loss_scale": result.loss_scale,
         "loss": result.loss,
         "solver": result.solver,
         "prior": None if prior is None else dataclasses.asdict(prior),
@@ -145,6 +153,7 @@ def cmc_report(
     result: CalibrationResult,
     meas: Measurements,
     accuracy: AccuracyPrediction | None = None,
+    selection: ModelSelection | None = None,
 ) -> CalibrationReport:
     """The report of a CMC calibration on its training data.
 
@@ -153,9 +162,11 @@ def cmc_report(
         meas: its training data.
         accuracy: the predicted accuracy over a workspace sample (:func:`.predict_accuracy`),
             reported in ``details.predicted_accuracy`` when given.
+        selection: the model-size choice ``result`` comes from (:func:`.select_model`),
+            reported in ``details.model_selection`` (None: the level was given).
     """
     cp = result.unknowns
-    kind = cp.em.kind
+    kind = cp.em.measure(result.params)  # unknown marker points: the identified ones
     train = Measurements(meas.actuators, meas.values, kind, meas.source)
     return CalibrationReport(
         model="cmc",
@@ -179,6 +190,7 @@ def cmc_report(
             "held_joints": dict(meas.held),
             **_fit_details(result),
             "predicted_accuracy": None if accuracy is None else accuracy.summary().to_dict(),
+            "model_selection": None if selection is None else selection.to_dict(),
         },
         reflector=_reflector(kind),
     )
@@ -225,7 +237,10 @@ class TruthReport:
             parameters={n: float(v) for n, v in zip(em.names, sim.params_true, strict=True)},
             units=dict(zip(em.names, em.units, strict=True)),
             device_M_base=sim.device_M_base,
-            reflector=_reflector(em.kind),
+            # unknown marker points: the true ones (when the truth's parameters are known)
+            reflector=_reflector(
+                em.measure(sim.params_true) if np.isfinite(sim.params_true).all() else em.kind
+            ),
         )
 
     def to_dict(self) -> dict[str, object]:

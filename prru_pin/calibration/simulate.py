@@ -84,7 +84,11 @@ def simulate(
         clm: the nominal model.
         n_poses: number of poses (ignored when ``actuators`` is given).
         seed: seed of every random draw.
-        measure: a measurement kind or its name (``"pose"``, ``"position"``, ...).
+        measure: a measurement kind or its name (``"pose"``, ``"position"``, ...). A marker set
+            with its points unknown draws errors of the points too (``em.measure(params_true)``
+            has the true ones) and its readings carry the kind as given (the points a guess):
+            to calibrate from the data alone, simulate with the true points known and give the
+            calibration ``ReflectorsMeasurement(count=k)`` readings.
         error_position, error_orientation: std of every linear [m] / angular [rad] error component.
         noise_position: std of the position noise per axis [m].
         noise_orientation: std of the orientation noise per axis [rad] (local rotation vector).
@@ -114,8 +118,10 @@ def simulate(
         actuators = sample_workspace(clm, n_poses, seed=seed + 1).actuators
     acts = np.atleast_2d(np.asarray(actuators, dtype=float))
     kind = em.kind
+    # unknown marker points: the truth reads them where its parameters put them
+    reads = em.measure(params) if np.isfinite(params).all() else kind
     fks = solve_forward_kinematics_batch(truth, acts)
-    clean = np.array([kind.predict(dMb * fk.oMplatform) for fk in fks])
+    clean = np.array([reads.predict(dMb * fk.oMplatform) for fk in fks])
     noisy = np.array([kind.add_noise(v, rng, noise_position, noise_orientation) for v in clean])
     source = f"simulation(seed={seed})"
     return Simulation(
