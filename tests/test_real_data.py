@@ -1,7 +1,8 @@
 """End-to-end tests of what real measurements bring, through ``prru_pin.calibration.calibrate``:
 data that identify only part of the set (the prior and its MAP fit), an unknown reflector,
 outliers and robust losses, a wrong noise, a fit that does not converge, files in millimetres or
-with scalar-first quaternions, and joint columns named by URDF name with held joints.
+with scalar-first quaternions, and joint columns named by URDF name with held joints; and, last,
+published data of real robots (tests/data/figaroh) through the CLI's defaults.
 
 Simulations are seeded and shared through module-scoped fixtures. Figures quoted in comments
 were measured on these fixtures (default errors 1 mm / 1 mrad on every placement, noise 10 um per
@@ -11,6 +12,8 @@ axis unless stated). Held-out errors are mean 3-D distances against the noise-fr
 from __future__ import annotations
 
 import csv
+import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +22,11 @@ import pytest
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.exceptions import IdentifiabilityError, InvalidValueError, MeasurementError
-from prru_pin.measures import NOISE_POSITION, Measurements
+from prru_pin.measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements
+from prru_pin.reduction import REASON_PRUNED
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import real_robots
 
 REFLECTOR = (0.12, 0.05, 0.03)
 N_TRAIN = 100
@@ -268,7 +275,10 @@ def test_wrong_noise_is_detected(clm, full_range):
         actuators=sim.measurements.actuators[TRAIN],
         noise_position=true_noise,
     )
-    result = cal.calibrate(clm, noisy.measurements)  # given the default noise: 10x too small
+    # the tracker's noise given (10x too small), not estimated
+    result = cal.calibrate(
+        clm, noisy.measurements, noise_position=NOISE_POSITION, noise_orientation=NOISE_ORIENTATION
+    )
     check = result.noise_check
     assert not check.plausible
     # measured 9.98e-5 m (chi-square 123); the rms of 300 residuals has a relative std of ~4 %
@@ -398,8 +408,13 @@ def mobile_data(mobile, tmp_path_factory):
 
 
 def test_mobile_robot_model(mobile):
-    assert mobile.actuated_joints[:3] == ("torso_lift", "head_pan", "head_tilt")
-    assert len(mobile.actuated_joints) == 9
+    # the head cannot move the tool: the loader holds it (at 0, inside its limits)
+    assert mobile.actuated_joints[0] == "torso_lift"
+    assert len(mobile.actuated_joints) == 7
+    assert mobile.held_joints == (
+        ("head_pan", 0.0, REASON_PRUNED),
+        ("head_tilt", 0.0, REASON_PRUNED),
+    )
     assert mobile.measured_frame == "tool"
 
 
@@ -408,7 +423,8 @@ def test_named_columns_and_held_joints(mobile, mobile_data):
     header = path.read_text().splitlines()[0].split(",")
     assert header[:6] != [j for j in mobile.actuated_joints if j not in HOLD]  # shuffled
     meas = pp.read_measurements(path, mobile, hold=HOLD)
-    assert meas.held == tuple(HOLD.items())  # in actuated-joint order
+    assert meas.held == (("torso_lift", HOLD["torso_lift"]),)  # the head: held by the loader
+    assert any("head_pan" in note and "not applied" in note for note in meas.notes), meas.notes
     # every column read by its name (a repr round trip is exact)
     np.testing.assert_array_equal(meas.actuators, acts[TRAIN])
     result = cal.calibrate(mobile, meas)
@@ -419,18 +435,15 @@ def test_named_columns_and_held_joints(mobile, mobile_data):
 
 
 def test_metres_read_as_millimetres_name_the_units(clm, tmp_path):
-    """A metre file read with units="mm": the actuators shrink 1000 times, the poses barely move
-    and the fit cannot assemble the robot; the error says why and names the option."""
+    """A metre file read with units="mm": the actuators shrink 1000 times and the poses barely
+    move; the fit (its noise estimated from the data) says why and names the option."""
     sim = cal.simulate(clm, 100, seed=0)
     path = tmp_path / "metres.csv"
     pp.write_measurements(path, sim.measurements)
     meas = pp.read_measurements(path, clm, units="mm")
-    with pytest.raises(
-        pp.ConvergenceError,
-        match=r"the actuators barely move \(at most 0\.\d+% of their range\).*--units mm reads "
-        r"prismatic actuators in millimetres",
-    ):
-        cal.calibrate(clm, meas)
+    result = cal.calibrate(clm, meas)
+    travel = r"the actuators barely move \(at most 0\.\d+% of their range\).*--units mm reads "
+    assert any(re.search(travel + "prismatic actuators in millimetres", w) for w in result.warnings)
 
 
 def test_one_pose_repeated_is_calibrated_with_a_travel_warning(clm):
@@ -438,3 +451,36 @@ def test_one_pose_repeated_is_calibrated_with_a_travel_warning(clm):
     sim = cal.simulate(clm, seed=5, actuators=np.repeat(row, 30, axis=0))
     res = cal.calibrate(clm, sim.measurements)
     assert any(w.startswith("the actuators barely move") for w in res.warnings), res.warnings
+
+
+# --------------------------------------------------------------------------- a real data set
+
+
+#: Per set of real_robots.SETS: (index, training and held-out poses, the baselines' held-out
+#: means [m] as measured: (a) registration, (b) joint offsets). TIAGo is the issue's own case
+#: (its 4.9 and 4.5 mm).
+REAL_SETS = {
+    "tiago_mocap": (0, (17, 17), 4.859e-3, 4.456e-3),
+    "ur10_pose": (1, (12, 11), 11.670e-3, 11.740e-3),
+    "talos_point": (2, (31, 30), 5.259e-3, 1.673e-3),
+}
+
+
+@pytest.mark.parametrize("name", list(REAL_SETS), ids=list(REAL_SETS))
+def test_defaults_beat_registration_and_offsets(name, tmp_path):
+    """A published data set (tests/data/figaroh) as it is: the plain ``prru-pin calibrate TRAIN
+    --urdf URDF --measured-frame LINK`` on the even rows, held out on the odd rows, against the
+    nominal model with a fitted registration and against joint offsets (scripts/real_robots.py).
+    """
+    index, poses, registration, offsets = REAL_SETS[name]
+    row = real_robots.evaluate(real_robots.SETS[index], tmp_path)
+    assert (row.n_train, row.n_test) == poses
+    # the baselines are deterministic least-squares minima (10 restarts find no lower cost);
+    # 1 % catches a change of either fit or of the split
+    assert row.registration.mean == pytest.approx(registration, rel=0.01)
+    assert row.offsets.mean == pytest.approx(offsets, rel=0.01)
+    assert row.default.error is None, row.default.error  # calibrate and validate exit 0
+    assert row.default.mean < row.registration.mean
+    # OFFSETS_TOLERANCE (5 %): the two fits share the held-out poses, whose mean resolves to
+    # 17 % (TIAGo: the standard error of (b)'s); the margin is a small part of that
+    assert row.default.mean <= real_robots.OFFSETS_TOLERANCE * row.offsets.mean
