@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike
 from . import calibration as cal
 from . import studies
 from ._json import to_json
+from .conventional import build_conventional_model
 from .conventions import POSE_COMPONENTS
 from .error_model import build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError, PrruWarning
@@ -63,7 +64,7 @@ from .measures import (
     Measurements,
     measurement_kinds,
 )
-from .model import ClosedLoopModel, locate_urdf
+from .model import ClosedLoopModel, locate_urdf, nominal_measured_link
 from .outputs import check_input_files, check_output_folder, check_outputs, write_outputs
 from .reflectors import ReflectorsMeasurement
 
@@ -220,13 +221,20 @@ def cmd_info(args) -> int:
             f"nq: {clm.nq}   measured frame: {clm.measured_frame}",
             _table(rows, ("joint", "kind", "role", "home")),
             "closures: "
-            + ", ".join(f"{c.name} ({c.type}: {c.frame_a} = {c.frame_b})" for c in clm.closures),
-            "actuator limits: "
+            + (
+                ", ".join(f"{c.name} ({c.type}: {c.frame_a} = {c.frame_b})" for c in clm.closures)
+                or "none (a serial chain)"
+            ),
+            "actuator limits (actuator order): "
             + ", ".join(
                 f"{n} [{lo:+.3f}, {hi:+.3f}] {_unit(clm, n)}"
                 for n, (lo, hi) in zip(clm.actuated_joints, lim, strict=True)
             ),
-            f"closure condition number at home: {cond.closure_condition:.2f}",
+            *(
+                [f"closure condition number at home: {cond.closure_condition:.2f}"]
+                if clm.closures
+                else []
+            ),
         ]
     )
     _emit(args, payload, text)
@@ -553,12 +561,13 @@ def _calibration_text(args, meas, report, accuracy) -> list[str]:
     tr, fit = report.training_errors, report.fit
     dev = report.to_dict()["device_frame"]["base_in_device"]
     lines = [
-        f"{args.model} calibration from {meas.n} {report.measure} measurements ({args.file})",
+        f"{args.model} calibration from {meas.n} poses ({report.measure}, {args.file})",
         f"  unknowns: {len(report.parameters)}, iterations: {fit.iterations}, "
         f"cost {fit.cost_initial:.4g} -> {fit.cost_final:.4g}, {fit.seconds:.2f} s",
-        f"  training errors: mean position {tr.mean_position * 1e6:.2f} um, max {tr.max_position * 1e6:.2f} um"
+        f"  training errors: mean position {_magnitude(tr.mean_position, 'm')}, max "
+        f"{_magnitude(tr.max_position, 'm')}"
         + (
-            f"; mean orientation {tr.mean_orientation * 1e6:.2f} urad"
+            f"; mean orientation {_magnitude(tr.mean_orientation, 'rad')}"
             if np.isfinite(tr.mean_orientation)
             else ""
         ),
@@ -576,31 +585,57 @@ def _calibration_text(args, meas, report, accuracy) -> list[str]:
         )
         weak = len(details["weak_directions"])
         check = details["noise_check"]
+        held = f" ({weak} weak, held near the prior: see the report)" if weak else ""
         lines.append(
-            f"  identified: {n_place - weak} of {n_place} placement directions "
-            f"({weak} weak, held near the prior: see the report); reduced chi-square "
-            f"{check['reduced_chi_square']:.3g}"
+            f"  identified: {n_place - weak} of {n_place} placement directions{held}; reduced "
+            f"chi-square {check['reduced_chi_square']:.3g}"
         )
     if accuracy is not None:
         a = accuracy.summary()
         lines.append(
             f"  predicted accuracy over {len(accuracy.position)} workspace poses: position std "
-            f"mean {a.mean_point * 1e6:.2f} um, max {a.max_point * 1e6:.2f} um; orientation std "
-            f"mean {a.mean_orientation * 1e6:.2f} urad"
+            f"mean {_magnitude(a.mean_point, 'm')}, max {_magnitude(a.max_point, 'm')}; "
+            f"orientation std mean {_magnitude(a.mean_orientation, 'rad')}"
         )
     return lines
 
 
+def _magnitude(value: float, si: str) -> str:
+    """A length [m] or an angle [rad] in um or urad, or in mm or mrad from 1 of them on (a real
+    robot's errors)."""
+    small, small_scale, large, large_scale = _ERROR_UNITS[si]
+    if abs(value) >= 1 / large_scale:
+        return f"{value * large_scale:.3f} {large}"
+    return f"{value * small_scale:.2f} {small}"
+
+
 def _noise_text(details: dict) -> str:
-    """The noise line: per unit the estimate, and the given value when one was given."""
+    """The noise line: per unit the estimate, and the given value when one was given; for a
+    marker set, whether its markers differ and, when each was weighted with its own, their
+    stds."""
     scale = {"m": (1e6, "um"), "rad": (1e6, "urad")}
     parts = []
     for unit, estimate in details["noise_estimate"].items():
+        if unit == "markers":
+            continue
         factor, shown = scale[unit]
         given = details["noise_given"].get(unit)
         parts.append(
             f"{estimate * factor:.3g} {shown} estimated"
             + ("" if given is None else f" ({given * factor:.3g} {shown} given, used)")
+        )
+    test = details.get("marker_noise_test")
+    if test is not None:
+        used = details["noise_used"].get("markers")
+        parts[0] += " (pooled)" if used else ""
+        verdict = f"{'differ' if test['differ'] else 'alike'} (Bartlett p {test['p_value']:.2g})"
+        parts.append(
+            f"markers {verdict}: "
+            + (
+                ", ".join(f"{name} {std * 1e6:.3g}" for name, std in used.items()) + " um used"
+                if used
+                else "pooled std used"
+            )
         )
     rounds = details["noise_rounds"]
     return f"{', '.join(parts)} ({rounds} fit{'s' if rounds > 1 else ''})"
@@ -608,10 +643,26 @@ def _noise_text(details: dict) -> str:
 
 def _selection_text(selection: dict) -> list[str]:
     """The model-size table: per level unknowns, training and cross-validated RMS, the choice."""
-    header = ("level", "unknowns", "train pos [um]", "CV pos [um]", "CV score", "kept")
+    values = [
+        v
+        for r in selection["table"]
+        for v in (r["training_rms_position"], r["cv_rms_position"])
+        if v is not None and np.isfinite(v)
+    ]
+    small, small_scale, large, large_scale = _ERROR_UNITS["m"]
+    big = max(values, default=0.0) >= 1 / large_scale  # one unit for the column set
+    unit, factor, digits = (large, large_scale, 3) if big else (small, small_scale, 2)
+    header = (
+        "level",
+        "unknowns",
+        f"train RMS [{unit}]",
+        f"CV RMS [{unit}]",
+        "CV score",
+        "kept",
+    )
 
-    def cell(value: float | None, factor: float = 1e6) -> str:
-        return "-" if value is None or not np.isfinite(value) else f"{value * factor:.3g}"
+    def cell(value: float | None) -> str:
+        return "-" if value is None or not np.isfinite(value) else f"{value * factor:.{digits}f}"
 
     rows = [
         (
@@ -629,7 +680,8 @@ def _selection_text(selection: dict) -> list[str]:
     kept = next(r for r in selection["table"] if r["chosen"])
     return [
         f"  model size ({selection['folds']}-fold cross-validation by pose, seed "
-        f"{selection['seed']}): kept {selection['level']}: {kept['why']}",
+        f"{selection['seed']}; position residuals' RMS per axis): kept {selection['level']}: "
+        f"{kept['why']}",
         *("    " + line for line in _table(rows, header).splitlines()),
     ]
 
@@ -642,6 +694,38 @@ def _accuracy_png(accuracy) -> bytes:
         return path.read_bytes()
 
 
+def _check_conventional(args, clm: ClosedLoopModel) -> None:
+    """Refuse ``--model conventional`` before the file is read: on a robot without the 3-PRRU's
+    limbs (the model says why), or with options of the CMC fit it does not use."""
+    unused = [
+        flag
+        for flag, value in (
+            ("--level", args.level),
+            ("--noise-position", args.noise_position),
+            ("--noise-orientation", args.noise_orientation),
+            ("--solver", args.solver),
+            ("--loss", None if args.loss == "linear" else args.loss),
+            ("--no-prior", args.no_prior or None),
+        )
+        if value is not None
+    ]
+    if unused:
+        raise InvalidValueError(
+            ", ".join(unused), "given with --model conventional", "options of --model cmc only"
+        )
+    try:
+        build_conventional_model(clm)
+    except InvalidValueError as exc:
+        if exc.name != "limb topology":
+            raise
+        raise InvalidValueError(
+            "--model",
+            "conventional",
+            f"a robot with the 3-PRRU's limbs; {clm.source} has none (actuated joint "
+            f"{exc.value!r} starts no P-R-R-R-R limb from the base): {exc.valid}",
+        ) from None
+
+
 def cmd_calibrate(args) -> int:
     clm = _load(args)
     outputs = [args.out] + [p for p in (args.report, args.accuracy_plot) if p]
@@ -651,6 +735,8 @@ def cmd_calibrate(args) -> int:
         raise InvalidValueError(
             "--accuracy-plot", args.accuracy_plot, "a CMC fit with --accuracy-poses >= 1"
         )
+    if args.model == "conventional":
+        _check_conventional(args, clm)
     meas = _read(args.file, clm, args)
     result, report, accuracy = _fit(args, clm, meas)
     payload = {**report.to_dict(), "urdf_out": str(args.out)}
@@ -750,11 +836,15 @@ def cmd_validate(args) -> int:
     ]
     summaries = [("model", s)]
     if args.baseline is not None:
-        base = _load(
-            argparse.Namespace(
-                **{**vars(args), "urdf": args.baseline, "params": None, "robot": None}
-            )
-        )
+        # the link the model's measured frame belongs to (a calibrated URDF's added link is
+        # named after it): the nominal file measures it, whether or not it declares it
+        base_args = {
+            "urdf": args.baseline,
+            "params": None,
+            "robot": None,
+            "measured_frame": nominal_measured_link(clm),
+        }
+        base = _load(argparse.Namespace(**{**vars(args), **base_args}))
         if base.actuated_joints != clm.actuated_joints:
             raise InvalidValueError(
                 "--baseline",
@@ -762,16 +852,29 @@ def cmd_validate(args) -> int:
                 f"a model with the actuated joints of the validated one "
                 f"({', '.join(clm.actuated_joints)}); it has {', '.join(base.actuated_joints)}",
             )
-        # the fair reference: its own rigid registration (and marker points, when fitted)
-        base_errors, base_dMb = cal.validate(base, meas, reflector=reflector)
+        # the fair reference, the nominal robot registered: its own device frame and measured
+        # frame's placement (a camera or marker frame on the tool, the marker points) fitted
+        base_errors, base_dMb = cal.validate(
+            base, meas, reflector=reflector, register_measured_frame=True
+        )
         b = base_errors.summary()
+        base_how = (
+            "device frame and measured frame's placement fitted to the file (calibrate --level "
+            "registration)"
+        )
         payload["baseline"] = {
             "urdf": base.source,
-            "device_frame_source": "fitted to the file (rigid registration, 6 parameters)",
+            "measured_frame": base.measured_frame,
+            "device_frame_source": base_how,
             "device_M_base": cal.pose_payload(base_dMb),
             **b.to_dict(),
         }
-        lines.append(f"baseline {base.source}: device frame fitted to the file (6 parameters)")
+        lines.append(f"baseline {base.source} ({base.measured_frame}): {base_how}")
+        if args.device:  # the baseline fitted to these rows, the model not: say so
+            lines.append(
+                "  (the baseline's registration is fitted to this file, the model's device frame "
+                "comes from --device: leave --device out to fit it to this file too)"
+            )
         summaries.append(("baseline", b))
     lines.append(_error_table(summaries))
     _emit(args, payload, "\n".join(lines))
@@ -1487,11 +1590,24 @@ def _add_calibration_commands(sub, parents) -> None:
         "calibrate",
         parents=[common, refl, force, parents["data"]],
         help="calibrate from a measurement file",
+        description="Calibrate a robot from a measurement file (joint columns by URDF name, "
+        "the readings in the device frame). With no option the fit needs nothing but the file "
+        "and the robot: the measurement noise is estimated from the residuals (--noise-* fix "
+        "it), and the model size is chosen by 5-fold cross-validation by pose among "
+        "registration, + joint offsets, + every placement with the prior (--level forces one). "
+        "Marker points not given (--reflector) are identified. Writes the calibrated URDF "
+        "(--out) and, with --report, a JSON report of the fit.",
     )
     p.add_argument("file", help="measurement CSV")
     p.add_argument("--out", required=True, help="calibrated URDF to write")
     p.add_argument("--report", default=None, help="JSON report to write")
-    p.add_argument("--model", choices=("cmc", "conventional"), default="cmc")
+    p.add_argument(
+        "--model",
+        choices=("cmc", "conventional"),
+        default="cmc",
+        help="cmc (default): placement errors of every joint, any robot; conventional: the "
+        "3-PRRU's limb model (rails, links, U centres), for comparison on that robot only",
+    )
     _add_fit_options(p)
     p.set_defaults(func=cmd_calibrate)
 

@@ -76,9 +76,16 @@ from .measures import (
     measurement_kinds,
     missing_columns,
 )
-from .model import ClosedLoopModel
+from .model import ClosedLoopModel, calibrated_link_name
 from .outputs import write_outputs
-from .reduction import published_origin, reapply_held, restore_published, template_origin
+from .reduction import (
+    REASON_LOCKED,
+    closest_first,
+    published_origin,
+    reapply_held,
+    restore_published,
+    template_origin,
+)
 from .reflectors import ReflectorsMeasurement
 
 if TYPE_CHECKING:
@@ -268,15 +275,16 @@ def _check_hold(hold: object, clm: ClosedLoopModel) -> tuple[dict[str, float], l
         if name in loader:
             held, why = loader[name]
             if not number:
-                raise InvalidValueError(f"hold[{name!r}]", value, "a finite value [m or rad]")
+                raise InvalidValueError(f"--hold {name}", value, "a finite value [m or rad]")
             if float(value) != held:
                 notes.append(
-                    f"hold[{name!r}] = {float(value)!r} is not applied: the model holds {name} at "
+                    f"--hold {name}={float(value)!r} is not applied: the model holds {name} at "
                     f"{held!r} ({why}); load the model with that value to change it"
                 )
             continue
         if name not in limits:
-            raise UnknownNameError("actuated joint", name, [*clm.actuated_joints, *loader])
+            known = [*clm.actuated_joints, *loader]
+            raise UnknownNameError("joint (--hold)", name, closest_first(name, known))
         lower, upper = limits[name]
         valid = (
             f"a finite value within the limits of actuated joint {name}, "
@@ -284,7 +292,7 @@ def _check_hold(hold: object, clm: ClosedLoopModel) -> tuple[dict[str, float], l
         )
         if not number or not lower <= float(value) <= upper:
             # NaN fails lower <= v <= upper too
-            raise InvalidValueError(f"hold[{name!r}]", value, valid)
+            raise InvalidValueError(f"--hold {name}", value, valid)
         out[name] = float(value)
     return out, notes
 
@@ -334,7 +342,7 @@ def _actuator_columns(
         if numbered and hold:
             raise MeasurementError(
                 source,
-                f"hold gives {', '.join(hold)}, but the file numbers its actuators q1..q{n_act}, "
+                f"--hold gives {', '.join(hold)}, but the file numbers its actuators q1..q{n_act}, "
                 "which must all be present; hold applies to files that name the actuated "
                 "joints by their URDF names and omit some",
             )
@@ -343,10 +351,11 @@ def _actuator_columns(
     if listed:
         raise MeasurementError(
             source,
-            f"hold gives {', '.join(listed)}, which the file lists (column "
+            f"--hold gives {', '.join(listed)}, which the file lists (column "
             f"{', '.join(str(index[n] + 1) for n in listed)}, 1-based): a joint is either "
             "read from the file or held; hold only the actuated joints the file does not list ("
-            f"{', '.join(j for j in joints if j not in index) or 'none: it lists them all'})",
+            f"{', '.join(j for j in joints if j not in index) or 'none: it lists them all'}), "
+            f"or lock the joint too (--lock {listed[0]}) to hold it and ignore its column",
         )
     held = []
     for j, name in enumerate(joints):
@@ -402,11 +411,23 @@ def _rotation(
     fit = [c for c in complete if orientation is None or orientation in _ROTATION_SETS[c[0]]]
     if orientation is not None and not fit:
         valid = "; ".join(", ".join(s) for s, conv in _ROTATION_SETS.items() if orientation in conv)
+        if complete:  # the file's own columns: name what would read them
+            theirs = "; ".join(", ".join(s + suffix for s in stems) for stems, suffix in complete)
+            readers = sorted({c for stems, _ in complete for c in _ROTATION_SETS[stems]})
+            # only rx, ry, rz need to be told (rpy or rotvec); a quaternion reads xyzw by name
+            told = any(stems == ("rx", "ry", "rz") for stems, _ in complete)
+            hint = (
+                f"its orientation columns are {theirs}: pass "
+                + " or ".join(f"--orientation {c}" for c in readers)
+                + ("" if told else ", or leave --orientation out")
+            )
+        else:
+            hint = "it has no orientation columns (a position reading: leave --orientation out)"
         raise MeasurementError(
             source,
             f"orientation={orientation!r} reads {_CONVENTIONS[orientation]}, from columns "
-            f"{valid} (with the same number suffix as x, y, z, if any); the header has "
-            f"{list(index)}",
+            f"{valid} (with the same number suffix as x, y, z, if any); {hint}; the header "
+            f"has {list(index)}",
         )
     if not fit:
         return None
@@ -733,18 +754,30 @@ def _parse_data(
     n_fields: int,
     quaternion_tol: float,
     source: str,
-) -> tuple[np.ndarray, np.ndarray]:
+    watched: Mapping[str, int],
+) -> tuple[np.ndarray, np.ndarray, dict[str, tuple[float, float]]]:
     """(m, n_file + kind.width) SI values of the data rows (an orientation converted to the pose
-    kind's quaternion), validated row by row as they stream; and (m,) their file lines."""
+    kind's quaternion), validated row by row as they stream; (m,) their file lines; and the
+    (min, max) in file units of each ``watched`` column (name -> position; a column not used,
+    its cells that are no finite number skipped)."""
     n_file = len(layout.joints)
     out = array.array("d")  # 8 bytes a value: no per-row object is kept
     lines = array.array("q")
     seen: dict[bytes, tuple[int, int]] = {}
+    spans: dict[str, tuple[float, float]] = {}
     rotation = layout.rotation
     k = 0
     for k, (line, row) in enumerate(rows, start=1):
         where = _where(k, line)
         v = _parse_row(row, layout, n_fields, where, source) * layout.scale
+        for name, position in watched.items():
+            try:
+                cell = float(row[position])
+            except (ValueError, IndexError):
+                continue
+            if math.isfinite(cell):
+                low, high = spans.get(name, (cell, cell))
+                spans[name] = (min(low, cell), max(high, cell))
         reading = v[n_file:]
         if rotation is not None:
             quat = _quaternion(rotation.convention, reading[3:])
@@ -774,7 +807,8 @@ def _parse_data(
         out.extend(np.asarray(reading, dtype=float).tolist())
         lines.append(line)
     width = n_file + layout.kind.width
-    return np.frombuffer(out, dtype=float).reshape(k, width), np.frombuffer(lines, dtype=np.int64)
+    values = np.frombuffer(out, dtype=float).reshape(k, width)
+    return values, np.frombuffer(lines, dtype=np.int64), spans
 
 
 def _marker_set(
@@ -857,6 +891,16 @@ def _read_notes(header: list[str], layout: _Layout, clm: ClosedLoopModel) -> lis
     return notes
 
 
+def _regular_file(path: str | Path) -> tuple[Path, str]:
+    """(path, its text) of an existing regular file (a FIFO or a folder is refused)."""
+    path = Path(path)
+    if not path.exists():
+        raise MeasurementError(str(path), "no such file")
+    if not path.is_file():
+        raise MeasurementError(str(path), "not a regular file")
+    return path, str(path)
+
+
 def read_measurements(
     path: str | Path,
     clm: ClosedLoopModel,
@@ -930,12 +974,7 @@ def read_measurements(
     """
     _check_options(min_poses, quaternion_tol, n_parameters, units, max_bytes, orientation, angles)
     held_values, hold_notes = _check_hold(hold, clm)
-    path = Path(path)
-    source = str(path)
-    if not path.exists():
-        raise MeasurementError(source, "no such file")
-    if not path.is_file():
-        raise MeasurementError(source, "not a regular file")
+    path, source = _regular_file(path)
     rows = _rows(path, source, int(max_bytes))
     try:
         first = next(rows, None)
@@ -943,16 +982,45 @@ def read_measurements(
             raise MeasurementError(source, "the file is empty (no header row)")
         header = first[1]
         layout = _columns(header, clm, held_values, units, angles, orientation, source)
-        values, lines = _parse_data(rows, layout, len(header), quaternion_tol, source)
+        locked = {n for n, (_, why) in _loader_held(clm).items() if why == REASON_LOCKED}
+        watched = {c.strip(): k for k, c in enumerate(header) if c.strip() in locked}
+        values, lines, spans = _parse_data(
+            rows, layout, len(header), quaternion_tol, source, watched
+        )
     finally:
         rows.close()
     if not len(values):
         raise MeasurementError(
             source, f"no data rows after the header {[c.strip() for c in header]}"
         )
+    moving = _moving_locked_joints(spans, clm, source)
     return _measurements(
-        values, lines, header, layout, clm, hold_notes, min_poses, n_parameters, source
+        values, lines, header, layout, clm, hold_notes + moving, min_poses, n_parameters, source
     )
+
+
+#: A locked joint's column varying by more than this (in the file's unit) is a moving joint.
+_LOCKED_SPAN = 1e-6
+
+
+def _moving_locked_joints(
+    spans: Mapping[str, tuple[float, float]], clm: ClosedLoopModel, source: str
+) -> list[str]:
+    """Warnings (also returned as notes) for locked joints whose column moves over the rows:
+    the model holds them fixed, so their readings are ignored and the model is not the robot
+    the file measured."""
+    held = _loader_held(clm)
+    out = []
+    for name, (low, high) in spans.items():
+        if high - low > _LOCKED_SPAN:
+            text = (
+                f"column {name!r} varies over the rows ({low:.6g} .. {high:.6g} in the file's "
+                f"unit) but the model holds joint {name} fixed at {held[name][0]!r} (locked): its "
+                "readings are ignored; unlock it (leave it out of --lock) to use them"
+            )
+            warnings.warn(PrruWarning(f"{source}: {text}"), stacklevel=3)
+            out.append(text)
+    return out
 
 
 def _measurements(
@@ -1356,7 +1424,7 @@ def _calibrated_measured_link(
 ) -> str:
     """Add the link ``<measured>_calibrated`` on a fixed joint at ``link_M_measured`` from the
     measured link; returns its name."""
-    name = f"{clm.measured_frame}_calibrated"
+    name = calibrated_link_name(clm.measured_frame)
     taken = {str(el.get("name")) for el in root if el.tag in ("link", "joint")}
     if name in taken or f"{name}_joint" in taken:
         raise UrdfError(

@@ -121,6 +121,13 @@ class MeasurementKind(ABC):
         in the measured frame (3 per marker), instead of a twist of the frame (default: no)."""
         return False
 
+    @property
+    def noise_groups(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The parts of a reading that may have a noise of their own (a marker set: each
+        marker's 3 residual rows), as ``(name, residual row indices)``; empty (the default) when
+        the reading has one noise per residual unit."""
+        return ()
+
     def with_points_moved(self, displacements: np.ndarray) -> MeasurementKind:
         """The kind with its marker points moved by (3 k,) [m] displacements in the measured
         frame (kinds whose points are unknown; the others have none: returned as they are)."""

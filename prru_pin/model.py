@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 from .closures import LoopClosure, closure_class, closure_types
 from .conventions import POSE_COMPONENTS
 from .exceptions import ActuatorLimitError, InvalidValueError, UnknownNameError, UrdfError
-from .reduction import reduction_record
+from .reduction import close_matches, reduction_record
 
 #: Pinocchio joint models with one coordinate that prru_pin handles, by their shortname prefix.
 _SUPPORTED_JOINTS = {"JointModelR": "revolute", "JointModelP": "prismatic"}
@@ -254,7 +254,12 @@ def build_model(
     :func:`prru_pin.loading.load_model_from_string`, which reduces a published description
     (:func:`prru_pin.reduction.reduce_description`: continuous, floating, planar and mimic joints,
     joints that do not move the measured frame), calls this and closes the loops. The held joints
-    and notes are read from the text's reduction annotations.
+    and notes are read from the text's reduction annotations. A ``measured_frame`` given
+    overrides the file's ``<measured_frame>`` (noted), except the link of a calibrated file's
+    declared ``<link>_calibrated`` (its measured frame moved off the link,
+    :func:`prru_pin.io.urdf_string`): that one is used, with a note. An ``<ik_task>`` that names
+    one component per actuator of the published file is not used when held joints leave another
+    count (noted).
 
     Raises:
         UrdfError: malformed XML, a tree Pinocchio cannot build, unsupported joints, or
@@ -280,10 +285,49 @@ def build_model(
         )
     _check_actuator_limits(root, actuated, source)
     declared = _measured_frame_element(root, source)
-    frame = measured_frame or (declared.get("link") if declared is not None else "platform")
+    declared_link = None if declared is None else str(declared.get("link"))
+    frame = measured_frame or declared_link or "platform"
     if frame not in links:
+        close = ", ".join(close_matches(frame, sorted(links)))
+        close = f" (closest: {close})" if close and (measured_frame or declared_link) else ""
+        if measured_frame:
+            where = ""
+        elif declared_link:
+            where = " (the file's <measured_frame>)"
+        else:  # the 3-PRRU's name: another robot's file must be told its measured link
+            where = " (the default: the file declares no <measured_frame>; pass --measured-frame)"
         raise UrdfError(
-            source, f"measured frame {frame!r} is not a link; links: {', '.join(sorted(links))}"
+            source,
+            f"measured frame {frame!r} is not a link{where}{close}; links: "
+            f"{', '.join(sorted(links))}",
+        )
+    if measured_frame is not None and declared_link not in (None, measured_frame):
+        if declared_link == calibrated_link_name(measured_frame) and _is_calibrated_link(
+            root, measured_frame
+        ):
+            # the file is a calibration of the given link's measured frame: its calibrated
+            # placement, not the link's nominal frame, is what the readings see
+            frame = declared_link
+            notes = (
+                *notes,
+                f"measured frame {measured_frame!r}: the file declares {declared_link!r}, the "
+                "calibrated placement of the frame measured on that link (written by prru-pin "
+                f"calibrate); {declared_link!r} is used",
+            )
+        else:
+            notes = (
+                *notes,
+                f"measured frame {measured_frame!r} (given) overrides the file's "
+                f'<measured_frame link="{declared_link}"/>',
+            )
+    task = _ik_task(root, len(actuated), source, bool(held))
+    declared_task = root.find("ik_task")
+    if held and not task and declared_task is not None:
+        notes = (
+            *notes,
+            f"<ik_task components={declared_task.get('components')!r}> not used: it names one "
+            f"component per actuator of the published file, and the joints held leave "
+            f"{len(actuated)} actuated; give ik --task",
         )
     return ClosedLoopModel(
         model=model,
@@ -294,14 +338,15 @@ def build_model(
         closures=tuple(closures),
         measured_frame=str(frame),
         q_home=pin.neutral(model),
-        task=_ik_task(root, len(actuated), source),
+        task=task,
         held_joints=held,
         notes=notes,
     )
 
 
-def _ik_task(root: ET.Element, n_actuated: int, source: str) -> tuple[str, ...]:
-    """The ``<ik_task components="..">`` declaration: one distinct pose component per actuator."""
+def _ik_task(root: ET.Element, n_actuated: int, source: str, held: bool) -> tuple[str, ...]:
+    """The ``<ik_task components="..">`` declaration: one distinct pose component per actuator;
+    none when joints are ``held`` and the declaration counts the published file's actuators."""
     declared = root.findall("ik_task")
     if not declared:
         return ()
@@ -309,6 +354,8 @@ def _ik_task(root: ET.Element, n_actuated: int, source: str) -> tuple[str, ...]:
         raise UrdfError(source, f"{len(declared)} <ik_task> elements; declare one")
     names = tuple((declared[0].get("components") or "").split())
     bad = [n for n in names if n not in POSE_COMPONENTS]
+    if held and not bad and len(set(names)) == len(names) != n_actuated:
+        return ()  # the published robot's task; the joints held leave another count (noted)
     if bad or len(set(names)) != len(names) or len(names) != n_actuated:
         raise UrdfError(
             source,
@@ -407,6 +454,45 @@ def _check_actuator_limits(root: ET.Element, actuated: list[str], source: str) -
                 f"actuated joint {name!r} <limit>: lower={limit.get('lower')!r} is above "
                 f"upper={limit.get('upper')!r}",
             )
+
+
+#: Suffix of the link :func:`prru_pin.io.urdf_string` adds for a measured frame moved off its link
+#: (on the fixed joint ``<link>_calibrated_joint``).
+CALIBRATED_SUFFIX = "_calibrated"
+
+
+def calibrated_link_name(link: str) -> str:
+    """The link a calibrated URDF adds for ``link``'s measured frame moved off it."""
+    return f"{link}{CALIBRATED_SUFFIX}"
+
+
+def _is_calibrated_link(root: ET.Element, link: str) -> bool:
+    """Whether ``root`` has ``link``'s calibrated measured link on its fixed joint from ``link``."""
+    name = calibrated_link_name(link)
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if (
+            joint.get("name") == f"{name}_joint"
+            and joint.get("type") == "fixed"
+            and parent is not None
+            and parent.get("link") == link
+            and child is not None
+            and child.get("link") == name
+        ):
+            return True
+    return False
+
+
+def nominal_measured_link(clm: ClosedLoopModel) -> str:
+    """The link a model's measured frame was calibrated from: ``X`` for the link
+    ``X_calibrated`` a calibrated URDF adds for ``X``'s moved measured frame, else the measured
+    frame itself (what a nominal model of the same robot measures)."""
+    frame = clm.measured_frame
+    if frame.endswith(CALIBRATED_SUFFIX):
+        link = frame[: -len(CALIBRATED_SUFFIX)]
+        if _is_calibrated_link(_parse_root(clm.urdf_xml, clm.source), link):
+            return link
+    return frame
 
 
 def _measured_frame_element(root: ET.Element, source: str) -> ET.Element | None:
@@ -526,6 +612,8 @@ def _check_tree(root: ET.Element, source: str) -> None:
 __all__ = [
     "ClosedLoopModel",
     "build_model",
+    "calibrated_link_name",
     "locate_example_robot",
     "locate_urdf",
+    "nominal_measured_link",
 ]

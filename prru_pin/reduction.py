@@ -30,6 +30,7 @@ reduced text reduces to itself, and :func:`restore_published` undoes the changes
 
 from __future__ import annotations
 
+import difflib
 import fnmatch
 import math
 import re
@@ -187,7 +188,8 @@ def reduction_record(
         )
     for reason in dict.fromkeys(r for _, _, r in held):
         group = [f"{n}={v:.6g}" for n, v, r in held if r == reason]
-        notes.append(f"{len(group)} joints held ({reason}): {', '.join(group)}")
+        joints = "joint" if len(group) == 1 else "joints"
+        notes.append(f"{len(group)} {joints} held ({reason}): {', '.join(group)}")
     ignored = [
         f"{t.get('name')} ({j.get('name')})"
         for t in root.iter("transmission")
@@ -288,6 +290,21 @@ def _prolog(xml: str) -> str:
     return ""
 
 
+def close_matches(name: str, names: Sequence[str]) -> list[str]:
+    """The (at most 3) ``names`` closest to ``name``, closest first (ties in ``names`` order):
+    a typo's likely meaning."""
+    score = {n: difflib.SequenceMatcher(None, name, n).ratio() for n in names}
+    close = [n for n in names if score[n] >= 0.6]  # difflib.get_close_matches's cutoff
+    return sorted(close, key=lambda n: -score[n])[:3]  # a stable sort keeps the ties' order
+
+
+def closest_first(name: str, names: Sequence[str]) -> list[str]:
+    """``names`` with :func:`close_matches` first (shown even when a long list of valid names
+    is cut short), the others in their order."""
+    close = close_matches(name, names)
+    return [*close, *(n for n in names if n not in close)]
+
+
 def _held_by_request(
     joints: dict[str, ET.Element],
     movable: list[str],
@@ -299,7 +316,9 @@ def _held_by_request(
     for pattern in locked:
         matched = fnmatch.filter(movable, pattern)
         if not matched:
-            raise UnknownNameError("joint (--lock pattern)", pattern, movable)
+            raise UnknownNameError(
+                "joint (--lock pattern)", pattern, closest_first(pattern, movable)
+            )
         for name in matched:
             held[name] = (_default_value(joints[name], hold), REASON_LOCKED)
     return held
@@ -334,8 +353,13 @@ def _default_value(joint: ET.Element, hold: Mapping[str, float]) -> float:
                 "revolute, prismatic or continuous joints",
             )
         if not math.isfinite(value) or (limits is not None and not limits[0] <= value <= limits[1]):
-            valid = "a finite value" if limits is None else f"within [{limits[0]}, {limits[1]}]"
-            raise InvalidValueError(f"--hold {name}", value, f"{valid} [m or rad]")
+            unit = "m" if jtype == "prismatic" else "rad"
+            valid = (
+                f"a finite value [{unit}]"
+                if limits is None
+                else f"within its limits [{limits[0]}, {limits[1]}] [{unit}]"
+            )
+            raise InvalidValueError(f"--hold {name}", value, valid)
         return value
     if limits is None or limits[0] <= 0.0 <= limits[1]:
         return 0.0

@@ -140,6 +140,14 @@ class ReflectorsMeasurement(MeasurementKind):
             return TWIST_LABELS
         return tuple(f"marker{i}.{c}" for i in range(1, self.count + 1) for c in "xyz")
 
+    @property
+    def noise_groups(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """Each marker's 3 residual rows (``marker1`` ..), when there are 2 or more to compare
+        (a half-occluded marker, or one far from the cameras, is read less well)."""
+        if self.count < 2:
+            return ()
+        return tuple((f"marker{i + 1}", (3 * i, 3 * i + 1, 3 * i + 2)) for i in range(self.count))
+
     def block_map(self) -> np.ndarray:
         if not self.points_unknown:
             return np.eye(6)

@@ -31,9 +31,10 @@ Our figures (prru_pin, this environment):
 6. ``id_jacobian``: ``identification_jacobian(em, clm, q)``, all 108 parameters, per pose;
    ``id_jacobian_fd``: the naive central finite difference of the same (2 x 108 ``em.apply`` +
    warm FK per pose); its max deviation from the analytic one in the notes.
-7. ``calibrate_pose``: ``calibrate`` of the minimal unknowns from 100 simulated pose measurements,
-   one sample per seed; ``calibrate_position``: position-only data (reflector
-   [0.12, 0.05, 0.03] m), for information.
+7. ``calibrate_pose``: ``calibrate`` of the minimal unknowns from 100 simulated pose measurements
+   at the simulation's noise (given), one sample per seed; ``calibrate_position``: position-only
+   data (reflector [0.12, 0.05, 0.03] m), for information; ``calibrate_pose_noise_estimated``:
+   the default, the noise estimated from the residuals (a few fits), for information.
 8. ``calibrate_conventional``: the conventional (IK-based) calibration on the same pose data.
 
 Peers, on the same targets (the target file, ``bench_out/targets.json``, written in this run: the
@@ -76,6 +77,7 @@ import prru_pin as pp
 from prru_pin.calibration import calibrate, calibrate_conventional, simulate
 from prru_pin.conventions import POSE_COMPONENTS
 from prru_pin.kinematics import CLOSURE_TOL, COMPILED_ENV, DEFAULT_TASK, workspace
+from prru_pin.measures import NOISE_ORIENTATION, NOISE_POSITION
 
 # the peers' modules import one another by their bare names (their environments have no package)
 sys.path.insert(0, str(Path(__file__).resolve().parent / "peers"))
@@ -433,13 +435,19 @@ def calibration_figures(figs: Figures, clm: pp.ClosedLoopModel, repeat: int) -> 
     seeds = [SEED + 10 + k for k in range(repeat)]
     sims = [simulate(clm, 100, seed=s) for s in seeds]
     sims_pos = [simulate(clm, 100, seed=s, measure="position", reflector=REFLECTOR) for s in seeds]
-    calibrate(clm, sims[0].measurements)  # warm-up
-    for name, data, reflector, what in (
-        ("calibrate_pose", sims, None, "poses"),
-        ("calibrate_position", sims_pos, REFLECTOR, "points"),
+    # the fit at the simulation's (a tracker's stated) noise, as timed since issue 8; the default
+    # estimates the noise from the residuals, a few more fits (calibrate_pose_noise_estimated)
+    given = {"noise_position": NOISE_POSITION, "noise_orientation": NOISE_ORIENTATION}
+    calibrate(clm, sims[0].measurements, **given)  # warm-up
+    for name, data, reflector, what, noise in (
+        ("calibrate_pose", sims, None, "poses", given),
+        ("calibrate_position", sims_pos, REFLECTOR, "points", given),
+        ("calibrate_pose_noise_estimated", sims, None, "poses, noise estimated", {}),
     ):
         times, res = time_calls(
-            lambda s, r=reflector: calibrate(clm, s.measurements, reflector=r), data, warmup=0
+            lambda s, r=reflector, n=noise: calibrate(clm, s.measurements, reflector=r, **n),
+            data,
+            warmup=0,
         )
         it = [r.fit.iterations for r in res]
         nfev = [r.fit.nfev for r in res]

@@ -19,7 +19,25 @@ its distance from its prediction (each distinct marker of a pose; the tool frame
 6-D reading); the table gives the mean and the max over the held-out poses' points, as
 ``prru-pin validate`` does.
 
-Run: ``.venv/bin/python scripts/real_robots.py`` (``--keep DIR`` keeps the CLI's files).
+**Predicted against held-out accuracy.** (c)'s fit is also run through the Python API
+(:func:`prru_pin.calibration.select_model` with its defaults: the CLI's fit, the same held-out
+mean). Its covariance, at the noise the training residuals estimate, is propagated to each
+held-out reading (:func:`prru_pin.calibration.accuracy.pose_jacobian`, the reading's own Jacobian
+and, for a marker set, the identified points' columns): the per-axis variance of the model's
+prediction at that pose. A held-out residual is that prediction's error plus the reading's own
+noise, so the predicted held-out RMS per axis is ``sqrt(mean model variance + noise^2)``; it is
+compared with the measured RMS per axis of the held-out residuals (each marker's x, y, z; the
+rotation vector's components of a pose). The measured RMS's standard error comes from the
+spread of the per-pose mean squares (poses are the independent units), and the robust std
+``1.4826 MAD`` of the held-out components shows how much of the RMS a few poses carry; the kept
+level's cross-validated RMS on the training rows (the model-size table's) is the data's own
+estimate, model errors included, beside the covariance's (which counts the spread of the fitted
+unknowns only, :mod:`prru_pin.calibration.accuracy`). The same
+comparison on the simulated 3-PRRU (100 training poses, 100 held out) is the sanity check:
+against the noise-free truth the predicted RMS is the model std alone.
+
+Run: ``.venv/bin/python scripts/real_robots.py`` (``--keep DIR`` keeps the CLI's files;
+``--swap`` trains on the odd rows and holds the even ones out).
 """
 
 from __future__ import annotations
@@ -36,6 +54,11 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import least_squares
 
+import prru_pin as pp
+from prru_pin import calibration as cal
+from prru_pin.calibration.accuracy import pose_jacobian
+from prru_pin.kinematics import solve_forward_kinematics_batch
+from prru_pin.measures import Measurements
 from prru_pin.model import locate_example_robot
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "figaroh"
@@ -147,14 +170,14 @@ class Row:
         return c < self.registration.mean and c <= OFFSETS_TOLERANCE * self.offsets.mean
 
 
-def split_file(path: Path, folder: Path) -> tuple[Path, Path]:
+def split_file(path: Path, folder: Path, swap: bool = False) -> tuple[Path, Path]:
     """Write the even data rows to ``train.csv`` and the odd ones to ``test.csv`` (lines copied
-    byte for byte, header first)."""
+    byte for byte, header first); ``swap``: the odd rows train, the even ones are held out."""
     header, *rows = path.read_text(encoding="utf-8").splitlines(keepends=True)
     rows = [r for r in rows if r.strip()]
     train, test = folder / "train.csv", folder / "test.csv"
-    train.write_text(header + "".join(rows[0::2]), encoding="utf-8")
-    test.write_text(header + "".join(rows[1::2]), encoding="utf-8")
+    train.write_text(header + "".join(rows[int(swap) :: 2]), encoding="utf-8")
+    test.write_text(header + "".join(rows[1 - int(swap) :: 2]), encoding="utf-8")
     return train, test
 
 
@@ -303,10 +326,11 @@ def _report_note(folder: Path) -> str:
     return "; ".join(f"{k} {details[k]}" for k in keys if details.get(k) is not None)
 
 
-def evaluate(data: DataSet, folder: Path) -> Row:
-    """The three held-out scores of one data set (the CLI's files written under ``folder``)."""
+def evaluate(data: DataSet, folder: Path, swap: bool = False) -> Row:
+    """The three held-out scores of one data set (the CLI's files written under ``folder``;
+    ``swap``: the odd rows train, as :func:`split_file`)."""
     urdf = locate_example_robot(data.urdf)
-    train_csv, test_csv = split_file(data.csv, folder)
+    train_csv, test_csv = split_file(data.csv, folder, swap)
     train = read(train_csv, pin.buildModelFromUrdf(str(urdf)))
     model = chain_model(urdf, train.names)
     test = read(test_csv, model)
@@ -320,18 +344,271 @@ def evaluate(data: DataSet, folder: Path) -> Row:
     )
 
 
+#: Normal-consistent scale of the median absolute deviation (a Gaussian's std / its MAD).
+MAD_SCALE = 1.4826
+
+
+@dataclass(frozen=True)
+class Accuracy:
+    """Predicted and measured held-out RMS per axis of one residual unit (``"m"``, ``"rad"``).
+
+    Attributes:
+        unit: the unit [m] or [rad] of every figure.
+        noise: the fit's noise estimate per axis (reduced chi-square 1 on the training rows).
+        model_std: root of the mean over the held-out components of the model's predicted
+            variance (the fit's covariance propagated to each reading).
+        measured: RMS of the held-out residual components.
+        measured_se: its standard error, from the spread of the per-pose mean squares.
+        robust: ``MAD_SCALE * median(|residual component|)``.
+        cross_validated: the kept level's cross-validated RMS per axis on the training rows
+            (:class:`cal.LevelScore`), the data's own estimate of the held-out RMS.
+        shared_se: the standard error of the measured RMS that the fit's own error, one draw
+            shared by every held-out reading, adds (predicted from the covariance; the per-pose
+            spread of ``measured_se`` cannot show it).
+        noise_relative_se: the noise estimate's relative standard error, ``1 / sqrt(2 dof)``
+            with ``dof`` the unit's training rows less their share of the effective unknowns.
+        with_noise: False when the held-out readings are noise-free (a simulation's truth): the
+            predicted RMS is then ``model_std`` alone.
+    """
+
+    unit: str
+    noise: float
+    model_std: float
+    measured: float
+    measured_se: float
+    robust: float
+    cross_validated: float
+    shared_se: float
+    noise_relative_se: float
+    with_noise: bool = True
+
+    @property
+    def predicted(self) -> float:
+        """Predicted held-out RMS per axis: ``sqrt(model_std^2 + noise^2)`` (model std alone
+        against noise-free readings)."""
+        return float(np.hypot(self.model_std, self.noise)) if self.with_noise else self.model_std
+
+    @property
+    def ratio(self) -> float:
+        """Measured over predicted held-out RMS."""
+        return self.measured / self.predicted
+
+    @property
+    def ratio_se(self) -> float:
+        """Standard error of :attr:`ratio`: the measured RMS's (per pose and shared) and the
+        prediction's through the noise estimate, in quadrature (relative)."""
+        measured = np.hypot(self.measured_se, self.shared_se) / self.measured
+        noise = (
+            (self.noise / self.predicted) ** 2 * self.noise_relative_se if self.with_noise else 0
+        )
+        return float(self.ratio * np.hypot(measured, noise))
+
+    def cells(self) -> list[str]:
+        # a real robot's mm and mrad, a simulated tracker's um and urad
+        scale = 1e3 if self.noise >= 1e-4 else 1e6
+        shown = {"m": "um", "rad": "urad"}[self.unit] if scale > 1e3 else f"m{self.unit}"
+        values = (self.noise, self.model_std, self.predicted)
+        figures = [f"{v * scale:.3f}" for v in (*values, self.cross_validated)]
+        figures.append(f"{self.measured * scale:.3f} +- {self.measured_se * scale:.3f}")
+        figures.append(f"{self.robust * scale:.3f}")
+        ratio = f"{self.ratio:.2f} +- {self.ratio_se:.2f}"
+        return [shown, *figures, ratio]
+
+
+def default_fit(data: DataSet, train_csv: Path) -> tuple[pp.ClosedLoopModel, cal.ModelSelection]:
+    """(c)'s fit through the Python API: the model as the CLI loads it (``--urdf``,
+    ``--measured-frame`` only), the file as it reads it, :func:`cal.select_model`'s defaults."""
+    clm = pp.load_model(locate_example_robot(data.urdf), measured_frame=data.measured_frame)
+    return clm, cal.select_model(clm, pp.read_measurements(train_csv, clm))
+
+
+def reading_jacobians(result: cal.CalibrationResult, actuators: np.ndarray) -> np.ndarray:
+    """(m, dim, k) d(predicted reading, as its residual components [m, rad]) / d x (the fit's
+    unknowns) at actuators (m, n_act) [m or rad]: :func:`pose_jacobian`, then the kind's reading
+    Jacobian, plus the identified marker points' columns."""
+    cp = result.unknowns
+    kind = cp.em.measure(result.params)
+    out = []
+    for fk in solve_forward_kinematics_batch(result.model, actuators):
+        dMm = result.device_M_base * fk.oMplatform
+        J = kind.reading_jacobian(dMm) @ pose_jacobian(result, fk.q, fk.oMplatform)
+        # the points' columns: d residual / d point is minus d reading / d point
+        J[:, : len(cp.indices)] -= cp.em.points_jacobian(kind, dMm, kind.predict(dMm))[
+            :, cp.indices
+        ]
+        out.append(J)
+    return np.array(out)
+
+
+def reading_variance(result: cal.CalibrationResult, actuators: np.ndarray) -> np.ndarray:
+    """(m, dim) [m^2, rad^2] variance of each component of the predicted reading at
+    actuators (m, n_act) [m or rad]: the fit's covariance through :func:`reading_jacobians`.
+    For one point or a pose, the position rows sum to ``predict_accuracy``'s ``point`` squared
+    and the rotation rows to its ``orientation`` squared; for a marker set they are each
+    marker's, where ``predict_accuracy`` gives their centroid's."""
+    J = reading_jacobians(result, actuators)
+    return np.einsum("mij,jk,mik->mi", J, result.covariance, J)
+
+
+def held_out_residuals(result: cal.CalibrationResult, test: Measurements) -> np.ndarray:
+    """(m, dim) [m, rad] measured minus predicted at held-out readings (the fitted points)."""
+    kind = result.unknowns.em.measure(result.params)
+    fks = solve_forward_kinematics_batch(result.model, test.actuators)
+    return np.array(
+        [
+            kind.residual(result.device_M_base * fk.oMplatform, value)
+            for fk, value in zip(fks, test.values, strict=True)
+        ]
+    )
+
+
+def cross_validated(selection: cal.ModelSelection) -> dict[str, float]:
+    """The kept level's cross-validated RMS per axis [m], [rad], per residual unit."""
+    (kept,) = [row for row in selection.table if row.chosen]
+    return {"m": kept.cv_rms_position, "rad": kept.cv_rms_orientation}
+
+
+def compare_accuracy(
+    result: cal.CalibrationResult,
+    test: Measurements,
+    with_noise: bool = True,
+    cv: dict[str, float] | None = None,
+) -> tuple[Accuracy, ...]:
+    """Predicted and measured held-out RMS per axis of a fit, one per residual unit of the
+    kind; ``cv``: the cross-validated RMS per unit (:func:`cross_validated`), NaN without."""
+    cv = cv or {}
+    units = np.array(result.unknowns.em.kind.residual_units)
+    residuals = held_out_residuals(result, test)
+    jacobians = reading_jacobians(result, test.actuators)
+    C = result.covariance
+    out = []
+    # the training rows the effective unknowns use, as a fraction of them all
+    dof_lost = result.effective_unknowns / (len(result.q) * units.size)
+    for unit in dict.fromkeys(units):
+        share = float(np.mean(units == unit))
+        res = residuals[:, units == unit]
+        J = jacobians[:, units == unit].reshape(res.size, -1)
+        per_pose = np.mean(res**2, axis=1)
+        rms = float(np.sqrt(per_pose.mean()))
+        se = float(per_pose.std(ddof=1) / np.sqrt(len(per_pose)) / (2 * rms))
+        # the fit's own error dx ~ N(0, C) is one draw shared by every held-out reading: the
+        # mean square (dx^T M dx) / N, M = J^T J, has the variance 2 tr((M C)^2) / N^2
+        MC = J.T @ J @ C
+        model_var = float(np.trace(MC)) / res.size
+        noise = result.noise_estimate[unit]
+        predicted_ms = model_var + noise**2 if with_noise else model_var
+        out.append(
+            Accuracy(
+                unit,
+                noise,
+                float(np.sqrt(model_var)),
+                rms,
+                se,
+                float(MAD_SCALE * np.median(np.abs(res))),
+                cv.get(unit, float("nan")),
+                float(np.sqrt(2 * np.trace(MC @ MC)) / res.size / (2 * np.sqrt(predicted_ms))),
+                float(1 / np.sqrt(2 * len(result.q) * units.size * share * (1 - dof_lost))),
+                with_noise,
+            )
+        )
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class AccuracyRow:
+    """One data set's predicted and measured held-out accuracy of the default fit.
+
+    Attributes:
+        name: the set.
+        level: the level the default fit kept.
+        mean: held-out mean point error [m] of the API fit (as ``prru-pin validate``'s).
+        figures: per residual unit, the comparison.
+    """
+
+    name: str
+    level: str
+    mean: float
+    figures: tuple[Accuracy, ...]
+
+
+def evaluate_accuracy(data: DataSet, folder: Path) -> AccuracyRow:
+    """The API's default fit on ``folder/train.csv`` against ``folder/test.csv`` (the split of
+    :func:`evaluate`)."""
+    clm, selection = default_fit(data, folder / "train.csv")
+    result = selection.result
+    kind = result.unknowns.em.measure(result.params)
+    test = pp.read_measurements(folder / "test.csv", clm)
+    test = Measurements(test.actuators, test.values, kind)
+    mean = cal.pose_errors(result.model, test, result.device_M_base).summary().mean_position
+    figures = compare_accuracy(result, test, cv=cross_validated(selection))
+    return AccuracyRow(data.name, selection.level, mean, figures)
+
+
+def simulated_accuracy(n_train: int = 100, seed: int = 5) -> tuple[AccuracyRow, AccuracyRow]:
+    """The sanity check: the shipped 3-PRRU, ``2 n_train`` simulated pose readings (the default
+    errors and noise), the default fit on the first half, held out on the second against the
+    noise-free truth and against the noisy readings."""
+    clm = pp.load_model()
+    sim = cal.simulate(clm, 2 * n_train, seed=seed)
+    train, test = np.arange(n_train), np.arange(n_train, 2 * n_train)
+    selection = cal.select_model(clm, sim.measurements.subset(train))
+    result = selection.result
+    rows = []
+    for label, readings, noisy in (
+        ("3-PRRU sim, truth", sim.truth_measurements, False),
+        ("3-PRRU sim, noisy", sim.measurements, True),
+    ):
+        held = readings.subset(test)
+        mean = cal.pose_errors(result.model, held, result.device_M_base).summary().mean_position
+        figures = compare_accuracy(result, held, noisy, cross_validated(selection))
+        rows.append(AccuracyRow(label, selection.level, mean, figures))
+    return rows[0], rows[1]
+
+
+def print_accuracy(rows: list[AccuracyRow]) -> None:
+    """The table of predicted against measured held-out RMS per axis."""
+    print()
+    print("default fit, held-out RMS per axis: predicted sqrt(model std^2 + noise^2) against")
+    print("measured (+- its standard error over poses); CV: the kept level's cross-validated")
+    print("RMS on the training rows; robust: 1.4826 MAD of the held-out components; the ratio's")
+    print("+-: the measured RMS's (per pose and the fit's own error's, shared by every pose) and")
+    print("the noise estimate's")
+    header = ["set", "level", "unit", "noise est.", "model std", "predicted", "CV", "measured"]
+    header += ["robust", "measured/predicted"]
+    table = [header]
+    for row in rows:
+        for k, fig in enumerate(row.figures):
+            first = [row.name, row.level] if k == 0 else ["", ""]
+            table.append([*first, *fig.cells()])
+    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
+    for r in table:
+        print(
+            "  ".join(
+                f"{c:<{w}}" if i < 3 else f"{c:>{w}}"
+                for i, (c, w) in enumerate(zip(r, widths, strict=True))
+            )
+        )
+    print("(truth: noise-free held-out readings, predicted = model std alone; CV is against")
+    print("the noisy training readings)")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", type=Path, help="folder to keep the split files and outputs in")
+    parser.add_argument(
+        "--swap", action="store_true", help="train on the odd rows, hold the even ones out"
+    )
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         root = args.keep or Path(tmp)
-        rows = []
+        rows, accuracy = [], []
         for data in SETS:
             folder = root / data.csv.parent.name
             folder.mkdir(parents=True, exist_ok=True)
-            rows.append(evaluate(data, folder))
-    print("held-out error [mm], mean / max over points; even rows train, odd rows held out")
+            rows.append(evaluate(data, folder, args.swap))
+            accuracy.append(evaluate_accuracy(data, folder))
+    split = "odd rows train, even rows held out" if args.swap else "even rows train, odd held out"
+    print(f"held-out error [mm], mean / max over points; {split}")
     width = max(len(r.data.name) for r in rows)
     head = f"{'data set':<{width}}  train/test  {'(a) registration':>17}  {'(b) offsets':>17}"
     print(f"{head}  {'(c) default':>17}  (c) < (a), <= {OFFSETS_TOLERANCE} (b)")
@@ -352,6 +629,9 @@ def main(argv: list[str] | None = None) -> None:
     for r in rows:
         if r.default.note:
             print(f"(c) {r.data.name}: {r.default.note}")
+    for r, a in zip(rows, accuracy, strict=True):
+        print(f"(c) {r.data.name}: held-out mean {a.mean * 1e3:.3f} mm by the Python API")
+    print_accuracy([*accuracy, *simulated_accuracy()])
 
 
 if __name__ == "__main__":

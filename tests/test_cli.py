@@ -138,7 +138,7 @@ def test_info_table(capsys, clm):
     assert all(rows[n][1] == "prismatic" for n in clm.actuated_joints)
     for c in clm.closures:
         assert c.name in out
-    assert "actuator limits: limb1_p [-0.100, +0.100] m" in out
+    assert "actuator limits (actuator order): limb1_p [-0.100, +0.100] m" in out
     assert not out.lstrip().startswith("{")
 
 
@@ -452,7 +452,7 @@ def test_calibrate_conventional(capsys, workflow, tmp_path):
         "conventional",
     )
     assert rc == 0, err
-    assert out.startswith("conventional calibration from 30 pose measurements")
+    assert out.startswith("conventional calibration from 30 poses (pose")
     r = json.loads(report.read_text())
     assert r["model"] == "conventional"
     assert r["n_unknowns"] == len(r["parameters"]) > 0
@@ -476,6 +476,55 @@ def test_calibrate_conventional_rejects_position_data(capsys, tmp_path):
     )
     assert_one_line_error(rc, out, err, "qx, qy, qz, qw")
     assert not (tmp_path / "c.urdf").exists()
+
+
+def test_calibrate_conventional_on_a_serial_arm_says_why_before_reading(capsys, tmp_path):
+    """A robot without the 3-PRRU's limbs is refused before the file is read (this one would be
+    refused for its columns): the message says what the conventional model is."""
+    ur5 = pp.locate_example_robot("ur_description/urdf/ur5_robot.urdf")
+    csv = tmp_path / "p.csv"
+    csv.write_text("a,b\n0,1\n", encoding="utf-8")
+    argv = ["calibrate", csv, "--urdf", ur5, "--measured-frame", "tool0", "--out", tmp_path / "c"]
+    rc, out, err = run(capsys, *argv, "--model", "conventional")
+    assert_one_line_error(
+        rc,
+        out,
+        err,
+        f"--model = 'conventional' is invalid; expected a robot with the 3-PRRU's limbs; {ur5} "
+        "has none (actuated joint 'shoulder_pan_joint' starts no P-R-R-R-R limb from the base): "
+        "the conventional model is the 3-PRRU's inverse-kinematics limb model",
+    )
+    # options the conventional model has no use for: refused, not ignored
+    rc, out, err = run(
+        capsys, *argv, "--model", "conventional", "--level", "full", "--loss", "huber"
+    )
+    assert_one_line_error(
+        rc,
+        out,
+        err,
+        "--level, --loss = 'given with --model conventional' is invalid; expected options of "
+        "--model cmc only",
+    )
+
+
+def test_calibrate_help_states_the_defaults(capsys):
+    assert main(["calibrate", "--help"]) == 0
+    # argparse wraps at the terminal width, also after a hyphen
+    text = re.sub(r"-\s+", "-", " ".join(capsys.readouterr().out.split()))
+    assert "the measurement noise is estimated from the residuals" in text
+    assert "the model size is chosen by 5-fold cross-validation by pose" in text
+    assert "--model {cmc,conventional} cmc (default)" in text
+    assert "(default: estimated from the residuals)" in text  # --noise-position
+    assert "default: chosen by cross-validation" in text  # --level
+
+
+def test_info_of_a_serial_arm_has_no_closure_lines(capsys):
+    ur5 = pp.locate_example_robot("ur_description/urdf/ur5_robot.urdf")
+    rc, out, err = run(capsys, "info", "--urdf", ur5, "--measured-frame", "tool0")
+    assert rc == 0, err
+    assert "closures: none (a serial chain)" in out.splitlines()
+    assert "closure condition number" not in out
+    assert "actuator limits (actuator order): shoulder_pan_joint [-6.283, +6.283] rad" in out
 
 
 # ------------------------------------------------------------------------------------- overwrite
@@ -936,7 +985,7 @@ def test_named_actuators_and_hold(capsys, named_file, tmp_path):
     assert_one_line_error(rc, out, err, "--hold")
     assert "limb3_p" in err and "each joint held once" in err
     rc, out, err = run(capsys, *argv, "--hold", "nope=1")
-    assert_one_line_error(rc, out, err, "unknown actuated joint 'nope'")
+    assert_one_line_error(rc, out, err, "unknown joint (--hold) 'nope'")
     assert not urdf.exists()
 
 

@@ -12,11 +12,13 @@ import pytest
 
 from prru_pin.calibration.diagnostics import (
     CHI2_FACTOR,
+    MARKER_ALPHA,
     OUTLIER_THRESHOLD,
     NoiseCheck,
     Outlier,
     check_noise,
     estimate_noise,
+    marker_noise,
     outliers,
     robust_scale,
     warnings_of,
@@ -271,3 +273,60 @@ def test_chi_square_warning_without_an_estimate_says_so():
     (line,) = warnings_of((), check, NOISE, True, "")
     assert "(no inlier row is left to estimate it from)" in line
     assert "()" not in line
+
+
+# ------------------------------------------------------------- per marker of a set
+#: Three markers' residual rows (each marker 3 rows), as ``kind.noise_groups`` gives them.
+MARKERS = tuple((f"marker{i + 1}", (3 * i, 3 * i + 1, 3 * i + 2)) for i in range(3))
+
+
+def test_marker_noise_estimates_each_marker_in_metres():
+    """Raw stds 50, 50 and 250 um weighted with one 100 um std (weights 1e4 /m): each estimate
+    is its marker's rms over the kept fraction (exact), and the test says they differ."""
+    stds = np.repeat([50e-6, 50e-6, 250e-6], 3)
+    raw = _gaussian(200, 9, 3) * stds
+    weights = np.full(9, 1e4)
+    found = marker_noise((raw * weights).ravel(), weights, MARKERS, 18.0)
+    assert found is not None and found.differ and found.p_value < MARKER_ALPHA
+    kept = 1 - 18.0 / raw.size
+    for name, rows in MARKERS:
+        rms = np.sqrt(np.mean(raw[:, list(rows)] ** 2) / kept)
+        assert found.estimate[name] == pytest.approx(rms, rel=1e-12)  # the same sums
+        assert found.dof[name] == pytest.approx(600 * kept, rel=1e-12)
+    # 600 rows per marker: each estimate to about 3 % (1 / sqrt(2 * 600)); 15 % is 5 sigma
+    np.testing.assert_allclose(list(found.estimate.values()), stds[::3], rtol=0.15)
+
+
+def test_marker_noise_of_equal_markers_keeps_the_pooled_one():
+    """2,000 seeded sets of 3 equal markers (30 rows each): Bartlett's test splits about
+    MARKER_ALPHA of them (2 expected; more than 10 has a chance below 1e-4 if the test is right),
+    and its p values are uniform (median 0.5 within 0.05: the std of the median of 2,000
+    uniform draws is 0.011)."""
+    rng = np.random.default_rng(11)
+    weights = np.ones(9)
+    tests = [marker_noise(rng.normal(size=30 * 9), weights, MARKERS, 0.0) for _ in range(2000)]
+    assert sum(t is not None and t.differ for t in tests) <= 10
+    assert np.median([t.p_value for t in tests if t is not None]) == pytest.approx(0.5, abs=0.05)
+
+
+def test_marker_noise_robust_ignores_an_outlier_row():
+    """With the MAD a gross row (1,000 stds on marker 1) moves no estimate beyond 15 % of the
+    truth (1,000 rows: the MAD's std error is about 4 %) and the markers stay alike."""
+    res = _gaussian(1000, 9, 5)
+    res[7, 0] = 1000.0
+    found = marker_noise(res.ravel(), np.ones(9), MARKERS, 0.0, robust=True)
+    assert found is not None and not found.differ
+    np.testing.assert_allclose(list(found.estimate.values()), 1.0, rtol=0.15)
+    assert found.dof["marker1"] == pytest.approx(0.37 * 3000, rel=1e-12)  # the MAD's efficiency
+
+
+def test_marker_noise_needs_two_markers():
+    assert marker_noise(np.ones(30), np.ones(3), MARKERS[:1], 0.0) is None
+
+
+def test_estimate_noise_with_row_scales_is_the_pooled_std():
+    """Residuals divided by per-row factors (a marker's own std) give back the pooled std."""
+    raw = _gaussian(500, 6, 8) * np.repeat([1.0, 3.0], 3)
+    scale = np.repeat([1.0, 3.0], 3) / np.sqrt(5.0)  # the rms of 1 and 3 is sqrt(5)
+    pooled = estimate_noise((raw / scale).ravel(), 6, POINT_UNITS * 2, {"m": 1.0}, 0.0, scale=scale)
+    assert pooled["m"] == pytest.approx(np.sqrt(np.mean(raw**2)), rel=1e-12)

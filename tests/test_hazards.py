@@ -715,7 +715,87 @@ SIGNALS = [
     case("ctrl-c-while-writing-outputs", _ctrl_c_writing, 130, INTERRUPTED, _nothing_written),
 ]
 
-HAZARDS = NUMERIC + OUTPUT_PATHS + URDFS + CSVS + SIGNALS
+PRRU_LINKS = (
+    "base, limb1_carriage, limb1_cross, limb1_end, limb1_link1, limb1_link2, limb1_link4, "
+    "limb2_carriage, limb2_cross, limb2_end, limb2_link1, limb2_link2, limb2_link4, "
+    "limb3_carriage, limb3_cross, limb3_end, limb3_link1, limb3_link2, limb3_link4"
+)
+#: Options naming what is not there, or what does not fit the file or the robot: one line that
+#: names the bad value and the valid ones (the likely meaning of a typo first).
+OPTIONS = [
+    case(
+        "hold-typo",
+        lambda e: _calibrate(e, "--hold", "limb9_p=0"),
+        2,
+        err("unknown joint (--hold) 'limb9_p'; valid: limb1_p, limb2_p, limb3_p"),
+    ),
+    case(
+        "hold-of-a-numbered-file",
+        lambda e: _calibrate(e, "--hold", "limb1_p=0"),
+        2,
+        err(
+            "<>/m.csv: --hold gives limb1_p, but the file numbers its actuators q1..q3, which "
+            "must all be present; hold applies to files that name the actuated joints by their "
+            "URDF names and omit some"
+        ),
+    ),
+    case(
+        "lock-typo",
+        lambda e: ["info", "--lock", "limb1_pp"],
+        2,
+        err(
+            "unknown joint (--lock pattern) 'limb1_pp'; valid: limb1_p, limb2_p, limb3_p, "
+            "limb1_r1, limb1_r2, limb1_r3, limb1_r4, limb2_r1, limb2_r2, limb2_r3, limb2_r4, "
+            "limb3_r1, limb3_r2, limb3_r3, limb3_r4"
+        ),
+    ),
+    case(
+        "orientation-not-the-files",
+        lambda e: ["validate", e.csv(), "--orientation", "rpy"],
+        2,
+        err(
+            "<>/m.csv: orientation='rpy' reads roll, pitch, yaw as pinocchio.rpy: R = Rz(yaw) "
+            "Ry(pitch) Rx(roll), from columns phix, phiy, phiz; roll, pitch, yaw; rx, ry, rz "
+            "(with the same number suffix as x, y, z, if any); its orientation columns are qx, "
+            "qy, qz, qw: pass --orientation wxyz or --orientation xyzw, or leave --orientation "
+            "out; the header has ['q1', 'q2', 'q3', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw']"
+        ),
+    ),
+    case(
+        "measured-frame-typo",
+        lambda e: ["info", "--measured-frame", "platfrom"],
+        2,
+        err(
+            "<>/prru.urdf: measured frame 'platfrom' is not a link (closest: platform); links: "
+            f"{PRRU_LINKS}, platform, platform_anchor1, platform_anchor2, platform_anchor3"
+        ),
+    ),
+    case(
+        "measured-frame-default-absent",
+        lambda e: [
+            "info",
+            "--urdf",
+            e.file("plate.urdf", SHIPPED.replace('"platform"', '"plate"')),
+        ],
+        2,
+        err(
+            "<>/plate.urdf: measured frame 'platform' is not a link (the default: the file "
+            f"declares no <measured_frame>; pass --measured-frame); links: {PRRU_LINKS}, plate, "
+            "platform_anchor1, platform_anchor2, platform_anchor3"
+        ),
+    ),
+    case(
+        "conventional-with-cmc-options",
+        lambda e: _calibrate(e, "--model", "conventional", "--noise-position", "1e-5"),
+        2,
+        err(
+            "--noise-position = 'given with --model conventional' is invalid; expected options "
+            "of --model cmc only"
+        ),
+    ),
+]
+
+HAZARDS = NUMERIC + OUTPUT_PATHS + URDFS + CSVS + OPTIONS + SIGNALS
 
 
 @pytest.fixture(scope="module")

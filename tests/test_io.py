@@ -7,6 +7,7 @@ import json
 import os
 import time
 import tracemalloc
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -619,26 +620,26 @@ BAD_NAMED_FILES = {
     "hold-listed-joint": (
         "limb1_p,limb3_p,x,y,z\n0,0,0.1,0.2,0.3\n",
         {"hold": {"limb3_p": 0.01}},
-        r"hold gives limb3_p, which the file lists \(column 2, 1-based\): a joint is either "
+        r"--hold gives limb3_p, which the file lists \(column 2, 1-based\): a joint is either "
         r"read from the file or held; hold only the actuated joints the file does not list "
         r"\(limb2_p\)",
     ),
     "hold-with-all-listed": (
         NAMED_HEAD + "0,0,0,0.1,0.2,0.3\n",
         {"hold": {"limb1_p": 0.01}},
-        r"hold gives limb1_p, which the file lists \(column 1, 1-based\).*does not list "
+        r"--hold gives limb1_p, which the file lists \(column 1, 1-based\).*does not list "
         r"\(none: it lists them all\)",
     ),
     "hold-with-numbered": (
         HEAD + ROW,
         {"hold": {"limb2_p": 0.0}},
-        r"hold gives limb2_p, but the file numbers its actuators q1..q3, which must all be "
+        r"--hold gives limb2_p, but the file numbers its actuators q1..q3, which must all be "
         r"present; hold applies to files that name the actuated joints by their URDF names",
     ),
     "numbered-missing-one": (
         "q1,q3,x,y,z\n0,0,0.1,0.2,0.3\n",
         {"hold": {"limb2_p": 0.0}},
-        r"hold gives limb2_p, but the file numbers its actuators",
+        r"--hold gives limb2_p, but the file numbers its actuators",
     ),
     "named-outside-limits": (
         NAMED_HEAD + "0,250.0,0,0.1,0.2,0.3\n",
@@ -759,26 +760,26 @@ BAD_OPTIONS = {
     "hold-nan": (
         {"hold": {"limb2_p": float("nan")}},
         pp.InvalidValueError,
-        r"hold\['limb2_p'\] = nan is invalid; expected a finite value within the limits of "
+        r"--hold limb2_p = nan is invalid; expected a finite value within the limits of "
         r"actuated joint limb2_p, \[-0.1, 0.1\] \[m\]",
     ),
     "hold-inf": ({"hold": {"limb2_p": float("inf")}}, pp.InvalidValueError, r"= inf is invalid"),
     "hold-outside-limits": (
         {"hold": {"limb3_p": 0.15}},
         pp.InvalidValueError,
-        r"hold\['limb3_p'\] = 0.15 is invalid; expected a finite value within the limits of "
+        r"--hold limb3_p = 0.15 is invalid; expected a finite value within the limits of "
         r"actuated joint limb3_p, \[-0.1, 0.1\] \[m\]",
     ),
     "hold-text": ({"hold": {"limb3_p": "0.01"}}, pp.InvalidValueError, r"= '0.01' is invalid"),
     "hold-unknown-name": (
         {"hold": {"limb4_p": 0.0}},
         UnknownNameError,
-        r"unknown actuated joint 'limb4_p'; valid: limb1_p, limb2_p, limb3_p",
+        r"unknown joint \(--hold\) 'limb4_p'; valid: limb1_p, limb2_p, limb3_p",
     ),
     "hold-passive-joint": (
         {"hold": {"limb1_r1": 0.0}},
         UnknownNameError,
-        r"unknown actuated joint 'limb1_r1'; valid: limb1_p, limb2_p, limb3_p",
+        r"unknown joint \(--hold\) 'limb1_r1'; valid: limb1_p, limb2_p, limb3_p",
     ),
 }
 
@@ -1143,7 +1144,20 @@ BAD_ORIENTATION_FILES = {
         {"orientation": "rotvec"},
         r"orientation='rotvec' reads a rotation vector \(axis times angle: R = exp3\(v\)\), from "
         r"columns rvx, rvy, rvz; rx, ry, rz \(with the same number suffix as x, y, z, if any\); "
-        r"the header has \['q1', ",
+        r"its orientation columns are qx, qy, qz, qw: pass --orientation wxyz or --orientation "
+        r"xyzw, or leave --orientation out; the header has \['q1', ",
+    ),
+    "option-for-a-position-file": (
+        "q1,q2,q3,x,y,z\n0,0,0,0.1,0.2,0.3\n",
+        {"orientation": "rpy"},
+        r"orientation='rpy' reads .* if any\); it has no orientation columns \(a position "
+        r"reading: leave --orientation out\); the header has ",
+    ),
+    "rpy-option-for-rotvec-columns": (
+        "q1,q2,q3,x1,y1,z1,rvx1,rvy1,rvz1\n0,0,0,0.1,0.2,0.3,0,0,0\n",
+        {"orientation": "rpy"},
+        r"its orientation columns are rvx1, rvy1, rvz1: pass --orientation rotvec, or leave "
+        r"--orientation out;",
     ),
 }
 
@@ -1213,13 +1227,46 @@ def test_joints_the_loader_held_need_no_column(tmp_path):
     # another value than the loader's: noted, not applied (the model is built with its value)
     got = read_measurements(path, arm, hold={"wheel": 0.3})
     assert got.notes[0] == (
-        "hold['wheel'] = 0.3 is not applied: the model holds wheel at 0.25 (locked); load the "
+        "--hold wheel=0.3 is not applied: the model holds wheel at 0.25 (locked); load the "
         "model with that value to change it"
     )
-    with pytest.raises(pp.InvalidValueError, match=r"hold\['wheel'\] = nan is invalid"):
+    with pytest.raises(pp.InvalidValueError, match=r"--hold wheel = nan is invalid"):
         read_measurements(path, arm, hold={"wheel": float("nan")})
     with pytest.raises(UnknownNameError, match=r"valid: j1, j2, wheel"):
         read_measurements(path, arm, hold={"nope": 0.0})
+
+
+@pytest.mark.parametrize(
+    ("reason", "cells", "warned"),
+    [
+        ("locked", ("0.25", "0.9"), True),
+        ("locked", ("0.25", "0.25"), False),
+        ("does not move the measured frame", ("0.25", "0.9"), False),
+    ],
+    ids=["locked-and-moving", "locked-and-still", "pruned-and-moving"],
+)
+def test_a_locked_joint_whose_column_moves_is_warned_about(tmp_path, reason, cells, warned):
+    """A locked joint's readings that move: the model is not the robot the file measured (a
+    joint that cannot move the measured frame may move as it likes)."""
+    arm = dataclasses.replace(
+        pp.load_model_from_string(ARM_URDF), held_joints=(("wheel", 0.25, reason),)
+    )
+    path = tmp_path / "arm.csv"
+    path.write_text(
+        f"j1,j2,wheel,x,y,z\n0.5,0.05,{cells[0]},0.1,0.2,0.3\n0.4,0.05,{cells[1]},0.1,0.2,0.3\n"
+    )
+    text = (
+        "column 'wheel' varies over the rows (0.25 .. 0.9 in the file's unit) but the model "
+        "holds joint wheel fixed at 0.25 (locked): its readings are ignored; unlock it (leave it "
+        "out of --lock) to use them"
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", pp.PrruWarning)
+        got = read_measurements(path, arm)
+    assert (text in got.notes) is warned
+    assert [str(w.message) for w in caught if "varies" in str(w.message)] == (
+        [f"{path}: {text}"] if warned else []
+    )
 
 
 # The 3-PRRU's actuators are prismatic in [-0.1, 0.1] m: the end-stop slack is 1 mm.

@@ -22,7 +22,7 @@ import yaml
 
 import prru_pin as pp
 from prru_pin.kinematics import workspace
-from prru_pin.model import build_model
+from prru_pin.model import build_model, nominal_measured_link
 
 #: Rounding level of a few composed double-precision transforms [m, rad].
 TIGHT = 1e-12
@@ -606,7 +606,7 @@ BAD_URDFS = [
     (
         "unknown-measured-frame",
         lambda t: _replace_once(t, "</robot>", '<measured_frame link="tool"/></robot>'),
-        r"measured frame 'tool' is not a link; links: .*platform",
+        r"measured frame 'tool' is not a link \(the file's <measured_frame>\); links: .*platform",
     ),
     (
         "joint-with-missing-parent-link",
@@ -679,6 +679,77 @@ def test_measured_frame_override(urdf_text):
     assert clm.measured_frame == "platform_anchor2"
     with pytest.raises(pp.UrdfError, match=r"measured frame 'tool' is not a link; links: base"):
         pp.load_model_from_string(urdf_text, measured_frame="tool")
+
+
+def test_measured_frame_typo_names_the_closest_links(urdf_text):
+    """A typo in a long list of links: the likely meanings come first."""
+    with pytest.raises(
+        pp.UrdfError, match=r"measured frame 'platfrom' is not a link \(closest: platform[,)]"
+    ):
+        pp.load_model_from_string(urdf_text, measured_frame="platfrom")
+
+
+def test_default_measured_frame_of_another_robot_says_to_pass_one(urdf_text):
+    """A robot whose file declares no measured frame and has no 'platform' link: the message
+    says the name was the default and how to give one."""
+    text = urdf_text.replace('"platform"', '"plate"')
+    with pytest.raises(
+        pp.UrdfError,
+        match=r"measured frame 'platform' is not a link \(the default: the file declares no "
+        r"<measured_frame>; pass --measured-frame\)",
+    ):
+        pp.load_model_from_string(text)
+
+
+def _calibrated_text(urdf_text: str) -> str:
+    """The shipped URDF as a calibration writes it when the measured frame moved off its link."""
+    added = (
+        '<link name="platform_calibrated"/><joint name="platform_calibrated_joint" type="fixed">'
+        '<parent link="platform"/><child link="platform_calibrated"/>'
+        '<origin xyz="0.01 0 0" rpy="0 0 0"/></joint>'
+        '<measured_frame link="platform_calibrated"/></robot>'
+    )
+    return urdf_text.replace("</robot>", added)
+
+
+def test_calibrated_file_keeps_its_measured_frame_when_its_link_is_given(urdf_text):
+    """``measured_frame="platform"`` on a file declaring ``platform_calibrated`` (what
+    ``validate --measured-frame platform`` gives a calibrated URDF): the calibrated frame is
+    used, with a note, not the uncalibrated link frame."""
+    clm = pp.load_model_from_string(_calibrated_text(urdf_text), measured_frame="platform")
+    assert clm.measured_frame == "platform_calibrated"
+    assert any("the file declares 'platform_calibrated'" in n for n in clm.notes), clm.notes
+    assert nominal_measured_link(clm) == "platform"
+    assert nominal_measured_link(pp.load_model_from_string(urdf_text)) == "platform"
+
+
+def test_given_measured_frame_overriding_the_declared_one_is_noted(urdf_text):
+    clm = pp.load_model_from_string(_calibrated_text(urdf_text), measured_frame="platform_anchor2")
+    assert clm.measured_frame == "platform_anchor2"
+    assert (
+        "measured frame 'platform_anchor2' (given) overrides the file's "
+        '<measured_frame link="platform_calibrated"/>'
+    ) in clm.notes
+    # the file's own frame, or the same name given: nothing to note
+    for given in (None, "platform_calibrated"):
+        clm = pp.load_model_from_string(_calibrated_text(urdf_text), measured_frame=given)
+        assert clm.measured_frame == "platform_calibrated"
+        assert not any("measured frame" in n for n in clm.notes), clm.notes
+
+
+def test_ik_task_of_the_published_robot_is_dropped_when_an_actuator_is_locked(urdf_text):
+    """``<ik_task components="z rx ry">`` names three components for three actuators; with one
+    locked two are left: no task (ik then needs --task), and a note says why."""
+    clm = pp.load_model_from_string(urdf_text, locked=["limb1_p"])
+    assert clm.actuated_joints == ("limb2_p", "limb3_p") and clm.task == ()
+    assert (
+        "<ik_task components='z rx ry'> not used: it names one component per actuator of the "
+        "published file, and the joints held leave 2 actuated; give ik --task"
+    ) in clm.notes
+    # a task that does not fit the file as published is still an error
+    bad = urdf_text.replace('components="z rx ry"', 'components="z rx"')
+    with pytest.raises(pp.UrdfError, match=r"<ik_task components='z rx'>: expected 3 distinct"):
+        pp.load_model_from_string(bad)
 
 
 def test_urdf_path_may_be_str(urdf_text):

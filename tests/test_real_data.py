@@ -466,14 +466,28 @@ REAL_SETS = {
 }
 
 
+@pytest.fixture(scope="module")
+def real_rows(tmp_path_factory):
+    """Per set of REAL_SETS: (the CLI's and the baselines' held-out scores, the Python API's
+    default fit's predicted and measured held-out accuracy), on the same split."""
+    rows = {}
+    for name, (index, *_) in REAL_SETS.items():
+        data, folder = real_robots.SETS[index], tmp_path_factory.mktemp(name)
+        rows[name] = (
+            real_robots.evaluate(data, folder),
+            real_robots.evaluate_accuracy(data, folder),
+        )
+    return rows
+
+
 @pytest.mark.parametrize("name", list(REAL_SETS), ids=list(REAL_SETS))
-def test_defaults_beat_registration_and_offsets(name, tmp_path):
+def test_defaults_beat_registration_and_offsets(name, real_rows):
     """A published data set (tests/data/figaroh) as it is: the plain ``prru-pin calibrate TRAIN
     --urdf URDF --measured-frame LINK`` on the even rows, held out on the odd rows, against the
     nominal model with a fitted registration and against joint offsets (scripts/real_robots.py).
     """
-    index, poses, registration, offsets = REAL_SETS[name]
-    row = real_robots.evaluate(real_robots.SETS[index], tmp_path)
+    _, poses, registration, offsets = REAL_SETS[name]
+    row, _ = real_rows[name]
     assert (row.n_train, row.n_test) == poses
     # the baselines are deterministic least-squares minima (10 restarts find no lower cost);
     # 1 % catches a change of either fit or of the split
@@ -484,3 +498,69 @@ def test_defaults_beat_registration_and_offsets(name, tmp_path):
     # OFFSETS_TOLERANCE (5 %): the two fits share the held-out poses, whose mean resolves to
     # 17 % (TIAGo: the standard error of (b)'s); the margin is a small part of that
     assert row.default.mean <= real_robots.OFFSETS_TOLERANCE * row.offsets.mean
+
+
+#: Measured over predicted held-out RMS per axis must lie in this band. The ratio's standard
+#: error (scripts/real_robots.py: the measured RMS's over 11-30 held-out poses, the fit's own
+#: error shared by all of them, the noise estimate's) is 0.16-0.31 (measured): a right prediction
+#: leaves the band only beyond 3.2 standard errors. The defect it guards against is an order of
+#: magnitude: the issue's 59 and 32 mm predicted at the default noise where 4.3 and 1.4 mm were
+#: held out.
+ACCURACY_BAND = (0.5, 2.0)
+#: The robust std (1.4826 MAD of the held-out components) over the predicted RMS: the core of
+#: the held-out distribution, which a few poses far out do not move. The MAD of N Gaussian
+#: components has a relative standard error of about 1.17 / sqrt(N), 0.20 for the 33 of UR10's
+#: orientation; a factor 1.6 either side is 3 of them.
+ROBUST_BAND = (1 / 1.6, 1.6)
+
+
+@pytest.mark.parametrize("name", list(REAL_SETS), ids=list(REAL_SETS))
+def test_predicted_accuracy_matches_held_out_error(name, real_rows):
+    """The default fit's covariance, at the noise its residuals estimate, predicts the held-out
+    RMS per axis of each residual unit: sqrt(model variance + noise estimate^2) at the held-out
+    poses' actuators, against the RMS of the held-out residuals."""
+    row, accuracy = real_rows[name]
+    # the API's default fit is the CLI's: the same held-out mean (one deterministic code path in
+    # two processes; 1e-6 relative is far above a BLAS thread count's last digits)
+    assert accuracy.mean == pytest.approx(row.default.mean, rel=1e-6)
+    # measured ratios: TIAGo 1.61 (mm), UR10 0.90 (mm) and 1.39 (mrad), TALOS 1.46 (mm); robust
+    # 1.10, 0.88, 0.89, 1.04: the excess of TIAGo's and TALOS's RMS is carried by 3 or 4 held-out
+    # poses 3-5 noise stds out (TIAGo's swapped split, `real_robots.py --swap`, has 0.89)
+    for fig in accuracy.figures:
+        assert fig.with_noise
+        assert 0 < fig.model_std < fig.noise  # 11-30 poses: the noise dominates the prediction
+        assert ACCURACY_BAND[0] <= fig.ratio <= ACCURACY_BAND[1], (fig.unit, fig.ratio)
+        assert ROBUST_BAND[0] <= fig.robust / fig.predicted <= ROBUST_BAND[1], fig
+
+
+def test_predicted_accuracy_on_the_simulated_3prru(full_range):
+    """The sanity check of the same comparison where the model is right: the 3-PRRU's position
+    readings (100 training poses, ``cal.calibrate``'s defaults), held out against the noise-free
+    truth (the model std alone) and against the noisy readings."""
+    sim, result, _ = full_range
+    (truth,) = real_robots.compare_accuracy(result, sim.truth_measurements.subset(TEST), False)
+    (noisy,) = real_robots.compare_accuracy(result, sim.measurements.subset(TEST))
+    assert truth.predicted == truth.model_std
+    # measured 0.90 +- 0.17 (the fit's own error is one draw shared by every held-out point;
+    # seeds 6 and 7 give 0.90 and 0.89); 0.5 .. 2 is 3 standard errors below
+    assert ACCURACY_BAND[0] <= truth.ratio <= ACCURACY_BAND[1], truth.ratio
+    # measured 1.03 +- 0.06 (300 held-out components; seeds 6 and 7: 0.87, 0.99): 0.8 .. 1.25
+    # is 3.5 standard errors either side
+    assert 0.8 <= noisy.ratio <= 1.25, noisy.ratio
+
+
+@pytest.mark.parametrize("name", ["ur10_pose", "talos_point"], ids=["ur10_pose", "talos_point"])
+def test_reading_variance_is_predict_accuracy(name, tmp_path):
+    """For one point or a pose per reading, the script's per-component variance of the predicted
+    reading sums to ``predict_accuracy``'s point (and orientation) variance."""
+    index, *_ = REAL_SETS[name]
+    data = real_robots.SETS[index]
+    train_csv, test_csv = real_robots.split_file(data.csv, tmp_path)
+    clm, selection = real_robots.default_fit(data, train_csv)
+    actuators = pp.read_measurements(test_csv, clm).actuators
+    variance = real_robots.reading_variance(selection.result, actuators)
+    predicted = cal.predict_accuracy(selection.result, actuators)
+    # the same products of the same Jacobians, summed in another order: rounding only
+    np.testing.assert_allclose(variance[:, :3].sum(axis=1), predicted.point**2, rtol=1e-9)
+    if variance.shape[1] == 6:
+        np.testing.assert_allclose(variance[:, 3:].sum(axis=1), predicted.orientation**2, rtol=1e-9)

@@ -202,7 +202,8 @@ def test_lock_with_hold_fixes_a_joint_at_its_value(ur5_path):
         (
             {"locked": ["elbow_joint"], "hold": {"elbow_joint": 9.0}},
             pp.InvalidValueError,
-            r"--hold elbow_joint = 9\.0 is invalid; expected within \[-3\.14",
+            r"--hold elbow_joint = 9\.0 is invalid; expected within its limits \[-3\.14.*\] "
+            r"\[rad\]",
         ),
         ({"locked": "elbow_joint"}, pp.InvalidValueError, r"a sequence of names"),
     ],
@@ -317,7 +318,7 @@ def test_cli_notes_and_lock_on_a_urdf(capsys, ur5_path):
     )
     captured = capsys.readouterr()
     assert "nq: 5" in captured.out
-    assert "prru-pin: note: 1 joints held (locked): wrist_3_joint=0" in captured.err
+    assert "prru-pin: note: 1 joint held (locked): wrist_3_joint=0" in captured.err
 
 
 def test_cli_info_on_tiago(capsys):

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import prru_pin as pp
 from prru_pin import calibration as cal
+from prru_pin.cli import _noise_text
 from prru_pin.exceptions import InvalidValueError, MeasurementError
 from prru_pin.io import read_measurements, write_measurements
 from prru_pin.measures import Measurements, detect_kind
@@ -357,3 +360,128 @@ def test_calibration_jacobian_of_unknown_points_matches_finite_differences(ur5, 
     # residuals of O(1e2) noise units, central differences of 1e-6: measured 1.5e-10 relative;
     # a wrong column is O(1) off (the point columns left out: 0.43)
     assert np.linalg.norm(J - fd) / np.linalg.norm(J) < 1e-6
+
+
+# ----------------------------------------------- markers of different quality: noise per marker
+#: Per-marker noise per axis [m] of a 3-marker cluster: the third read 5x worse than the others
+#: (half occluded, or far from the cameras), or all alike.
+UNEQUAL, EQUAL = np.array([50e-6, 50e-6, 250e-6]), np.full(3, 50e-6)
+
+
+def _cluster_with_noise(ur5, stds: np.ndarray, seed: int) -> tuple[Measurements, Measurements]:
+    """60 training readings of CLUSTER[:3] as a file gives them (points unknown), each marker
+    with its own noise ``stds`` (3,) [m], and 30 noise-free held-out readings of the truth."""
+    sim = cal.simulate(
+        ur5, 90, seed=seed, measure=ReflectorsMeasurement(CLUSTER[:3]), noise_position=0.0
+    )
+    m = sim.measurements
+    noisy = m.values + np.random.default_rng(seed).normal(size=m.values.shape) * np.repeat(stds, 3)
+    train = Measurements(m.actuators[:60], noisy[:60], ReflectorsMeasurement(count=3), m.source)
+    return train, sim.truth_measurements.subset(slice(60, 90))
+
+
+def _held_out_error(result: cal.CalibrationResult, truth: Measurements) -> float:
+    """Mean distance [m] of the fitted markers' predictions to the truth's, on held-out poses."""
+    points = result.unknowns.em.measure(result.params).reflectors
+    return (
+        cal.pose_errors(result.model, _with_points(truth, points), result.device_M_base)
+        .summary()
+        .mean_position
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1], ids=["seed0", "seed1"])
+def test_a_noisier_marker_gets_its_own_noise(ur5, seed):
+    """UR5, 3 markers at unknown points, the third with 5x the others' noise (50 / 250 um), 60
+    training poses: each marker's estimate within 25 % of its truth (measured within 10 %;
+    180 rows each resolve a std to about 6 %) and weighted with it; the held-out error no worse
+    than the pooled fit's (measured 0.71x and 0.36x)."""
+    train, truth = _cluster_with_noise(ur5, UNEQUAL, seed)
+    own = cal.calibrate(ur5, train)
+    pooled = cal.calibrate(ur5, train, marker_noise="pooled")
+    assert own.marker_noise is not None and own.marker_noise.differ
+    names = ("marker1", "marker2", "marker3")
+    np.testing.assert_allclose([own.noise_markers[n] for n in names], UNEQUAL, rtol=0.25)
+    np.testing.assert_allclose([own.marker_noise.estimate[n] for n in names], UNEQUAL, rtol=0.25)
+    assert not own.warnings, own.warnings
+    # "m" keeps its meaning, the pooled std: the rms of the markers' own (as the estimate's)
+    assert own.noise["m"] == pytest.approx(np.sqrt(np.mean(UNEQUAL**2)), rel=0.25)
+    assert pooled.noise_markers == {} and pooled.marker_noise is not None
+    assert _held_out_error(own, truth) <= _held_out_error(pooled, truth)
+    # the report carries them, the pooled value under "m" as before
+    details = cal.cmc_report(own, train).details
+    assert details["noise_estimate"]["m"] == own.noise_estimate["m"]
+    assert details["noise_estimate"]["markers"] == own.marker_noise.estimate
+    assert details["noise_used"]["markers"] == own.noise_markers
+    assert (
+        details["marker_noise_test"]["differ"] and details["marker_noise_test"]["per_marker_used"]
+    )
+    text = _noise_text(details)  # the CLI's noise line names each marker's std
+    line = (
+        r"[\d.]+ um estimated \(pooled\), markers differ \(Bartlett p [\de.-]+\): "
+        r"marker1 [\d.]+, marker2 [\d.]+, marker3 [\d.]+ um used \(\d fits\)"
+    )
+    assert re.fullmatch(line, text), text
+
+
+@pytest.mark.parametrize("seed", [0, 1], ids=["seed0", "seed1"])
+def test_equal_markers_keep_the_pooled_noise(ur5, seed):
+    """The same cluster with equal noise (50 um each): the rule keeps the pooled std (the fit is
+    the pooled one, bit for bit in one process), the per-marker estimates within 25 % of each
+    other and of the truth (measured within 10 %)."""
+    train, _ = _cluster_with_noise(ur5, EQUAL, seed)
+    auto = cal.calibrate(ur5, train)
+    pooled = cal.calibrate(ur5, train, marker_noise="pooled")
+    assert auto.noise_markers == {} and auto.marker_noise is not None
+    assert not auto.marker_noise.differ
+    np.testing.assert_array_equal(auto.x, pooled.x)
+    estimates = np.array(list(auto.marker_noise.estimate.values()))
+    assert estimates.max() / estimates.min() < 1.25
+    np.testing.assert_allclose(estimates, EQUAL, rtol=0.25)
+    assert auto.noise["m"] == pytest.approx(50e-6, rel=0.25)
+    text = _noise_text(cal.cmc_report(auto, train).details)
+    assert "markers alike (Bartlett p " in text and "pooled std used" in text, text
+
+
+def test_given_marker_noise_weighs_each_marker(ur5):
+    """Per-marker stds given: no estimation of the position noise (one fit), each marker weighted
+    with its own, the pooled "m" their rms; what the cross-validation folds are given."""
+    train, _ = _cluster_with_noise(ur5, UNEQUAL, 0)
+    given = {"marker1": 50e-6, "marker2": 50e-6, "marker3": 250e-6}
+    result = cal.calibrate(ur5, train, marker_noise=given)
+    assert result.noise_rounds == 1 and result.noise_given["m"] is not None
+    assert result.noise["m"] == pytest.approx(np.sqrt(np.mean(UNEQUAL**2)), rel=1e-12)
+    assert result.noise_markers == pytest.approx(given, rel=1e-12)
+    np.testing.assert_allclose(result.noise_scales, np.repeat(UNEQUAL, 3) / result.noise["m"])
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        ("median", r'"auto", "pooled" or a std \[m\] per marker'),
+        ({"marker1": 1e-4}, r"a positive std \[m\] for each of marker1, marker2, marker3"),
+        (
+            {"marker1": 1e-4, "marker2": -1e-4, "marker3": 1e-4},
+            r"a positive std \[m\] for each of marker1",
+        ),
+    ],
+    ids=["unknown-name", "missing-marker", "negative"],
+)
+def test_bad_marker_noise_is_refused(ur5, value, match):
+    train, _ = _cluster_with_noise(ur5, EQUAL, 0)
+    with pytest.raises(InvalidValueError, match=match):
+        cal.calibrate(ur5, train, marker_noise=value)
+
+
+def test_model_selection_weighs_each_marker_with_its_noise(ur5):
+    """select_model on the unequal cluster: the kept fit and its folds (given the all-data fit's
+    per-marker stds) weigh each marker with its own std, and the scores are in those units: it
+    keeps the full level, whose held-out error (against the truth) is no worse than the pooled
+    selection's (measured 44 against 62 um). The raw CV position RMS is not the measure: the
+    noisy marker's held-out residuals, fitted less, dominate it (measured 151 against 131 um)."""
+    train, truth = _cluster_with_noise(ur5, UNEQUAL, 0)
+    own = cal.select_model(ur5, train)
+    pooled = cal.select_model(ur5, train, marker_noise="pooled")
+    assert own.level == pooled.level == "full"
+    assert own.result.noise_markers and not pooled.result.noise_markers
+    assert _held_out_error(own.result, truth) <= _held_out_error(pooled.result, truth)

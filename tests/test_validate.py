@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import prru_pin as pp
@@ -24,9 +25,10 @@ POSES = 30
 # Numbers computed by hand or by numpy once [m]: exact to rounding.
 EXACT = 1e-15
 # The true robot against its own noisy readings: 10 um noise per axis gives ~16 um distances;
-# 50 um leaves room. The nominal robot is off by millimetres (placement errors of ~1 mm).
+# 50 um leaves room. The nominal robot (placement errors of ~1 mm) registered to the readings
+# (device frame and marker points fitted) is still off by ~0.2 mm: 0.1 mm is the bound.
 TRUE_MODEL_MAX_MEAN = 5e-5
-NOMINAL_MIN_MEAN = 3e-4
+NOMINAL_MIN_MEAN = 1e-4
 
 
 def run(capsys, *argv) -> tuple[int, str, str]:
@@ -162,8 +164,8 @@ def test_validate_with_a_baseline_side_by_side(capsys, marker_files):
     assert rc == 0, err
     d = json.loads(out)
     base = d["baseline"]
-    assert base["urdf"] == str(nominal)
-    assert base["device_frame_source"].startswith("fitted to the file")
+    assert base["urdf"] == str(nominal) and base["measured_frame"] == "platform"
+    assert base["device_frame_source"].startswith("device frame and measured frame's placement")
     assert base["position"]["count"] == d["position"]["count"]
     assert d["mean_position"] < TRUE_MODEL_MAX_MEAN < NOMINAL_MIN_MEAN < base["mean_position"]
     # its own registration: not the model's frame
@@ -173,19 +175,65 @@ def test_validate_with_a_baseline_side_by_side(capsys, marker_files):
     lines = out.splitlines()
     row = next(k for k, line in enumerate(lines) if line.startswith("  marker1 ["))
     assert lines[row].split()[2] == "model" and lines[row + 1].split()[0] == "baseline"
-    assert f"baseline {nominal}: device frame fitted to the file" in out
+    assert f"baseline {nominal} (platform): device frame and measured frame's placement" in out
 
 
-def test_baseline_the_same_model_gives_the_same_errors(capsys, marker_files):
-    """The model as its own baseline, frame fitted for both: the same numbers."""
+def test_baseline_the_same_model_registered_is_no_worse(capsys, marker_files):
+    """The model as its own baseline: the baseline's registration fits the marker points with
+    the device frame (least squares on the file), so its errors are at most the model's with the
+    given points, and of the same size (the true robot: both at the noise)."""
     truth = marker_files["truth"]
     argv = ["validate", marker_files["csv"], "--urdf", truth, *NEST_ARGS, "--json"]
     rc, out, err = run(capsys, *argv, "--baseline", truth)
     assert rc == 0, err
     d = json.loads(out)
-    # the same computation on the same model twice, in this process
-    assert d["baseline"]["position"] == d["position"]
-    assert d["baseline"]["points"] == d["points"]
+    # 1e-9 m: the two fits stop at the solver's tolerance, not at one exact minimum
+    assert d["baseline"]["position"]["rms"] <= d["position"]["rms"] + 1e-9
+    assert d["baseline"]["position"]["rms"] > 0.5 * d["position"]["rms"]
+
+
+def test_baseline_registers_the_measured_frame_a_calibration_moved(capsys, tmp_path):
+    """A UR5 read at a tool frame 20 mm and 0.1 rad off ``wrist_3_link`` (6-D poses): its
+    calibrated URDF declares ``wrist_3_link_calibrated``; the nominal baseline, which has no such
+    link and declares no measured frame, is validated at ``wrist_3_link`` with that frame's
+    placement fitted: near the noise, not the 20 mm a device frame alone would leave."""
+    nominal = pp.locate_example_robot("ur_description/urdf/ur5_robot.urdf")
+    ur5 = pp.load_model(nominal, measured_frame="wrist_3_link")
+    tool = pin.SE3(pin.exp3(np.array([0.1, 0.0, 0.05])), np.array([0.02, 0.0, 0.01]))
+    sim = cal.simulate(ur5, 20, seed=7, measure="pose", error_position=0.0, error_orientation=0.0)
+    meas = sim.measurements
+    moved = [pin.SE3ToXYZQUAT(pin.XYZQUATToSE3(v) * tool) for v in meas.values]
+    csv = tmp_path / "poses.csv"
+    write_measurements(csv, pp.Measurements(meas.actuators, np.array(moved), meas.kind))
+    frame = ["--urdf", nominal, "--measured-frame", "wrist_3_link"]
+    out_urdf = tmp_path / "c.urdf"
+    rc, out, err = run(capsys, "calibrate", csv, *frame, "--out", out_urdf, "--level", "offsets")
+    assert rc == 0, err
+    assert '<measured_frame link="wrist_3_link_calibrated"' in out_urdf.read_text()
+    rc, out, err = run(capsys, "validate", csv, "--urdf", out_urdf, "--baseline", nominal, "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["baseline"]["measured_frame"] == "wrist_3_link"
+    # the calibrate command's --measured-frame passed again: the calibrated frame, with a note
+    again = ["validate", csv, "--urdf", out_urdf, "--measured-frame", "wrist_3_link", "--json"]
+    rc, out, err = run(capsys, *again)
+    assert rc == 0, err
+    assert (
+        "prru-pin: note: measured frame 'wrist_3_link': the file declares "
+        "'wrist_3_link_calibrated', the calibrated placement of the frame measured on that link"
+    ) in err
+    assert json.loads(out)["position"] == d["position"]
+    # 10 um simulated noise per axis: both models at ~17 um position error; 1e-4 m leaves room
+    # and is 200 times below the tool offset a device-frame-only registration would leave
+    assert d["mean_position"] < 1e-4 and d["baseline"]["mean_position"] < 1e-4
+
+
+def test_registering_the_measured_frame_needs_a_fitted_device_frame(clm):
+    sim = cal.simulate(clm, 12, seed=3)
+    with pytest.raises(pp.InvalidValueError, match=r"register_measured_frame = 'with a device"):
+        cal.validate(
+            clm, sim.measurements, device_M_base=sim.device_M_base, register_measured_frame=True
+        )
 
 
 def test_baseline_with_other_actuators_is_refused(capsys, marker_files, tmp_path):

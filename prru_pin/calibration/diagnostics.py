@@ -18,6 +18,15 @@ freedom, ``1 - unknowns / rows`` (``unknowns`` the effective number of a MAP fit
 hat matrix), so ``sigma_u^2 = sum(res_u^2) / (rows_u (1 - unknowns / rows))``. For a robust loss
 the root mean square is replaced by the MAD (1.4826 times the median absolute residual, over every
 row: the outliers barely move it), so the loss's scale is a robust std of the residuals.
+
+**Per marker of a set** (:func:`marker_noise`): each marker's 3 residual rows give its own
+estimate by the same rule (the same fraction of degrees of freedom lost to the unknowns), and
+Bartlett's test (the likelihood-ratio test of equal variances, with its small-sample correction)
+says whether the markers differ: under equal noise its statistic is chi-square with
+``markers - 1`` degrees of freedom, and the markers are taken to differ only when its chance is
+below :data:`MARKER_ALPHA` (1e-3: one needless split in 1,000 fits of equal markers). Otherwise
+the pooled estimate stands. With the MAD (a robust loss) each estimate counts
+:data:`MAD_EFFICIENCY` of its rows' degrees of freedom (the MAD's efficiency at the normal).
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 #: A normalised residual component beyond this many noise stds marks its row as an outlier.
 OUTLIER_THRESHOLD = 5.0
@@ -32,6 +42,11 @@ OUTLIER_THRESHOLD = 5.0
 CHI2_FACTOR = 4.0
 #: 1 / (the median absolute value of a standard normal): MAD to std.
 _MAD_TO_STD = 1.4826
+#: The markers of a set get their own noise when equal noise explains their residuals' spread
+#: with a chance below this (Bartlett's test; see the module doc).
+MARKER_ALPHA = 1e-3
+#: Asymptotic efficiency of the MAD as a std estimate at the normal: its degrees of freedom.
+MAD_EFFICIENCY = 0.37
 
 
 @dataclass(frozen=True)
@@ -64,6 +79,81 @@ class NoiseCheck:
     dof: float
     estimated: dict[str, float]
     plausible: bool
+
+
+@dataclass(frozen=True)
+class MarkerNoise:
+    """The noise of each marker of a set, and whether the markers differ (see the module doc).
+
+    Attributes:
+        estimate: per marker (``marker1`` ..) the std [m] its residuals show.
+        dof: per marker the degrees of freedom of its estimate.
+        statistic: Bartlett's statistic (chi-square with ``markers - 1`` dof under equal noise).
+        p_value: the chance of a statistic as large under equal noise.
+        differ: ``p_value < MARKER_ALPHA``: each marker is weighted with its own std.
+    """
+
+    estimate: dict[str, float]
+    dof: dict[str, float]
+    statistic: float
+    p_value: float
+    differ: bool
+
+
+def marker_noise(
+    residual: np.ndarray,
+    weights: np.ndarray,
+    groups: tuple[tuple[str, tuple[int, ...]], ...],
+    n_unknowns: float,
+    *,
+    robust: bool = False,
+    excluded: tuple[Outlier, ...] = (),
+    floor: float = 0.0,
+) -> MarkerNoise | None:
+    """The noise std of each marker of a set and Bartlett's test of their equality.
+
+    Args:
+        residual: (m * dim,) weighted residuals (the raw ones times ``weights``).
+        weights: (dim,) the weight of each residual row [1/m].
+        groups: the markers, as ``(name, residual row indices)`` (``kind.noise_groups``).
+        n_unknowns: the (effective) number of fitted unknowns.
+        robust: the MAD of every row instead of the rms of the inlier rows.
+        excluded: the outlier rows (left out as in :func:`estimate_noise`).
+        floor: smallest std [m] (below it residuals are rounding, not noise).
+
+    Returns:
+        The estimates and the test; None with fewer than 2 markers.
+    """
+    if len(groups) < 2:
+        return None
+    dim = len(weights)
+    few = 2 * len(excluded) <= residual.size // dim
+    rows = _inliers(residual, dim, excluded) if few and not robust else residual.reshape(-1, dim)
+    raw = rows / weights
+    kept = max(1.0 - n_unknowns / raw.size, 1.0 / raw.size) if raw.size else 1.0
+    variance, dof = {}, {}
+    for name, index in groups:
+        cols = raw[:, list(index)]
+        spread = (
+            _MAD_TO_STD * float(np.median(np.abs(cols)))
+            if robust
+            else float(np.sqrt(np.mean(cols**2)))
+        )
+        variance[name] = max(spread**2 / kept, floor**2, 1e-300)
+        dof[name] = max(cols.size * kept * (MAD_EFFICIENCY if robust else 1.0), 1.0)
+    nu, var = np.array(list(dof.values())), np.array(list(variance.values()))
+    pooled = float(nu @ var / nu.sum())
+    k = len(groups)
+    correction = 1 + (np.sum(1 / nu) - 1 / nu.sum()) / (3 * (k - 1))
+    statistic = float((nu.sum() * np.log(pooled) - nu @ np.log(var)) / correction)
+    p_value = float(stats.chi2.sf(statistic, k - 1))
+    return MarkerNoise(
+        {n: float(np.sqrt(v)) for n, v in variance.items()},
+        dof,
+        statistic,
+        p_value,
+        p_value < MARKER_ALPHA,
+    )
 
 
 def robust_scale(residual: np.ndarray, dim: int, units: tuple[str, ...]) -> np.ndarray:
@@ -107,11 +197,12 @@ def estimate_noise(
     *,
     robust: bool = False,
     excluded: tuple[Outlier, ...] = (),
+    scale: np.ndarray | None = None,
 ) -> dict[str, float]:
     """The noise std per unit that makes the reduced chi-square 1 (see the module doc).
 
     Args:
-        residual: (m * dim,) residuals divided by the noise ``noise``.
+        residual: (m * dim,) residuals divided by the noise ``noise`` (times ``scale``).
         dim: rows per measurement.
         units: (dim,) unit of each row (``"m"`` or ``"rad"``).
         noise: the noise std per unit [m or rad] the residuals were divided by.
@@ -119,6 +210,8 @@ def estimate_noise(
         robust: the MAD of every row instead of the rms of the inlier rows.
         excluded: the outlier rows (left out of the rms, unless they are more than half the
             rows; the MAD keeps every row).
+        scale: (dim,) per row a factor of its unit's noise (each marker's own std over the
+            pooled one); default 1: the estimate is the pooled std of the unit.
 
     Returns:
         Per unit with rows, the estimated std [m or rad].
@@ -126,6 +219,8 @@ def estimate_noise(
     # more than half the rows "outlying" is a misfit of the model, not gross errors: keep them
     few = 2 * len(excluded) <= residual.size // dim
     r = _inliers(residual, dim, excluded) if few and not robust else residual.reshape(-1, dim)
+    if scale is not None:
+        r = r * scale
     # each unit loses the same fraction of its rows to the unknowns (at least one row kept)
     kept = max(1.0 - n_unknowns / r.size, 1.0 / r.size) if r.size else 1.0
     unit_arr = np.array(units)
@@ -150,6 +245,7 @@ def check_noise(
     noise: dict[str, float],
     n_unknowns: float,
     excluded: tuple[Outlier, ...] = (),
+    scale: np.ndarray | None = None,
 ) -> NoiseCheck:
     """The reduced chi-square of a normalised residual without its outlier rows.
 
@@ -160,11 +256,14 @@ def check_noise(
         noise: the given noise std per unit [m or rad].
         n_unknowns: the (effective) number of fitted unknowns.
         excluded: rows left out (the outliers).
+        scale: (dim,) per row a factor of its unit's noise (:func:`estimate_noise`).
     """
     r = _inliers(residual, dim, excluded)
     dof = max(r.size - n_unknowns, 1)
     chi2 = float(np.sum(r**2)) / dof
-    estimated = estimate_noise(residual, dim, units, noise, n_unknowns, excluded=excluded)
+    estimated = estimate_noise(
+        residual, dim, units, noise, n_unknowns, excluded=excluded, scale=scale
+    )
     return NoiseCheck(chi2, dof, estimated, 1 / CHI2_FACTOR <= chi2 <= CHI2_FACTOR)
 
 
@@ -223,11 +322,15 @@ def warnings_of(
 
 __all__ = [
     "CHI2_FACTOR",
+    "MAD_EFFICIENCY",
+    "MARKER_ALPHA",
     "OUTLIER_THRESHOLD",
+    "MarkerNoise",
     "NoiseCheck",
     "Outlier",
     "check_noise",
     "estimate_noise",
+    "marker_noise",
     "outliers",
     "robust_scale",
     "warnings_of",

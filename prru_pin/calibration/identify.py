@@ -14,10 +14,15 @@ noise. Unless it is given, the noise is estimated from the fit's own residuals
 (:func:`prru_pin.calibration.diagnostics.estimate_noise`: a reduced chi-square of 1 with the
 degrees of freedom the fit uses, the trace of its hat matrix for a MAP fit), starting from the
 residuals of the nominal model at the rigid registration, and the fit is repeated at the estimate
-until it settles (at most :data:`NOISE_ROUNDS` fits, :data:`NOISE_RTOL` relative change). A
-robust loss's scale is the MAD of the residuals (a given noise only weighs the units). Solvers
-are registered by name (:data:`SOLVERS`): ``"lm"`` (MINPACK Levenberg-Marquardt)
-and ``"trf"`` (SciPy's trust-region reflective), both through ``scipy.optimize.least_squares``.
+until it settles (at most :data:`NOISE_ROUNDS` fits, :data:`NOISE_RTOL` relative change). The
+markers of a set (``marker_noise="auto"``) get their own position std where the fit's residuals
+say they differ (:func:`prru_pin.calibration.diagnostics.marker_noise`: Bartlett's test of equal
+variances at :data:`prru_pin.calibration.diagnostics.MARKER_ALPHA`), the pooled one otherwise;
+the decision is taken again each round from the fit's residuals (never from the nominal model's,
+whose errors are not noise). A robust loss's scale is the MAD of the residuals (a given noise
+only weighs the units). Solvers are registered by name (:data:`SOLVERS`): ``"lm"`` (MINPACK
+Levenberg-Marquardt) and ``"trf"`` (SciPy's trust-region reflective), both through
+``scipy.optimize.least_squares``.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -61,10 +66,12 @@ from ..measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, PoseMeas
 from ..model import ClosedLoopModel
 from ..results import FitSummary
 from .diagnostics import (
+    MarkerNoise,
     NoiseCheck,
     Outlier,
     check_noise,
     estimate_noise,
+    marker_noise,
     outliers,
     warnings_of,
 )
@@ -267,7 +274,9 @@ class CalibrationProblem:
         unknowns: the unknowns; em: the error model; measurements: the data.
         device_M_base_initial: the registration ``xi`` perturbs.
         noise_position, noise_orientation: the noise std [m], [rad] the residuals are divided by.
-        weights: (kind.dim,) 1 / noise [1/m, 1/rad].
+        scales: (kind.dim,) per residual row a factor of its unit's noise (a marker's own std
+            over the pooled one; 1 by default).
+        weights: (kind.dim,) 1 / (noise * scales) [1/m, 1/rad].
         n_jacobians: Jacobian evaluations so far (a repeated request at the same point is free).
     """
 
@@ -280,11 +289,14 @@ class CalibrationProblem:
         noise_position: float = NOISE_POSITION,
         noise_orientation: float = NOISE_ORIENTATION,
         warm: WarmStarts | None = None,
+        scales: np.ndarray | None = None,
     ):
         self.unknowns, self.em, self.measurements = unknowns, unknowns.em, measurements
         self.device_M_base_initial = device_M_base_initial
         self.noise_position, self.noise_orientation = noise_position, noise_orientation
-        self.weights = self.em.kind.weights(noise_position, noise_orientation)
+        kind = self.em.kind
+        self.scales = np.ones(kind.dim) if scales is None else np.asarray(scales, dtype=float)
+        self.weights = kind.weights(noise_position, noise_orientation) / self.scales
         self.n_jacobians = 0
         self._q: list[np.ndarray] | None = None
         self._warm = WarmStarts() if warm is None else warm
@@ -547,6 +559,12 @@ class CalibrationResult:
         noise_estimate: per unit the estimate from the final residuals [m or rad] (reduced
             chi-square 1, :func:`prru_pin.calibration.diagnostics.estimate_noise`).
         noise_rounds: fits run (1 when the noise was given and the loss is linear).
+        noise_markers: per marker of a set (``marker1`` ..) the position std [m] the fit
+            weighted its rows with, when the markers were weighted each with its own; empty when
+            they were weighted with the pooled ``noise["m"]``.
+        marker_noise: per marker the estimate from the final residuals [m] and the test of
+            whether they differ (:func:`prru_pin.calibration.diagnostics.marker_noise`); None
+            for readings that are not a set of 2 or more markers.
         effective_unknowns: the unknowns the data rows pay for: the trace of the hat matrix
             (``k`` for ML, fewer for a MAP fit whose prior holds some directions).
         loss_scale: a robust loss's scale in weighted-residual units (1 when the noise is
@@ -583,6 +601,19 @@ class CalibrationResult:
     effective_unknowns: float
     loss_scale: float
     q: np.ndarray = field(repr=False)
+    noise_markers: dict[str, float] = field(default_factory=dict)
+    marker_noise: MarkerNoise | None = None
+
+    @property
+    def noise_scales(self) -> np.ndarray:
+        """(kind.dim,) per residual row the factor of its unit's noise the fit weighted with
+        (a marker's own std over the pooled one; 1 when pooled)."""
+        kind = self.unknowns.em.kind
+        scales = np.ones(kind.dim)
+        for name, rows in kind.noise_groups:
+            if name in self.noise_markers:
+                scales[list(rows)] = self.noise_markers[name] / self.noise["m"]
+        return scales
 
     @property
     def unknown_names(self) -> tuple[str, ...]:
@@ -621,10 +652,13 @@ def _identifiable_problem(
         problem.device_M_base_initial,
         noise_position=problem.noise_position,
         noise_orientation=problem.noise_orientation,
+        scales=problem.scales,
     )
 
 
-def _reweighted(problem: CalibrationProblem, noise: dict[str, float]) -> CalibrationProblem:
+def _reweighted(
+    problem: CalibrationProblem, noise: dict[str, float], scales: np.ndarray
+) -> CalibrationProblem:
     """The same problem weighted with another noise (the same unknowns and registration)."""
     return CalibrationProblem(
         problem.unknowns,
@@ -633,6 +667,7 @@ def _reweighted(problem: CalibrationProblem, noise: dict[str, float]) -> Calibra
         noise_position=noise["m"],
         noise_orientation=noise["rad"],
         warm=problem._warm,  # the rows' last solutions: the model is the same
+        scales=scales,
     )
 
 
@@ -714,6 +749,7 @@ def calibrate(
     prior: Prior | None = DEFAULT_PRIOR,
     unknowns: str = "minimal",
     level: str = "full",
+    marker_noise: str | Mapping[str, float] = "auto",
 ) -> CalibrationResult:
     """Identify the minimal CMC parameters and the device registration from measurements.
 
@@ -744,12 +780,19 @@ def calibrate(
         level: the unknown set, one of :data:`LEVELS` (:func:`level_parameters`); ``"full"``
             is the set ``unknowns`` names. :func:`prru_pin.calibration.selection.select_model`
             chooses it from the data.
+        marker_noise: the position noise of a marker set's markers: ``"auto"`` (default): each
+            marker its own std where the fit's residuals say they differ (only when the
+            position noise is estimated; see the module doc), else the pooled one;
+            ``"pooled"``: one std for all; a mapping ``{"marker1": std, ..}`` [m]: given stds
+            (the position noise is then given: ``noise_position``, when not given, is their
+            root mean square).
 
     Returns:
         The calibration result (its ``warnings`` say what to look at).
 
     Raises:
-        InvalidValueError: an unknown loss, solver, unknown set or level.
+        InvalidValueError: an unknown loss, solver, unknown set or level, or a ``marker_noise``
+            that is neither ``"auto"``, ``"pooled"`` nor a positive std per marker.
         MeasurementError: too few poses for the unknowns.
         IdentifiabilityError: the device registration is undetermined, or (``prior=None``) the
             poses cannot identify the set (names the unseen directions).
@@ -757,22 +800,9 @@ def calibrate(
     """
     t0, chosen, steps = time.perf_counter(), _choose_solver(solver, loss), _steps(unknowns, level)
     given = {"m": noise_position, "rad": noise_orientation}
-    noise = {
-        "m": NOISE_POSITION if noise_position is None else noise_position,
-        "rad": NOISE_ORIENTATION if noise_orientation is None else noise_orientation,
-    }
-    problem = _problem(clm, meas, reflector, device_M_base, noise["m"], noise["rad"], steps, level)
+    start = _start(clm, meas, reflector, device_M_base, steps, level, given, marker_noise, loss)
+    problem, noise, loss_scale, given, estimated, split, r0, weights0 = start
     kind = problem.em.kind
-    units = tuple(dict.fromkeys(kind.residual_units))
-    estimated = tuple(u for u in units if given[u] is None)
-    r0 = problem.residual(np.zeros(problem.unknowns.n))
-    robust = loss != "linear"
-    noise0 = noise
-    # the start: the nominal model at the rigid registration (its residuals hold the model's
-    # errors too: an upper bound the rounds come down from)
-    noise, loss_scale = _next_noise(r0, kind, noise, estimated, robust, 6.0)
-    if estimated:
-        problem = _reweighted(problem, noise)
     if unknowns == "identifiable" or level != "full":
         problem = _identifiable_problem(problem, keep_measured=level != "full")
     # the smaller levels are maximum-likelihood fits: their unknowns (pruned to what the data
@@ -782,10 +812,10 @@ def calibrate(
     prior = prior if level == "full" else None
     travel = _travel_note(clm, meas)
     rounds = _fit_rounds(
-        problem, chosen, loss, prior, max_nfev, noise, loss_scale, estimated, travel
+        problem, chosen, loss, prior, max_nfev, noise, loss_scale, (estimated, split), travel
     )
     problem, (objective, x, sol, weak), noise, loss_scale = rounds[:4]
-    cost0 = _cost_at(r0, kind, noise0, problem.weights)
+    cost0 = _cost_at(r0, kind, weights0, problem.weights)
     result = _result(
         problem, objective, x, sol, weak, cost0, chosen, loss, prior, t0, level, given, estimated
     )
@@ -799,6 +829,46 @@ def calibrate(
     if travel:
         notes.append(travel)
     return dataclasses.replace(result, warnings=tuple(notes))
+
+
+class _Start(NamedTuple):
+    """The problem of :func:`calibrate` weighted at the start, and how its noise is found."""
+
+    problem: CalibrationProblem
+    noise: dict[str, float]
+    loss_scale: float
+    given: dict[str, float | None]
+    estimated: tuple[str, ...]
+    split: bool
+    r0: np.ndarray
+    weights0: np.ndarray
+
+
+def _start(clm, meas, reflector, device_M_base, steps, level, given, marker_noise, loss) -> _Start:
+    """The problem at the nominal model and the rigid registration, weighted with the noise its
+    residuals show where it is not given (they hold the model's errors too: an upper bound the
+    rounds come down from; pooled over the markers, whose differences there are the model's
+    errors, not their noise)."""
+    scales, given = _given_marker_noise(meas.kind, marker_noise, given)
+    noise = {
+        "m": NOISE_POSITION if given["m"] is None else given["m"],
+        "rad": NOISE_ORIENTATION if given["rad"] is None else given["rad"],
+    }
+    problem = _problem(
+        clm, meas, reflector, device_M_base, noise["m"], noise["rad"], steps, level, scales
+    )
+    kind = problem.em.kind
+    units = tuple(dict.fromkeys(kind.residual_units))
+    estimated = tuple(u for u in units if given[u] is None)
+    split = marker_noise == "auto" and "m" in estimated and bool(kind.noise_groups)
+    r0 = problem.residual(np.zeros(problem.unknowns.n))
+    weights0 = problem.weights
+    noise, loss_scale, scales = _next_noise(
+        r0, kind, noise, problem.scales, estimated, loss != "linear", 6.0, split=False
+    )
+    if estimated:
+        problem = _reweighted(problem, noise, scales)
+    return _Start(problem, noise, loss_scale, given, estimated, split, r0, weights0)
 
 
 class _Rounds(NamedTuple):
@@ -825,8 +895,9 @@ def _steps(unknowns: str, level: str) -> tuple[int, ...]:
 def _fit_rounds(
     problem, solver, loss, prior, max_nfev, noise, loss_scale, estimated, travel
 ) -> _Rounds:
-    """Fit, re-estimate the noise (``estimated`` units) and the robust scale, refit; until they
-    change by at most :data:`NOISE_RTOL`, at most :data:`NOISE_ROUNDS` fits.
+    """Fit, re-estimate the noise and the robust scale, refit; until they change by at most
+    :data:`NOISE_RTOL`, at most :data:`NOISE_ROUNDS` fits. ``estimated``: the units estimated,
+    and whether a marker set's markers may get their own stds.
 
     Raises:
         ConvergenceError: the solver stepped where the loops no longer close (the hint names
@@ -851,8 +922,9 @@ def _noise_rounds(problem, solver, loss, prior, max_nfev, noise, loss_scale, est
     """The rounds of :func:`_fit_rounds`, unwrapped."""
     kind = problem.em.kind
     robust = loss != "linear"
-    x = np.zeros(problem.unknowns.n)
+    (estimated, split), x = estimated, np.zeros(problem.unknowns.n)
     count = 0
+    rows = np.isin(kind.residual_units, estimated)
     while True:
         count += 1
         fit = _fit(problem, solver, loss, prior, max_nfev, x, loss_scale)
@@ -860,28 +932,64 @@ def _noise_rounds(problem, solver, loss, prior, max_nfev, noise, loss_scale, est
         if not (estimated or robust):
             return _Rounds(problem, fit, noise, loss_scale, count, True, 0.0)
         n_eff = _effective_unknowns(objective, x)
-        new_noise, new_scale = _next_noise(
-            problem.residual(x), kind, noise, estimated, robust, n_eff
+        new_noise, new_scale, scales = _next_noise(
+            problem.residual(x), kind, noise, problem.scales, estimated, robust, n_eff, split
         )
-        change = max(
-            [abs(new_noise[u] / noise[u] - 1) for u in estimated]
-            + [abs(new_scale / loss_scale - 1)]
-        )
+        # the change of each row's std (a marker's own or its unit's) and of the robust scale
+        ratio = problem.weights / _weights(kind, new_noise, scales)
+        change = max([*np.abs(ratio[rows] - 1).tolist(), abs(new_scale / loss_scale - 1)])
         if change <= NOISE_RTOL or count == NOISE_ROUNDS:
             return _Rounds(problem, fit, noise, loss_scale, count, change <= NOISE_RTOL, change)
         noise, loss_scale = new_noise, new_scale
-        problem = _reweighted(problem, noise)
+        problem = _reweighted(problem, noise, scales)
+
+
+def _weights(kind, noise: dict[str, float], scales: np.ndarray) -> np.ndarray:
+    """(kind.dim,) the row weights [1/m, 1/rad] of a noise and its rows' factors."""
+    return kind.weights(noise["m"], noise["rad"]) / scales
+
+
+#: The named choices of ``marker_noise`` (:func:`calibrate`).
+_MARKER_NOISE = ("auto", "pooled")
+
+
+def _given_marker_noise(
+    kind, marker_noise: str | Mapping[str, float], given: dict[str, float | None]
+) -> tuple[np.ndarray | None, dict[str, float | None]]:
+    """The rows' factors of the position noise that given per-marker stds set (None when not
+    given), and the given noise (its position value their root mean square, when not given)."""
+    if isinstance(marker_noise, str):
+        if marker_noise not in _MARKER_NOISE:
+            raise InvalidValueError(
+                "marker_noise", marker_noise, '"auto", "pooled" or a std [m] per marker'
+            )
+        return None, given
+    groups, stds = dict(kind.noise_groups), dict(marker_noise)
+    if set(stds) != set(groups) or not all(np.isfinite(v) and v > 0 for v in stds.values()):
+        names = ", ".join(groups) or "the markers of a set of 2 or more"
+        raise InvalidValueError("marker_noise", stds, f"a positive std [m] for each of {names}")
+    pooled = given["m"]
+    if pooled is None:
+        pooled = float(np.sqrt(np.mean(np.square(list(stds.values())))))
+    scales = np.ones(kind.dim)
+    for name, rows in groups.items():
+        scales[list(rows)] = stds[name] / pooled
+    return scales, {**given, "m": pooled}
 
 
 def _next_noise(
     residual: np.ndarray,
     kind,
     noise: dict[str, float],
+    scales: np.ndarray,
     estimated: tuple[str, ...],
     robust: bool,
     n_unknowns: float,
-) -> tuple[dict[str, float], float]:
-    """The noise of the next round (the estimated units re-estimated) and a robust loss's scale.
+    split: bool,
+) -> tuple[dict[str, float], float, np.ndarray]:
+    """The noise of the next round (the estimated units re-estimated), a robust loss's scale,
+    and the rows' factors of their unit's noise (``split``: each marker of a set its own std
+    where they differ, else 1; otherwise ``scales`` kept).
 
     With every unit estimated, the weights carry the robust std and the loss's scale is 1; with
     a given noise the scale is the robust std of the weighted residuals of the given units.
@@ -889,30 +997,48 @@ def _next_noise(
     units = kind.residual_units
     found = () if robust else outliers(residual, kind.dim, units)
     est = estimate_noise(
-        residual, kind.dim, units, noise, n_unknowns, robust=robust, excluded=found
+        residual, kind.dim, units, noise, n_unknowns, robust=robust, excluded=found, scale=scales
     )
     new = dict(noise)
     for u in estimated:
         new[u] = max(est.get(u, noise[u]), NOISE_FLOOR)
+    if split:
+        weights = _weights(kind, noise, scales)
+        markers = marker_noise(
+            residual,
+            weights,
+            kind.noise_groups,
+            n_unknowns,
+            robust=robust,
+            excluded=found,
+            floor=NOISE_FLOOR,
+        )
+        scales = np.ones(kind.dim)
+        if markers is not None and markers.differ:
+            for name, rows in kind.noise_groups:
+                scales[list(rows)] = markers.estimate[name] / new["m"]
     given = [k for k, u in enumerate(units) if u not in estimated]
     if not robust or not given:
-        return new, 1.0
+        return new, 1.0, scales
     rows = residual.reshape(-1, kind.dim)[:, given]
     kept = max(1.0 - n_unknowns / residual.size, 1.0 / residual.size)
     mad = float(np.median(np.abs(rows)))
-    return new, max(1.4826 * mad / math.sqrt(kept), 1e-12) if mad > 0 else 1.0
+    return new, max(1.4826 * mad / math.sqrt(kept), 1e-12) if mad > 0 else 1.0, scales
 
 
-def _cost_at(r0: np.ndarray, kind, noise0: dict[str, float], weights: np.ndarray) -> float:
-    """0.5 chi-square of the start residual ``r0`` (weighted with the noise ``noise0``) at the
-    final ``weights`` (kind.dim,) [1/m, 1/rad]."""
-    raw = r0.reshape(-1, kind.dim) / kind.weights(noise0["m"], noise0["rad"])
+def _cost_at(r0: np.ndarray, kind, weights0: np.ndarray, weights: np.ndarray) -> float:
+    """0.5 chi-square of the start residual ``r0`` (weighted with ``weights0``) at the final
+    ``weights`` (kind.dim,) [1/m, 1/rad]."""
+    raw = r0.reshape(-1, kind.dim) / weights0
     r = (raw * weights).ravel()
     return 0.5 * float(r @ r)
 
 
-def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation, steps, level):
-    """The calibration problem: unknowns (of the level), data, initial registration, weights."""
+def _problem(
+    clm, meas, reflector, device_M_base, noise_position, noise_orientation, steps, level, scales
+):
+    """The calibration problem: unknowns (of the level), data, initial registration, weights
+    (``scales``: the rows' factors of their unit's noise, or None)."""
     kind = meas.kind if reflector is None else meas.kind.with_reflector(reflector)
     kind = guess_marker_points(clm, meas, kind)  # unknown marker points: a guess from the data
     cp = level_parameters(calibration_parameters(build_error_model(clm, kind), steps), level)
@@ -938,6 +1064,7 @@ def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientat
         noise_position=noise_position,
         noise_orientation=noise_orientation,
         warm=warm,
+        scales=scales,
     )
 
 
@@ -1024,11 +1151,26 @@ def _result(
     units = kind.residual_units
     found = outliers(ev.residual, kind.dim, units)
     noise = {"m": problem.noise_position, "rad": problem.noise_orientation}
-    check = check_noise(ev.residual, kind.dim, units, noise, n_eff, found)
+    scales = problem.scales
+    check = check_noise(ev.residual, kind.dim, units, noise, n_eff, found, scale=scales)
     robust = loss != "linear"
     estimate = estimate_noise(
-        ev.residual, kind.dim, units, noise, n_eff, robust=robust, excluded=found
+        ev.residual, kind.dim, units, noise, n_eff, robust=robust, excluded=found, scale=scales
     )
+    markers = marker_noise(
+        ev.residual,
+        problem.weights,
+        kind.noise_groups,
+        n_eff,
+        robust=robust,
+        excluded=found,
+        floor=NOISE_FLOOR,
+    )
+    own = {  # the stds the markers were weighted with, when not the pooled one
+        name: float(noise["m"] * scales[rows[0]])
+        for name, rows in kind.noise_groups
+        if not np.all(scales == 1)
+    }
     notes = warnings_of(
         found, check, noise, sol.converged, sol.message, loss=loss, estimated=estimated
     )
@@ -1070,6 +1212,8 @@ def _result(
         effective_unknowns=n_eff,
         loss_scale=1.0,
         q=problem.configurations,
+        noise_markers=own,
+        marker_noise=markers,
     )
 
 

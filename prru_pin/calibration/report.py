@@ -18,6 +18,7 @@ from ..conventional import ConventionalResult
 from ..measures import Measurements
 from ..results import FitSummary
 from .accuracy import AccuracyPrediction
+from .diagnostics import MARKER_ALPHA
 from .identify import CalibrationResult
 from .prior import IDENTIFIED_FRACTION
 from .selection import ModelSelection
@@ -120,11 +121,27 @@ def _fit_details(result: CalibrationResult) -> dict[str, object]:
     """How the CMC fit treated the data: prior, weak directions, outliers, noise, warnings."""
     prior = result.prior
     check = result.noise_check
+    markers = result.marker_noise
     return {
         "level": result.level,
         "noise_given": result.noise_given,
-        "noise_estimate": result.noise_estimate,
-        "noise_used": result.noise,
+        # a marker set: "m" the pooled std, "markers" each marker's own estimate [m]
+        "noise_estimate": {**result.noise_estimate, "markers": markers.estimate}
+        if markers is not None
+        else result.noise_estimate,
+        "noise_used": {**result.noise, "markers": result.noise_markers}
+        if result.noise_markers
+        else result.noise,
+        "marker_noise_test": None
+        if markers is None
+        else {
+            "test": "Bartlett (equal variances of the markers' residuals)",
+            "statistic": markers.statistic,
+            "p_value": markers.p_value,
+            "alpha": MARKER_ALPHA,
+            "differ": markers.differ,
+            "per_marker_used": bool(result.noise_markers),
+        },
         "noise_rounds": result.noise_rounds,
         "effective_unknowns": result.effective_unknowns,
         "loss_scale": result.loss_scale,

@@ -13,11 +13,14 @@ split into ``K = min(folds, poses)`` folds (seeded permutation, folds by pose), 
 fold (leave-one-pose-out) when a K-fold training set would have too few poses for the largest
 level the data fit; each fold's poses are predicted by the level fitted on the other poses (its
 own device registration fitted (started from the nominal model's rigid registration on all the
-poses, a start only), the noise fixed at the all-data fit's, so that every fold weighs
-the rows alike). The score is the root mean square of the held-out residual components, each unit
-divided by the noise estimate of the smallest level fitted (only the relative weight of positions
-and orientations depends on it; for a position-only kind the score is the held-out position RMS
-over one constant), with a standard error from the spread of the per-pose mean squares
+poses, a start only), the noise fixed at the all-data fit's (each marker's of a set too, when
+it weighted them each with its own), so that every fold weighs the rows alike). The score is the
+root mean square of the held-out residual components, each unit divided by the noise estimate of
+the smallest level fitted, and each marker of a set by its own factor of it where the largest
+level's fit weighted them each with its own std (its residuals the closest to the noise): the
+held-out rows weigh as the fit weighed them (only the relative weight of positions, orientations
+and markers depends on it; for a position-only kind of equal markers the score is the held-out
+position RMS over one constant), with a standard error from the spread of the per-pose mean squares
 (``SE(score) = SE(mean square) / (2 score)``). The outlier rows of the largest level's all-data fit
 (:func:`prru_pin.calibration.diagnostics.outliers`) are left out of every score.
 
@@ -196,6 +199,7 @@ def _cross_validate(
     noise = {
         "noise_position": fitted.noise.get("m", options.get("noise_position")),
         "noise_orientation": fitted.noise.get("rad", options.get("noise_orientation")),
+        "marker_noise": fitted.noise_markers or "pooled",
     }
     for held in folds:
         train = meas.subset(np.setdiff1d(np.arange(meas.n), held))
@@ -265,6 +269,14 @@ def _why(level, ordered, reasons, best, kept, over, over_se) -> str:
     return f"larger than {kept}, which is within one paired standard error of the best"
 
 
+def _score_noise(reference: CalibrationResult, largest: CalibrationResult) -> np.ndarray:
+    """(dim,) the std [m or rad] each held-out residual component is divided by: per unit the
+    reference's noise estimate, times each marker's own factor where the largest level's fit
+    weighted the markers each with its own std."""
+    units = reference.unknowns.em.kind.residual_units
+    return np.array([reference.noise_estimate.get(u, 1.0) for u in units]) * largest.noise_scales
+
+
 def select_model(
     clm: ClosedLoopModel,
     meas: Measurements,
@@ -329,7 +341,7 @@ def select_model(
     reference = fits[fitted[0]]
     kind = reference.unknowns.em.kind
     units = np.array(kind.residual_units)
-    scale = np.array([reference.noise_estimate.get(u, 1.0) for u in kind.residual_units])
+    scale = _score_noise(reference, fits[fitted[-1]])
     # the outlier rows of the largest fit (its residuals the closest to the noise) are left out
     # of every score: one gross error would otherwise decide the comparison
     excluded = [o.row - 1 for o in fits[fitted[-1]].outliers]

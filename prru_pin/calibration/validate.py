@@ -9,10 +9,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from ..exceptions import InvalidValueError
 from ..kinematics import solve_forward_kinematics_batch
 from ..measures import Measurements
 from ..model import ClosedLoopModel
 from ..reflectors import ReflectorsMeasurement
+from .identify import calibrate
 from .registration import guess_marker_points, initial_registration
 
 #: The percentile reported beside RMS, mean, median and max (numpy's linear interpolation).
@@ -177,6 +179,7 @@ def validate(
     *,
     device_M_base: pin.SE3 | None = None,
     reflector: ArrayLike | None = None,
+    register_measured_frame: bool = False,
 ) -> tuple[PoseErrors, pin.SE3]:
     """Errors of a model against measurements.
 
@@ -190,14 +193,30 @@ def validate(
         reflector: (3,) [m] the reflector point (kinds of a point), instead of ``meas.kind``'s.
             A marker set whose points are unknown gets them fitted to the data with the frame
             (:func:`.guess_marker_points`, 3 more unknowns per marker: say so too).
+        register_measured_frame: fit the measured frame's own placement too (a camera or marker
+            frame on the tool, the reflector points) with the device frame, as ``calibrate
+            --level registration`` does: the fair reference of a nominal model whose measured
+            link is not what the device sees (needs ``device_M_base`` None).
 
     Returns:
         (errors, device_M_base used).
+
+    Raises:
+        InvalidValueError: ``register_measured_frame`` with a given ``device_M_base``.
     """
     if reflector is not None:
         meas = Measurements(
             meas.actuators, meas.values, meas.kind.with_reflector(reflector), meas.source
         )
+    if register_measured_frame:
+        if device_M_base is not None:
+            raise InvalidValueError(
+                "register_measured_frame", "with a device_M_base", "a fitted device frame"
+            )
+        fit = calibrate(clm, meas, level="registration")
+        kind = fit.unknowns.em.measure(fit.params)  # unknown marker points: the fitted ones
+        fitted = Measurements(meas.actuators, meas.values, kind, meas.source, meas.held)
+        return pose_errors(fit.model, fitted, fit.device_M_base), fit.device_M_base
     if meas.kind.points_unknown:  # a marker set as it comes: its points fitted with the frame
         kind = guess_marker_points(clm, meas)
         meas = Measurements(meas.actuators, meas.values, kind, meas.source, meas.held)

@@ -165,7 +165,10 @@ def _trial(k, clm, robot, cls, workdir: Path) -> dict:
         _CONFIG.format(tool=TOOL, last_joint=joints[-1], csv=csv.resolve(), n=N_POSES)
     )
     t0 = time.perf_counter()
-    ours = calibrate(clm, sim.measurements)
+    # the simulation's noise given, as FIGAROH is given its weights
+    ours = calibrate(
+        clm, sim.measurements, noise_position=NOISE_POSITION, noise_orientation=NOISE_ORIENTATION
+    )
     t_ours = time.perf_counter() - t0
     calib, result, t_init, t_solve = _figaroh_fit(cls, robot, config)
 
