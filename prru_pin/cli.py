@@ -613,16 +613,14 @@ def _noise_text(details: dict) -> str:
     """The noise line: per unit the estimate, and the given value when one was given; for a
     marker set, whether its markers differ and, when each was weighted with its own, their
     stds."""
-    scale = {"m": (1e6, "um"), "rad": (1e6, "urad")}
     parts = []
     for unit, estimate in details["noise_estimate"].items():
         if unit == "markers":
             continue
-        factor, shown = scale[unit]
         given = details["noise_given"].get(unit)
         parts.append(
-            f"{estimate * factor:.3g} {shown} estimated"
-            + ("" if given is None else f" ({given * factor:.3g} {shown} given, used)")
+            f"{_magnitude(estimate, unit)} estimated"
+            + ("" if given is None else f" ({_magnitude(given, unit)} given, used)")
         )
     test = details.get("marker_noise_test")
     if test is not None:
@@ -632,7 +630,7 @@ def _noise_text(details: dict) -> str:
         parts.append(
             f"markers {verdict}: "
             + (
-                ", ".join(f"{name} {std * 1e6:.3g}" for name, std in used.items()) + " um used"
+                ", ".join(f"{name} {_magnitude(std, 'm')}" for name, std in used.items()) + " used"
                 if used
                 else "pooled std used"
             )

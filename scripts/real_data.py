@@ -21,7 +21,7 @@ import yaml
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.kinematics import sample_workspace
-from prru_pin.measures import Measurements
+from prru_pin.measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements
 
 REFLECTOR = (0.12, 0.05, 0.03)
 NEST = ((0.12, 0.05, 0.03), (-0.10, 0.08, 0.02), (0.0, -0.12, 0.04))
@@ -103,14 +103,21 @@ def outliers(clm):
 
 def wrong_noise(clm):
     sim = cal.simulate(clm, 100, seed=2, noise_position=1e-4, noise_orientation=2e-4)
-    res = cal.calibrate(clm, sim.measurements)
-    est = res.noise_check.estimated
+    given = cal.calibrate(
+        clm, sim.measurements, noise_position=NOISE_POSITION, noise_orientation=NOISE_ORIENTATION
+    )
+    est = given.noise_check.estimated
     yield (
-        "noise 10x the one given (100 um, 200 urad)",
+        "noise 100 um, 200 urad; the tracker's 10 um, 20 urad given",
         (
-            f"reduced chi-square {res.noise_check.reduced_chi_square:.0f}; estimated "
-            f"{est['m'] * 1e6:.1f} um, {est['rad'] * 1e6:.0f} urad"
+            f"reduced chi-square {given.noise_check.reduced_chi_square:.0f}; the residuals "
+            f"suggest {est['m'] * 1e6:.1f} um, {est['rad'] * 1e6:.0f} urad"
         ),
+    )
+    default = cal.calibrate(clm, sim.measurements).noise_estimate
+    yield (
+        "the same data, the noise estimated (the default)",
+        f"{default['m'] * 1e6:.1f} um, {default['rad'] * 1e6:.0f} urad",
     )
 
 

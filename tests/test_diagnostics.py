@@ -182,16 +182,19 @@ def test_warning_non_convergence_names_the_solver_message():
 def test_warning_outliers_names_the_rows_and_the_robust_loss():
     found = (Outlier(3, 25.04), Outlier(17, 61.5))
     (line,) = warnings_of(found, FINE, NOISE, True, "")
-    assert line.startswith("2 outlier row(s) beyond 5 noise stds: rows 3 (25.0 sigma), ")
-    assert "17 (61.5 sigma)" in line
+    assert line.startswith(
+        "2 outlier row(s), a residual beyond 5 times the residuals' robust std (1.4826 MAD): "
+        "rows 3 (25.0 noise stds), "
+    )
+    assert "17 (61.5 noise stds)" in line
     assert "--loss soft_l1" in line
 
 
 def test_warning_outliers_shows_ten_rows():
     found = tuple(Outlier(k, 30.0) for k in range(1, 13))
     (line,) = warnings_of(found, FINE, NOISE, True, "")
-    assert "rows 1 (30.0 sigma)" in line
-    assert "10 (30.0 sigma) and 2 more" in line
+    assert "rows 1 (30.0 noise stds)" in line
+    assert "10 (30.0 noise stds) and 2 more" in line
     assert "11 (" not in line
 
 
@@ -208,7 +211,7 @@ def test_warnings_in_order():
     lines = warnings_of((Outlier(1, 9.0),), check, NOISE, False, "stopped")
     assert len(lines) == 3
     assert "did not converge (stopped)" in lines[0]
-    assert "rows 1 (9.0 sigma)" in lines[1]
+    assert "rows 1 (9.0 noise stds)" in lines[1]
     assert "2e-05 rad given, the residuals suggest 5e-06 rad" in lines[2]
 
 

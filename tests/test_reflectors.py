@@ -419,7 +419,7 @@ def test_a_noisier_marker_gets_its_own_noise(ur5, seed):
     text = _noise_text(details)  # the CLI's noise line names each marker's std
     line = (
         r"[\d.]+ um estimated \(pooled\), markers differ \(Bartlett p [\de.-]+\): "
-        r"marker1 [\d.]+, marker2 [\d.]+, marker3 [\d.]+ um used \(\d fits\)"
+        r"marker1 [\d.]+ um, marker2 [\d.]+ um, marker3 [\d.]+ um used \(\d fits\)"
     )
     assert re.fullmatch(line, text), text
 

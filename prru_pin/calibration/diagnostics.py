@@ -293,7 +293,7 @@ def warnings_of(
     if not converged:
         out.append(f"the fit did not converge ({message}); the result is the last iterate")
     if found:
-        shown = ", ".join(f"{o.row} ({o.normalised:.1f} sigma)" for o in found[:10])
+        shown = ", ".join(f"{o.row} ({o.normalised:.1f} noise stds)" for o in found[:10])
         more = f" and {len(found) - 10} more" if len(found) > 10 else ""
         advice = (
             "re-fit with a robust loss (--loss soft_l1) or without these rows"
@@ -301,8 +301,8 @@ def warnings_of(
             else f"the robust loss ({loss}) down-weighted them"
         )
         out.append(
-            f"{len(found)} outlier row(s) beyond {OUTLIER_THRESHOLD:g} noise stds: rows {shown}"
-            f"{more}; {advice}"
+            f"{len(found)} outlier row(s), a residual beyond {OUTLIER_THRESHOLD:g} times the "
+            f"residuals' robust std (1.4826 MAD): rows {shown}{more}; {advice}"
         )
     given = [u for u in check.estimated if u not in estimated]
     if not check.plausible and (given or not (check.estimated or estimated)):
