@@ -81,6 +81,7 @@ from .outputs import write_outputs
 from .reduction import (
     REASON_LOCKED,
     closest_first,
+    joint_origin,
     published_origin,
     reapply_held,
     restore_published,
@@ -1185,21 +1186,6 @@ def _body_frame(model: pin.Model, link: str | None, joint: str, source: str) -> 
     return model.frames[model.getFrameId(link, pin.FrameType.BODY)]
 
 
-def _origin_of(element: ET.Element, source: str, origin: ET.Element | None = None) -> pin.SE3:
-    """``parent_M_child`` of a URDF joint's ``<origin>`` (identity when absent), or of the
-    ``origin`` element given for it."""
-    origin = element.find("origin") if origin is None else origin
-    attrs = {} if origin is None else origin.attrib
-    try:
-        xyz = np.array([float(v) for v in attrs.get("xyz", "0 0 0").split()])
-        rpy = np.array([float(v) for v in attrs.get("rpy", "0 0 0").split()])
-    except ValueError as exc:
-        raise UrdfError(source, f"joint {element.get('name')!r}: bad <origin> {attrs}") from exc
-    if xyz.shape != (3,) or rpy.shape != (3,):
-        raise UrdfError(source, f"joint {element.get('name')!r}: bad <origin> {attrs}")
-    return pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
-
-
 def _set_origin(element: ET.Element, parent_M_child: pin.SE3) -> None:
     origin = element.find("origin")
     if origin is None:
@@ -1377,7 +1363,7 @@ def urdf_string(clm: ClosedLoopModel) -> str:
     changed = []
     for element in root.findall("joint"):
         name = str(element.get("name"))
-        template_M = _origin_of(element, clm.source, template_origin(element))
+        template_M = joint_origin(element, clm.source, template_origin(element))
         origins[name] = published_origin(element, origins[name])
         if not template_M.isApprox(origins[name], 1e-12):
             changed.append(name)

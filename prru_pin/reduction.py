@@ -436,8 +436,14 @@ def _motion(joint: ET.Element, value: float, jtype: str) -> pin.SE3:
     return pin.SE3(pin.AngleAxis(value, axis).matrix(), np.zeros(3))
 
 
-def _origin(joint: ET.Element, source: str) -> pin.SE3:
-    origin = joint.find("origin")
+def joint_origin(joint: ET.Element, source: str, origin: ET.Element | None = None) -> pin.SE3:
+    """``parent_M_child`` of a URDF joint's ``<origin>`` (identity when absent), or of the
+    ``origin`` element given for it (a published origin kept beside a held joint).
+
+    Raises:
+        UrdfError: an ``<origin>`` whose ``xyz`` or ``rpy`` is not 3 numbers.
+    """
+    origin = joint.find("origin") if origin is None else origin
     attrs = {} if origin is None else origin.attrib
     try:
         xyz = np.array([float(v) for v in attrs.get("xyz", "0 0 0").split()])
@@ -458,7 +464,7 @@ def _apply(
         if name in held:
             value, reason = held[name]
             if value != 0.0 and jtype not in BASE_TYPES:
-                moved = _origin(joint, source) * _motion(joint, value, jtype)
+                moved = joint_origin(joint, source) * _motion(joint, value, jtype)
                 origin = joint.find("origin")
                 # the published origin (none: identity), to undo the move exactly on export
                 ET.SubElement(joint, _ORIGIN, {} if origin is None else dict(origin.attrib))
@@ -527,6 +533,9 @@ __all__ = [
     "REASON_BASE",
     "REASON_LOCKED",
     "REASON_PRUNED",
+    "close_matches",
+    "closest_first",
+    "joint_origin",
     "published_origin",
     "reapply_held",
     "reduce_description",

@@ -851,8 +851,8 @@ def test_outlier_rows_are_reported_and_a_robust_loss_helps(capsys, pose_file, tm
         lines = [w for w in _warnings(err) if "outlier row(s)" in w]
         assert len(lines) == 1, err
         line = lines[0]
-        assert line.startswith(f"prru-pin: warning: {len(OUTLIER_ROWS)} outlier row(s) "), line
-        named = tuple(int(r) for r in re.findall(r"(\d+) \([0-9.]+ sigma\)", line))
+        assert line.startswith(f"prru-pin: warning: {len(OUTLIER_ROWS)} outlier row(s), "), line
+        named = tuple(int(r) for r in re.findall(r"(\d+) \([0-9.]+ noise stds\)", line))
         assert named == OUTLIER_ROWS, line
         if loss == "linear":
             assert "--loss soft_l1" in line
