@@ -543,6 +543,7 @@ def _fit(args, clm: ClosedLoopModel, meas: Measurements):
         solver=args.solver,
         loss=args.loss,
         prior=prior,
+        marker_noise=args.marker_noise,
     )
     selection = None
     if args.level is None:  # the model size from the data
@@ -552,9 +553,19 @@ def _fit(args, clm: ClosedLoopModel, meas: Measurements):
         cmc = cal.calibrate(clm, meas, level=args.level, **options)
     accuracy = None
     if args.accuracy_poses:
-        ws = sample_workspace(clm, args.accuracy_poses, seed=0)
-        accuracy = cal.predict_accuracy(cmc, ws.actuators)
+        accuracy = cal.predict_accuracy(cmc, _accuracy_actuators(args, clm, meas))
     return cmc, cal.cmc_report(cmc, meas, accuracy, selection), accuracy
+
+
+def _accuracy_actuators(args, clm: ClosedLoopModel, meas: Measurements) -> np.ndarray:
+    """(N, n_act) [m or rad] where the accuracy is predicted: ``--accuracy-poses`` of the measured
+    rows, evenly spread (all of them when fewer: the region the data cover, where a prediction
+    can be checked), or poses drawn from the whole actuator range (``--accuracy-region
+    workspace``: beyond the measured region on a real arm, and larger)."""
+    if args.accuracy_region == "workspace":
+        return sample_workspace(clm, args.accuracy_poses, seed=0).actuators
+    rows = np.unique(np.linspace(0, meas.n - 1, min(args.accuracy_poses, meas.n)).round())
+    return meas.actuators[rows.astype(int)]
 
 
 def _calibration_text(args, meas, report, accuracy) -> list[str]:
@@ -593,7 +604,7 @@ def _calibration_text(args, meas, report, accuracy) -> list[str]:
     if accuracy is not None:
         a = accuracy.summary()
         lines.append(
-            f"  predicted accuracy over {len(accuracy.position)} workspace poses: position std "
+            f"  predicted accuracy over {len(accuracy.position)} {args.accuracy_region} poses: position std "
             f"mean {_magnitude(a.mean_point, 'm')}, max {_magnitude(a.max_point, 'm')}; "
             f"orientation std mean {_magnitude(a.mean_orientation, 'rad')}"
         )
@@ -1549,7 +1560,21 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         type=_integer(0, 10_000),
         default=50,
         metavar="N",
-        help="workspace poses of the predicted accuracy in the report (default %(default)s; 0: none)",
+        help="poses of the predicted accuracy in the report (default %(default)s; 0: none)",
+    )
+    p.add_argument(
+        "--accuracy-region",
+        choices=("measured", "workspace"),
+        default="measured",
+        help="where the accuracy is predicted: at the measured poses (default; the region the data "
+        "cover) or at poses drawn from the whole actuator range",
+    )
+    p.add_argument(
+        "--marker-noise",
+        choices=("auto", "pooled"),
+        default="auto",
+        help="a marker set's noise when estimated: each marker its own std where the residuals "
+        "say they differ (auto, Bartlett's test), or one pooled std",
     )
     p.add_argument(
         "--accuracy-plot", default=None, metavar="PNG", help="plot of the predicted accuracy"

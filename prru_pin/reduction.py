@@ -159,6 +159,19 @@ def reapply_held(xml: str, held: Sequence[tuple[str, float, str]], *, source: st
     return ET.tostring(root, encoding="unicode")
 
 
+#: A note lists this many names at most (the model's ``held_joints`` keeps them all).
+_NOTE_NAMES = 12
+
+
+def _listing(names: Sequence[str]) -> str:
+    """The names of a note, the first :data:`_NOTE_NAMES` and how many more."""
+    shown = ", ".join(names[:_NOTE_NAMES])
+    more = len(names) - _NOTE_NAMES
+    return shown + (
+        f" and {more} more (ClosedLoopModel.held_joints, the report)" if more > 0 else ""
+    )
+
+
 def reduction_record(
     root: ET.Element,
 ) -> tuple[tuple[tuple[str, float, str], ...], tuple[str, ...]]:
@@ -189,14 +202,14 @@ def reduction_record(
     for reason in dict.fromkeys(r for _, _, r in held):
         group = [f"{n}={v:.6g}" for n, v, r in held if r == reason]
         joints = "joint" if len(group) == 1 else "joints"
-        notes.append(f"{len(group)} {joints} held ({reason}): {', '.join(group)}")
+        notes.append(f"{len(group)} {joints} held ({reason}): {_listing(group)}")
     ignored = [
         f"{t.get('name')} ({j.get('name')})"
         for t in root.iter("transmission")
         for j in t.iter(_TRANS_JOINT)
     ]
     if ignored:
-        notes.append("transmissions of held joints ignored: " + ", ".join(ignored))
+        notes.append(f"{len(ignored)} transmission(s) of held joints ignored: {_listing(ignored)}")
     dropped = [str(c.get("name")) for c in root.iter(_CLOSURE)]
     if dropped:
         notes.append(

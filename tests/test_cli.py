@@ -1193,3 +1193,33 @@ def test_sdf_from_the_command_line(capsys):
 def test_demo_refuses_model_options_it_would_ignore(capsys, tmp_path):
     rc, _, err = run(capsys, "demo", "--out", tmp_path / "d", "--robot", "3-PRS")
     assert rc == 2 and "--robot" in err and "only --urdf" in err
+
+
+@pytest.mark.parametrize(
+    ("region", "poses"), [("measured", 7), ("workspace", 7)], ids=["measured", "workspace"]
+)
+def test_accuracy_region(capsys, noisy_file, tmp_path, region, poses):
+    """The predicted accuracy at measured rows (the default: where the data can check it) or at
+    poses drawn from the whole actuator range."""
+    argv = ["calibrate", noisy_file, "--out", tmp_path / "a.urdf", "--level", "full"]
+    rc, out, err = run(capsys, *argv, "--accuracy-poses", str(poses), "--accuracy-region", region)
+    assert rc == 0, err
+    assert f"predicted accuracy over {poses} {region} poses" in out
+
+
+def test_marker_noise_pooled_is_passed_to_the_fit(capsys, tmp_path, monkeypatch):
+    """--marker-noise reaches the fit (the estimate itself: tests/test_reflectors.py)."""
+    seen = {}
+
+    def fake(clm, meas, **options):
+        seen.update(options)
+        raise KeyboardInterrupt  # stop before the work: only the options matter here
+
+    monkeypatch.setattr(cal, "calibrate", fake)
+    clm = pp.load_model()
+    path = tmp_path / "m.csv"
+    pp.write_measurements(path, cal.simulate(clm, 12, seed=5).measurements)
+    argv = ["calibrate", path, "--out", tmp_path / "m.urdf", "--level", "full"]
+    rc, _, _ = run(capsys, *argv, "--marker-noise", "pooled")
+    assert rc == 130
+    assert seen["marker_noise"] == "pooled"

@@ -70,7 +70,8 @@ def test_tiago_loads_as_published_with_the_arm_only(frame):
     assert sum(n.startswith("hand_") for n in held) == 36
     assert len(held) == 40  # every movable joint of the file is kept or held
     assert any(
-        n.startswith("transmissions of held joints ignored: wheel_right_trans") for n in clm.notes
+        n.startswith("40 transmission(s) of held joints ignored: wheel_right_trans")
+        for n in clm.notes
     )
 
 
