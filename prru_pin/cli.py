@@ -1526,21 +1526,24 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         type=_real(0.0, MAX_STD_LENGTH, above=True, unit="m"),
         default=prior.position,
         metavar="M",
-        help="prior std of every linear placement error [m] (default %(default)g)",
+        help="prior std of every linear placement error but the measured frame's and the "
+        "actuators' zero offsets [m] (default %(default)g)",
     )
     p.add_argument(
         "--prior-orientation",
         type=_real(0.0, MAX_STD_ANGLE, above=True, unit="rad"),
         default=prior.orientation,
         metavar="RAD",
-        help="prior std of every angular placement error [rad] (default %(default)g)",
+        help="prior std of every angular placement error but the measured frame's and the "
+        "actuators' zero offsets [rad] (default %(default)g)",
     )
     p.add_argument(
         "--prior-reflector",
         type=_real(0.0, MAX_COORDINATE, above=True, unit="m"),
         default=prior.reflector,
         metavar="M",
-        help="prior std of the reflector's (measured frame's) translation [m] (default %(default)g)",
+        help="prior std of the reflector's (measured frame's) translation and of the prismatic "
+        "actuators' zero offsets [m] (default %(default)g)",
     )
     p.add_argument(
         "--prior-frame-orientation",
@@ -1548,7 +1551,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
         default=prior.frame_orientation,
         metavar="RAD",
         help="prior std of the measured frame's own rotation (a camera or marker frame on the "
-        "tool) [rad] (default %(default)g: never binds)",
+        "tool) and of the revolute actuators' zero offsets [rad] (default %(default)g: never binds)",
     )
     p.add_argument(
         "--no-prior",

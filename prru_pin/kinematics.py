@@ -1402,7 +1402,12 @@ def _seed_ranges(clm: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
     solve, whose result is checked against them)."""
     span = np.array([_SEED_SPAN[clm.joint_kind(j)] for j in clm.actuated_joints])
     lower, upper = clm.actuator_limits.T
-    return np.clip(lower, -span, span), np.clip(upper, -span, span)
+    # about the range's middle (a finite range), else about 0: a range lying wholly beyond
+    # +-span (a prismatic joint at 1.2 .. 1.8 m) must not collapse to one seed outside it
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    middle = np.zeros_like(lower)
+    middle[finite] = 0.5 * (lower[finite] + upper[finite])
+    return np.maximum(lower, middle - span), np.minimum(upper, middle + span)
 
 
 def _wrapped_into_limits(clm: ClosedLoopModel, ws: Workspace, q, idx, goal, tol):

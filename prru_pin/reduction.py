@@ -432,18 +432,29 @@ def _relevant(
     return kept, [c for k, (c, _) in enumerate(loops) if k not in active]
 
 
-def _axis(joint: ET.Element) -> np.ndarray:
+def _axis(joint: ET.Element, source: str) -> np.ndarray:
+    """The unit ``<axis>`` of a joint (URDF's default 1 0 0 when absent)."""
     axis = joint.find("axis")
-    text = "1 0 0" if axis is None else axis.get("xyz", "1 0 0")  # URDF's default axis
-    xyz = np.array([float(v) for v in text.split()])
-    return xyz / np.linalg.norm(xyz)
+    text = "1 0 0" if axis is None else axis.get("xyz", "1 0 0")
+    try:
+        xyz = np.array([float(v) for v in text.split()])
+    except ValueError:
+        xyz = np.zeros(0)
+    norm = float(np.linalg.norm(xyz)) if xyz.shape == (3,) else 0.0
+    if not (np.isfinite(norm) and norm > 1e-12):  # the model's rule for a movable joint's axis
+        raise UrdfError(
+            source,
+            f"joint {joint.get('name')!r} <axis> xyz={text!r}: a held joint needs 3 finite "
+            "numbers of non-zero length (its value moves its child along or about the axis)",
+        )
+    return xyz / norm
 
 
-def _motion(joint: ET.Element, value: float, jtype: str) -> pin.SE3:
+def _motion(joint: ET.Element, value: float, jtype: str, source: str = "<string>") -> pin.SE3:
     """``exp(value * axis)`` of a one-coordinate joint (identity for a mobile base)."""
     if jtype in BASE_TYPES or value == 0.0:
         return pin.SE3.Identity()
-    axis = _axis(joint)
+    axis = _axis(joint, source)
     if jtype == "prismatic":
         return pin.SE3(np.eye(3), value * axis)
     return pin.SE3(pin.AngleAxis(value, axis).matrix(), np.zeros(3))
@@ -477,7 +488,7 @@ def _apply(
         if name in held:
             value, reason = held[name]
             if value != 0.0 and jtype not in BASE_TYPES:
-                moved = joint_origin(joint, source) * _motion(joint, value, jtype)
+                moved = joint_origin(joint, source) * _motion(joint, value, jtype, source)
                 origin = joint.find("origin")
                 # the published origin (none: identity), to undo the move exactly on export
                 ET.SubElement(joint, _ORIGIN, {} if origin is None else dict(origin.attrib))

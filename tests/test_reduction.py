@@ -343,3 +343,22 @@ def test_cassie_other_leg_is_held_and_its_loops_dropped():
     )
     dropped = [n for n in both.notes if n.startswith("loop closures that do not act")]
     assert len(dropped) == 1 and "right-achilles-spring-joint" in dropped[0]
+
+
+@pytest.mark.parametrize(
+    "axis",
+    ['<axis xyz="a b c"/>', '<axis xyz="0 1"/>', '<axis xyz="0 0 0"/>'],
+    ids=["not-numbers", "two-numbers", "zero-length"],
+)
+def test_a_held_joints_bad_axis_is_refused(axis):
+    """A joint held away from 0 moves its child along its axis: a bad one names the joint."""
+    joints = [
+        _joint("j1", "revolute", "base", "l1", AXIS_Z + LIMITS),
+        _joint("j2", "revolute", "base", "l2", axis + LIMITS),
+    ]
+    body = "".join(map(_link, ["base", "l1", "l2"])) + "".join(joints)
+    xml = f'<robot name="bad">{body}<measured_frame link="l1"/></robot>'
+    with pytest.raises(
+        pp.UrdfError, match=r"joint 'j2' <axis> xyz=.*: a held joint needs 3 finite"
+    ):
+        pp.load_model_from_string(xml, hold={"j2": 0.5})

@@ -485,3 +485,10 @@ def test_model_selection_weighs_each_marker_with_its_noise(ur5):
     assert own.level == pooled.level == "full"
     assert own.result.noise_markers and not pooled.result.noise_markers
     assert _held_out_error(own.result, truth) <= _held_out_error(pooled.result, truth)
+
+
+def test_a_marker_noise_mapping_needs_a_marker_set(ur5):
+    """An empty mapping on data without markers is refused (it would give a NaN noise)."""
+    sim = cal.simulate(ur5, 12, seed=0, measure="position", reflector=(0.0, 0.0, 0.05))
+    with pytest.raises(InvalidValueError, match=r"the markers of a set of 2 or more"):
+        cal.calibrate(ur5, sim.measurements, marker_noise={})

@@ -965,7 +965,8 @@ def _given_marker_noise(
             )
         return None, given
     groups, stds = dict(kind.noise_groups), dict(marker_noise)
-    if set(stds) != set(groups) or not all(np.isfinite(v) and v > 0 for v in stds.values()):
+    valid = all(np.isfinite(v) and v > 0 for v in stds.values())
+    if not groups or set(stds) != set(groups) or not valid:
         names = ", ".join(groups) or "the markers of a set of 2 or more"
         raise InvalidValueError("marker_noise", stds, f"a positive std [m] for each of {names}")
     pooled = given["m"]

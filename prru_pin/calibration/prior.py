@@ -6,7 +6,9 @@ machining or assembly error. The frames that only register the data are not held
 device registration has no prior (it is found from the data or the calibration is refused), and
 the measured frame's own block (a reflector, a camera or a marker frame on the tool: where the
 user put it, not a machined part) has a prior too wide to bind (0.1 m, 1 rad), kept only so that a
-component the data do not see stays finite.
+component the data do not see stays finite. The actuated joints' zero offsets (the component of
+a joint's own placement error along its axis) share that wide prior: an offset is set by
+software at homing, not machined, and is tens of mrad on real arms.
 
 **The rule.** In units of the prior (each parameter divided by its prior std), the data's
 information about the placement parameters is ``F = S J^T J S`` with the device directions
@@ -66,8 +68,9 @@ class Prior:
 
     def sigma(self, units: tuple[str, ...], measured: tuple[bool, ...] = ()) -> np.ndarray:
         """(k,) the prior std of parameters with these units (``"m"`` or ``"rad"``); those
-        flagged in ``measured`` (entries of the measured frame's block) get :attr:`reflector`
-        (translations) or :attr:`frame_orientation` (rotations)."""
+        flagged in ``measured`` (entries of the measured frame's block, and the actuated joints'
+        zero offsets: see the module doc) get :attr:`reflector` (translations) or
+        :attr:`frame_orientation` (rotations)."""
         flags = measured or (False,) * len(units)
         own = {"m": self.reflector, "rad": self.frame_orientation}
         placement = {"m": self.position, "rad": self.orientation}

@@ -262,6 +262,11 @@ def _why(level, ordered, reasons, best, kept, over, over_se) -> str:
             f"{over:.3g} above it, standard error {over_se:.3g}"
         )
     if ordered.index(level) < ordered.index(kept):
+        if over <= over_se:  # within the error of the best, but not below a smaller level
+            return (
+                f"within one paired standard error of the best ({best}), but its score is not "
+                "below every smaller level's"
+            )
         return (
             f"worse than the best ({best}) by more than one paired standard error: mean "
             f"square {over:.3g} above it, standard error {over_se:.3g}"
@@ -305,6 +310,8 @@ def select_model(
     Raises:
         InvalidValueError: an unknown level, or fewer than 2 poses or folds.
         MeasurementError: no level can be fitted (too few poses for each).
+        ConvergenceError: no level can be fitted and one left the region where the robot
+            assembles (a level that diverges while another fits is only not a candidate).
         IdentifiabilityError: as :func:`calibrate` on all the data (``prior=None`` and data
             that do not identify a level: the refusal asked for).
     """
@@ -316,11 +323,15 @@ def select_model(
     fits: dict[str, CalibrationResult] = {}
     residuals: dict[str, np.ndarray] = {}
     reasons: dict[str, str] = {}
+    diverged: ConvergenceError | None = None
     for level in ordered:
         try:
             fits[level] = calibrate(clm, meas, level=level, **options)
         except MeasurementError as exc:  # too few poses for its unknowns: not a candidate
             reasons[level] = f"not fitted: {exc}"
+        except ConvergenceError as exc:  # the fit left the assembling region: not a candidate
+            reasons[level] = f"not fitted: {exc}"
+            diverged = exc
     if fits:
         # few poses: leave one pose out when a K-fold training set is too small for a level
         # that the data fit (every level is then scored on the same split)
@@ -333,6 +344,8 @@ def select_model(
             residuals[level] = _cross_validate(clm, meas, level, fits[level], split, options)
         except _UnscoredError as exc:
             reasons[level] = f"not scored: {exc}"
+    if not fits and diverged is not None:
+        raise diverged  # no level fits and one diverged: its hint says what to check
     if not fits:
         raise MeasurementError(
             meas.source, "; ".join(f"{lv}: {why}" for lv, why in reasons.items())
