@@ -282,6 +282,33 @@ def _score_noise(reference: CalibrationResult, largest: CalibrationResult) -> np
     return np.array([reference.noise_estimate.get(u, 1.0) for u in units]) * largest.noise_scales
 
 
+def _fit_levels(clm, meas, ordered, options) -> tuple[dict[str, CalibrationResult], dict[str, str]]:
+    """The all-data fit of each level that can be fitted, and why the others cannot.
+
+    Raises:
+        ConvergenceError: no level fits and one diverged (its hint says what to check).
+        MeasurementError: no level fits (too few poses for each).
+    """
+    fits: dict[str, CalibrationResult] = {}
+    reasons: dict[str, str] = {}
+    diverged: ConvergenceError | None = None
+    for level in ordered:
+        try:
+            fits[level] = calibrate(clm, meas, level=level, **options)
+        except MeasurementError as exc:  # too few poses for its unknowns: not a candidate
+            reasons[level] = f"not fitted: {exc}"
+        except ConvergenceError as exc:  # the fit left the assembling region: not a candidate
+            reasons[level] = f"not fitted: {exc}"
+            diverged = exc
+    if not fits and diverged is not None:
+        raise diverged
+    if not fits:
+        raise MeasurementError(
+            meas.source, "; ".join(f"{lv}: {why}" for lv, why in reasons.items())
+        )
+    return fits, reasons
+
+
 def select_model(
     clm: ClosedLoopModel,
     meas: Measurements,
@@ -320,36 +347,19 @@ def select_model(
     ordered = tuple(lv for lv in LEVELS if lv in levels)
     split = fold_indices(meas.n, folds, seed)
     options = {**options, "reflector": reflector}
-    fits: dict[str, CalibrationResult] = {}
     residuals: dict[str, np.ndarray] = {}
-    reasons: dict[str, str] = {}
-    diverged: ConvergenceError | None = None
-    for level in ordered:
-        try:
-            fits[level] = calibrate(clm, meas, level=level, **options)
-        except MeasurementError as exc:  # too few poses for its unknowns: not a candidate
-            reasons[level] = f"not fitted: {exc}"
-        except ConvergenceError as exc:  # the fit left the assembling region: not a candidate
-            reasons[level] = f"not fitted: {exc}"
-            diverged = exc
-    if fits:
-        # few poses: leave one pose out when a K-fold training set is too small for a level
-        # that the data fit (every level is then scored on the same split)
-        largest = fits[[lv for lv in ordered if lv in fits][-1]]
-        need = min_poses(largest.unknowns.n, largest.unknowns.em.kind.dim)
-        if meas.n - max(len(f) for f in split) < need <= meas.n - 1:
-            split = fold_indices(meas.n, meas.n, seed)
+    fits, reasons = _fit_levels(clm, meas, ordered, options)
+    # few poses: leave one pose out when a K-fold training set is too small for a level that the
+    # data fit (every level is then scored on the same split)
+    largest = fits[[lv for lv in ordered if lv in fits][-1]]
+    need = min_poses(largest.unknowns.n, largest.unknowns.em.kind.dim)
+    if meas.n - max(len(f) for f in split) < need <= meas.n - 1:
+        split = fold_indices(meas.n, meas.n, seed)
     for level in fits:
         try:
             residuals[level] = _cross_validate(clm, meas, level, fits[level], split, options)
         except _UnscoredError as exc:
             reasons[level] = f"not scored: {exc}"
-    if not fits and diverged is not None:
-        raise diverged  # no level fits and one diverged: its hint says what to check
-    if not fits:
-        raise MeasurementError(
-            meas.source, "; ".join(f"{lv}: {why}" for lv, why in reasons.items())
-        )
     fitted = [lv for lv in ordered if lv in fits]
     reference = fits[fitted[0]]
     kind = reference.unknowns.em.kind
