@@ -1041,14 +1041,16 @@ def _problem(
     """The calibration problem: unknowns (of the level), data, initial registration, weights
     (``scales``: the rows' factors of their unit's noise, or None)."""
     kind = meas.kind if reflector is None else meas.kind.with_reflector(reflector)
-    kind = guess_marker_points(clm, meas, kind)  # unknown marker points: a guess from the data
+    # the nominal solutions of the marker guess start the registration's, and those the fit's
+    # first evaluation: one cold FK batch per calibration
+    warm = WarmStarts()
+    kind = guess_marker_points(clm, meas, kind, warm=warm)  # unknown marker points: a guess
     cp = level_parameters(calibration_parameters(build_error_model(clm, kind), steps), level)
     need = min_poses(cp.n, kind.dim)
     if meas.n < need:
         raise MeasurementError(
             meas.source, f"{meas.n} poses for {cp.n} unknowns: at least {need} poses are needed"
         )
-    warm = WarmStarts()  # the registration's solutions start the fit's first evaluation
     if device_M_base is None:
         device_M_base = initial_registration(
             clm,

@@ -10,7 +10,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..exceptions import InvalidValueError
-from ..kinematics import solve_forward_kinematics_batch
+from ..kinematics import WarmStarts, solve_forward_kinematics_batch
 from ..measures import Measurements
 from ..model import ClosedLoopModel
 from ..reflectors import ReflectorsMeasurement
@@ -217,10 +217,11 @@ def validate(
         kind = fit.unknowns.em.measure(fit.params)  # unknown marker points: the fitted ones
         fitted = Measurements(meas.actuators, meas.values, kind, meas.source, meas.held)
         return pose_errors(fit.model, fitted, fit.device_M_base), fit.device_M_base
+    warm = WarmStarts()  # the marker guess's nominal solutions start the registration's
     if meas.kind.points_unknown:  # a marker set as it comes: its points fitted with the frame
-        kind = guess_marker_points(clm, meas)
+        kind = guess_marker_points(clm, meas, warm=warm)
         meas = Measurements(meas.actuators, meas.values, kind, meas.source, meas.held)
-    dMb = initial_registration(clm, meas) if device_M_base is None else device_M_base
+    dMb = initial_registration(clm, meas, warm=warm) if device_M_base is None else device_M_base
     return pose_errors(clm, meas, dMb), dMb
 
 
