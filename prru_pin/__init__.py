@@ -16,10 +16,12 @@ from .calibration import (
 )
 from .closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure, register_closure
 from .error_model import (
+    ADMISSIBLE_MODES,
     ErrorModel,
     admissible_components,
     build_error_model,
     identification_jacobian,
+    missed_directions,
     simulate_measurement,
     stacked_jacobian,
 )
@@ -78,12 +80,14 @@ from .measures import (
 from .model import ClosedLoopModel, locate_example_robot, locate_urdf
 from .onshape import declare_onshape_closures
 from .reflectors import ReflectorsMeasurement, poses_from_reflectors
+from .repair import GeometryRepair, repair_geometry
 from .results import FitSummary
 from .sdf import sdf_to_urdf
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ADMISSIBLE_MODES",
     "ActuatorLimitError",
     "AssemblyModeError",
     "CalibrationProblem",
@@ -99,6 +103,7 @@ __all__ = [
     "ErrorModel",
     "FitSummary",
     "ForwardKinematics",
+    "GeometryRepair",
     "HeightMeasurement",
     "IdentifiabilityError",
     "InvalidValueError",
@@ -140,6 +145,7 @@ __all__ = [
     "mechanism_names",
     "mechanism_path",
     "minimal_parameters",
+    "missed_directions",
     "platform_jacobian",
     "pose_components",
     "poses_from_reflectors",
@@ -147,6 +153,7 @@ __all__ = [
     "read_measurements",
     "register_closure",
     "register_measurement",
+    "repair_geometry",
     "sample_workspace",
     "sdf_to_urdf",
     "select_poses",

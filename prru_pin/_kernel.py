@@ -454,6 +454,25 @@ def _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv):
 
 
 @_jit
+def _own_basis(Jp, mode, rtol):
+    """(W^T, V) of an overconstrained system's assembly mode relative to the configuration whose
+    passive closure Jacobian is Jp: ``Jp^T`` and the identity when Jp has full column rank (the
+    Cholesky factors exist: mode NORMAL), else the transposed range and the row space of its
+    truncated SVD. ``det(W^T J V)`` is then positive at Jp itself and keeps its sign along a
+    path while J_p keeps its rank and its range turns by less than 90 degrees from Jp's (home's
+    bases do not: a Delta's range turns past 90 degrees from home's with +-2.4 rad actuators)."""
+    if mode == MODE_NORMAL:
+        return np.ascontiguousarray(Jp.T), np.eye(Jp.shape[1])
+    U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
+    rank = 0
+    if s.size > 0 and s[0] > 0.0:
+        for i in range(s.size):
+            if s[i] > rtol * s[0]:
+                rank += 1
+    return np.ascontiguousarray(U[:, :rank].T), np.ascontiguousarray(Vt[:rank].T)
+
+
+@_jit
 def _apply(mode, Jp, lu, piv, pinv, r, out):
     """The Newton step of residual r (the step is its negative) from :func:`factorize`."""
     if mode == MODE_LU:
@@ -513,7 +532,10 @@ def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, 
     linearisation (kept when it lowers the residual below the linear estimate's), then
     Newton with fresh factors at every point, steps clipped to limits[0] (inf-norm),
     backtracking by halving (30 times at most). The sign returned is that of the last factors
-    (those of the step that reached the solution, one short step away), as in Python.
+    (those of the step that reached the solution, one short step away), as in Python; for an
+    overconstrained system the guess's sign (with the bases Wt, V of home) times the sign of the
+    last factors relative to the guess's own (:func:`_own_basis`): a branch change is decided
+    between the two ends of the solve, never against home's range, which the pose may turn.
     limits = (largest Newton step, longest predictor step (2-norm), rank threshold). Returns
     (q, log6 residual inf-norm, iterations, sign at the guess, sign at q, status). cache: see
     :func:`_recall`.
@@ -535,7 +557,10 @@ def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, 
         _remember(cache, 1, q, res, sres, jac)
     merit = np.max(np.abs(sres))  # steps are accepted on the residual they are Newton steps of
     sign0, mode = _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv)
-    sign, it, moved = sign0, 0, False
+    sign, it, moved, scale = sign0, 0, False, 1.0
+    if Wt.shape[0] > 0 and sign0 != 0.0:  # later signs relative to the guess's own J_p
+        Wt, V = _own_basis(Jp, mode, rtol)
+        sign, scale = 1.0, sign0
     for i in range(act.shape[0]):
         moved = moved or target[i] != q[act[i]]
         q[act[i]] = target[i]
@@ -586,7 +611,7 @@ def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, 
             err_new = _linearize(q_new, True, model, scratch, res, sres, jac)
             merit_new = np.max(np.abs(sres))
         if not err_new >= 0.0:
-            return q, err, it, sign0, sign, FALLBACK
+            return q, err, it, sign0, scale * sign, FALLBACK
         if not merit_new < merit:  # no decrease along the step: the solve failed at q
             break
         q, err, merit = q_new, err_new, merit_new
@@ -594,7 +619,7 @@ def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, 
             sign, mode = _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv)
     if err <= tol:  # res, sres and jac are q's: the start of a warm solve from it
         _remember(cache, 0, q, res, sres, jac)
-    return q, err, it, sign0, sign, OK
+    return q, err, it, sign0, scale * sign, OK
 
 
 @_jit
@@ -798,34 +823,53 @@ def _measured_pose(q, model, scratch, R, p):
 
 
 @_jit
-def _newton_rows(targets, guesses, chain, tol, max_iter, model, act, pas, Wt, V, n_eq, lim, cache):
-    """:func:`_newton` for each row of targets (m, n_act): from guesses[k], or with chain from
-    the previous row's solution (the first from guesses[0]).
+def _moves(target, q, act, reach):
+    """Largest actuator move from q to target in units of ``reach`` (n_act,) [m or rad]."""
+    d = 0.0
+    for i in range(act.shape[0]):
+        d = max(d, abs(target[i] - q[act[i]]) / reach[i])
+    return d
 
-    A row counts as solved when it closed to tol on its guess's assembly mode; with chain the
-    rows stop at the first that is not (its guess is the previous solution). Returns (Q (m, nv),
-    residual inf-norms (m,), iterations (m,), solved (m,) 0/1, R (m, 3, 3), p (m, 3)): the
-    solutions and the measured frame's placements of the solved rows.
+
+@_jit
+def _newton_rows(
+    targets, guesses, chain, home, reach, tol, max_iter, model, act, pas, Wt, V, n_eq, lim, cache
+):
+    """:func:`_newton` for each row of targets (m, n_act): from guesses[k], or with chain from
+    the last solved row's solution within ``reach``, else from it or home, whichever is nearer
+    (:func:`_moves`).
+
+    A start other than home is taken only within ``reach`` (n_act,) of the row's actuators
+    (farther, Newton may land on another solution with the same sign: the row is left to the
+    caller's path following, as a row that does not close to tol on its start's assembly mode).
+    Returns (Q (m, nv), residual inf-norms (m,), iterations (m,), solved (m,) 0/1, R (m, 3, 3),
+    p (m, 3)): the solutions and the measured frame's placements of the solved rows.
     """
-    m, nv = targets.shape[0], guesses.shape[1]
+    m, nv = targets.shape[0], home.shape[0]
     Q, errs = np.empty((m, nv)), np.full(m, np.inf)
     its, solved = np.zeros(m, np.int64), np.zeros(m, np.int64)
     R, p = np.empty((m, 3, 3)), np.empty((m, 3))
     scratch = _scratch(model)
-    guess = guesses[0]
+    last = -1
     for k in range(m):
+        guess, from_home = home, True
         if not chain:
             guess = guesses[k]
+            from_home = np.array_equal(guess, home)
+        elif last >= 0:
+            moves = _moves(targets[k], Q[last], act, reach)
+            if moves <= 1.0 or moves < _moves(targets[k], home, act, reach):
+                guess, from_home = Q[last], False
+        if not from_home and _moves(targets[k], guess, act, reach) > 1.0:
+            continue
         q, err, it, sign0, sign, status = _newton(
             guess, targets[k], tol, max_iter, model, act, pas, Wt, V, n_eq, lim, cache
         )
         if status != OK or not err <= tol or sign0 != sign:
-            if chain:
-                break
             continue
         Q[k], errs[k], its[k], solved[k] = q, err, it, 1
         _measured_pose(q, model, scratch, R[k], p[k])
-        guess = Q[k]
+        last = k
     return Q, errs, its, solved, R, p
 
 
@@ -881,21 +925,36 @@ class CompiledClosure:
         return None if status != OK else (q, err, it, sign0, sign)
 
     def solve_rows(
-        self, targets: np.ndarray, guesses: np.ndarray, chain: bool, tol: float, max_iter: int
+        self,
+        targets: np.ndarray,
+        guesses: np.ndarray,
+        home: np.ndarray,
+        reach: np.ndarray,
+        tol: float,
+        max_iter: int,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`newton` for many rows in one call (see ``_newton_rows``): targets (m, n_act),
-        guesses (m, nv), or (1, nv) with chain. Returns (Q (m, nv), residual inf-norms (m,),
+        guesses (m, nv), or (0, nv) for a chain (each row from home (nv,) or the last solved
+        row); reach (n_act,) [m or rad]. Returns (Q (m, nv), residual inf-norms (m,),
         iterations (m,), solved (m,), oR (m, 3, 3), op (m, 3)) [m or rad; the measured frame's
         placement]."""
-        n = 1 if chain else len(targets)
-        if guesses.shape != (n, self.nv) or targets.shape != (len(targets), len(self._act)):
+        n_act = len(self._act)
+        if (
+            guesses.shape not in ((0, self.nv), (len(targets), self.nv))
+            or targets.shape != (len(targets), n_act)
+            or home.shape != (self.nv,)
+            or reach.shape != (n_act,)
+        ):
             # the compiled loop does not check its indices: a wrong shape must not reach it
             raise InvalidValueError(
                 "batch shapes",
-                (targets.shape, guesses.shape),
-                f"targets (m, {len(self._act)}) and guesses ({'1' if chain else 'm'}, {self.nv})",
+                (targets.shape, guesses.shape, home.shape, reach.shape),
+                f"targets (m, {n_act}), guesses (m or 0, {self.nv}), home ({self.nv},) and "
+                f"reach ({n_act},)",
             )
-        return _newton_rows(targets, guesses, chain, tol, max_iter, *self._solver)
+        chain = len(guesses) == 0 < len(targets)
+        args = (np.ascontiguousarray(home, dtype=float), np.ascontiguousarray(reach, dtype=float))
+        return _newton_rows(targets, guesses, chain, *args, tol, max_iter, *self._solver)
 
     def local_twist_jacobians(
         self, Q: np.ndarray, n_local: int, closure_columns: tuple[tuple[int, int | None], ...]

@@ -36,7 +36,7 @@ from . import studies
 from ._json import to_json
 from .conventional import build_conventional_model
 from .conventions import POSE_COMPONENTS
-from .error_model import build_error_model
+from .error_model import ADMISSIBLE_MODES, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError, PrruWarning
 from .identifiability import (
     Cause,
@@ -86,36 +86,98 @@ def _emit(args, payload: dict, text: str) -> None:
 
 
 def _load(args) -> ClosedLoopModel:
-    check_input_files({"--urdf": args.urdf, "--params": args.params, "--mjcf": args.mjcf})
+    check_input_files(
+        {"--urdf": args.urdf, "--params": args.params, "--mjcf": args.mjcf, "--loops": args.loops}
+    )
     if args.robot is not None:
-        given = [f for f, v in (("--urdf", args.urdf), ("--params", args.params)) if v]
+        inputs = (
+            ("--urdf", args.urdf),
+            ("--params", args.params),
+            ("--mjcf", args.mjcf),
+            ("--loops", args.loops),
+        )
+        given = [f for f, v in inputs if v]
         if given:
             raise InvalidValueError(" and ".join(given), "given with --robot", "one or the other")
+        shaping = [
+            f for f, v in (("--limit", _cli_limits(args)), ("--start", _cli_start(args))) if v
+        ]
+        if shaping:
+            raise InvalidValueError(" and ".join(shaping), "given with --robot", "a --urdf")
         from .library import load_mechanism  # only --robot needs the library
 
-        return load_mechanism(args.robot)
+        return _repaired(args, load_mechanism(args.robot))
     xacro_args = None
-    urdf = args.urdf
+    urdf, mjcf = args.urdf, args.mjcf
+    if urdf is None and mjcf is not None and args.params is None:  # a MuJoCo model on its own
+        urdf, mjcf = mjcf, None
     if args.params is not None:
         urdf = args.urdf or locate_urdf("prru.urdf.xacro")
         if not str(urdf).endswith(".xacro"):
             raise InvalidValueError("--params", args.params, "used with a .xacro --urdf (or none)")
         xacro_args = {"params": str(Path(args.params).resolve())}
-    clm = load_model(
-        urdf,
-        xacro_args=xacro_args,
-        measured_frame=args.measured_frame,
-        closures=_closure_types(args.closure),
-        mjcf=args.mjcf,
-        actuated=[j for j in (args.actuated or "").split(",") if j],
-        locked=args.lock,
-        root_link=args.root,
-        # the values of joints the model holds; the reader takes those of the joints it keeps
-        hold=dict(getattr(args, "hold", [])),
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PrruWarning)
+        clm = load_model(
+            urdf,
+            xacro_args=xacro_args,
+            measured_frame=args.measured_frame,
+            closures=_closure_types(args.closure),
+            mjcf=mjcf,
+            actuated=[j for j in (args.actuated or "").split(",") if j],
+            locked=args.lock,
+            root_link=args.root,
+            # the values of joints the model holds; the reader takes those of the joints it keeps
+            hold=dict(getattr(args, "hold", [])),
+            limits=_cli_limits(args),
+            start=_cli_start(args),
+            loops=args.loops,
+        )
+    warned = set()
+    for w in caught:
+        if issubclass(w.category, PrruWarning):
+            warned.add(str(w.message))
+            print(f"prru-pin: warning: {w.message}", file=sys.stderr)
+        else:  # not the loader's: shown as Python would have
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     for note in clm.notes:
-        print(f"prru-pin: note: {note}", file=sys.stderr)
-    return clm
+        if f"{clm.source}: {note}" not in warned:  # a warning already said it
+            print(f"prru-pin: note: {note}", file=sys.stderr)
+    return _repaired(args, clm)
+
+
+def _repaired(args, clm: ClosedLoopModel) -> ClosedLoopModel:
+    """The model, its geometry repaired when ``--repair-geometry`` is given (the table as notes)."""
+    if not getattr(args, "repair_geometry", False):
+        return clm
+    from .repair import repair_geometry  # only --repair-geometry needs it
+
+    fix = repair_geometry(clm)
+    for line in fix.notes():
+        print(f"prru-pin: note: {line}", file=sys.stderr)
+    return fix.model
+
+
+def _cli_limits(args) -> dict[str, tuple[float, float]]:
+    """``--limit JOINT=LO,HI`` (repeatable) as a mapping; each joint once."""
+    pairs = getattr(args, "limit", [])
+    limits = dict(pairs)
+    if len(limits) != len(pairs):
+        names = [n for n, _ in pairs]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise InvalidValueError("--limit", twice, "each joint limited once")
+    return limits
+
+
+def _cli_start(args) -> dict[str, float]:
+    """``--start JOINT=VALUE,...`` (repeatable) as a mapping; each joint once."""
+    pairs = [pair for group in getattr(args, "start", []) for pair in group]
+    start = dict(pairs)
+    if len(start) != len(pairs):
+        names = [n for n, _ in pairs]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise InvalidValueError("--start", twice, "each joint started once")
+    return start
 
 
 def _closure_types(values: list[str]) -> dict[str, str] | None:
@@ -357,10 +419,16 @@ def _disagreement(clm, em, study, minimal, poses: int, seed: int) -> dict | None
 
 
 def identifiability_payload(
-    clm: ClosedLoopModel, measure: str | MeasurementKind, poses: int, seed: int, reflector
+    clm: ClosedLoopModel,
+    measure: str | MeasurementKind,
+    poses: int,
+    seed: int,
+    reflector,
+    admissible: str = "auto",
 ) -> dict:
-    """The identifiability study as plain data (shared by the CLI and the demo)."""
-    em = build_error_model(clm, measure, reflector=reflector)
+    """The identifiability study as plain data (shared by the CLI and the demo); ``admissible``:
+    the error model of a redundant closure system (:func:`build_error_model`)."""
+    em = build_error_model(clm, measure, reflector=reflector, admissible=admissible)
     measure = em.kind.name
     minimal = minimal_parameters(em)
     ws = sample_workspace(clm, poses, seed=seed)
@@ -371,6 +439,8 @@ def identifiability_payload(
         "measure": measure,
         "poses": poses,
         "parameters_full": st.n_full,
+        "error_model_admissible": em.admissible,
+        "error_model_coupled": em.n_coupled,
         "identifiable_formula": st.formula,
         "identifiable_analytic": st.n_analytic,
         "identifiable_numeric": st.numeric_rank,
@@ -405,7 +475,9 @@ def cmd_identifiability(args) -> int:
                 "marker)",
             )
         measure, reflector = ReflectorsMeasurement(reflector, points_known=False), None
-    payload = identifiability_payload(clm, measure, args.poses, args.seed, reflector)
+    payload = identifiability_payload(
+        clm, measure, args.poses, args.seed, reflector, args.admissible
+    )
     # the same table the payload holds, as text: kept components, then each step's removals
     rows = [
         (
@@ -447,8 +519,11 @@ def cmd_identifiability(args) -> int:
     if why is None:
         text += "\nthe derivation and the numerical rank agree"
     else:
-        poses = why["cause"] == Cause.POSES.value
-        label = "unseen by these poses" if poses else "lost by the mechanism"
+        label = {
+            Cause.POSES.value: "unseen by these poses",
+            Cause.ARCHITECTURE.value: "lost by the mechanism",
+            Cause.UNDER_COUNT.value: "identified, though called unidentifiable",
+        }[why["cause"]]
         text += "\n" + "\n".join(f"  {label}: {d}" for d in why["lost_directions"])
         print(f"prru-pin: warning: {why['message']}", file=sys.stderr)
     _emit(args, payload, text)
@@ -465,6 +540,8 @@ def cmd_zoo(args) -> int:
         test_poses=args.test_poses,
         trials=args.trials,
         seed=args.seed,
+        thirdparty=args.thirdparty,
+        admissible=args.admissible,
     )
     for line in z.warnings:
         print(f"prru-pin: warning: {line}", file=sys.stderr)
@@ -491,6 +568,7 @@ def cmd_simulate(args) -> int:
         noise_position=args.noise_position,
         noise_orientation=args.noise_orientation,
         reflector=args.reflector,
+        admissible=args.admissible,
     )
     texts = {args.out: measurements_csv(sim.measurements)}
     if args.truth:
@@ -544,6 +622,7 @@ def _fit(args, clm: ClosedLoopModel, meas: Measurements):
         loss=args.loss,
         prior=prior,
         marker_noise=args.marker_noise,
+        admissible=args.admissible,
     )
     selection = None
     if args.level is None:  # the model size from the data
@@ -675,7 +754,7 @@ def _selection_text(selection: dict) -> list[str]:
 
     rows = [
         (
-            r["level"],
+            r["label"],
             r["unknowns"],
             cell(r["training_rms_position"]),
             cell(r["cv_rms_position"]),
@@ -689,7 +768,7 @@ def _selection_text(selection: dict) -> list[str]:
     kept = next(r for r in selection["table"] if r["chosen"])
     return [
         f"  model size ({selection['folds']}-fold cross-validation by pose, seed "
-        f"{selection['seed']}; position residuals' RMS per axis): kept {selection['level']}: "
+        f"{selection['seed']}; position residuals' RMS per axis): kept {selection['label']}: "
         f"{kept['why']}",
         *("    " + line for line in _table(rows, header).splitlines()),
     ]
@@ -941,9 +1020,13 @@ def cmd_demo(args) -> int:
             ("--robot", args.robot),
             ("--closure", args.closure),
             ("--mjcf", args.mjcf),
+            ("--loops", args.loops),
             ("--actuated", args.actuated),
             ("--lock", args.lock),
             ("--root", args.root),
+            ("--limit", args.limit),
+            ("--start", args.start),
+            ("--repair-geometry", args.repair_geometry),
         )
         if value
     ]
@@ -1256,6 +1339,25 @@ def _hold_value(text: str) -> tuple[str, float]:
     return name.strip(), number
 
 
+def _limit_value(text: str) -> tuple[str, tuple[float, float]]:
+    """An argparse type: ``JOINT=LO,HI`` with finite LO < HI [m or rad]."""
+    name, sep, values = text.partition("=")
+    parts = values.split(",")
+    numbers = [_float(v) if v.strip() else math.nan for v in parts] if len(parts) == 2 else []
+    if not (
+        sep and name.strip() and len(numbers) == 2 and all(map(math.isfinite, numbers))
+    ) or not (numbers[0] < numbers[1]):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is invalid; expected JOINT=LO,HI with finite LO < HI [m or rad]"
+        )
+    return name.strip(), (numbers[0], numbers[1])
+
+
+def _start_values(text: str) -> list[tuple[str, float]]:
+    """An argparse type: ``JOINT=VALUE,...`` with finite values [m or rad]."""
+    return [_hold_value(item) for item in text.split(",")]
+
+
 def _reflector_arg(args) -> np.ndarray | None:
     """``--reflector`` given k times: None, a (3,) point, or a (k, 3) nest [m]."""
     if not args.reflector:
@@ -1313,6 +1415,34 @@ def _data_options() -> argparse.ArgumentParser:
     return data
 
 
+def _add_file_shaping_options(common: argparse.ArgumentParser) -> None:
+    """The options that fit a file as an exporter wrote it: limits, start, rounded geometry."""
+    common.add_argument(
+        "--limit",
+        type=_limit_value,
+        action="append",
+        default=[],
+        metavar="JOINT=LO,HI",
+        help="limits [m or rad] of a joint, replacing the file's (a joint without lower/upper "
+        "gets its start +- pi rad or +- 0.1 m, with a warning); repeatable",
+    )
+    common.add_argument(
+        "--start",
+        type=_start_values,
+        action="append",
+        default=[],
+        metavar="JOINT=VALUE,..",
+        help="configuration [m or rad] the loops are closed from (a file not assembled at q = 0; "
+        "actuated values are held, other joints start at 0); repeatable",
+    )
+    common.add_argument(
+        "--repair-geometry",
+        action="store_true",
+        help="close loops that the file's rounded numbers leave inconsistent by the smallest "
+        "change of the geometry (prru_pin.repair.repair_geometry); the change goes to stderr",
+    )
+
+
 def _shared_options() -> dict[str, argparse.ArgumentParser]:
     """Parent parsers of options that several subcommands share."""
     common = argparse.ArgumentParser(add_help=False)
@@ -1349,7 +1479,16 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
         "--mjcf",
         default=None,
         metavar="PATH",
-        help="the MJCF exported with an onshape-to-robot URDF (its <equality> types the loops)",
+        help="a MuJoCo model (MJCF) to load, its <equality> connects and welds as loops; with an "
+        "onshape-to-robot --urdf: the MJCF exported with it (its <equality> types the loops)",
+    )
+    common.add_argument(
+        "--loops",
+        default=None,
+        metavar="YAML",
+        help="loops and motors of a --urdf in a sidecar YAML (closed_loop frame pairs, type, "
+        "name_mot: the Gepetto parallel-robot descriptions' robot.yaml); default: <stem>.yaml "
+        "beside the URDF when it has closed_loop and the URDF no <loop_closure>",
     )
     common.add_argument(
         "--actuated",
@@ -1365,6 +1504,7 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
         help="joints (fnmatch patterns) held fixed at --hold, else 0 or mid-limits; repeatable",
     )
     common.add_argument("--root", default=None, metavar="LINK", help="SDF: the tree's root link")
+    _add_file_shaping_options(common)
     common.add_argument("--json", action="store_true", help="machine-readable output")
     refl = argparse.ArgumentParser(add_help=False)
     refl.add_argument(
@@ -1396,6 +1536,18 @@ def _shared_options() -> dict[str, argparse.ArgumentParser]:
     force = argparse.ArgumentParser(add_help=False)
     force.add_argument("--force", action="store_true", help="overwrite existing outputs")
     return {"common": common, "reflector": refl, "noise": noise, "force": force, "data": data}
+
+
+def _add_admissible(p) -> None:
+    """``--admissible``: the error model of a redundant closure system."""
+    p.add_argument(
+        "--admissible",
+        choices=ADMISSIBLE_MODES,
+        default="auto",
+        help="errors of an overconstrained closure system: the single components that keep it "
+        "assemblable, the exactly admissible subspace (coupled parameters), or auto: the "
+        "subspace where a cheap test finds directions the components miss (default %(default)s)",
+    )
 
 
 def _add_model_commands(sub, parents) -> None:
@@ -1444,6 +1596,7 @@ def _add_model_commands(sub, parents) -> None:
     )
     p.add_argument("--poses", type=_POSES, default=60, help="workspace poses of the rank study")
     p.add_argument("--seed", type=_SEED, default=0)
+    _add_admissible(p)
     p.set_defaults(func=cmd_identifiability)
 
     p = sub.add_parser(
@@ -1481,6 +1634,13 @@ def _add_model_commands(sub, parents) -> None:
         help="random true robots calibrated per mechanism (default %(default)s)",
     )
     p.add_argument("--seed", type=_SEED, default=0, help="seed of the first trial (default 0)")
+    p.add_argument(
+        "--thirdparty",
+        action="store_true",
+        help="add the rows of the closed-loop descriptions published by others that ship with "
+        "the package (prru_pin/urdf/thirdparty: source and licence in its README)",
+    )
+    _add_admissible(p)
     p.set_defaults(func=cmd_zoo)
 
 
@@ -1610,6 +1770,7 @@ def _add_calibration_commands(sub, parents) -> None:
     )
     p.add_argument("--measure", choices=measurement_kinds(), default="pose")
     p.add_argument("--position-only", action="store_true", help="the same as --measure position")
+    _add_admissible(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -1619,8 +1780,9 @@ def _add_calibration_commands(sub, parents) -> None:
         description="Calibrate a robot from a measurement file (joint columns by URDF name, "
         "the readings in the device frame). With no option the fit needs nothing but the file "
         "and the robot: the measurement noise is estimated from the residuals (--noise-* fix "
-        "it), and the model size is chosen by 5-fold cross-validation by pose among "
-        "registration, + joint offsets, + every placement with the prior (--level forces one). "
+        "it), and the model size is chosen by 10-fold cross-validation by pose among "
+        "registration, + joint offsets, + every placement with the prior at 0.3, 1, 3 and 10 "
+        "times its stds (--level forces one). "
         "Marker points not given (--reflector) are identified. Writes the calibrated URDF "
         "(--out) and, with --report, a JSON report of the fit.",
     )
@@ -1635,6 +1797,7 @@ def _add_calibration_commands(sub, parents) -> None:
         "3-PRRU's limb model (rails, links, U centres), for comparison on that robot only",
     )
     _add_fit_options(p)
+    _add_admissible(p)
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser(

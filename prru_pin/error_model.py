@@ -22,12 +22,40 @@ Error parameters (see README, "Error model"):
   zero): they move the readings, through :meth:`ErrorModel.measure`.
 
 An overconstrained (redundant) closure system, whose equations are dependent (planar mechanisms,
-parallelograms), assembles only for errors that keep the equations consistent: a component of a
-placement error is kept when it moves the closure residual only within the range of the passive
-closure Jacobian at generic assembled poses (for a planar mechanism: the in-plane translations and
-the rotation about the normal), see :func:`admissible_components`.
+parallelograms, spherical mechanisms), assembles only for errors that keep the equations
+consistent. Two ways of keeping them (:func:`build_error_model`, ``admissible``; the default
+``"auto"`` takes the subspace only where :func:`missed_directions`, a cheap upper bound, says the
+components miss directions the measurement sees and the subspace built then sees more than
+them: the spherical and ball-loop mechanisms; the cheap test triggers on the Deltas too, but
+their subspace sees no more, and they keep the components):
 
-Every block is thus a subset of a twist of its placement, applied as ``exp6``. The base frame is
+- ``"components"``: a component of a placement error is kept when it moves the
+  closure residual only within the range of the passive closure Jacobian at generic assembled
+  poses and closes the loops alone at the prior's scale (for a planar mechanism: the in-plane
+  translations and the rotation about the normal), see :func:`admissible_components`. It loses
+  the errors admissible only as combinations: on a spherical mechanism every axis turned about
+  the common centre O is exact, and a rotation about O of a placement away from O is a rotation
+  plus a translation of its local frame, never one component;
+- ``"subspace"``: the exactly admissible subspace. First order: the null space A1 of the stacked
+  out-of-range residuals (unit scale: lengths divided by the mechanism's size) at home and
+  seeded generic poses. Then the straight lines of A1 that close the loops exactly: the
+  second-order residual ``t^2 Q(z)`` of the least-squares closure solve (actuators held) is
+  estimated by symmetric differences, exact lines are zeros of Q made exact by Gauss-Newton on
+  the closures themselves at 10 poses, and each one restricts the search to the directions
+  ``w`` with ``B(z, w) = 0`` (B: Q's bilinear form), starting from the components admissible
+  alone. The subspace is written in reduced echelon form: the components admissible alone are
+  parameters of their own (as in ``"components"``), the rest pivot on components a pivoted QR
+  picks, and a *coupled* parameter is one pivot component (named as any parameter,
+  ``limb1_r2.wx``) that drives dependent components of its own and other blocks by fixed
+  coefficients (:attr:`ErrorModel.coupling` ``L``, local twists ``= L @ params``): e.g.
+  ``limb1_r2.wx`` of a spherical 3-RRR, a rotation of that placement about the centre, its
+  ``vy``, ``vz`` following. Every coupled parameter is checked by applying it at 1 mm / 1 mrad
+  and closing the loops at home and at the generic poses; one that fails is left out, with a
+  :class:`~prru_pin.exceptions.PrruWarning` naming it. The measured frame and unknown marker
+  points are never coupled.
+
+Every block is thus a subset of a twist of its placement (with coupling: the twist ``L @ params``
+of it), applied as ``exp6``. The base frame is
 absorbed by the first joint placement of each chain: a base-frame error is a common left factor of
 those placements. Parameter order: joints in Pinocchio order, then closure anchors in closure
 order (frame_b's block, then frame_a's when it has one), then the measured frame.
@@ -45,16 +73,19 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
+import warnings
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesv
 
 from .conventions import TWIST_LABELS, TWIST_UNITS
-from .exceptions import InvalidValueError, PrruError, UnknownNameError
+from .exceptions import InvalidValueError, PrruError, PrruWarning, UnknownNameError
 from .kinematics import (
     CLOSURE_TOL,
     LOCAL,
@@ -146,16 +177,33 @@ class ErrorModel:
         clm: the nominal model (never mutated).
         kind: the measurement kind (its block of the measured frame, its residual).
         blocks: the parameter blocks, in parameter order.
+        coupling: None when every parameter is one component of its block (the blocks' local
+            twists are the parameters in :attr:`local_index`'s columns); else ``L``,
+            (n_local, n) [m or rad per m or rad]: the blocks' local twists are ``L @ params``,
+            each parameter driving its own (pivot) component with coefficient 1 and, for a
+            coupled parameter, dependent components of its own or other blocks (module doc).
+        admissible: how the closure system's errors were kept, ``"components"`` or
+            ``"subspace"`` (:func:`build_error_model`; a square closure system: ``"components"``,
+            every component).
     """
 
     clm: ClosedLoopModel
     kind: MeasurementKind
     blocks: tuple[ParameterBlock, ...]
+    coupling: np.ndarray | None = None
+    admissible: str = "components"
 
     @functools.cached_property
     def n(self) -> int:
         """Number of (full) error parameters."""
         return self.blocks[-1].start + self.blocks[-1].size
+
+    @functools.cached_property
+    def n_coupled(self) -> int:
+        """Number of coupled parameters: those driving more than their own component."""
+        if self.coupling is None:
+            return 0
+        return int(np.sum(np.count_nonzero(self.coupling, axis=0) > 1))
 
     @property
     def measured_block(self) -> ParameterBlock:
@@ -249,6 +297,42 @@ class ErrorModel:
             raise InvalidValueError("parameters", f"shape {p.shape}", f"{self.n} finite values")
         return p
 
+    def local_twists(self, params: np.ndarray) -> np.ndarray:
+        """(n_local,) [m, rad] every block's local twist of a full parameter vector (6 per block,
+        in block order); unknown marker points move no frame: their block's twist is zero."""
+        p = np.asarray(params, dtype=float)
+        if self.coupling is not None:
+            out = self.coupling @ p
+        else:
+            out = np.zeros(self.n_local)
+            out[self.local_index] = p
+        if self.kind.points_unknown:
+            out[self.n_local - 6 :] = 0.0
+        return out
+
+    def perturbed_model(self, params: np.ndarray) -> pin.Model:
+        """A copy of the Pinocchio model with the placements moved by ``params`` (n,) [m, rad]
+        (not assembled: see :meth:`apply`)."""
+        model = pin.Model(self.clm.model)
+        points = self.measured_block if self.kind.points_unknown else None
+        twists = self.local_twists(params) if self.coupling is not None else None
+        for k, b in enumerate(self.blocks):
+            if b is points:
+                continue
+            if twists is None:
+                error = b.error(params[b.slice])
+            elif np.any(twists[6 * k : 6 * k + 6]):
+                error = pin.exp6(twists[6 * k : 6 * k + 6])
+            else:
+                continue
+            if b.placement is Placement.JOINT:
+                model.jointPlacements[b.index] = model.jointPlacements[b.index] * error
+            else:
+                frame = model.frames[b.index]
+                frame.placement = frame.placement * error
+                model.frames[b.index] = frame
+        return model
+
     def apply(self, params: ArrayLike) -> ClosedLoopModel:
         """A new closed-loop model with the error parameters applied (the nominal one is kept).
 
@@ -264,18 +348,7 @@ class ErrorModel:
             The perturbed model; its ``q_home`` is the nominal home closed on the new model.
         """
         p = self.check_parameters(params)
-        model = pin.Model(self.clm.model)
-        points = self.measured_block if self.kind.points_unknown else None
-        for b in self.blocks:
-            if b is points:
-                continue
-            error = b.error(p[b.slice])
-            if b.placement is Placement.JOINT:
-                model.jointPlacements[b.index] = model.jointPlacements[b.index] * error
-            else:
-                frame = model.frames[b.index]
-                frame.placement = frame.placement * error
-                model.frames[b.index] = frame
+        model = self.perturbed_model(p)
         return assemble_home(dataclasses.replace(self.clm, model=model), self.clm.q_home)
 
 
@@ -284,6 +357,7 @@ def build_error_model(
     measure: str | MeasurementKind = "pose",
     *,
     reflector: ArrayLike | None = None,
+    admissible: str = "auto",
 ) -> ErrorModel:
     """The complete error model of a model: every joint placement, closure anchor, measured frame.
 
@@ -292,20 +366,169 @@ def build_error_model(
         measure: a measurement kind or its name (:func:`prru_pin.measures.measurement_kinds`).
         reflector: (3,) [m] nominal reflector point in the measured frame (kinds of a point);
             default the frame's origin.
+        admissible: how a redundant closure system's errors are kept: ``"components"`` single
+            components admissible alone (:func:`admissible_components`); ``"subspace"`` the
+            exactly admissible subspace, coupled parameters included (:func:`_admissible_unit`,
+            module doc); ``"auto"`` (the default) the subspace only when the cheap test
+            :func:`missed_directions` finds directions the components miss and the measurement
+            sees, and the subspace then sees more than they (identification Jacobian with the
+            device registration, :data:`RANK_RTOL`); else the components. A square closure
+            system ignores it. Each model is built once per nominal model and measured block
+            (cached): the subspace costs seconds.
 
     Returns:
         The error model.
 
     Raises:
         UnknownNameError: unknown measurement kind.
-        InvalidValueError: bad reflector.
+        InvalidValueError: bad reflector, or ``admissible`` not one of the three.
     """
+    if admissible not in ADMISSIBLE_MODES:
+        raise InvalidValueError("admissible", admissible, f"one of {list(ADMISSIBLE_MODES)}")
     kind = measurement_kind(measure, reflector=reflector)
     kind.require_configured()
     em = ErrorModel(clm, kind, _blocks(clm, kind, None))
     if clm.n_constraints <= len(clm.passive_idx):  # a square closure system: every error assembles
         return em
-    return ErrorModel(clm, kind, _blocks(clm, kind, admissible_components(em)))
+    layout = (kind.name, kind.block_components, kind.block_labels, kind.points_unknown)
+    cached = _CHOSEN.setdefault(clm, {}).get((admissible, layout))
+    if cached is None:
+        cached = _redundant_model(em, admissible)
+        _CHOSEN[clm][admissible, layout] = cached
+        if admissible == "auto":  # what auto picked serves an explicit request for it too
+            _CHOSEN[clm][cached.admissible, layout] = cached
+    return dataclasses.replace(cached, kind=kind)
+
+
+#: The ways of keeping a redundant closure system's errors (:func:`build_error_model`).
+ADMISSIBLE_MODES = ("auto", "components", "subspace")
+#: The error models of redundant closure systems built so far, per model and (mode, layout of
+#: the measured block): the subspace costs 1 - 10 s, one model never builds it twice.
+_CHOSEN: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _redundant_model(em: ErrorModel, admissible: str) -> ErrorModel:
+    """The error model of a redundant closure system for one ``admissible`` mode (``em``: the
+    unrestricted model)."""
+    clm, kind = em.clm, em.kind
+    qs, exact_qs = _generic_poses(clm), _generic_poses(clm, _EXACT_POSES, seed=1)
+    every = [*qs, *exact_qs[1:]]
+    components = None
+    if admissible != "subspace":
+        components = ErrorModel(clm, kind, _blocks(clm, kind, admissible_components(em, qs)))
+        if admissible == "components" or not missed_directions(components, every):
+            return components
+    basis, single = _admissible_unit(em, qs, exact_qs)
+    subspace = dataclasses.replace(
+        _verified(_parametrized(em, basis, single), qs), admissible="subspace"
+    )
+    # the cheap test is an upper bound: a subspace that sees no more keeps today's model
+    if components is not None and _seen(subspace, every) <= _seen(components, every):
+        return components
+    return subspace
+
+
+def _seen(em: ErrorModel, qs: Sequence[np.ndarray]) -> int:
+    """The rank of the stacked identification Jacobian at ``qs`` with the device registration's
+    columns (:func:`_device_columns`): what the measurement sees of the model."""
+    return _unit_rank(np.hstack([stacked_jacobian(em, qs), _device_columns(em, qs)]))
+
+
+def missed_directions(
+    components: ErrorModel, configurations: Sequence[np.ndarray] | None = None
+) -> int:
+    """How many first-order admissible directions beyond the span of the components admissible
+    alone the measurement sees: the cheap test of ``admissible="auto"``.
+
+    An upper bound of the exactly admissible subspace T: the first-order admissible subspace A1
+    (the null space of the out-of-range closure residuals at home and the generic poses of the
+    subspace, :func:`_admissible_unit`), restricted to the radical ``B(z, c) = 0`` of the
+    second-order forms at home with every component c admissible alone (T is totally isotropic
+    and holds them: out-of-plane tilts of a planar mechanism leave), plus every component in no
+    loop. It and the components' span, each with
+    the device registration's 6 directions (a rigid motion of the whole robot, which the device
+    frame takes up), are mapped by the stacked identification Jacobian at the same poses; the
+    difference of the ranks (unit columns, :data:`RANK_RTOL`) is what the components may miss.
+    Zero: the subspace adds nothing the measurement sees. Positive: it may (an upper bound: the
+    Delta's 3 and gepetto's robot_delta's 1, whose subspaces add no rank, measured).
+
+    Args:
+        components: an error model restricted to the components admissible alone
+            (``build_error_model(..., admissible="components")``).
+        configurations: assembled configurations (home first) to decide at; None: home and the
+            seeded generic poses of the subspace (3 + 9).
+
+    Returns:
+        The number of missed directions (>= 0).
+    """
+    clm, kind = components.clm, components.kind
+    em = ErrorModel(clm, kind, _blocks(clm, kind, None))
+    size = _size(clm)
+    col = np.where([TWIST_UNITS[c] == "m" for b in em.blocks for c in b.components], size, 1.0)
+    rows = _row_scale(clm, size)
+    if configurations is None:
+        configurations = [*_generic_poses(clm), *_generic_poses(clm, _EXACT_POSES, seed=1)[1:]]
+    every = list(configurations)
+    first, moved = [], np.zeros(em.n)
+    for q in every:
+        G_q, G_local = _closure_jacobians(em, clm, q)
+        G_p = G_local[:, em.local_index] * col
+        moved = np.maximum(moved, np.abs(G_p).max(axis=0))
+        first.append(_projected(G_q, G_p, clm.passive_idx, rows))
+    kept = np.zeros(em.n, dtype=bool)
+    for b in components.blocks:
+        full = em.block(b.name)
+        kept[[full.start + full.components.index(c) for c in b.components]] = True
+    loop = np.flatnonzero(moved > 0.0)
+    Z = _null_basis(np.vstack(first)[:, loop], _ADMISSIBLE_TOL)
+    seeds = Z.T[:, kept[loop]]
+    if seeds.shape[1] and Z.shape[1] > seeds.shape[1]:
+        # an exact line z and a component c admissible alone have B(z, c) = 0 (module doc); at
+        # home alone: the generic poses removed no more on the mechanisms measured (README zoo)
+        forms = _bilinear_rows(em, every[:1], (loop, col, rows, Z), seeds)
+        Z = Z @ _null_basis(forms.reshape(-1, Z.shape[1]), _SECOND_ORDER_TOL)
+    A1 = np.zeros((em.n, Z.shape[1]))
+    A1[loop] = Z
+    A1 = np.hstack([A1, np.eye(em.n)[:, moved == 0.0]]) * col[:, None]  # unit scale to m, rad
+    J, device = stacked_jacobian(em, every), _device_columns(em, every)
+    seen = _unit_rank(np.hstack([J @ A1, device])) - _unit_rank(np.hstack([J[:, kept], device]))
+    return max(seen, 0)
+
+
+def _device_columns(em: ErrorModel, qs: Sequence[np.ndarray]) -> np.ndarray:
+    """(len(qs) kind.dim, 6) the readings' derivatives with respect to the device registration (a
+    left twist of the base [m, rad]): a rigid motion of the whole robot, which the calibration's
+    device frame takes up, is never a direction the error model must add."""
+    clm, data, out = em.clm, em.clm.model.createData(), []
+    for q in qs:
+        pin.framesForwardKinematics(clm.model, data, q)
+        oMm = data.oMf[clm.measured_frame_id]
+        out.append(em.kind.reading_jacobian(oMm) @ oMm.inverse().action)
+    return np.vstack(out)
+
+
+def _unit_rank(J: np.ndarray) -> int:
+    """Numerical rank of a Jacobian with unit columns (:func:`unit_columns`, :data:`RANK_RTOL`)."""
+    sv = np.linalg.svd(unit_columns(J), compute_uv=False)
+    return int(np.sum(sv > RANK_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
+
+
+#: A singular value below this fraction of the largest counts as zero in rank decisions. The
+#: analytic Jacobian's null singular values sit near 1e-15 relative; identifiable ones above 1e-6.
+RANK_RTOL = 1e-9
+
+
+def unit_columns(jacobian: np.ndarray) -> np.ndarray:
+    """The Jacobian with every column scaled to unit norm, rounding-level columns set to zero.
+
+    A column whose norm is below :data:`RANK_RTOL` times the largest (e.g. a passive revolute's
+    rotation about its own axis, ~1e-15) is noise: scaling it to unit norm would turn rounding
+    into a fake identifiable direction. Every rank and condition figure of the package scales
+    columns with this one rule.
+    """
+    norms = np.linalg.norm(jacobian, axis=0)
+    zero = norms <= RANK_RTOL * norms.max(initial=0.0)  # all columns when the matrix is zero
+    return jacobian / np.where(zero, np.inf, norms)
 
 
 def _blocks(
@@ -357,6 +580,10 @@ def _blocks(
 _ADMISSIBLE_TOL = 1e-9
 #: Generic assembled poses the admissibility is decided at (besides home), seeded.
 _ADMISSIBILITY_POSES = 3
+#: Poses (besides home) the exactly admissible lines are decided at: a few poses admit
+#: combinations that others break (a spherical 3-RRR: with 3 poses, lines exact at all three
+#: that a fourth breaks), 9 leave none (measured: 7 already none).
+_EXACT_POSES = 9
 
 
 def admissible_components(
@@ -422,20 +649,392 @@ def _closes_when_applied(em: ErrorModel, index: int) -> bool:
     return True
 
 
-def _generic_poses(clm: ClosedLoopModel) -> list[np.ndarray]:
-    """Home and up to :data:`_ADMISSIBILITY_POSES` seeded generic assembled configurations."""
-    rng = np.random.default_rng(0)
+def _generic_poses(
+    clm: ClosedLoopModel, count: int = _ADMISSIBILITY_POSES, seed: int = 0
+) -> list[np.ndarray]:
+    """Home and up to ``count`` seeded generic assembled configurations."""
+    rng = np.random.default_rng(seed)
     home = clm.q_home[clm.actuated_idx]
     lim = clm.actuator_limits
     half = 0.25 * (lim[:, 1] - lim[:, 0])
     qs = [clm.q_home]
-    for _ in range(_ADMISSIBILITY_POSES):
+    for _ in range(count):
         a = np.clip(home + rng.uniform(-half, half), lim[:, 0], lim[:, 1])
         try:
             qs.append(solve_forward_kinematics(clm, a).q)
         except PrruError:  # out of reach or another assembly mode: home and the others decide
             continue
     return qs
+
+
+def _size(clm: ClosedLoopModel) -> float:
+    """[m] the mechanism's size at home: the largest distance between two joint origins (>= 1 mm),
+    the length scale of unit-scale twists (as :mod:`prru_pin.identifiability`'s)."""
+    data = clm.model.createData()
+    pin.forwardKinematics(clm.model, data, clm.q_home)
+    origins = np.array([M.translation for M in data.oMi])
+    return max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
+
+
+def _row_scale(clm: ClosedLoopModel, size: float) -> np.ndarray:
+    """(n_eq,) unit-scale factors of the closure rows: every type's first three rows are lengths."""
+    return np.concatenate(
+        [[1 / size if k < 3 else 1.0 for k in range(c.dim)] for c in clm.closures]
+    )
+
+
+def _projected(G_q: np.ndarray, G_p: np.ndarray, pas: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The part of the (row-scaled) parameter Jacobian outside the range of the passive closure
+    Jacobian: the first-order closure residual the passive joints cannot absorb."""
+    G_p = rows[:, None] * G_p
+    U, sv, _ = np.linalg.svd(rows[:, None] * G_q[:, pas], full_matrices=False)
+    U = U[:, sv > sv[0] * 1e-10]  # the range: rank-revealing, rounding-level values dropped
+    return G_p - U @ (U.T @ G_p)
+
+
+def _null_basis(A: np.ndarray, tol: float) -> np.ndarray:
+    """Orthonormal basis (columns) of the null space of A (singular values <= tol max(1, s0))."""
+    if A.shape[0] == 0:
+        return np.eye(A.shape[1])
+    # Vt is square either way; the full U of a tall stack (thousands of rows) is never needed
+    _, sv, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < A.shape[1])
+    rank = int(np.sum(sv > tol * max(1.0, sv[0] if sv.size else 0.0)))
+    return Vt[rank:].T
+
+
+#: The step [unit scale] of the symmetric differences that estimate the second-order closure
+#: residual: its error is O(step^2) = 1e-8 relative, the solver's rounding 1e-15 / step 1e-11.
+_SECOND_ORDER_STEP = 1e-4
+#: A bilinear form of the second-order residual below this [unit scale] is zero: an
+#: inadmissible pair of errors leaves O(1) (a Delta bar made longer alone: 1), the estimate's
+#: own error is ~1e-8; at 1e-4 pairs coupled by 1e-5 passed, and their combinations left
+#: 1e-11 of closure residual at 1 mrad (measured, spherical 3-RRR): more than the solver's.
+_SECOND_ORDER_TOL = 1e-6
+
+
+def _admissible_unit(
+    em: ErrorModel, qs: Sequence[np.ndarray], exact_qs: Sequence[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The exactly admissible subspace of a redundant closure system, unit scale.
+
+    First order: the null space A1 of the stacked out-of-range residuals (:func:`_projected`)
+    at every pose. Second order, on A1's directions that move a loop: the least-squares closure
+    residual of ``t z`` is ``t^2 Q(z)``; the common radical of Q's bilinear forms (every
+    residual row, every pose) is kept, with the single components that close alone at the
+    prior's scale (:func:`_closes_when_applied`, today's rule, so a component-admissible
+    mechanism keeps its parameters).
+
+    Returns:
+        (em.n, d) orthonormal basis [unit scale: lengths / the size] and (em.n,) bool: the
+        components admissible alone.
+    """
+    clm = em.clm
+    size = _size(clm)
+    col = np.where([TWIST_UNITS[c] == "m" for b in em.blocks for c in b.components], size, 1.0)
+    rows = _row_scale(clm, size)
+    pas = clm.passive_idx
+    first, moved = [], np.zeros(em.n)
+    for q in [*qs, *exact_qs[1:]]:
+        G_q, G_local = _closure_jacobians(em, clm, q)
+        G_p = G_local[:, em.local_index] * col
+        moved = np.maximum(moved, np.abs(G_p).max(axis=0))
+        first.append(_projected(G_q, G_p, pas, rows))
+    loop = np.flatnonzero(moved > 0.0)
+    Z = _null_basis(np.vstack(first)[:, loop], _ADMISSIBLE_TOL)
+    single = moved == 0.0  # in no loop: always free
+    inside = np.linalg.norm(Z @ Z.T - np.eye(len(loop)), axis=0) <= _ADMISSIBLE_TOL
+    for k in np.flatnonzero(inside):
+        single[loop[k]] = _closes_when_applied(em, int(loop[k]))
+    exact = np.zeros((len(loop), 0))
+    if Z.shape[1]:
+        # a parameter moves its placements along straight lines exp(L p): the second-order
+        # residual itself must vanish there (not only modulo first-order corrections)
+        forms = _second_order_forms(em, qs, loop, col, rows, Z)
+        seeds = Z.T[:, single[loop]]
+        every = [*qs, *exact_qs[1:]]
+        exact = Z @ _isotropic(forms, _Exact(em, every, loop, col, rows, Z, len(every)), seeds)
+    kept = np.zeros((em.n, exact.shape[1]))
+    kept[loop] = exact
+    eye = np.eye(em.n)
+    basis = np.linalg.svd(np.hstack([kept, eye[:, single]]), full_matrices=False)[0]
+    rank = np.linalg.matrix_rank(np.hstack([kept, eye[:, single]]), 1e-9)
+    return basis[:, :rank], single
+
+
+def _second_order_forms(
+    em: ErrorModel,
+    qs: Sequence[np.ndarray],
+    loop: np.ndarray,
+    col: np.ndarray,
+    rows: np.ndarray,
+    Z: np.ndarray,
+) -> np.ndarray:
+    """(poses n_eq, d, d) the bilinear forms of the second-order closure residual on A1's basis Z
+    (columns, unit scale, over the ``loop`` components), symmetrised (:func:`_bilinear_rows` of
+    every basis direction)."""
+    forms = _bilinear_rows(em, qs, (loop, col, rows, Z), np.eye(Z.shape[1]))
+    stacked = forms.reshape(-1, Z.shape[1], Z.shape[1])
+    return 0.5 * (stacked + stacked.transpose(0, 2, 1))
+
+
+def _bilinear_rows(
+    em: ErrorModel, qs: Sequence[np.ndarray], scaled: tuple, directions: np.ndarray
+) -> np.ndarray:
+    """(poses, n_eq, k, d) ``B(z, .)`` on A1's basis Z for each of the ``directions`` (d, k) z
+    (A1 coordinates); ``scaled`` = (loop, col, rows, Z) as in :func:`_admissible_unit`.
+
+    ``B(z, .) = (dF(t z) - dF(-t z)) / (2 t)``, ``dF`` the derivative of the least-squares
+    residual with the actuators held, ``(I - U U^T) G_p`` at the solved configuration of the
+    perturbed model (``U`` the range of its passive closure Jacobian).
+    """
+    loop, col, rows, Z = scaled
+    clm, t, pas = em.clm, _SECOND_ORDER_STEP, em.clm.passive_idx
+    forms = np.zeros((len(qs), clm.n_constraints, directions.shape[1], Z.shape[1]))
+    for i, z in enumerate(directions.T):
+        sides = []
+        for sign in (1.0, -1.0):
+            params = np.zeros(em.n)
+            params[loop] = sign * t * col[loop] * (Z @ z)
+            perturbed = dataclasses.replace(clm, model=em.perturbed_model(params))
+            side = []
+            for q in qs:
+                q_ls = _least_squares_closure(perturbed, q)
+                G_q, G_local = _closure_jacobians(em, perturbed, q_ls)
+                G_p = chain_exp(em, params, G_local)[:, loop] * col[loop]
+                side.append(_projected(G_q, G_p, pas, rows) @ Z)
+            sides.append(np.array(side))
+        forms[:, :, i, :] = (sides[0] - sides[1]) / (2 * t)
+    return forms
+
+
+#: A point of a quadric's zero set is found when its residual is below this times its squared
+#: norm [unit scale]: the forms are estimated to ~1e-8, an isolated non-zero is O(1).
+_ZERO_TOL = 1e-7
+
+
+def _isotropic(forms: np.ndarray, exact: _Exact, seeds: np.ndarray) -> np.ndarray:
+    """(d, r) orthonormal basis of the largest subspace of exactly admissible straight lines,
+    found on the vector quadratic form ``Q(z) = forms[:, i, j] z_i z_j`` of their second-order
+    residual.
+
+    That subspace T is totally isotropic for Q: every exactly admissible z found (a zero of Q by
+    Gauss-Newton on the plane ``c . z = 1``, c drawn off the ones found so far (seeded), then
+    made exact on the closures themselves by :class:`_Exact`) restricts the search to
+    ``{w : B(z, w) = 0}``, which still holds T; when Q vanishes on the whole remaining
+    subspace, it is T; the exact lines found span it (each one checked, none assumed). The
+    ``seeds`` (d, k), the single components admissible alone, are the first lines: what is found
+    then combines with them.
+    """
+    found = seeds
+    if seeds.shape[1]:  # the restrictions of every seed at once
+        S = _null_basis(
+            np.vstack([np.einsum("rab,a->rb", forms, z) for z in seeds.T]), _SECOND_ORDER_TOL
+        )
+    else:
+        S = np.eye(forms.shape[1])
+    rng = np.random.default_rng(0)
+    while found.shape[1] < S.shape[1]:
+        B = S.T[None] @ forms @ S[None]
+        known = np.linalg.qr(S.T @ found)[0] if found.shape[1] else np.zeros((S.shape[1], 0))
+        z = None
+        for _ in range(_ZERO_ATTEMPTS):
+            c = rng.standard_normal(S.shape[1])
+            c -= known @ (known.T @ c)
+            z = _quadric_zero(B, c / np.linalg.norm(c))
+            z = None if z is None else exact(S, z)
+            if z is not None:
+                break
+        if z is None:  # no further exact line: the ones found span T
+            break
+        found = np.column_stack([found, S @ z])
+        S = S @ _null_basis(np.einsum("rab,a->rb", B, z), _SECOND_ORDER_TOL)
+    return np.linalg.qr(found)[0] if found.shape[1] else found
+
+
+#: Random planes tried for each further exactly admissible line before the search stops.
+_ZERO_ATTEMPTS = 3
+#: Gauss-Newton steps that make a line exact (measured: 7 from a second-order zero).
+_EXACT_ITERATIONS = 20
+#: Steps before the Gauss-Newton's progress is judged.
+_EXACT_SETTLE = 4
+#: The step [unit scale] at which a line is made and checked exact: large enough that a
+#: higher-order residual stands out of rounding (O(s^3) = 1e-6), small enough for the
+#: Gauss-Newton from a second-order zero to converge (at 5e-2 it finds fewer lines: 19 of the
+#: spherical 3-RRR's 24, measured).
+_EXACT_STEP = 1e-2
+#: An exactly admissible line closes the loops to rounding (~1e-15 in unit scale); a
+#: second-order zero that a higher order breaks leaves O(s^3) (measured: 5e-11 at s = 1e-3 on
+#: the spherical 3-RRR, so ~5e-8 at 1e-2).
+_EXACT_TOL = 1e-13
+#: Residual [unit scale] at which the Gauss-Newton stops improving a line: rounding.
+_EXACT_POLISH = 1e-15
+
+
+class _Exact:
+    """Makes a direction of A1 an exactly admissible straight line: Gauss-Newton on the
+    least-squares closure residuals of ``+-s z`` (s = :data:`_EXACT_STEP`, every pose, actuators
+    held) over the directions of a subspace, on the plane of the start; None when it does not
+    reach :data:`_EXACT_TOL`, or the line is not exact at ``s / 2`` too."""
+
+    def __init__(self, em, qs, loop, col, rows, Z, solve_poses: int):
+        self.em, self.qs, self.loop, self.col, self.rows, self.Z = em, qs, loop, col, rows, Z
+        self.solve_poses = solve_poses
+
+    def _residual(self, u: np.ndarray, qs: Sequence[np.ndarray], jacobian: bool = True):
+        """The unit-scale least-squares closure residuals of the errors ``u`` (loop components,
+        unit scale) at ``qs``, stacked, and their derivative along A1's basis."""
+        em, clm, loop = self.em, self.em.clm, self.loop
+        params = np.zeros(em.n)
+        params[loop] = self.col[loop] * u
+        perturbed = dataclasses.replace(clm, model=em.perturbed_model(params))
+        res, jac = [], []
+        for q in qs:
+            q_ls = _least_squares_closure(perturbed, q)
+            G_q, G_local = _closure_jacobians(em, perturbed, q_ls)
+            res.append(self.rows * linearize_closure(perturbed, q_ls)[0])
+            if jacobian:
+                G_p = chain_exp(em, params, G_local)[:, loop] * self.col[loop]
+                jac.append(_projected(G_q, G_p, clm.passive_idx, self.rows) @ self.Z)
+        return np.concatenate(res), (np.vstack(jac) if jacobian else None)
+
+    def __call__(self, S: np.ndarray, z: np.ndarray) -> np.ndarray | None:
+        plane = _null_basis(z[None, :], 1e-12)
+        y, s, previous = z / (z @ z), _EXACT_STEP, np.inf
+        for it in range(_EXACT_ITERATIONS):
+            r_p, J_p = self._residual(s * (self.Z @ (S @ y)), self.qs)
+            r_m, J_m = self._residual(-s * (self.Z @ (S @ y)), self.qs)
+            r = np.abs(np.concatenate([r_p, r_m])).max()
+            # down to rounding: the line's coefficients are then as exact as the closures (a
+            # line stopped at the tolerance is off by ~1e-7, which the rank then sees)
+            # Gauss-Newton towards an exact line gains at least a factor 2 per step once it has
+            # left the second-order zero (its first steps may grow the residual)
+            if r <= _EXACT_POLISH or (it >= _EXACT_SETTLE and r > 0.5 * previous):
+                break
+            previous = r
+            J = np.vstack([s * J_p @ S, -s * J_m @ S]) @ plane
+            # J is O(s^2) and rank deficient (T itself): a truncated, bounded step
+            step = plane @ np.linalg.lstsq(J, np.concatenate([r_p, r_m]), rcond=1e-8)[0]
+            y = y - step * min(1.0, 0.5 / max(float(np.linalg.norm(step)), 1e-300))
+        line = self.Z @ (S @ y)
+        for t in (s, -s, 0.5 * s):  # every pose, and a third point of the line
+            if np.abs(self._residual(t * line, self.qs, False)[0]).max() > _EXACT_TOL:
+                return None
+        return y / np.linalg.norm(y)
+
+
+def _quadric_zero(B: np.ndarray, c: np.ndarray) -> np.ndarray | None:
+    """A unit zero of ``Q(z) = B[:, a, b] z_a z_b`` on the plane ``c . z = 1`` by Gauss-Newton
+    from ``c``, or None when it does not converge there."""
+    plane = _null_basis(c[None, :], 1e-12)
+    z = c.copy()
+    for _ in range(60):
+        value = np.einsum("rab,a,b->r", B, z, z)
+        if np.linalg.norm(value) <= 1e-12 * (z @ z):
+            break
+        J = 2.0 * np.einsum("rab,a->rb", B, z) @ plane
+        z = z - plane @ np.linalg.lstsq(J, value, rcond=None)[0]
+    value = np.einsum("rab,a,b->r", B, z, z)
+    if not np.isfinite(z).all() or np.linalg.norm(value) > _ZERO_TOL * (z @ z):
+        return None
+    return z / np.linalg.norm(z)
+
+
+def _least_squares_closure(clm: ClosedLoopModel, q: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """The configuration nearest ``q`` that minimises the closure residual with the actuators
+    held (Gauss-Newton on the passive coordinates; the residual need not vanish)."""
+    pas = clm.passive_idx
+    q = np.array(q, dtype=float)
+    for _ in range(iterations):
+        r, G_q = linearize_closure(clm, q)
+        step = np.zeros(clm.model.nv)
+        step[pas] = -np.linalg.lstsq(G_q[:, pas], r, rcond=None)[0]
+        q = pin.integrate(clm.model, q, step)
+        if np.abs(step).max() <= 1e-15:
+            break
+    return q
+
+
+def _parametrized(em: ErrorModel, basis: np.ndarray, single: np.ndarray) -> ErrorModel:
+    """The error model of an admissible subspace (``basis``: unit scale, over ``em``'s
+    parameters), in reduced echelon form.
+
+    The components admissible alone first (each one parameter, uncoupled); the rest of the
+    subspace then pivots on the components a column-pivoted QR picks; each pivot is a parameter
+    whose dependent components follow by the fixed coefficients of the echelon form. No pivot
+    but single components: no coupling (the model of :func:`admissible_components`).
+    """
+    n = em.n
+    size = _size(em.clm)
+    col = np.where([TWIST_UNITS[c] == "m" for b in em.blocks for c in b.components], size, 1.0)
+    alone = single | (np.linalg.norm(basis @ basis.T - np.eye(n), axis=0) <= _ADMISSIBLE_TOL)
+    rest = np.where(alone[:, None], 0.0, basis)
+    U, sv, _ = np.linalg.svd(rest, full_matrices=False)
+    rest = U[:, sv > 1e-9 * max(1.0, sv[0] if sv.size else 0.0)]
+    columns = {int(i): np.eye(n)[:, i] for i in np.flatnonzero(alone)}
+    if rest.shape[1]:
+        piv = scipy.linalg.qr(rest.T, pivoting=True)[2][: rest.shape[1]]
+        echelon = rest @ np.linalg.inv(rest[piv])
+        echelon[np.abs(echelon) < 1e-12] = 0.0  # rounding, not a coupling
+        for k, i in enumerate(piv):
+            columns[int(i)] = echelon[:, k]
+    params = sorted(columns)
+    keep: dict[tuple[Placement, int], set[int]] = {(b.placement, b.index): set() for b in em.blocks}
+    for i in params:
+        b = _block_of(em, i)
+        keep[b.placement, b.index].add(b.components[i - b.start])
+    blocks = _blocks(em.clm, em.kind, keep)
+    if not rest.shape[1]:
+        return ErrorModel(em.clm, em.kind, blocks)
+    L = np.zeros((em.n_local, len(params)))
+    for j, i in enumerate(params):
+        L[em.local_index, j] = col * columns[i] / col[i]
+    return ErrorModel(em.clm, em.kind, blocks, L)
+
+
+def _block_of(em: ErrorModel, index: int) -> ParameterBlock:
+    return next(b for b in em.blocks if b.start <= index < b.start + b.size)
+
+
+def _verified(em: ErrorModel, qs: Sequence[np.ndarray]) -> ErrorModel:
+    """The coupled parameters of ``em`` that close the loops exactly: each applied alone at the
+    prior's scale (1 mm or 1 mrad on its pivot), closed at home and at the generic poses to the
+    solver's tolerance; one that does not is left out, with a :class:`PrruWarning` naming it."""
+    if em.coupling is None:
+        return em
+    coupled = np.flatnonzero(np.count_nonzero(em.coupling, axis=0) > 1).tolist()
+    failed: list[int] = []
+    for j in coupled:
+        params = np.zeros(em.n)
+        params[j] = _ADMISSIBILITY_STEP
+        if not _closes_everywhere(em, params, qs):
+            failed.append(j)
+    if not failed:
+        return em
+    warnings.warn(
+        "error model: the admissible combinations of "
+        + ", ".join(em.names[j] for j in failed)
+        + " do not close the loops at 1 mm / 1 mrad (second order missed a higher one): "
+        "left out of the model",
+        PrruWarning,
+        stacklevel=4,  # the caller of build_error_model
+    )
+    keep_cols = [j for j in range(em.n) if j not in failed]
+    keep: dict[tuple[Placement, int], set[int]] = {(b.placement, b.index): set() for b in em.blocks}
+    for j in keep_cols:
+        b = _block_of(em, j)
+        keep[b.placement, b.index].add(b.components[j - b.start])
+    return ErrorModel(em.clm, em.kind, _blocks(em.clm, em.kind, keep), em.coupling[:, keep_cols])
+
+
+def _closes_everywhere(em: ErrorModel, params: np.ndarray, qs: Sequence[np.ndarray]) -> bool:
+    """Whether the loops of ``nominal + params`` close at home and at the actuators of ``qs``."""
+    try:
+        clm = em.apply(params)
+        for q in qs[1:]:
+            solve_forward_kinematics(clm, q[clm.actuated_idx], q, tol=CLOSURE_TOL)
+    except PrruError:
+        return False
+    return True
 
 
 def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.ndarray:
@@ -459,6 +1058,8 @@ def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.
     Returns:
         (rows, n) the Jacobian with respect to ``params``.
     """
+    if em.coupling is not None:
+        return _coupled_chain_exp(em, em.coupling, params, jac)
     out = jac[:, em.local_index]
     if em.kind.points_unknown:
         out[:, em.measured_block.slice] = 0.0
@@ -471,6 +1072,24 @@ def chain_exp(em: ErrorModel, params: np.ndarray | None, jac: np.ndarray) -> np.
         if b.size and max(b.components) >= 3 and np.any(values):
             Jexp = pin.Jexp6(b.twist(values))
             out[:, b.slice] = jac[:, 6 * k : 6 * k + 6] @ Jexp[:, list(b.components)]
+    return out
+
+
+def _coupled_chain_exp(
+    em: ErrorModel, L: np.ndarray, params: np.ndarray | None, jac: np.ndarray
+) -> np.ndarray:
+    """:func:`chain_exp` of a coupled error model (``L = em.coupling``): each block's six local
+    columns times ``Jexp6`` of its twist (``L @ params``), then times ``L``."""
+    if params is not None:
+        twists = em.local_twists(params)
+        jac = jac.copy()
+        for k in range(len(em.blocks)):
+            tw = twists[6 * k : 6 * k + 6]
+            if np.any(tw[3:]):  # translations commute: Jexp6 of a pure translation is I
+                jac[:, 6 * k : 6 * k + 6] = jac[:, 6 * k : 6 * k + 6] @ pin.Jexp6(tw)
+    out = jac @ L
+    if em.kind.points_unknown:
+        out[:, em.measured_block.slice] = 0.0
     return out
 
 
@@ -661,6 +1280,8 @@ def simulate_measurement(
 
 
 __all__ = [
+    "ADMISSIBLE_MODES",
+    "RANK_RTOL",
     "ErrorModel",
     "ParameterBlock",
     "Placement",
@@ -669,7 +1290,9 @@ __all__ = [
     "chain_exp",
     "identification_jacobian",
     "local_twist_jacobian",
+    "missed_directions",
     "simulate_measurement",
     "stacked_jacobian",
     "twist_jacobian",
+    "unit_columns",
 ]

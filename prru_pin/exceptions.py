@@ -118,13 +118,16 @@ class AssemblyModeError(PrruError):
     Attributes:
         det_guess: sign (+1, -1, 0) of the determinant of the passive closure Jacobian at the start.
         det_solution: the same at the solution.
+        row: the index of the batch row that failed, or None for a single solve.
     """
 
-    def __init__(self, det_guess: float, det_solution: float):
+    def __init__(self, det_guess: float, det_solution: float, row: int | None = None):
         self.det_guess = float(det_guess)
         self.det_solution = float(det_solution)
+        self.row = row
         super().__init__(
-            "the loop-closure solution is on another assembly mode than the guess "
+            ("" if row is None else f"batch row {row}: ")
+            + "the loop-closure solution is on another assembly mode than the guess "
             f"(sign of det of the passive closure Jacobian {self.det_guess:+.0f} -> "
             f"{self.det_solution:+.0f}); "
             "move in smaller steps or start from a configuration on the wanted branch"

@@ -49,8 +49,10 @@ actuated parallel robot without clusters gives ``4r + 2p + 6`` over all its join
 measurement of one point: the measured frame contributes 3, not 6. When the closures are
 redundant, the error model keeps only the errors that let the loops assemble; the unidentifiable
 directions are then the admissible combinations of the above. A mechanism whose symmetries these
-rules miss (a Tsai 3-UPU) shows as a numerical rank below the analytic count
-(:func:`explain_disagreement`).
+rules miss (a Tsai 3-UPU) shows as a numerical rank below the analytic count; an analytic count
+below the numerical rank is a defect of the error model or of the derivation (directions the data
+identify that it calls unidentifiable, :func:`missing_directions`); both are told apart by
+:func:`explain_disagreement`.
 """
 
 from __future__ import annotations
@@ -67,7 +69,14 @@ import scipy.linalg
 
 from ._json import to_json
 from .conventions import TWIST_LABELS
-from .error_model import ErrorModel, ParameterBlock, Placement, stacked_jacobian
+from .error_model import (
+    RANK_RTOL,
+    ErrorModel,
+    ParameterBlock,
+    Placement,
+    stacked_jacobian,
+    unit_columns,
+)
 from .exceptions import IdentifiabilityError, InvalidValueError, PrruError
 from .kinematics import closure_jacobian, solve_forward_kinematics
 
@@ -79,9 +88,6 @@ _DEPENDENT_TOL = 1e-9
 #: ~1e-12 (products of home placements, orthonormal bases of subspaces), admissible combinations
 #: of them to ~3e-8; independent ones stand out by more than 1e-4 in every shipped mechanism.
 _SPAN_TOL = 1e-6
-#: A singular value below this fraction of the largest counts as zero in rank decisions. The
-#: analytic Jacobian's null singular values sit near 1e-15 relative; identifiable ones above 1e-6.
-RANK_RTOL = 1e-9
 #: Subalgebra, membership and admissibility tests on unit-scale twists (lengths divided by the
 #: mechanism's size): a residual below this is zero. Geometry written to full precision is exact
 #: to ~1e-15. Joints that miss a subgroup by more are no cluster: what it would absorb is then
@@ -228,8 +234,10 @@ class _Space:
     A twist of a block's frame is first seen through the block's natural components (all six for
     a joint placement; a closure frame's and the measured frame's what their closure or
     measurement sees, the rest being invisible): the *natural* vector. A redundant closure system
-    keeps fewer components (the admissible ones); a natural vector is a parameter vector when it
-    has nothing on the others (:meth:`parameters`).
+    keeps an admissible subspace of them (single components, and coupled parameters whose
+    dependent components follow: :attr:`prru_pin.error_model.ErrorModel.coupling`); a natural
+    vector is a parameter vector when it lies in that subspace (:meth:`outside` is zero), its
+    parameters then its entries at the parameters' own components (:meth:`parameters`).
     """
 
     def __init__(self, em: ErrorModel, home: _Home):
@@ -237,26 +245,44 @@ class _Space:
         self.block_of = {(b.placement, b.index): i for i, b in enumerate(em.blocks)}
         maps: list[np.ndarray] = []
         rows: list[slice] = []
-        kept: list[int] = []
-        dropped: list[int] = []
+        pivot_rows: dict[int, int] = {}  # parameter -> the natural entry of its own component
+        lifts: list[np.ndarray] = []  # per natural entry: the parameters' share of it
         start = 0
-        for b in em.blocks:
+        for k, b in enumerate(em.blocks):
             m = self._natural_map(b)
             maps.append(m)
             rows.append(slice(start, start + len(m)))
             comps = [int(np.argmax(np.abs(r))) for r in m]
-            restricted = b is not em.measured_block and b.components != tuple(comps)
-            for k, c in enumerate(comps):
-                keep = not restricted or c in b.components
-                (kept if keep else dropped).append(start + k)
+            for r, c in enumerate(comps):
+                lift = np.zeros(em.n)
+                if b is em.measured_block:  # never restricted nor coupled: entry r is its r-th
+                    lift[b.start + r] = 1.0
+                elif em.coupling is not None:
+                    lift = em.coupling[6 * k + c].copy()
+                elif c in b.components:
+                    lift[b.start + b.components.index(c)] = 1.0
+                if b is em.measured_block or c in b.components:
+                    pivot_rows[
+                        b.start + (r if b is em.measured_block else b.components.index(c))
+                    ] = start + r
+                lifts.append(lift)
             start += len(m)
         self.maps, self.rows, self.n_natural = maps, rows, start
-        self.kept = np.array(kept, dtype=np.int64)
-        self.dropped = np.array(dropped, dtype=np.int64)
+        self.kept = np.array([pivot_rows[i] for i in range(em.n)], dtype=np.int64)
+        self.dropped = np.setdiff1d(np.arange(start), self.kept).astype(np.int64)
         # unit scale for tolerance tests: lengths divided by the mechanism's size
         self.twist_scale = np.r_[np.full(3, 1 / home.size), np.ones(3)]
         linear = [np.abs(m[:, :3]).sum(axis=1) > 0 for m in maps]
         self.row_scale = np.where(np.concatenate(linear), 1 / home.size, 1.0)
+        # natural vector of the parameters (n_natural, n), unit scale: a natural vector v is one
+        # of parameters when v = lift @ v[kept]
+        lift_si = np.array(lifts).reshape(start, em.n)
+        self.lift = self.row_scale[:, None] * lift_si / self.row_scale[self.kept][None, :]
+
+    def outside(self, V: np.ndarray) -> np.ndarray:
+        """The part of unit-scale natural vectors (rows: natural entries) that no parameter
+        vector carries: zero for an admissible direction."""
+        return V - self.lift @ V[self.kept]
 
     def _natural_map(self, b: ParameterBlock) -> np.ndarray:
         em = self.em
@@ -966,7 +992,7 @@ def _admissible(space: _Space, cands: list[_Candidate]) -> list[tuple[_Candidate
         return [(c, space.parameters(c.natural)) for c in cands]
     V = np.column_stack([c.natural for c in cands]) * space.row_scale[:, None]
     V = V / np.linalg.norm(V, axis=0).clip(1e-300)
-    off = np.abs(V[space.dropped]).max(axis=0)
+    off = np.abs(space.outside(V)).max(axis=0)
     ok = off <= _ALGEBRA_TOL
     out = [(c, space.parameters(c.natural)) for c, k in zip(cands, ok, strict=True) if k]
     bad = np.flatnonzero(~ok)
@@ -975,7 +1001,7 @@ def _admissible(space: _Space, cands: list[_Candidate]) -> list[tuple[_Candidate
     # the admissible part of their span: combinations with nothing on inadmissible components
     # (taken in an orthonormal basis of the span: dependent candidates add nothing)
     B = _orth(V[:, bad], _SPAN_TOL)
-    for c in _null(B[space.dropped], _SPAN_TOL).T:
+    for c in _null(space.outside(B), _SPAN_TOL).T:
         natural = (B @ c) / space.row_scale
         a = np.linalg.lstsq(V[:, bad], B @ c, rcond=None)[0]
         weights = np.abs(a) / np.abs(a).max()
@@ -1433,10 +1459,13 @@ class RankStudy:
 
 
 class Cause(enum.Enum):
-    """Why the numerical rank falls short of the analytic count."""
+    """Why the numerical rank and the analytic count differ."""
 
     POSES = "poses"  #: a richer pose set identifies the whole analytic set
     ARCHITECTURE = "architecture"  #: it does not: the derivation over-counts the mechanism
+    #: the analytic count is the lower one: the error model or the derivation lost directions
+    #: the data identify (a defect, never the poses: fewer poses only lower the numeric rank)
+    UNDER_COUNT = "under-count"
 
 
 @dataclass(frozen=True)
@@ -1444,12 +1473,15 @@ class Disagreement:
     """The analytic count and the numerical rank differ, and why.
 
     Attributes:
-        cause: the poses, or the architecture (checked with a richer pose set).
+        cause: the poses, or the architecture (checked with a richer pose set), or an analytic
+            count below the numeric rank (:attr:`Cause.UNDER_COUNT`).
         analytic, numeric: the two counts over the given poses.
         richer_rank: the numerical rank over the richer pose set.
         richer_poses: its size.
         lost_directions: the minimal-parameter combinations the richer set does not see either
-            (architecture) or the given poses miss (poses), dominant terms first.
+            (architecture) or the given poses miss (poses), dominant terms first; for an
+            under-count, the full-parameter combinations the data identify that the analytic
+            set calls unidentifiable.
     """
 
     cause: Cause
@@ -1461,6 +1493,14 @@ class Disagreement:
 
     def message(self) -> str:
         """One line for people."""
+        if self.cause is Cause.UNDER_COUNT:
+            return (
+                f"the analytic count is the lower one: analytic {self.analytic}, numeric "
+                f"{self.numeric} ({self.richer_rank} over {self.richer_poses} poses over the "
+                "whole range); the data identify directions the derivation or the error model "
+                "calls unidentifiable (a defect of the derivation, not of the mechanism): "
+                + ("; ".join(self.lost_directions) or "see the rank study")
+            )
         if self.cause is Cause.POSES:
             return (
                 f"the poses identify {self.numeric} of the {self.analytic} analytic directions; "
@@ -1489,7 +1529,17 @@ def explain_disagreement(
     """
     if study.agree:
         return None
+    minimal = minimal_parameters(em) if minimal is None else minimal
     richer = rank_study(em, richer_configurations, minimal)
+    if study.numeric_rank > study.n_analytic:
+        return Disagreement(
+            cause=Cause.UNDER_COUNT,
+            analytic=study.n_analytic,
+            numeric=study.numeric_rank,
+            richer_rank=richer.numeric_rank,
+            richer_poses=len(richer_configurations),
+            lost_directions=missing_directions(em, richer_configurations, minimal),
+        )
     poses = richer.numeric_rank == study.n_analytic
     return Disagreement(
         cause=Cause.POSES if poses else Cause.ARCHITECTURE,
@@ -1501,21 +1551,33 @@ def explain_disagreement(
     )
 
 
+def missing_directions(
+    em: ErrorModel, configurations: np.ndarray, minimal: MinimalParameters | None = None
+) -> tuple[str, ...]:
+    """The combinations of full parameters the stacked Jacobian identifies although they lie in
+    the analytic null space (an analytic count below the numeric rank), dominant terms first.
+
+    Args:
+        em: the error model.
+        configurations: (m, nq) assembled configurations.
+        minimal: the minimal set (built when None).
+
+    Returns:
+        One description per missing direction (:func:`describe_direction`), the best seen first.
+    """
+    minimal = minimal_parameters(em) if minimal is None else minimal
+    N = _orth(minimal.null_space, RANK_RTOL) if minimal.null_space.size else np.zeros((em.n, 0))
+    if not N.shape[1]:
+        return ()
+    J = stacked_jacobian(em, configurations)
+    full = np.linalg.svd(J, compute_uv=False)
+    _, sv, Vt = np.linalg.svd(J @ N, full_matrices=False)
+    seen = sv > RANK_RTOL * full[0]
+    return tuple(describe_direction(N @ v, em.names) for v in Vt[seen])
+
+
 def _rank(sv: np.ndarray) -> int:
     return int(np.sum(sv > RANK_RTOL * sv[0])) if sv.size and sv[0] > 0 else 0
-
-
-def unit_columns(jacobian: np.ndarray) -> np.ndarray:
-    """The Jacobian with every column scaled to unit norm, rounding-level columns set to zero.
-
-    A column whose norm is below :data:`RANK_RTOL` times the largest (e.g. a passive revolute's
-    rotation about its own axis, ~1e-15) is noise: scaling it to unit norm would turn rounding
-    into a fake identifiable direction. Every rank and condition figure of the package scales
-    columns with this one rule.
-    """
-    norms = np.linalg.norm(jacobian, axis=0)
-    zero = norms <= RANK_RTOL * norms.max(initial=0.0)  # all columns when the matrix is zero
-    return jacobian / np.where(zero, np.inf, norms)
 
 
 def _svd(jacobian: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -1682,6 +1744,7 @@ __all__ = [
     "identifiability_table",
     "identifiable_columns",
     "minimal_parameters",
+    "missing_directions",
     "rank_study",
     "remove_directions",
     "unit_columns",

@@ -505,17 +505,31 @@ class _Linearization:
         sign: the assembly mode: sign of det(J_p), or of its restriction
             (:func:`_assembly_sign`); 0 when singular.
         exact: the factors were evaluated at ``key`` (else they are chord factors from nearby).
+        jac_pas: for an overconstrained system, (n_eq, n_pas) J_p and its numerical rank
+            ``rank`` (the assembly mode relative to these factors: :func:`_relative_sign`);
+            None and 0 for a square one.
     """
 
-    __slots__ = ("err", "exact", "inverse", "jac_act", "key", "res", "sign")
+    __slots__ = ("err", "exact", "inverse", "jac_act", "jac_pas", "key", "rank", "res", "sign")
 
-    def __init__(self, key, res, err, jac_act, inverse, sign, exact):
+    def __init__(self, key, res, err, jac_act, inverse, sign, exact, jac_pas=None, rank=0):
         self.key, self.res, self.err, self.jac_act = key, res, err, jac_act
         self.inverse, self.sign, self.exact = inverse, sign, exact
+        self.jac_pas, self.rank = jac_pas, rank
 
     def at(self, q: np.ndarray, res: np.ndarray, err: float) -> _Linearization:
         """The same factors with the residual at another configuration (a chord linearisation)."""
-        return _Linearization(q.tobytes(), res, err, self.jac_act, self.inverse, self.sign, False)
+        return _Linearization(
+            q.tobytes(),
+            res,
+            err,
+            self.jac_act,
+            self.inverse,
+            self.sign,
+            False,
+            self.jac_pas,
+            self.rank,
+        )
 
 
 def _linearize(ws: Workspace, q: np.ndarray) -> _Linearization:
@@ -532,7 +546,36 @@ def _linearize(ws: Workspace, q: np.ndarray) -> _Linearization:
     steps = np.zeros((len(q), ws.n_eq))
     steps[ws.pas] = inverse
     jac_act = np.ascontiguousarray(jac[:, n_pas:])  # a contiguous product costs half a view's
-    return _Linearization(q.tobytes(), res, _inf_norm(res), jac_act, steps, sign, True)
+    if basis is None:
+        return _Linearization(q.tobytes(), res, _inf_norm(res), jac_act, steps, sign, True)
+    return _Linearization(
+        q.tobytes(), res, _inf_norm(res), jac_act, steps, sign, True, jac_p.copy(), rank
+    )
+
+
+def _relative_sign(start: _Linearization, last: _Linearization) -> float:
+    """Assembly mode of an overconstrained system's factors ``last`` relative to ``start``'s:
+    the sign of ``det(W^T J V)``, J the J_p of ``last`` and (W, V) the range and row space of
+    ``start``'s (for a full column rank, ``J_start^T J`` itself: W^T = J_start^T and V = I
+    give the same sign without an SVD); 0 when ``last`` lost rank.
+
+    +1 at ``start`` itself and continuous along a path on which J_p keeps its rank and its
+    range turns by less than 90 degrees from ``start``'s: a solve decides its branch change
+    between its two ends, never against home's range, which the pose may turn (a Delta's turns
+    past 90 degrees from home's with +-2.4 rad actuators: tests/test_kinematics.py).
+    """
+    if last is start:
+        return 1.0
+    J0, J = start.jac_pas, last.jac_pas
+    if last.rank < start.rank:
+        return 0.0
+    if start.rank == J0.shape[1]:
+        reduced = J0.T.dot(J)
+    else:
+        U, _, Vt = np.linalg.svd(J0, full_matrices=False)
+        reduced = U[:, : start.rank].T.dot(J).dot(Vt[: start.rank].T)
+    lu, piv, _ = dgetrf(reduced)
+    return _lu_det_sign(lu, piv)
 
 
 def _linearization(ws: Workspace, q: np.ndarray) -> tuple[_Linearization, bool]:
@@ -672,7 +715,7 @@ def _newton_closure(
         pin.framesForwardKinematics(ws.model, ws.data, q)
         return q, 0.0, 0, 1.0, 1.0
     lin, synced = (start, False) if start is not None else _linearization(ws, guess)
-    sign0 = lin.sign
+    sign0, first = lin.sign, lin
     da = actuators - guess[act]
     # renew: linearise the next trial point; exact: lin's factors are at q
     it, renew, exact, res, err = 0, False, lin.exact, lin.res, lin.err
@@ -680,7 +723,7 @@ def _newton_closure(
         pred = _predict(ws, q, lin, da)
         if pred is None and not lin.exact:  # the cached factors were too old: new ones
             lin = _linearize(ws, guess)
-            sign0 = lin.sign
+            sign0, first = lin.sign, lin
             pred = _predict(ws, q, lin, da)
         if pred is None:  # plain Newton from the moved actuators
             lin = _linearize(ws, q)
@@ -718,7 +761,10 @@ def _newton_closure(
         pin.framesForwardKinematics(ws.model, ws.data, q)
     if err <= tol:  # for a warm start from this solution, if the factors still fit it
         ws.last = lin if exact else (None if renew else lin.at(q, res, err))
-    return q, float(err), it + spent, sign0, lin.sign
+    sign = lin.sign
+    if first.jac_pas is not None and sign0 != 0.0:  # as the compiled solver: see _relative_sign
+        sign = sign0 * _relative_sign(first, lin)
+    return q, float(err), it + spent, sign0, sign
 
 
 def _backtrack(ws: Workspace, q, step, err):
@@ -769,18 +815,21 @@ def solve_forward_kinematics(
 ) -> ForwardKinematics:
     """Forward kinematics: actuator positions -> platform pose and full configuration.
 
-    One Newton solve from ``q_guess`` (or from home when None); if that fails (or, from home,
-    lands on another assembly mode than home's), a continuation from the same start in actuator
+    One Newton solve from ``q_guess`` (or from home when None); if that fails or lands on
+    another assembly mode than its start's, a continuation from the same start in actuator
     steps of at most ``max_step``. Each solve starts with a first-order predictor along the
     closure.
 
     Assembly mode: the sign of det(J_p), the passive closure Jacobian, at the start and at the
     solution. An overconstrained (redundant) closure system is solved in least squares (its
     equations are consistent at an assembled configuration: the solution closes every loop),
-    and its J_p is not square: the sign is that of ``det(W^T J_p V)``, with W and V orthonormal
-    bases of the range and row space of J_p at the model's home (+1 there). It is continuous
-    along any path and, where the range of J_p stays that of home (a planar mechanism: its
-    in-plane rows), changes exactly where J_p loses rank, as det(J_p) does for a square system.
+    and its J_p is not square: the start's sign is that of ``det(W^T J_p V)``, with W and V
+    orthonormal bases of the range and row space of J_p at the model's home (+1 there), and
+    each Newton solve (each continuation step) carries it to its end with the bases of its own
+    start (:func:`_relative_sign`), since the range of J_p turns with the pose on a non-planar
+    mechanism (a Delta's turns past 90 degrees from home's with +-2.4 rad actuators, where the
+    home bases see a false singularity). It changes exactly where J_p loses rank, as det(J_p)
+    does for a square system.
 
     Args:
         clm: the model.
@@ -808,9 +857,15 @@ def solve_forward_kinematics(
     # a direct Newton first (from home too: about 4 steps where the continuation takes 30); the
     # continuation only when it fails or leaves the start's assembly mode
     q_sol, err, iterations, sign0, sign = _newton_closure(ws, start, target, tol, 30, lin)
-    if err <= tol and (q_guess is not None or sign0 == sign):
+    # a branch change without an actuator move: the continuation's one step would be this solve
+    if err <= tol and (sign0 == sign or np.array_equal(target, start[ws.act])):
         return _finish(ws, q_sol, err, iterations, sign0, sign, check_assembly_mode)
-    return _continuation(ws, start, target, tol, max_step, iterations, check_assembly_mode)
+    try:
+        return _continuation(ws, start, target, tol, max_step, iterations, check_assembly_mode)
+    except ConvergenceError as exc:
+        # the model loaded with a warning (singular or inconsistent closures): name that cause
+        exc.args = (str(exc) + clm.caution_hint(),)
+        raise
 
 
 def _home_linearization(ws: Workspace, home: np.ndarray) -> _Linearization | None:
@@ -842,9 +897,14 @@ def _continuation(ws: Workspace, start, target, tol, max_step, iterations, check
     n_steps = max(1, math.ceil(travel / max_step))
     err, sign0, sign = 0.0, 1.0, 1.0
     for k in range(1, n_steps + 1):
-        a_k = a_start + (target - a_start) * (k / n_steps)
-        q, err, it, s0, sign = _newton_closure(ws, q, a_k, tol, 30)
-        sign0 = s0 if k == 1 else sign0
+        # the last step at the target itself (a_start + (target - a_start) is not, to rounding)
+        a_k = target if k == n_steps else a_start + (target - a_start) * (k / n_steps)
+        q, err, it, s0, s = _newton_closure(ws, q, a_k, tol, 30)
+        if k == 1:
+            sign0 = sign = s0
+        # each step's branch change, decided between its own two ends (s0 s: the same for a
+        # square system, where signs are absolute; an overconstrained system's are relative)
+        sign = s if s0 == 0.0 else sign * s * s0
         iterations += it
         if err > tol:
             raise ConvergenceError(
@@ -889,7 +949,8 @@ def assemble_home(clm: ClosedLoopModel, q_guess: ArrayLike | None = None) -> Clo
     ws = workspace(clm)
     q, err, it, _, _ = _newton_closure(ws, start, start[ws.act], CLOSURE_TOL, 50)
     if err > CLOSURE_TOL:
-        raise ConvergenceError("loop closure", err, it, CLOSURE_TOL, hint=_assembly_hint(clm, q))
+        hint = _assembly_hint(clm, q) + clm.caution_hint()
+        raise ConvergenceError("loop closure", err, it, CLOSURE_TOL, hint=hint)
     assembled = replace(clm, q_home=q)
     # the same Pinocchio model and declarations: the workspace (data, last linearisation) fits
     # both, and a perturbed model (ErrorModel.apply, every LM step) then builds one, not two
@@ -952,13 +1013,14 @@ class WarmStarts:
     little (every step of a calibration).
 
     Pass one object to successive :func:`solve_forward_kinematics_batch` calls. The first call
-    solves each row from home (``q_guess = clm.q_home``); a later call with as many rows (and a
-    model of the same mechanism) starts row k from its previous solution, taking the first
-    Newton steps with the factors of the closure Jacobian found there (on the previous model: a
-    chord Jacobian one step away). The residual is always evaluated on the current model, and a
-    row whose chord steps do not close the loops, or that would change assembly mode, is solved
-    again as ``solve_forward_kinematics(clm, actuators, q_guess=previous q)``: every result is
-    a solution of the current model, closed to :data:`CLOSURE_TOL`.
+    solves each row from home; a later call with as many rows (and a model of the same
+    mechanism) starts row k from its previous solution, taking the first Newton steps with the
+    factors of the closure Jacobian found there (on the previous model: a chord Jacobian one
+    step away). The residual is always evaluated on the current model, and a row whose chord
+    steps do not close the loops, or that would change assembly mode, is solved again from its
+    previous solution with fresh factors, then (if that fails too) as the batch solves any row
+    its start does not close: every result is a solution of the current model on home's
+    branch, closed to :data:`CLOSURE_TOL`.
     """
 
     __slots__ = ("_rows",)
@@ -974,11 +1036,22 @@ class WarmStarts:
 def solve_forward_kinematics_batch(
     clm: ClosedLoopModel, actuators: ArrayLike, *, warm: WarmStarts | None = None
 ) -> list[ForwardKinematics]:
-    """Forward kinematics of every actuator row.
+    """Forward kinematics of every actuator row, each on the assembly mode of the model's home.
 
-    Without ``warm``: each row warm-started from the previous row's solution (the first from
-    home), as along a trajectory. With ``warm``: each row from its own previous solution (see
-    :class:`WarmStarts`); ``warm`` then holds this call's solutions.
+    Without ``warm``: each row warm-started from the last solved row's solution, as along a
+    trajectory (from home when that is nearer and the solution out of reach). With ``warm``:
+    each row from its own previous solution (see :class:`WarmStarts`); ``warm`` then holds
+    this call's solutions.
+
+    A warm start from another row is one Newton solve only within 10 % of the actuator ranges
+    (:func:`_reach`; from farther, Newton may land on another solution with the same
+    assembly-mode sign). A row that its start does not close on the start's assembly mode, or
+    that lies farther (rows in the order a user measured them), is solved by continuation in
+    actuator space from the nearest solved row (actuator moves scaled by their ranges) when
+    that is nearer than home, else (or when that fails) from home as its own
+    :func:`solve_forward_kinematics` would: every row is reached by a path from home that
+    keeps its branch, so the solutions do not depend on the order of the rows (to the closure
+    tolerance); the warm starts only make them cheap.
 
     Args:
         clm: the model.
@@ -989,35 +1062,28 @@ def solve_forward_kinematics_batch(
         m solutions, in row order.
 
     Raises:
-        ActuatorLimitError, ConvergenceError, AssemblyModeError: as
-            :func:`solve_forward_kinematics`, for the first row that fails.
+        ActuatorLimitError: a row outside the limits (the first).
+        ConvergenceError, AssemblyModeError: a row that no path from a solved row or from home
+            closes on home's assembly mode (the first such row, named by its index).
     """
     rows = np.ascontiguousarray(np.atleast_2d(np.asarray(actuators, dtype=float)))
     ws = workspace(clm)
-    if ws.kernel is not None and len(rows):
-        return _compiled_batch(clm, ws, ws.kernel, rows, warm)
     if not ws.closures:  # nothing to close: each row is the actuators and one FK pass
         return _serial_batch(clm, ws, rows, warm)
-    if warm is None:
-        out, q = [], clm.q_home
-        for a in rows:
-            fk = solve_forward_kinematics(clm, a, q)
-            out.append(fk)
-            q = fk.q
-        return out
-    fits = _warm_rows_fit(clm, warm, len(rows))
-    if not fits:  # every row from home: its linearisation once, in ws.home, for all of them
-        _home_linearization(ws, clm.q_home)
-    previous = warm._rows if fits else [(clm.q_home, None)] * len(rows)
-    out, kept = [], []
-    for a, (guess, factors) in zip(rows, previous, strict=True):
-        chord = None if factors is None else _chord_from(ws, _actuators(clm, ws, a), guess, factors)
-        fk = solve_forward_kinematics(clm, a, guess) if chord is None else chord
-        last = ws.last
-        kept.append((fk.q, last if last is not None and last.key == fk.q.tobytes() else None))
-        out.append(fk)
-    warm._rows = kept
-    return out
+    for a in rows:  # the limits first: the same error as the row's own solve would raise
+        _actuators(clm, ws, a)
+    previous = warm._rows if warm is not None and _warm_rows_fit(clm, warm, len(rows)) else None
+    if ws.kernel is not None and len(rows):
+        out, factors = _compiled_rows(clm, ws.kernel, rows, warm is None, previous)
+    else:
+        out, factors = _python_rows(clm, ws, rows, warm is None, previous)
+    recovered = _recover_rows(clm, ws, rows, out, factors)
+    solved = [fk for fk in out if fk is not None]  # all of them (else _recover_rows raised)
+    if solved and (recovered or ws.kernel is not None):  # ws.data as after the last row's solve
+        pin.framesForwardKinematics(ws.model, ws.data, solved[-1].q)
+    if warm is not None:
+        warm._rows = [(fk.q, f) for fk, f in zip(solved, factors, strict=True)]
+    return solved
 
 
 def _warm_rows_fit(clm: ClosedLoopModel, warm: WarmStarts, n_rows: int) -> bool:
@@ -1044,37 +1110,188 @@ def _serial_batch(
     return out
 
 
-def _compiled_batch(
+#: Rows of a batch as the first pass leaves them: a solution, or None where the row's warm start
+#: did not close the loops on its start's branch; and per row the factors kept for WarmStarts.
+_Rows = tuple[list[ForwardKinematics | None], list[_Linearization | None]]
+#: Largest actuator move [fraction of each actuator's range] that a batch row takes in one
+#: Newton solve from another row's solution (at most :data:`_DIRECT_REACH_MAX`); farther rows
+#: are path-followed. Newton from one solved row to another, rows drawn in 2.5 times the
+#: library's ranges (seeded; every closed mechanism of the library, 80 rows each), lands on
+#: another solution of the same sign (another elbow pair, a passive joint a turn away) in none
+#: of the pairs within 0.2 of the range, and between 0.2 and 0.4 in 35 of 2540 pairs on the
+#: 3-RUU and the Delta (moves of 0.4 rad and more), none on the others.
+_DIRECT_REACH = 0.1
+#: Cap of that move [m or rad]: half the 0.4 rad where the Delta's and the 3-RUU's began.
+_DIRECT_REACH_MAX = 0.2
+
+
+def _reach(clm: ClosedLoopModel) -> np.ndarray:
+    """(n_act,) [m or rad] the move of one Newton solve between batch rows: :data:`_DIRECT_REACH`
+    of each actuator's range (of 1 m or rad for a range empty or unbounded), at most
+    :data:`_DIRECT_REACH_MAX`."""
+    lower, upper = clm.actuator_limits.T
+    span = upper - lower
+    span = np.where(np.isfinite(span) & (span > 0.0), span, 1.0)
+    return np.minimum(_DIRECT_REACH * span, _DIRECT_REACH_MAX)
+
+
+def _compiled_rows(
     clm: ClosedLoopModel,
-    ws: Workspace,
     kernel: _kernel.CompiledClosure,
     rows: np.ndarray,
-    warm: WarmStarts | None,
-) -> list[ForwardKinematics]:
-    """:func:`solve_forward_kinematics_batch` with the compiled solver: the rows in one call;
-    a row it does not close on its guess's assembly mode (and, along a trajectory, every row
-    after it) is solved by :func:`solve_forward_kinematics` from the same guess, which continues,
-    raises or solves in Python as it would alone."""
-    for a in rows:  # the limits first: the same error as the row's own solve would raise
-        _actuators(clm, ws, a)
-    chain = warm is None  # along a trajectory: row 0 from home, each row from the one before
-    if warm is not None and _warm_rows_fit(clm, warm, len(rows)):
-        guesses = np.array([q for q, _ in warm._rows])
+    chain: bool,
+    previous: list[tuple[np.ndarray, _Linearization | None]] | None,
+) -> _Rows:
+    """The batch's first pass in the compiled solver, in one call: along a trajectory (chain)
+    each row from the last solved row's solution within :func:`_reach`, else from it or home,
+    whichever is nearer; without chain each row from its previous solution (or from home); a
+    start other than home only within the reach (see ``_kernel._newton_rows``). It keeps no
+    factors."""
+    if previous is not None:
+        guesses = np.array([q for q, _ in previous])
     else:
-        guesses = np.repeat(clm.q_home[None, :], 1 if chain else len(rows), axis=0)
-    Q, errs, its, solved, oR, op = kernel.solve_rows(rows, guesses, chain, CLOSURE_TOL, 30)
-    out: list[ForwardKinematics] = []
+        guesses = np.repeat(clm.q_home[None, :], 0 if chain else len(rows), axis=0)
+    Q, errs, its, solved, oR, op = kernel.solve_rows(
+        rows, guesses, clm.q_home, _reach(clm), CLOSURE_TOL, 30
+    )
+    out: list[ForwardKinematics | None] = [
+        ForwardKinematics(Q[k], pin.SE3(oR[k], op[k]), float(errs[k]), int(its[k]))
+        if solved[k]
+        else None
+        for k in range(len(rows))
+    ]
+    return out, [None] * len(rows)
+
+
+def _python_rows(
+    clm: ClosedLoopModel,
+    ws: Workspace,
+    rows: np.ndarray,
+    chain: bool,
+    previous: list[tuple[np.ndarray, _Linearization | None]] | None,
+) -> _Rows:
+    """The batch's first pass in Python: the starts of :func:`_compiled_rows`; a row with the
+    previous model's factors first tries chord steps with them (:func:`_chord_from`)."""
+    home = clm.q_home
+    reach_array = _reach(clm)
+    # lists of floats: a few operations per row cost less than numpy calls on 3 numbers
+    reach = reach_array.tolist()
+    # each row's move from its start (home, or its previous solution), for all rows at once
+    starts = home[ws.act] if previous is None else np.array([q[ws.act] for q, _ in previous])
+    moves_all = np.max(np.abs(rows - starts) / reach_array, axis=1, initial=0.0).tolist()
+    _home_linearization(ws, home)  # once, in ws.home, for every row that starts there
+    out: list[ForwardKinematics | None] = []
+    factors: list[_Linearization | None] = []
+    last, last_a = home, home[ws.act].tolist()  # a solution's actuators are its row's, exactly
     for k, a in enumerate(rows):
-        if solved[k]:
-            out.append(ForwardKinematics(Q[k], pin.SE3(oR[k], op[k]), float(errs[k]), int(its[k])))
-            continue
-        guess = (clm.q_home if k == 0 else out[-1].q) if chain else guesses[k]
-        out.append(solve_forward_kinematics(clm, a, guess))
-    if solved[-1]:  # ws.data at the last row's solution, as after its own solve
-        pin.framesForwardKinematics(ws.model, ws.data, out[-1].q)
-    if warm is not None:
-        warm._rows = [(fk.q, None) for fk in out]
-    return out
+        a_k = a.tolist()
+        start, kept = (home, None) if previous is None else previous[k]
+        moves = moves_all[k]
+        if chain and last is not home:
+            moves_last = _moves(a_k, last_a, reach)
+            if moves_last <= 1.0 or moves_last < moves:
+                start, moves = last, moves_last
+        fk = None
+        if start is home or moves <= 1.0:
+            fk = None if kept is None else _chord_from(ws, a, start, kept)
+            if fk is None:
+                q, err, it, sign0, sign = _newton_closure(ws, start, a, CLOSURE_TOL, 30)
+                if err <= CLOSURE_TOL and sign0 == sign:
+                    fk = ForwardKinematics(q, ws.measured.copy(), err, it)
+        out.append(fk)
+        factors.append(None if fk is None else _solution_factors(ws, fk))
+        if fk is not None:
+            last, last_a = fk.q, a_k
+    return out, factors
+
+
+def _moves(a: list[float], b: list[float], reach: list[float]) -> float:
+    """Largest actuator difference between a and b (n_act floats) in units of ``reach``."""
+    return max([abs(x - y) / r for x, y, r in zip(a, b, reach, strict=True)], default=0.0)
+
+
+def _solution_factors(ws: Workspace, fk: ForwardKinematics) -> _Linearization | None:
+    """The factors the last solve left at its solution (for a warm start from it), or None."""
+    last = ws.last
+    return last if last is not None and last.key == fk.q.tobytes() else None
+
+
+def _recover_rows(
+    clm: ClosedLoopModel,
+    ws: Workspace,
+    rows: np.ndarray,
+    out: list[ForwardKinematics | None],
+    factors: list[_Linearization | None],
+) -> bool:
+    """Solve in place the rows the first pass left (None in ``out``): repeatedly the one nearest
+    to home or to a solved row (largest actuator move in units of :func:`_reach`; ties: the
+    lowest index), from there (see :func:`_path_from`), or from home when that fails; each
+    solved row becomes a start for the rest. The order depends on the rows, not on their order
+    in the batch. Returns whether any row was left."""
+    missing = [k for k, fk in enumerate(out) if fk is None]
+    if not missing:
+        return False
+    reach = _reach(clm)
+    scaled = rows[missing] / reach
+    # per missing row: distance to its nearest start and that start (-1: home)
+    best = np.max(np.abs(scaled - clm.q_home[ws.act] / reach), axis=1, initial=0.0)
+    source = np.full(len(missing), -1)
+    for j, fk in enumerate(out):
+        if fk is not None:
+            _nearer(best, source, scaled, rows[j] / reach, j)
+    left = np.ones(len(missing), dtype=bool)
+    for _ in missing:
+        i = int(np.flatnonzero(left)[best[left].argmin()])
+        k, left[i] = missing[i], False
+        j = int(source[i])
+        start = None if j < 0 else out[j]
+        fk = out[k] = _path_from(clm, ws, rows[k], k, start, float(best[i]))
+        factors[k] = _solution_factors(ws, fk)
+        _nearer(best, source, scaled, rows[k] / reach, k)
+    return True
+
+
+def _nearer(best: np.ndarray, source: np.ndarray, scaled: np.ndarray, point, j: int) -> None:
+    """Make the solved row j (its scaled actuators ``point``) the start of the rows it is
+    strictly nearer to than their current start."""
+    d = np.max(np.abs(scaled - point), axis=1, initial=0.0)
+    closer = d < best
+    best[closer], source[closer] = d[closer], j
+
+
+def _path_from(
+    clm: ClosedLoopModel,
+    ws: Workspace,
+    a: np.ndarray,
+    k: int,
+    start: ForwardKinematics | None,
+    distance: float,
+) -> ForwardKinematics:
+    """Batch row k from a solved row ``start`` (None: home) ``distance`` reaches away: within
+    one reach as its own solve from there would (a Newton solve, then the continuation), beyond
+    by the continuation only (a long Newton solve may land on another solution of the same
+    sign); from home, as the row's own :func:`solve_forward_kinematics`, when that fails. The
+    error from home names the row when no path closes it on its branch."""
+    if start is not None:
+        try:
+            if distance <= 1.0:
+                return solve_forward_kinematics(clm, a, start.q)
+            return _continuation(ws, start.q, a, CLOSURE_TOL, 0.01, 0, True)
+        except (ConvergenceError, AssemblyModeError):
+            pass
+    try:
+        return solve_forward_kinematics(clm, a)
+    except AssemblyModeError as exc:
+        raise AssemblyModeError(exc.det_guess, exc.det_solution, row=k) from exc
+    except ConvergenceError as exc:
+        raise ConvergenceError(
+            exc.what,
+            exc.residual,
+            exc.iterations,
+            exc.tolerance,
+            hint=f"batch row {k} (actuators {a.tolist()}): neither the nearest solved row nor "
+            "home reaches it on home's assembly mode",
+        ) from exc
 
 
 def _chord_from(ws: Workspace, target, guess, factors) -> ForwardKinematics | None:
@@ -1645,7 +1862,10 @@ def sample_workspace(
         seed: seed of ``np.random.default_rng``.
         half_range: half-width of the box around the home actuators [m or rad], scalar or
             (n_act,), clipped to the actuator limits; None uses the whole actuator range.
-        max_condition: reject configurations whose closure condition number exceeds it.
+        max_condition: reject configurations whose closure condition number exceeds it,
+            taken in unit scale (lengths divided by the mechanism's size, see
+            :func:`_unit_closure_condition`): in SI a 6 cm mechanism's translation rows are 20
+            times smaller than a 1 m one's, and its condition numbers 20 times larger.
 
     Returns:
         The samples.
@@ -1669,6 +1889,7 @@ def sample_workspace(
     qs: list[np.ndarray] = []
     conds: list[float] = []
     draws = 0
+    scale = _unit_scale(clm)
     while len(qs) < n:
         draws += 1
         if draws > 20 * n:
@@ -1676,7 +1897,8 @@ def sample_workspace(
                 "workspace box",
                 f"half_range={half_range!r}, max_condition={max_condition}",
                 f"a box where assembled configurations exist: only {len(qs)} of {n} found in "
-                f"{draws - 1} draws (FK failed or the closure Jacobian was worse conditioned)",
+                f"{draws - 1} draws (FK failed or the closure Jacobian was worse conditioned)"
+                f"{clm.caution_hint()}",
             )
         a = rng.uniform(lo, hi)
         try:
@@ -1684,13 +1906,39 @@ def sample_workspace(
             fk = solve_closure(clm, fk.q, tol=_POLISH_TOL, max_iter=5)
         except (ConvergenceError, AssemblyModeError):
             continue
-        cond = conditioning(clm, fk.q).closure_condition
-        if cond > max_condition:
+        if _unit_closure_condition(clm, fk.q, scale) > max_condition:
             continue
+        cond = conditioning(clm, fk.q).closure_condition
         acts.append(a)
         qs.append(fk.q)
         conds.append(cond)
     return WorkspaceSamples(np.array(acts), np.array(qs), np.array(conds))
+
+
+def _unit_scale(clm: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column factors that make the passive closure Jacobian unit-free: (n_eq,) 1/size
+    on each closure's three translation rows (every type's first three), (n_passive,) size on
+    prismatic columns; size [m] the largest distance between two joint origins at home."""
+    data = clm.model.createData()
+    pin.forwardKinematics(clm.model, data, clm.q_home)
+    origins = np.array([M.translation for M in data.oMi])
+    size = max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
+    per_closure = [[1 / size if k < 3 else 1.0 for k in range(c.dim)] for c in clm.closures]
+    rows = np.concatenate([np.zeros(0), *per_closure])
+    kinds = [clm.joint_kind(j) for j in clm.passive_joints]
+    cols = np.array([size if k == "prismatic" else 1.0 for k in kinds])
+    return rows, cols
+
+
+def _unit_closure_condition(
+    clm: ClosedLoopModel, q: np.ndarray, scale: tuple[np.ndarray, np.ndarray]
+) -> float:
+    """Condition number (2-norm) of the passive closure Jacobian in unit scale (1 without
+    closures): see :func:`_unit_scale`."""
+    rows, cols = scale
+    jac = closure_jacobian(clm, q)[:, clm.passive_idx]
+    sv = np.linalg.svd(rows[:, None] * jac * cols, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else (1.0 if not sv.size else math.inf)
 
 
 __all__ = [

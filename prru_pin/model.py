@@ -49,6 +49,9 @@ _MIN_AXIS_NORM = 1e-12
 #: refuses bad ones only with lines on stderr and a generic error): attribute -> count.
 _VECTOR = 3
 _LIMIT_ATTRIBUTES = ("lower", "upper", "effort", "velocity")
+#: Kinds of :attr:`ClosedLoopModel.cautions` (the first words of each line).
+CAUTION_INCONSISTENT = "inconsistent loops"
+CAUTION_SINGULAR = "singular closures"
 
 
 def locate_urdf(name: str = "prru.urdf") -> Path:
@@ -119,7 +122,11 @@ class ClosedLoopModel:
             that the model holds fixed (locked, a mobile base, or one that does not move the
             measured frame: :mod:`prru_pin.reduction`), in file order.
         notes: one line per change from the published file (joints held, continuous joints made
-            revolute, transmissions ignored, closures dropped).
+            revolute, transmissions ignored, closures dropped, limits defaulted).
+        cautions: one line per defect found when the model was loaded (loops inconsistent at
+            rounding level: :data:`CAUTION_INCONSISTENT`; a singular closure system:
+            :data:`CAUTION_SINGULAR`), each starting with its kind; solver errors name them as
+            the likely cause (:meth:`caution_hint`).
     """
 
     model: pin.Model
@@ -133,6 +140,7 @@ class ClosedLoopModel:
     task: tuple[str, ...] = ()
     held_joints: tuple[tuple[str, float, str], ...] = ()
     notes: tuple[str, ...] = ()
+    cautions: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         # frozen: object.__setattr__ is the documented way to normalise a field
@@ -216,6 +224,12 @@ class ClosedLoopModel:
             k = int(np.argmax((a < lim[:, 0]) | (a > lim[:, 1])))
             raise ActuatorLimitError(self.actuated_joints[k], a[k], *lim[k])
         return a
+
+    def caution_hint(self) -> str:
+        """The model's cautions as the tail of an error message (``""`` when it has none)."""
+        if not self.cautions:
+            return ""
+        return "; the model was loaded with a warning: " + "; ".join(self.cautions)
 
     def check_configuration(self, q: ArrayLike) -> np.ndarray:
         """Validate a configuration's shape and finiteness; returns it as a float array (nq,)."""
@@ -610,6 +624,8 @@ def _check_tree(root: ET.Element, source: str) -> None:
 
 
 __all__ = [
+    "CAUTION_INCONSISTENT",
+    "CAUTION_SINGULAR",
     "ClosedLoopModel",
     "build_model",
     "calibrated_link_name",

@@ -16,6 +16,14 @@ specific to a mechanism:
   protocol and noise (:data:`TARGET_RATIO`);
 - the other counting formulas of the literature (:func:`literature_counts`), with their terms.
 
+Beside the library, closed-loop descriptions published by others (:data:`THIRDPARTY`, names
+``thirdparty:<source>/<robot>``) are rows too, loaded with their loop sidecar
+(:mod:`prru_pin.sidecar`) from the package's ``urdf/thirdparty`` folder, whose README gives for
+each source its URL, commit, licence and what was changed (actuator limits; two legs exported
+open re-zeroed at an assembled pose). They record today's gaps (rows that fail or disagree), so
+they are not in the default table: name them, or ask for all (:func:`build_zoo`'s
+``thirdparty``).
+
 The literature's formulas (as quoted by Kong et al. 2021, introduction) count joints by type; our
 models write every joint as one revolute or prismatic axis (an S is three intersecting
 revolutes, a U two, a C would be a revolute and a prismatic), so their terms are read from the
@@ -30,20 +38,25 @@ reading, Vischer's formula is Everett's ``4R + 2P + 6`` for a serial arm and Lin
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from . import calibration as cal
-from .error_model import build_error_model
-from .exceptions import PrruError
+from .error_model import ADMISSIBLE_MODES, build_error_model
+from .exceptions import InvalidValueError, PrruError, UnknownNameError
 from .identifiability import RANK_RTOL, formula_count, minimal_parameters, rank_study
 from .kinematics import closure_jacobian, sample_workspace
 from .library import load_mechanism, mechanism, mechanism_names
+from .loading import load_model_from_string
 from .measures import NOISE_ORIENTATION, NOISE_POSITION
 from .model import ClosedLoopModel
+from .sidecar import declare_sidecar_closures
 
 #: The reference mechanism of the accuracy target.
 REFERENCE = "3-PRRU"
@@ -51,6 +64,122 @@ REFERENCE = "3-PRRU"
 TARGET_RATIO = 1.5
 #: Arbitrarily located frames of the literature's formulas: the base and the measured frame.
 _FRAMES = 2
+#: Prefix of the third-party rows' names; their folder in the ``prru_pin.urdf`` data package.
+THIRDPARTY_PREFIX = "thirdparty:"
+THIRDPARTY_FOLDER = "thirdparty"
+
+
+@dataclass(frozen=True)
+class ThirdParty:
+    """A closed-loop description published by others, as the zoo loads it.
+
+    Attributes:
+        name: ``thirdparty:<source>/<robot>``; look-ups ignore case.
+        description: one line for people.
+        folder: ``<source>/<robot>``, in the package's ``urdf/thirdparty`` folder.
+        measured_frame: the measured link (the files declare none).
+        locked: joints held (``load_model``'s ``locked``): the idle spins the published loops
+            leave (two coaxial revolutes, a rod's spin between two balls).
+        urdf: the URDF file of the folder; sidecar: its loop sidecar (Gepetto's YAML).
+    """
+
+    name: str
+    description: str
+    folder: str
+    measured_frame: str
+    locked: tuple[str, ...] = ()
+    urdf: str = "robot.urdf"
+    sidecar: str = "robot.yaml"
+
+    @property
+    def path(self) -> Path:
+        """The URDF file."""
+        files = importlib.resources.files("prru_pin.urdf").joinpath(THIRDPARTY_FOLDER)
+        return Path(str(files)) / self.folder / self.urdf
+
+
+def _gepetto(robot: str, description: str, measured: str, *locked: str, **kw: str) -> ThirdParty:
+    name = f"{THIRDPARTY_PREFIX}gepetto/{robot}"
+    return ThirdParty(name, description, f"gepetto/{robot}", measured, tuple(locked), **kw)
+
+
+#: The third-party rows (Gepetto/example-parallel-robots; ``urdf/thirdparty/gepetto/README.md``).
+THIRDPARTY: tuple[ThirdParty, ...] = (
+    _gepetto(
+        "5bar_linkage",
+        "planar five-bar, its hinge a 6d loop between two coaxial spins (one held)",
+        "effector",
+        "closedloop1_B",
+    ),
+    _gepetto(
+        "5bar_linkage_iso3d",
+        "spatial five-bar closed by a ball (3d) loop",
+        "effector",
+    ),
+    _gepetto(
+        "5bar_linkage_iso6d",
+        "spatial five-bar, S = 3 revolutes, closed by a 6d loop",
+        "effector",
+    ),
+    _gepetto(
+        "robot_delta",
+        "planar Delta-like 2-DOF with a parallelogram, 3 hinge loops (spins held)",
+        "eff",
+        "closedloop*_B",
+    ),
+    _gepetto(
+        "talos_like",
+        "TALOS-like leg, ankle driven by an S-S rod (6d loop; one ball revolute held), "
+        "passive joints re-zeroed at an assembled pose",
+        "foot",
+        "ankle_rod_2_rev2",
+        urdf="robot_assembled.urdf",
+    ),
+    _gepetto(
+        "cassie_like",
+        "Cassie-like leg, knee and ankle driven by S-S rods (6d loops; a ball revolute of each "
+        "held), passive joints re-zeroed at an assembled pose",
+        "foot",
+        "foot_2_half_planta_rode_2_rev2",
+        "tigh_half_hachil_rode_2_rev2",
+        urdf="robot_assembled.urdf",
+    ),
+)
+
+
+def thirdparty_names() -> tuple[str, ...]:
+    """Names of the third-party rows, in the zoo's order."""
+    return tuple(t.name for t in THIRDPARTY)
+
+
+def thirdparty(name: str) -> ThirdParty:
+    """The third-party entry of a name (case ignored).
+
+    Raises:
+        UnknownNameError: no such entry (the message lists the names).
+    """
+    for t in THIRDPARTY:
+        if t.name.lower() == name.lower():
+            return t
+    raise UnknownNameError("third-party description", name, thirdparty_names())
+
+
+def load_thirdparty(name: str) -> ClosedLoopModel:
+    """Load a third-party description as the zoo does: the URDF with its sidecar's loops and
+    motors (:func:`prru_pin.sidecar.declare_sidecar_closures`), its measured frame and locks.
+
+    Raises:
+        UnknownNameError: no such entry.
+        UrdfError, ConvergenceError: the description does not load or its home does not close.
+    """
+    entry = thirdparty(name)
+    path = entry.path
+    xml = declare_sidecar_closures(
+        path.read_text(encoding="utf-8"), path.with_name(entry.sidecar), source=str(path)
+    )
+    return load_model_from_string(
+        xml, source=str(path), measured_frame=entry.measured_frame, locked=entry.locked
+    )
 
 
 @dataclass(frozen=True)
@@ -98,6 +227,9 @@ class ZooRow:
         nominal_position: [m] the nominal model's held-out mean position error (device frame
             fitted by rigid registration), mean over trials.
         trials: random true robots calibrated.
+        error_model: how the error model keeps a redundant closure system's errors,
+            ``"components"`` or ``"subspace"`` (:attr:`prru_pin.error_model.ErrorModel.admissible`);
+            coupled: its coupled parameters (0 but for a subspace that has some).
         error: the message of a failure of this row (figures not computed are NaN or -1).
     """
 
@@ -122,6 +254,8 @@ class ZooRow:
     held_out_trials: tuple[float, ...] = ()
     nominal_position: float = math.nan
     trials: int = 0
+    error_model: str = ""
+    coupled: int = -1
     error: str | None = None
 
     @property
@@ -300,16 +434,17 @@ class _Accuracy:
 
 
 def _calibration(
-    clm: ClosedLoopModel, poses: int, test_poses: int, trials: int, seed: int
+    clm: ClosedLoopModel, poses: int, test_poses: int, trials: int, seed: int, admissible: str
 ) -> _Accuracy:
-    """Simulate -> calibrate -> validate on held-out noise-free readings, ``trials`` times."""
+    """Simulate -> calibrate -> validate on held-out noise-free readings, ``trials`` times, in
+    the error model ``admissible`` names."""
     pos, ori, nom = [], [], []
     unknowns = held = -1
     for k in range(trials):
-        sim = cal.simulate(clm, poses + test_poses, seed=seed + k)
+        sim = cal.simulate(clm, poses + test_poses, seed=seed + k, admissible=admissible)
         train = sim.measurements.subset(slice(0, poses))
         truth = sim.truth_measurements.subset(slice(poses, poses + test_poses))
-        result = cal.calibrate(clm, train, unknowns="identifiable")
+        result = cal.calibrate(clm, train, unknowns="identifiable", admissible=admissible)
         errors = cal.pose_errors(result.model, truth, result.device_M_base).summary()
         pos.append(float(errors.mean_position))
         ori.append(errors.mean_orientation)
@@ -322,16 +457,26 @@ def _calibration(
 
 
 def zoo_row(
-    name: str, *, poses: int = 100, test_poses: int = 50, trials: int = 5, seed: int = 0
+    name: str,
+    *,
+    poses: int = 100,
+    test_poses: int = 50,
+    trials: int = 5,
+    seed: int = 0,
+    admissible: str = "auto",
 ) -> ZooRow:
     """The zoo's figures of one mechanism of the library (see the module doc).
 
     Args:
-        name: a name of :func:`prru_pin.library.mechanism_names`.
+        name: a name of :func:`prru_pin.library.mechanism_names` or of
+            :func:`thirdparty_names`.
         poses: workspace poses of the rank study, and training poses of each calibration.
         test_poses: held-out poses per trial.
         trials: random true robots (trial k: ``simulate(..., seed=seed + k)``).
         seed: seed of the rank study's poses and of the first trial.
+        admissible: the error model of a redundant closure system (``"auto"``,
+            ``"components"``, ``"subspace"``: :func:`prru_pin.error_model.build_error_model`),
+            for the counts and the calibrations.
 
     Returns:
         The row; a failure (a solver that does not converge, a model the package refuses, or a
@@ -340,11 +485,14 @@ def zoo_row(
 
     Raises:
         UnknownNameError: no such mechanism.
+        InvalidValueError: ``admissible`` not one of the three.
     """
-    entry = mechanism(name)
+    if admissible not in ADMISSIBLE_MODES:  # before the row: not a failure of the robot
+        raise InvalidValueError("admissible", admissible, f"one of {list(ADMISSIBLE_MODES)}")
+    entry_name, description, load = _entry(name)
     fig: dict = {}  # filled step by step: a failure keeps what was computed before it
     try:
-        clm = load_mechanism(name)
+        clm = load(entry_name)
         kinds = [clm.joint_kind(n) for n in list(clm.model.names)[1:]]
         fig.update(
             revolute=kinds.count("revolute"),
@@ -356,13 +504,14 @@ def zoo_row(
         )
         ws = sample_workspace(clm, poses, seed=seed)
         fig["redundant_rows"] = _redundant_rows(clm, ws.q[0])
-        em = build_error_model(clm)
+        em = build_error_model(clm, admissible=admissible)
+        fig.update(error_model=em.admissible, coupled=em.n_coupled)
         fig.update(parameters=em.n, formula=formula_count(em)[0])
         minimal = minimal_parameters(em)
         fig["analytic"] = minimal.n
         study = rank_study(em, ws.q, minimal)
         fig.update(numeric=study.numeric_rank, gap_decades=study.gap_decades)
-        acc = _calibration(clm, poses, test_poses, trials, seed)
+        acc = _calibration(clm, poses, test_poses, trials, seed, admissible)
         fig.update(
             unknowns=acc.unknowns,
             held=acc.held,
@@ -376,7 +525,19 @@ def zoo_row(
         fig["error"] = " ".join(str(exc).split())
     except ValueError as exc:  # a failure the package's checks did not foresee (LinAlgError, ...)
         fig["error"] = f"{type(exc).__name__}: {exc}"
-    return ZooRow(entry.name, entry.description, **fig)
+    return ZooRow(entry_name, description, **fig)
+
+
+def _entry(name: str) -> tuple[str, str, Callable[[str], ClosedLoopModel]]:
+    """(name, description, loader) of a library mechanism or a third-party description."""
+    if name.lower().startswith(THIRDPARTY_PREFIX):
+        t = thirdparty(name)
+        return t.name, t.description, load_thirdparty
+    try:
+        m = mechanism(name)
+    except UnknownNameError:
+        raise UnknownNameError("mechanism", name, mechanism_names() + thirdparty_names()) from None
+    return m.name, m.description, load_mechanism
 
 
 def build_zoo(
@@ -386,22 +547,30 @@ def build_zoo(
     test_poses: int = 50,
     trials: int = 5,
     seed: int = 0,
+    thirdparty: bool = False,
+    admissible: str = "auto",
 ) -> Zoo:
     """The zoo table of some (default: all) mechanisms of the library.
 
     The reference (the 3-PRRU) is always computed, first: every ratio is to it.
 
     Args:
-        names: mechanism names (case ignored), or None for :func:`mechanism_names`.
-        poses, test_poses, trials, seed: see :func:`zoo_row`.
+        names: mechanism names (case ignored; third-party names too), or None for
+            :func:`mechanism_names`.
+        poses, test_poses, trials, seed, admissible: see :func:`zoo_row`.
+        thirdparty: add every third-party row (:func:`thirdparty_names`) after ``names``.
 
     Raises:
-        UnknownNameError: a name that is not in the library.
+        UnknownNameError: a name that is neither in the library nor a third-party row.
     """
-    wanted = mechanism_names() if names is None else tuple(mechanism(n).name for n in names)
+    wanted = mechanism_names() if names is None else tuple(_entry(n)[0] for n in names)
+    wanted += thirdparty_names() if thirdparty else ()
     ordered = (REFERENCE, *[n for n in dict.fromkeys(wanted) if n != REFERENCE])
     rows = tuple(
-        zoo_row(n, poses=poses, test_poses=test_poses, trials=trials, seed=seed) for n in ordered
+        zoo_row(
+            n, poses=poses, test_poses=test_poses, trials=trials, seed=seed, admissible=admissible
+        )
+        for n in ordered
     )
     return Zoo(rows, poses, test_poses, trials, seed, NOISE_POSITION, NOISE_ORIENTATION)
 
@@ -483,11 +652,18 @@ def zoo_text(zoo: Zoo, *, warnings: bool = True) -> str:
 __all__ = [
     "REFERENCE",
     "TARGET_RATIO",
+    "THIRDPARTY",
+    "THIRDPARTY_FOLDER",
+    "THIRDPARTY_PREFIX",
     "FormulaCount",
+    "ThirdParty",
     "Zoo",
     "ZooRow",
     "build_zoo",
     "literature_counts",
+    "load_thirdparty",
+    "thirdparty",
+    "thirdparty_names",
     "zoo_row",
     "zoo_text",
 ]

@@ -1,16 +1,27 @@
 """Real calibration data sets, as published: the defaults against two baselines, held out.
 
 For each set of ``tests/data/figaroh`` (FIGAROH examples, Apache-2.0; see its README) the data
-rows are split deterministically: even rows (0, 2, 4, ... counted from the first data row) train,
-odd rows are held out. Three calibrations of the training half are scored on the held-out half:
+rows are split deterministically in two halves (:data:`SPLITS`, ``--split``): ``even`` (rows 0,
+2, 4, ... counted from the first data row train, the odd ones are held out; the default),
+``odd`` (the other way round), ``blocks`` (rows in pairs: 0-1, 4-5, ... train, 2-3, 6-7, ... held
+out: neighbouring rows, often near poses, fall in the same half) and ``random`` (a seeded random
+half, seed 0). Four calibrations of the training half are scored on the held-out half:
 
 (a) ``registration``: the nominal model (example-robot-data's URDF, as published) with a fitted
     registration: the device frame (6) and the marker points in the measured frame (3 each), or
     the tool frame (6) of a 6-D pose reading; no placement error.
 (b) ``offsets``: (a) plus one offset per joint column of the file.
-(c) ``default``: ``prru-pin calibrate TRAIN.csv --urdf URDF --measured-frame LINK --out ...
+(c) ``full``: the package's full level with the default prior (``calibrate(..., level="full")``,
+    the Python API), the fit the default chooses against;
+(d) ``default``: ``prru-pin calibrate TRAIN.csv --urdf URDF --measured-frame LINK --out ...
     --report ...`` exactly (no other option), scored by ``prru-pin validate TEST.csv --urdf OUT
-    --device REPORT --json`` (OUT names its measured frame).
+    --device REPORT --json`` (OUT names its measured frame); the table names the candidate it
+    kept.
+
+**The criterion** (the issue's): (d) no worse than (a) and than (b) on every set and split. The
+held-out half resolves the difference of two calibrations only to the standard error of the
+per-pose difference of their errors (the same held-out poses; TIAGo's 17: 0.2-0.7 mm, the size of
+the differences themselves): a loss counts when it exceeds :data:`LOSS_STANDARD_ERRORS` of them.
 
 (a) and (b) are plain least squares (scipy's Levenberg-Marquardt, to its minimum) on Pinocchio's
 forward kinematics of the chain the file moves (every other joint locked at its neutral value),
@@ -19,7 +30,7 @@ its distance from its prediction (each distinct marker of a pose; the tool frame
 6-D reading); the table gives the mean and the max over the held-out poses' points, as
 ``prru-pin validate`` does.
 
-**Predicted against held-out accuracy.** (c)'s fit is also run through the Python API
+**Predicted against held-out accuracy.** (d)'s fit is also run through the Python API
 (:func:`prru_pin.calibration.select_model` with its defaults: the CLI's fit, the same held-out
 mean). Its covariance, at the noise the training residuals estimate, is propagated to each
 held-out reading (:func:`prru_pin.calibration.accuracy.pose_jacobian`, the reading's own Jacobian
@@ -37,12 +48,14 @@ comparison on the simulated 3-PRRU (100 training poses, 100 held out) is the san
 against the noise-free truth the predicted RMS is the model std alone.
 
 Run: ``.venv/bin/python scripts/real_robots.py`` (``--keep DIR`` keeps the CLI's files;
-``--swap`` trains on the odd rows and holds the even ones out).
+``--split even|odd|blocks|random``, ``--swap`` for ``--split odd``, ``--split all`` for the four;
+``--markdown`` prints the table as markdown, with the command that made it).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -69,10 +82,30 @@ CLI = Path(sys.executable).with_name("prru-pin")
 ORIENTATION_LENGTH = 1.0
 
 
-#: (c) passes when its held-out mean is at most this factor times (b)'s. Both are scored on the
-#: same held-out poses; 5 % is a small part of what a half of 11-31 poses resolves (TIAGo: the
-#: standard error of (b)'s mean is 17 %, leaving out one held-out pose moves it by up to 15 %).
-OFFSETS_TOLERANCE = 1.05
+#: (d) loses to a baseline when its held-out mean exceeds the baseline's by more than this many
+#: standard errors of the per-pose difference (the same held-out poses): a one-sided test at
+#: about 2 % for a Gaussian mean; a smaller excess is not a measured loss (module doc).
+LOSS_STANDARD_ERRORS = 2.0
+
+
+def _split_rows(name: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(training, held-out) data-row indices of split ``name`` of ``n`` rows (:data:`SPLITS`)."""
+    rows = np.arange(n)
+    if name == "random":
+        order = np.random.default_rng(0).permutation(n)
+        half = (n + 1) // 2
+        return np.sort(order[:half]), np.sort(order[half:])
+    train = {"even": rows % 2 == 0, "odd": rows % 2 == 1, "blocks": (rows // 2) % 2 == 0}[name]
+    return rows[train], rows[~train]
+
+
+#: The splits of the data rows into a training and a held-out half, and what they are.
+SPLITS = {
+    "even": "even rows train, odd held out",
+    "odd": "odd rows train, even held out",
+    "blocks": "rows in pairs: 0-1, 4-5, ... train, 2-3, 6-7, ... held out",
+    "random": "a seeded random half trains (seed 0), the rest held out",
+}
 
 
 @dataclass(frozen=True)
@@ -139,12 +172,14 @@ class Readings:
 @dataclass(frozen=True)
 class Scores:
     """Held-out error of one calibration: mean and max over points [m], or why there is none;
-    ``note``: what the calibration report says of the model size and the noise."""
+    ``note``: what the calibration report says of the model size and the noise; ``per_pose``:
+    (m,) [m] the mean point error of each held-out pose (None: not computed)."""
 
     mean: float = float("nan")
     max: float = float("nan")
     error: str | None = None
     note: str = ""
+    per_pose: np.ndarray | None = None
 
     def text(self) -> str:
         if self.error is not None:
@@ -154,30 +189,55 @@ class Scores:
 
 @dataclass(frozen=True)
 class Row:
-    """One data set's result: poses in each half and the three scores."""
+    """One data set's result on one split: poses in each half and the four scores.
+
+    Attributes:
+        data, split: the set and the split's name (:data:`SPLITS`).
+        n_train, n_test: the poses of each half.
+        registration, offsets, full, default: (a), (b), (c), (d) of the module doc; (d)'s
+            ``per_pose`` from its Python API fit (``selection``: the CLI's same fit).
+        kept: the candidate (d) kept (``selection.label``).
+        selection: (d)'s fit through the Python API (:func:`default_fit`).
+    """
 
     data: DataSet
+    split: str
     n_train: int
     n_test: int
     registration: Scores
     offsets: Scores
+    full: Scores
     default: Scores
+    kept: str
+    selection: cal.ModelSelection | None = None
+
+    def loss(self, baseline: Scores) -> tuple[float, float]:
+        """(d)'s held-out mean minus ``baseline``'s [m] and the standard error of that
+        difference over the held-out poses (per-pose differences)."""
+        if self.default.per_pose is None or baseline.per_pose is None:
+            raise ValueError("no per-pose held-out errors to compare")
+        d = self.default.per_pose - baseline.per_pose
+        return float(self.default.mean - baseline.mean), float(d.std(ddof=1) / np.sqrt(len(d)))
 
     @property
     def passed(self) -> bool:
-        """The issue's criterion: (c) below (a) and within :data:`OFFSETS_TOLERANCE` of (b)."""
-        c = self.default.mean
-        return c < self.registration.mean and c <= OFFSETS_TOLERANCE * self.offsets.mean
+        """The issue's criterion: (d) loses neither to (a) nor to (b) by more than
+        :data:`LOSS_STANDARD_ERRORS` standard errors of the paired difference."""
+        if self.default.error is not None:
+            return False
+        losses = [self.loss(b) for b in (self.registration, self.offsets)]
+        return all(gap <= LOSS_STANDARD_ERRORS * se for gap, se in losses)
 
 
-def split_file(path: Path, folder: Path, swap: bool = False) -> tuple[Path, Path]:
-    """Write the even data rows to ``train.csv`` and the odd ones to ``test.csv`` (lines copied
-    byte for byte, header first); ``swap``: the odd rows train, the even ones are held out."""
+def split_file(path: Path, folder: Path, split: str = "even") -> tuple[Path, Path]:
+    """Write the training rows of ``split`` (:data:`SPLITS`) to ``train.csv`` and the held-out
+    ones to ``test.csv`` (lines copied byte for byte, in file order, header first)."""
     header, *rows = path.read_text(encoding="utf-8").splitlines(keepends=True)
     rows = [r for r in rows if r.strip()]
+    train_rows, test_rows = _split_rows(split, len(rows))
     train, test = folder / "train.csv", folder / "test.csv"
-    train.write_text(header + "".join(rows[int(swap) :: 2]), encoding="utf-8")
-    test.write_text(header + "".join(rows[1 - int(swap) :: 2]), encoding="utf-8")
+    train.write_text(header + "".join(rows[i] for i in train_rows), encoding="utf-8")
+    test.write_text(header + "".join(rows[i] for i in test_rows), encoding="utf-8")
     return train, test
 
 
@@ -288,7 +348,7 @@ class Baseline:
 def score_baseline(model, data: DataSet, train: Readings, test: Readings, offsets: bool) -> Scores:
     fit = Baseline(model, data.measured_frame, train.names, offsets)
     err = fit.errors(fit.fit(train), test)[1]
-    return Scores(float(err.mean()), float(err.max()))
+    return Scores(float(err.mean()), float(err.max()), per_pose=err.mean(axis=1))
 
 
 def _last_line(proc: subprocess.CompletedProcess) -> str:
@@ -326,21 +386,40 @@ def _report_note(folder: Path) -> str:
     return "; ".join(f"{k} {details[k]}" for k in keys if details.get(k) is not None)
 
 
-def evaluate(data: DataSet, folder: Path, swap: bool = False) -> Row:
-    """The three held-out scores of one data set (the CLI's files written under ``folder``;
-    ``swap``: the odd rows train, as :func:`split_file`)."""
+def _api_scores(clm: pp.ClosedLoopModel, result: cal.CalibrationResult, test_csv: Path) -> Scores:
+    """Held-out scores of an API fit at ``test_csv`` (as ``prru-pin validate``'s)."""
+    kind = result.unknowns.em.measure(result.params)
+    test = pp.read_measurements(test_csv, clm)
+    errors = cal.pose_errors(
+        result.model, Measurements(test.actuators, test.values, kind), result.device_M_base
+    )
+    summary = errors.summary()
+    return Scores(summary.mean_position, summary.max_position, per_pose=np.asarray(errors.position))
+
+
+def evaluate(data: DataSet, folder: Path, split: str = "even") -> Row:
+    """The four held-out scores of one data set on one split (the CLI's files written under
+    ``folder``; :func:`split_file`)."""
     urdf = locate_example_robot(data.urdf)
-    train_csv, test_csv = split_file(data.csv, folder, swap)
+    train_csv, test_csv = split_file(data.csv, folder, split)
     train = read(train_csv, pin.buildModelFromUrdf(str(urdf)))
     model = chain_model(urdf, train.names)
     test = read(test_csv, model)
+    clm, selection = default_fit(data, train_csv)
+    full = cal.calibrate(clm, pp.read_measurements(train_csv, clm), level="full")
+    default = score_default(data, folder)
+    api = _api_scores(clm, selection.result, test_csv)
     return Row(
         data,
+        split,
         train.n,
         test.n,
         score_baseline(model, data, train, test, offsets=False),
         score_baseline(model, data, train, test, offsets=True),
-        score_default(data, folder),
+        _api_scores(clm, full, test_csv),
+        dataclasses.replace(default, per_pose=api.per_pose),
+        selection.label,
+        selection,
     )
 
 
@@ -531,10 +610,15 @@ class AccuracyRow:
     figures: tuple[Accuracy, ...]
 
 
-def evaluate_accuracy(data: DataSet, folder: Path) -> AccuracyRow:
+def evaluate_accuracy(
+    data: DataSet, folder: Path, selection: cal.ModelSelection | None = None
+) -> AccuracyRow:
     """The API's default fit on ``folder/train.csv`` against ``folder/test.csv`` (the split of
-    :func:`evaluate`)."""
-    clm, selection = default_fit(data, folder / "train.csv")
+    :func:`evaluate`; ``selection``: that fit, :attr:`Row.selection`, else fitted again)."""
+    if selection is None:
+        clm, selection = default_fit(data, folder / "train.csv")
+    else:
+        clm = pp.load_model(locate_example_robot(data.urdf), measured_frame=data.measured_frame)
     result = selection.result
     kind = result.unknowns.em.measure(result.params)
     test = pp.read_measurements(folder / "test.csv", clm)
@@ -592,45 +676,85 @@ def print_accuracy(rows: list[AccuracyRow]) -> None:
     print("the noisy training readings)")
 
 
+def _cells(r: Row) -> list[str]:
+    """The table's cells of one row: set, split, poses, the four means [mm], the kept candidate,
+    and the verdict with (d)'s excess over each baseline in its paired standard errors."""
+    means = [f"{x.mean * 1e3:.3f}" for x in (r.registration, r.offsets, r.full)]
+    if r.default.error is not None:
+        return [r.data.name, r.split, f"{r.n_train}/{r.n_test}", *means, "-", "-", r.default.text()]
+    gaps = [r.loss(b) for b in (r.registration, r.offsets)]
+    sigmas = "; ".join(
+        f"{gap * 1e3:+.3f} = {gap / se:+.1f} SE vs {name}"
+        for (gap, se), name in zip(gaps, ("(a)", "(b)"), strict=True)
+    )
+    verdict = f"{'yes' if r.passed else 'no'} ({sigmas})"
+    default = f"{r.default.mean * 1e3:.3f}"
+    return [r.data.name, r.split, f"{r.n_train}/{r.n_test}", *means, default, r.kept, verdict]
+
+
+HEADER = [
+    "data set",
+    "split",
+    "train/test",
+    "(a) registration",
+    "(b) offsets",
+    "(c) full",
+    "(d) default",
+    "kept",
+    f"(d) no worse than (a), (b) (within {LOSS_STANDARD_ERRORS:g} paired SE)",
+]
+
+
+def print_table(rows: list[Row], markdown: bool, command: str) -> None:
+    """The held-out means [mm] of every set and split, plain or as markdown."""
+    table = [HEADER, *(_cells(r) for r in rows)]
+    print(f"held-out mean point error [mm] (made by: {command})")
+    if markdown:
+        print("| " + " | ".join(HEADER) + " |")
+        print("|" + "|".join(" --- " for _ in HEADER) + "|")
+        for cells in table[1:]:
+            print("| " + " | ".join(cells) + " |")
+        return
+    widths = [max(len(t[i]) for t in table) for i in range(len(HEADER))]
+    for cells in table:
+        print("  ".join(f"{c:<{w}}" for c, w in zip(cells, widths, strict=True)).rstrip())
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keep", type=Path, help="folder to keep the split files and outputs in")
     parser.add_argument(
-        "--swap", action="store_true", help="train on the odd rows, hold the even ones out"
+        "--split", choices=[*SPLITS, "all"], default="even", help="the split (module doc)"
     )
+    parser.add_argument("--swap", action="store_true", help="--split odd")
+    parser.add_argument("--markdown", action="store_true", help="the table as markdown")
     args = parser.parse_args(argv)
+    splits = list(SPLITS) if args.split == "all" else ["odd" if args.swap else args.split]
+    command = "python scripts/real_robots.py " + " ".join(sys.argv[1:] if argv is None else argv)
     with tempfile.TemporaryDirectory() as tmp:
         root = args.keep or Path(tmp)
         rows, accuracy = [], []
-        for data in SETS:
-            folder = root / data.csv.parent.name
-            folder.mkdir(parents=True, exist_ok=True)
-            rows.append(evaluate(data, folder, args.swap))
-            accuracy.append(evaluate_accuracy(data, folder))
-    split = "odd rows train, even rows held out" if args.swap else "even rows train, odd held out"
-    print(f"held-out error [mm], mean / max over points; {split}")
-    width = max(len(r.data.name) for r in rows)
-    head = f"{'data set':<{width}}  train/test  {'(a) registration':>17}  {'(b) offsets':>17}"
-    print(f"{head}  {'(c) default':>17}  (c) < (a), <= {OFFSETS_TOLERANCE} (b)")
-    for r in rows:
-        cells = [r.registration.text(), r.offsets.text()]
-        verdict = "yes" if r.passed else "no"
-        if r.default.error is None:
-            cells.append(r.default.text())
-        else:
-            verdict = r.default.text()
-        cells_text = "  ".join(f"{c:>17}" for c in cells)
-        print(f"{r.data.name:<{width}}  {r.n_train:5d}/{r.n_test:<4d}  {cells_text}  {verdict}")
-    print("(c), in a folder holding the split as train.csv and test.csv (ERD: example-robot-data's")
+        for split in splits:
+            for data in SETS:
+                folder = root / split / data.csv.parent.name
+                folder.mkdir(parents=True, exist_ok=True)
+                rows.append(evaluate(data, folder, split))
+                accuracy.append(evaluate_accuracy(data, folder, rows[-1].selection))
+    for split in splits:
+        print(f"split {split}: {SPLITS[split]}")
+    print_table(rows, args.markdown, command.strip())
+    print("(d), in a folder holding the split as train.csv and test.csv (ERD: example-robot-data's")
     print("robots folder, prru_pin.model.locate_example_robot):")
     for data in SETS:
-        for command in commands(data, f"ERD/{data.urdf}"):
-            print("  " + " ".join(command))
+        for cli_command in commands(data, f"ERD/{data.urdf}"):
+            print("  " + " ".join(cli_command))
     for r in rows:
         if r.default.note:
-            print(f"(c) {r.data.name}: {r.default.note}")
+            print(f"(d) {r.data.name}, {r.split}: {r.default.note}")
     for r, a in zip(rows, accuracy, strict=True):
-        print(f"(c) {r.data.name}: held-out mean {a.mean * 1e3:.3f} mm by the Python API")
+        print(
+            f"(d) {r.data.name}, {r.split}: held-out mean {a.mean * 1e3:.3f} mm by the Python API"
+        )
     print_accuracy([*accuracy, *simulated_accuracy()])
 
 

@@ -75,9 +75,10 @@ LAYERS: dict[str, float] = {
     "measures": 1,
     "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")
     "reflectors": 1.5,
-    "mjcf": 1.5,  # MJCF equality constraints between sites (text in, closures' vocabulary out)
+    "mjcf": 1.5,  # MJCF -> URDF text with the declarations (Pinocchio's parser; no model)
     "onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (URDF text -> text)
     "sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model/kinematics)
+    "sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure> (text -> text)
     "reduction": 1.5,  # a published URDF reduced to what moves the measured frame (text -> text)
     "model": 2,
     "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
@@ -86,6 +87,7 @@ LAYERS: dict[str, float] = {
     "library": 4.5,  # the mechanism library: locates and loads shipped models (above loading)
     "error_model": 5,
     "conventional": 5,
+    "repair": 5.5,  # the nearest assemblable geometry of rounded loops (error model in, model out)
     "identifiability": 6,
     # the calibration subpackage: registration < simulate, identify < validate, compensate, poses
     # < report < calibration/__init__

@@ -458,12 +458,16 @@ def test_calibrate_is_equivariant_under_a_change_of_device_frame(clm, placed, pr
     # rounding of 10 m coordinates (~2e-15 m in data of 1e-5 noise): the maximum-likelihood fit
     # takes the same LM path (measured 5e-13 on unknowns up to 0.05, the same evaluations); the
     # MAP fit stops by MINPACK's ftol, which the rounding can reach one iteration apart
-    # (measured 6e-10, 5 and 6 evaluations): both are the same point to 1e-9
-    np.testing.assert_allclose(res_T.x, res.x, rtol=0, atol=1e-9)
+    # (measured 6e-10 and 5.5e-9, 5 and 6 evaluations, at most 9e-6 of an unknown's std): the
+    # same point to far below its own uncertainty, 1e-3 of each unknown's std
+    np.testing.assert_array_less(np.abs(res_T.x - res.x), 1e-3 * res.std)
     if prior is None:
+        np.testing.assert_allclose(res_T.x, res.x, rtol=0, atol=1e-9)
         assert res_T.fit.nfev == res.fit.nfev
     d = pin.log6(res_T.device_M_base.actInv(T * res.device_M_base)).vector
-    assert np.abs(d).max() <= 1e-9, d
+    # the registration of the MAP fit moves with its unknowns: measured 5.5e-9, 1e-7 is 20x that
+    # and far below the 1e-5 noise
+    assert np.abs(d).max() <= (1e-9 if prior is None else 1e-7), d
 
 
 # --------------------------------------------------------------------------- calibration (position)

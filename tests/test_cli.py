@@ -512,7 +512,7 @@ def test_calibrate_help_states_the_defaults(capsys):
     # argparse wraps at the terminal width, also after a hyphen
     text = re.sub(r"-\s+", "-", " ".join(capsys.readouterr().out.split()))
     assert "the measurement noise is estimated from the residuals" in text
-    assert "the model size is chosen by 5-fold cross-validation by pose" in text
+    assert "the model size is chosen by 10-fold cross-validation by pose" in text
     assert "--model {cmc,conventional} cmc (default)" in text
     assert "(default: estimated from the residuals)" in text  # --noise-position
     assert "default: chosen by cross-validation" in text  # --level
@@ -902,10 +902,10 @@ def test_default_noise_is_estimated_and_the_model_size_chosen(capsys, noisy_file
     assert details["noise_check"]["plausible"] is True
     assert 1 <= details["noise_rounds"] <= cal.NOISE_ROUNDS
     selection = details["model_selection"]
-    assert [r["level"] for r in selection["table"]] == list(cal.LEVELS)
+    assert list(dict.fromkeys(r["level"] for r in selection["table"])) == list(cal.LEVELS)
     assert sum(r["chosen"] for r in selection["table"]) == 1
     assert details["level"] == selection["level"]
-    assert "model size (5-fold cross-validation by pose" in out
+    assert "model size (10-fold cross-validation by pose" in out
     assert "noise: " in out and "estimated" in out
 
 
@@ -1223,3 +1223,102 @@ def test_marker_noise_pooled_is_passed_to_the_fit(capsys, tmp_path, monkeypatch)
     rc, _, _ = run(capsys, *argv, "--marker-noise", "pooled")
     assert rc == 130
     assert seen["marker_noise"] == "pooled"
+
+
+# ------------------------------------------------------- files as exporters write them (loading)
+def _rounded_3rrr(tmp_path: Path) -> Path:
+    """The planar 3-RRR with an anchor 5e-7 m off its plane, as a rounding exporter leaves it:
+    its loops close to 5e-7 in least squares only."""
+    xml = pp.load_mechanism("3-RRR").urdf_xml
+    anchor = 'xyz="-0.12990381056766578 -0.07500000000000001 0"'
+    assert xml.count(anchor) == 1
+    path = tmp_path / "rounded.urdf"
+    path.write_text(xml.replace(anchor, anchor[:-2] + ' 5e-7"'))
+    return path
+
+
+def test_rounded_file_warns_and_fk_refuses_without_the_repair(capsys, tmp_path):
+    path = _rounded_3rrr(tmp_path)
+    rc, _, err = run(capsys, "fk", "--urdf", path, "0", "0", "0")
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert lines[0].startswith("prru-pin: warning: ") and "inconsistent loops" in lines[0]
+    assert "--repair-geometry" in lines[0]
+    assert lines[-1].startswith("prru-pin: error: forward kinematics")
+
+
+def test_repair_geometry_option_closes_the_loops_and_prints_the_change(capsys, tmp_path):
+    path = _rounded_3rrr(tmp_path)
+    rc, out, err = run(capsys, "fk", "--urdf", path, "--repair-geometry", "0", "0", "0", "--json")
+    assert rc == 0, err
+    assert re.search(
+        r"note: geometry repaired: closure residual 5\.00e-07 -> \d\.\d\de-1[4-9]", err
+    )
+    assert re.search(r"note: repair limb\d_\w\.(v|w)[xyz]: [+-]\d\.\d{3}e-\d\d (m|rad)", err)
+    assert json.loads(out)["closure_residual"] <= CLOSURE_TOL
+
+
+def test_limit_and_start_options_reach_the_model(capsys, tmp_path):
+    xml = pp.load_mechanism("5-bar").urdf_xml
+    root = ET.fromstring(xml)
+    limit = next(j for j in root.findall("joint") if j.get("name") == "limb1_a").find("limit")
+    assert limit is not None
+    del limit.attrib["lower"], limit.attrib["upper"]
+    path = tmp_path / "nolimits.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    rc, _, err = run(capsys, "info", "--urdf", path, "--json")
+    assert rc == 0, err
+    assert "warning: " in err and "without lower/upper limits" in err and "limb1_a [" in err
+    d = run_json(
+        capsys, "info", "--urdf", path, "--limit", "limb1_a=-0.25,0.35", "--start", "limb1_a=0.1"
+    )
+    assert d["actuator_limits"]["limb1_a"] == [-0.25, 0.35]
+    assert d["home"]["actuators"][0] == 0.1  # the start's actuated value is held exactly
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--limit", "limb1_a=0.3"], r"'limb1_a=0.3' is invalid; expected JOINT=LO,HI"),
+        (["--limit", "limb1_a=0.3,-0.3"], r"expected JOINT=LO,HI with finite LO < HI"),
+        (
+            ["--limit", "x=-1,1", "--limit", "x=-2,2"],
+            r"--limit = \['x'\] .*each joint limited once",
+        ),
+        (["--start", "limb1_bb=0"], r"unknown joint \(start\) 'limb1_bb'; valid: limb1_b"),
+        (["--limit", "nope=-1,1"], r"unknown joint \(limits\) 'nope'"),
+        (["--robot", "5-bar", "--start", "limb1_b=0"], r"--start = 'given with --robot'"),
+    ],
+    ids=[
+        "limit-one-number",
+        "limit-reversed",
+        "limit-twice",
+        "start-unknown",
+        "limit-unknown",
+        "robot",
+    ],
+)
+def test_bad_load_options_are_one_line_exit_2(capsys, tmp_path, argv, match):
+    if "--robot" not in argv:
+        path = tmp_path / "fivebar.urdf"
+        path.write_text(pp.load_mechanism("5-bar").urdf_xml)
+        argv = ["--urdf", str(path), *argv]
+    rc, _, err = run(capsys, "info", *argv)
+    assert rc == 2
+    assert re.search(match, err), err
+    assert err.strip().splitlines()[-1].startswith("prru-pin: error: ") or "usage:" in err
+
+
+def test_identifiability_names_an_under_count_as_a_defect(capsys):
+    """A derivation whose count is below the numerical rank (the Gepetto spatial five-bar with a
+    ball loop, shipped as a third-party zoo row) is reported as an under-count, never as a
+    direction "lost by the mechanism"; exit 3."""
+    from prru_pin.zoo import thirdparty
+
+    path = thirdparty("thirdparty:gepetto/5bar_linkage_iso3d").path
+    argv = ("identifiability", "--urdf", str(path), "--measured-frame", "effector")
+    code, out, err = run(capsys, *argv)
+    assert code == 3
+    assert "the analytic count is the lower one" in err
+    assert "identified, though called unidentifiable:" in out
+    assert "lost by the mechanism" not in out

@@ -1047,3 +1047,31 @@ def test_two_step_set_of_a_prs_disagrees_with_the_data(library_models, library_e
 def test_unknown_steps_are_refused(library_ems, steps):
     with pytest.raises(pp.InvalidValueError, match=r"steps = .* expected a non-empty subset"):
         pp.minimal_parameters(library_ems["3-PRS"], steps=steps)
+
+
+def test_an_analytic_under_count_is_named_a_defect(library_models, library_ems):
+    """An analytic null space holding a direction the data identify (here: the measured frame's
+    vx added to the 5-bar's) is an under-count: the message says the analytic count is the lower
+    one and names the direction, as a combination of full parameters."""
+    from prru_pin.identifiability import MinimalParameters
+
+    clm, em = library_models["5-bar"], library_ems["5-bar"]
+    true = pp.minimal_parameters(em)
+    extra = np.zeros(em.n)
+    extra[em.index("platform.vx")] = 1.0
+    keep = [i for i in true.indices if i != em.index("platform.vx")]
+    wrong = MinimalParameters(
+        indices=np.array(keep),
+        names=tuple(em.names[i] for i in keep),
+        units=tuple(em.units[i] for i in keep),
+        removed=true.removed,
+        null_space=np.column_stack([true.null_space, extra]),
+        null_directions=true.null_directions,
+    )
+    Q = pp.sample_workspace(clm, 20, seed=3).q
+    study = pp.rank_study(em, Q, wrong)
+    assert study.n_analytic == study.numeric_rank - 1
+    why = explain_disagreement(em, study, pp.sample_workspace(clm, 40, seed=4).q, wrong)
+    assert why is not None and why.cause is Cause.UNDER_COUNT
+    assert "the analytic count is the lower one" in why.message()
+    assert "platform.vx" in why.message()

@@ -355,17 +355,20 @@ def test_the_switch_turns_it_off(clm, monkeypatch):
 @pytest.mark.parametrize("warm", [False, True], ids=["trajectory", "warm-starts"])
 def test_compiled_batch_is_the_single_solves(mechanism, warm):
     """solve_forward_kinematics_batch in one compiled call: each row what its own solve gives
-    (along a trajectory from the previous row; with WarmStarts from home, then from its own
-    previous solution), the measured pose what Pinocchio computes at the row's q."""
-    samples = pp.sample_workspace(mechanism, 6, seed=16, half_range=0.05)
-    rows = samples.actuators
+    (along a trajectory, steps of 1 % of the ranges, from the previous row; with WarmStarts
+    from home, then from its own previous solution), the measured pose what Pinocchio computes
+    at the row's q."""
+    span = np.diff(mechanism.actuator_limits, axis=1)[:, 0]
+    if warm:
+        rows = pp.sample_workspace(mechanism, 6, seed=16, half_range=0.05).actuators
+    else:  # away from home: the previous row is always nearer than home
+        rows = mechanism.q_home[mechanism.actuated_idx] + np.outer(np.arange(1, 7), 0.01 * span)
     starts = kin.WarmStarts() if warm else None
     out = pp.solve_forward_kinematics_batch(mechanism, rows, warm=starts)
     if warm:
-        again = pp.solve_forward_kinematics_batch(mechanism, rows[::-1].copy(), warm=starts)
-        previous = [fk.q for fk in out]
-        for fk, a, guess in zip(again, rows[::-1], previous, strict=True):
-            single = pp.solve_forward_kinematics(mechanism, a, guess)
+        again = pp.solve_forward_kinematics_batch(mechanism, rows, warm=starts)
+        for fk, a, previous in zip(again, rows, out, strict=True):
+            single = pp.solve_forward_kinematics(mechanism, a, previous.q)
             np.testing.assert_array_equal(fk.q, single.q)
     guess = mechanism.q_home
     data = mechanism.model.createData()
@@ -380,8 +383,8 @@ def test_compiled_batch_is_the_single_solves(mechanism, warm):
 
 
 def test_a_row_the_compiled_batch_does_not_close_is_solved_alone(clm, monkeypatch):
-    """Along a trajectory, the rows from the first unsolved one on go through
-    solve_forward_kinematics from the previous solution (here row 2 is made to fail)."""
+    """Along a trajectory, the rows the compiled pass leaves (here rows 2 to 4 are made to
+    fail) go through solve_forward_kinematics from the nearest solved row: the previous one."""
     real = _kernel._newton_rows
 
     def failing(targets, guesses, chain, *args):
@@ -401,10 +404,13 @@ def test_a_row_the_compiled_batch_does_not_close_is_solved_alone(clm, monkeypatc
 def test_batch_shapes_are_checked_before_the_compiled_loop(clm):
     kernel = kin.workspace(clm).kernel
     rows = np.zeros((4, 3))
-    with pytest.raises(pp.InvalidValueError, match=r"batch shapes .* guesses \(m, 15\)"):
-        kernel.solve_rows(rows, np.zeros((1, 15)), False, kin.CLOSURE_TOL, 30)
+    home, reach = clm.q_home, np.full(3, 0.01)
+    with pytest.raises(pp.InvalidValueError, match=r"batch shapes .* guesses \(m or 0, 15\)"):
+        kernel.solve_rows(rows, np.zeros((1, 15)), home, reach, kin.CLOSURE_TOL, 30)
     with pytest.raises(pp.InvalidValueError, match=r"targets \(m, 3\)"):
-        kernel.solve_rows(np.zeros((4, 2)), np.zeros((1, 15)), True, kin.CLOSURE_TOL, 30)
+        kernel.solve_rows(np.zeros((4, 2)), np.zeros((0, 15)), home, reach, kin.CLOSURE_TOL, 30)
+    with pytest.raises(pp.InvalidValueError, match=r"reach \(3,\)"):
+        kernel.solve_rows(rows, np.zeros((0, 15)), home, reach[:2], kin.CLOSURE_TOL, 30)
 
 
 # --------------------------------------------------------------------------------------------
@@ -453,3 +459,53 @@ def test_perturbed_models_solve_as_in_python(name):
             assert ours is not None and ours[1] <= kin.CLOSURE_TOL
             np.testing.assert_allclose(ours[0], theirs[0], rtol=0, atol=SAME_SOLUTION)
             assert (ours[3], ours[4]) == (theirs[3], theirs[4])
+
+
+# --------------------------------------------------------------------------------------------
+# Branches relative to a solve's own start, and the reach of a warm start
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "rank,mode", [(18, _kernel.MODE_NORMAL), (12, _kernel.MODE_PINV)], ids=["full", "deficient"]
+)
+def test_own_basis_orients_a_tall_jacobian_by_itself(rank, mode):
+    """det(W^T J V) with J's own bases: positive at J, positive for a small change of J,
+    negative with one direction of its range reversed (a branch change), 0 with a rank lost."""
+    rng = np.random.default_rng(21)
+    U = np.linalg.qr(rng.normal(size=(30, rank)))[0]
+    Vt = np.linalg.qr(rng.normal(size=(18, rank)))[0].T
+    s = np.linspace(1.0, 2.0, rank)
+    J = (U * s) @ Vt
+    Wt, V = _kernel._own_basis(J, mode, 1e-9)
+    assert Wt.shape == (rank, 30) and V.shape == (18, rank)
+
+    def sign(M):  # the compiled solver's factorisation with these bases
+        pas, buffers = np.arange(18), (np.empty((30, 18)), np.empty((18, 18)))
+        pinv = np.empty((18, 30))
+        return _kernel._factorize(M, pas, Wt, V, 1e-9, buffers[0], buffers[1], pas.copy(), pinv)[0]
+
+    assert sign(J) == 1.0
+    assert sign(J + 1e-3 * rng.normal(size=J.shape) @ (Vt.T @ Vt)) == 1.0
+    s[0] = -s[0]
+    assert sign((U * s) @ Vt) == -1.0
+    s[0] = 0.0
+    assert sign((U * s) @ Vt) == 0.0
+
+
+def test_compiled_rows_leave_a_far_warm_start_to_the_path_following(clm):
+    """Along a chain, a row nearer the last solved row than home but beyond the reach of one
+    Newton solve is left (solved 0); the next row near the last solved one is solved from it,
+    and the batch then solves the left row by continuation: its own solution from home."""
+    kernel = kin.workspace(clm).kernel
+    home = clm.q_home
+    reach = kin._reach(clm)  # 10 % of the 0.2 m ranges: 20 mm
+    np.testing.assert_allclose(reach, 0.02, rtol=1e-12)
+    rows = home[clm.actuated_idx] + np.array(
+        [[0.005, 0.0, 0.0], [0.035, 0.0, 0.0], [0.006, 0.001, 0.0]]
+    )
+    solved = kernel.solve_rows(rows, np.zeros((0, clm.nq)), home, reach, kin.CLOSURE_TOL, 30)[3]
+    np.testing.assert_array_equal(solved, [1, 0, 1])
+    out = pp.solve_forward_kinematics_batch(clm, rows)
+    for fk, a in zip(out, rows, strict=True):
+        np.testing.assert_allclose(
+            fk.q, pp.solve_forward_kinematics(clm, a).q, rtol=0, atol=SAME_SOLUTION
+        )

@@ -15,6 +15,7 @@ import os
 import re
 import time
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -1501,3 +1502,258 @@ def test_serial_batch_rows_are_single_solves(warm):
     bad[2, 0] = 1e3
     with pytest.raises(pp.ActuatorLimitError):
         pp.solve_forward_kinematics_batch(ur5, bad)
+
+
+# --------------------------------------------------------------------------------------------
+# Batches in any row order: every row on home's assembly mode
+# --------------------------------------------------------------------------------------------
+DATA = Path(__file__).parent / "data"
+#: Rows drawn per mechanism (those that solve alone from home, away from singularities, kept).
+ORDER_ROWS = 16
+#: Closure condition number above which a drawn row is dropped: near a parallel singularity
+#: two paths may close on the two sides of it (a knife edge, not an ordering defect).
+ORDER_CONDITION = 1e4
+#: The library's actuator ranges widened about their middle by this factor: rows far apart
+#: enough that a warm start from another row lands on other solutions (the old batch raised
+#: AssemblyModeError or returned them on the 3-PRRU, 3-PRS, 3-RUU, Delta, 3-RRR and 5-bars).
+WIDEN = 2.5
+
+
+def _widened(clm: pp.ClosedLoopModel, factor: float) -> pp.ClosedLoopModel:
+    """The model with its actuator ranges scaled by ``factor`` about their middle."""
+    model = pin.Model(clm.model)
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    idx = list(clm.actuated_idx)
+    middle, half = (lower[idx] + upper[idx]) / 2, (upper[idx] - lower[idx]) / 2
+    lower[idx], upper[idx] = middle - factor * half, middle + factor * half
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+    return dataclasses.replace(clm, model=model)
+
+
+def _closed_library() -> list[str]:
+    from prru_pin.library import load_mechanism, mechanism_names
+
+    return [n for n in mechanism_names() if load_mechanism(n).closures]
+
+
+def _sdf(name: str, measured: str, **kwargs):
+    return lambda: pp.load_model(
+        DATA / "sdf" / f"{name}.sdf", actuated=["crank_joint"], measured_frame=measured, **kwargs
+    )
+
+
+def _cassie_leg() -> pp.ClosedLoopModel:
+    """Cassie's left leg (example-robot-data), springs rigid, as tests/test_sdf.py loads it."""
+    from prru_pin.model import locate_example_robot
+
+    springs = ("knee-shin-joint", "knee-spring-joint", "shin-spring-joint", "tarsus-spring-joint")
+    motors = ("roll-op", "yaw-op", "pitch-op", "knee-op", "foot-op")
+    return pp.load_model(
+        locate_example_robot("cassie_description/robots/cassie.sdf"),
+        actuated=[f"left-{m}" for m in motors],
+        locked=[f"left-{j}" for j in springs] + ["right-*"],
+        measured_frame="left-foot",
+        closures={"left-achilles-spring-joint": "3d"},
+    )
+
+
+def _order_models() -> dict[str, object]:
+    """Name -> loader of every closed mechanism the order tests run on: the library (ranges
+    widened), the test data (onshape, SDF, Cassie's leg, spherical, MJCF files)."""
+    from prru_pin.library import load_mechanism
+
+    models: dict[str, object] = {
+        name: (lambda n=name: _widened(load_mechanism(n), WIDEN)) for name in _closed_library()
+    }
+    for path in sorted((DATA / "onshape").glob("*.urdf")):
+        models[f"onshape/{path.stem}"] = lambda p=path: pp.load_model(p, mjcf=p.with_suffix(".xml"))
+    models["sdf/fourbar"] = _sdf("fourbar", "rocker")
+    models["sdf/welded_fourbar"] = _sdf("welded_fourbar", "coupler_end")
+    models["sdf/rssr"] = _sdf("rssr", "rocker")
+    models["sdf/cassie_leg"] = _cassie_leg
+    for path in sorted((DATA / "spherical").glob("*.urdf")):
+        models[f"spherical/{path.stem}"] = lambda p=path: pp.load_model(p)
+    # MJCF files, loaded as tests/test_mjcf.py does (a Menagerie gripper, a six-bar)
+    mjcf = DATA / "mjcf"
+    models["mjcf/robotiq_2f85"] = lambda: pp.load_model(
+        mjcf / "robotiq_2f85.xml", measured_frame="right_pad", locked=["right_follower_joint"]
+    )
+    models["mjcf/sixbar"] = lambda: pp.load_model(mjcf / "sixbar.xml", measured_frame="tool")
+    # descriptions published by others that ship with the package (the zoo's third-party rows)
+    from prru_pin.zoo import load_thirdparty, thirdparty_names
+
+    for name in thirdparty_names():
+        models[name] = lambda n=name: load_thirdparty(n)
+    return models
+
+
+ORDER_MODELS = _order_models()
+
+
+def _rows_that_solve_alone(clm, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """ORDER_ROWS actuator rows drawn in the limits (seeded; at most 10 ORDER_ROWS draws) that
+    solve alone from home away from singularities, and their solutions."""
+    rng = np.random.default_rng(seed)
+    lower, upper = clm.actuator_limits.T
+    rows, solutions = [], []
+    for a in rng.uniform(lower, upper, size=(10 * ORDER_ROWS, len(lower))):
+        if len(rows) == ORDER_ROWS:
+            break
+        try:
+            fk = pp.solve_forward_kinematics(clm, a)
+        except (pp.ConvergenceError, pp.AssemblyModeError):
+            continue
+        if pp.conditioning(clm, fk.q).closure_condition < ORDER_CONDITION:
+            rows.append(a)
+            solutions.append(fk.q)
+    return np.array(rows), np.array(solutions)
+
+
+def _solver_for_test(solver: str, monkeypatch) -> None:
+    import prru_pin.kinematics as kin
+
+    if solver == "python":
+        monkeypatch.setenv(kin.COMPILED_ENV, "0")
+    elif os.environ.get(kin.COMPILED_ENV) == "0":
+        pytest.skip(reason="the compiled solver is switched off (the Python solver's run)")
+
+
+#: Agreement of two solutions of one row reached along different paths: both closed to 1e-12,
+#: closure conditions below ORDER_CONDITION (measured: 5e-11 at most).
+SAME_ROW = 1e-9
+
+
+def _assert_solutions(clm, out, rows, expected) -> None:
+    for fk, a, q in zip(out, rows, expected, strict=True):
+        np.testing.assert_array_equal(fk.q[clm.actuated_idx], a)
+        assert np.abs(pp.closure_residual(clm, fk.q)).max() <= CLOSURE_TOL
+        np.testing.assert_allclose(fk.q, q, rtol=0, atol=SAME_ROW)
+
+
+@pytest.mark.parametrize("solver", ["compiled", "python"])
+@pytest.mark.parametrize("name", list(ORDER_MODELS), ids=list(ORDER_MODELS))
+def test_batch_rows_in_any_order_are_the_rows_solved_alone(name, solver, monkeypatch):
+    """Rows drawn in the limits (kept if they solve alone from home), solved in sorted and in
+    shuffled order (seeded), along the batch's chain and with WarmStarts (first from home,
+    then from other rows' previous solutions): every result closes the loops and is the row's
+    own solution from home, whatever the order; an explicit ``q_guess=q_home`` gives it too."""
+    _solver_for_test(solver, monkeypatch)
+    clm = ORDER_MODELS[name]()
+    rows, alone = _rows_that_solve_alone(clm, seed=71)
+    assert len(rows) >= ORDER_ROWS // 2, f"{len(rows)} rows kept"  # the test has rows to order
+    ordered = np.lexsort(rows.T[::-1])
+    shuffled = np.random.default_rng(72).permutation(len(rows))
+    for order in (ordered, shuffled):
+        out = pp.solve_forward_kinematics_batch(clm, rows[order])
+        _assert_solutions(clm, out, rows[order], alone[order])
+    warm = WarmStarts()
+    out = pp.solve_forward_kinematics_batch(clm, rows[shuffled], warm=warm)
+    _assert_solutions(clm, out, rows[shuffled], alone[shuffled])
+    # the same WarmStarts on the sorted rows: each row starts from another row's solution
+    out = pp.solve_forward_kinematics_batch(clm, rows[ordered], warm=warm)
+    _assert_solutions(clm, out, rows[ordered], alone[ordered])
+    for a, q in zip(rows, alone, strict=True):
+        explicit = pp.solve_forward_kinematics(clm, a, clm.q_home)
+        np.testing.assert_allclose(explicit.q, q, rtol=0, atol=SAME_ROW)
+
+
+@pytest.mark.parametrize("solver", ["compiled", "python"])
+def test_batch_names_the_row_that_no_path_closes(solver, monkeypatch):
+    """The widened 5-bar's arms do not reach (0.57, -0.65) rad (its own solve from home stops
+    at a residual of 6e-4): in a batch, the error names its index; the other rows alone solve."""
+    from prru_pin.library import load_mechanism
+
+    _solver_for_test(solver, monkeypatch)
+    clm = _widened(load_mechanism("5-bar"), WIDEN)
+    bad = np.array([0.5694767600023831, -0.6536783440317135])
+    with pytest.raises(pp.ConvergenceError):
+        pp.solve_forward_kinematics(clm, bad)
+    rows = np.array([[0.1, 0.0], [0.2, -0.1], bad, [0.3, -0.2]])
+    with pytest.raises(pp.ConvergenceError, match=r"batch row 2 \(actuators \[0\.569"):
+        pp.solve_forward_kinematics_batch(clm, rows)
+    with pytest.raises(pp.ConvergenceError, match=r"batch row 0 "):
+        pp.solve_forward_kinematics_batch(clm, rows[2:], warm=WarmStarts())
+    assert len(pp.solve_forward_kinematics_batch(clm, np.delete(rows, 2, axis=0))) == 3
+
+
+def test_batch_names_the_row_that_changes_assembly_mode(clm, monkeypatch):
+    """A row whose every path ends on another assembly mode (here the solves are made to
+    report it) raises AssemblyModeError with the row's index and both signs."""
+    import prru_pin.kinematics as kin
+
+    def other_branch(*args, **kwargs):
+        raise pp.AssemblyModeError(1.0, -1.0)
+
+    rows = clm.q_home[clm.actuated_idx] + np.array([[0.0, 0.0, 0.0], [0.09, -0.09, 0.09]])
+    monkeypatch.setattr(kin, "solve_forward_kinematics", other_branch)
+    monkeypatch.setattr(kin, "_continuation", other_branch)
+    # the first pass leaves the row only when its Newton fails: make it fail (in Python)
+    monkeypatch.setattr(kin.workspace(clm), "kernel", None)
+    real = kin._newton_closure
+    monkeypatch.setattr(
+        kin,
+        "_newton_closure",
+        lambda ws, g, a, *rest: (g, 1.0, 0, 1.0, 1.0) if a[0] > 0.05 else real(ws, g, a, *rest),
+    )
+    with pytest.raises(pp.AssemblyModeError, match=r"^batch row 1: .* \+1 -> -1") as exc:
+        pp.solve_forward_kinematics_batch(clm, rows)
+    assert (exc.value.row, exc.value.det_guess, exc.value.det_solution) == (1, 1.0, -1.0)
+
+
+@pytest.mark.parametrize("solver", ["compiled", "python"])
+def test_delta_assembly_mode_follows_the_range_that_the_pose_turns(solver, monkeypatch):
+    """An overconstrained system whose range turns with the pose: the Delta's actuator ranges
+    widened 6 times (+-2.4 rad). Along a walk of 200 warm steps from home to the target, numpy
+    sees no branch change (det(J_k^T J_k+1) > 0 at every step, J_p's smallest singular value
+    above 5e-3 of its largest), yet at the target det(W^T J_p V) with home's bases is negative:
+    the range turned by nearly 90 degrees from home's. FK from home (and the batch) solves
+    it and ends where the walk does (the home-basis sign raised AssemblyModeError here)."""
+    from prru_pin.library import load_mechanism
+
+    _solver_for_test(solver, monkeypatch)
+    clm = _widened(load_mechanism("Delta"), 6.0)
+    target = np.array([0.6392851165157589, 2.243692571969648, 0.8787111470862015])
+    passive = list(clm.passive_idx)
+
+    def jac_p(q):
+        return pp.closure_jacobian(clm, q)[:, passive]
+
+    U, _, Vt = np.linalg.svd(jac_p(clm.q_home), full_matrices=False)
+    q, J = clm.q_home, jac_p(clm.q_home)
+    for t in np.linspace(0.0, 1.0, 201)[1:]:
+        a = clm.q_home[clm.actuated_idx] + t * (target - clm.q_home[clm.actuated_idx])
+        q = pp.solve_forward_kinematics(clm, a, q, check_assembly_mode=False).q
+        J_next = jac_p(q)
+        assert np.linalg.det(J.T @ J_next) > 0.0
+        sv = np.linalg.svd(J_next, compute_uv=False)
+        assert sv[-1] > 5e-3 * sv[0]
+        J = J_next
+    assert np.linalg.det(U.T @ J @ Vt.T) < 0.0  # home's bases: the sign flipped on the way
+    fk = pp.solve_forward_kinematics(clm, target)
+    np.testing.assert_allclose(fk.q, q, rtol=0, atol=SAME_ROW)
+    batch = pp.solve_forward_kinematics_batch(clm, np.array([target * 0.5, target]))
+    np.testing.assert_allclose(batch[1].q, q, rtol=0, atol=SAME_ROW)
+
+
+@pytest.mark.parametrize("rank", [18, 12], ids=["full", "deficient"])
+def test_relative_sign_orients_the_last_factors_by_the_start(rank):
+    """The Python solver's branch test of an overconstrained system: +1 for the start itself
+    and a small change of it, -1 with one direction of its range reversed, 0 when rank is lost
+    (the rank its factorisation found)."""
+    from prru_pin.kinematics import _factorize, _Linearization, _relative_sign
+
+    rng = np.random.default_rng(22)
+    U = np.linalg.qr(rng.normal(size=(30, rank)))[0]
+    Vt = np.linalg.qr(rng.normal(size=(18, rank)))[0].T
+    s = np.linspace(1.0, 2.0, rank)
+
+    def lin(J):
+        return _Linearization(b"", None, 0.0, None, None, 1.0, True, J, _factorize(J)[1])
+
+    start = lin((U * s) @ Vt)
+    assert _relative_sign(start, start) == 1.0
+    assert _relative_sign(start, lin(start.jac_pas + 1e-3 * rng.normal(size=(30, rank)) @ Vt)) == 1
+    s[0] = -s[0]
+    assert _relative_sign(start, lin((U * s) @ Vt)) == -1.0
+    s[0] = 0.0
+    assert _relative_sign(start, lin((U * s) @ Vt)) == 0.0

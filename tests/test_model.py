@@ -644,14 +644,19 @@ def test_inconsistent_redundant_closures_are_refused_at_assembly(urdf_text):
 
 def test_rounded_overconstrained_loops_are_named_as_such():
     """A planar 3-RRR whose anchor sits 5e-7 m off its plane (an exporter's rounding): the loops
-    close only in least squares, to 5e-7, at a stationary point; the message says why."""
+    close only in least squares, to 5e-7, at a stationary point; it loads with a warning that
+    names the residual and the closure and offers the repair, and keeps it as a caution."""
     xml = pp.load_mechanism("3-RRR").urdf_xml
     anchor = 'xyz="-0.12990381056766578 -0.07500000000000001 0"'
     assert xml.count(anchor) == 1
-    with pytest.raises(
-        pp.ConvergenceError, match=r"stops at 5\.0e-07 \(a stationary point\).*rounded"
+    with pytest.warns(
+        pp.PrruWarning,
+        match=r"inconsistent loops: .*least-squares residual 5\.0e-07 \(worst: limb2_closure.*"
+        r"rounded.*repair_geometry",
     ):
-        pp.load_model_from_string(xml.replace(anchor, anchor[:-2] + ' 5e-7"'))
+        clm = pp.load_model_from_string(xml.replace(anchor, anchor[:-2] + ' 5e-7"'))
+    assert len(clm.cautions) == 1
+    assert clm.caution_hint().startswith("; the model was loaded with a warning: inconsistent")
 
 
 def test_loops_far_from_home_name_the_worst_closure(urdf_text):

@@ -79,6 +79,24 @@ def test_prior_accepts_positive_finite(value):
     assert prior.position == prior.orientation == prior.reflector == value
 
 
+def test_scaled_widens_the_placement_stds_only():
+    wide = PRIOR.scaled(3)
+    assert (wide.position, wide.orientation) == pytest.approx((6e-3, 1.5e-3), rel=1e-12)
+    # the measured frame's and the joint offsets' stds never bind: unchanged
+    assert (wide.reflector, wide.frame_orientation) == (PRIOR.reflector, PRIOR.frame_orientation)
+    assert PRIOR.scaled(1.0) == PRIOR
+
+
+@pytest.mark.parametrize(
+    "factor",
+    [0.0, -1.0, float("nan"), float("inf"), True, "3"],
+    ids=["zero", "negative", "nan", "inf", "bool", "string"],
+)
+def test_scaled_refuses_a_bad_factor(factor):
+    with pytest.raises(InvalidValueError, match=r"^prior scale = .* is invalid; expected a finite"):
+        PRIOR.scaled(factor)
+
+
 def test_sigma_by_unit():
     sigma = PRIOR.sigma(("m", "rad", "m", "rad"))
     np.testing.assert_array_equal(sigma, [2e-3, 5e-4, 2e-3, 5e-4])

@@ -1,6 +1,8 @@
 """Tests of the model size chosen from the data (``prru_pin.calibration.selection``): the nested
 levels' unknowns, the seeded folds, the one-standard-error rule on simulated robots whose truth
-is known, and a wrist camera mounted 50 mrad off its drawing."""
+is known (a smaller model kept from few noisy poses, the full one from many, a wider prior for
+a robot built further off its drawing than the prior says), and a wrist camera mounted 50 mrad
+off its drawing."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import pytest
 
 import prru_pin as pp
 from prru_pin import calibration as cal
+from prru_pin.calibration.selection import FOLDS, PRIOR_SCALES
 from prru_pin.exceptions import InvalidValueError, MeasurementError
 
 UR5 = "ur_description/urdf/ur5_joint_limited_robot.urdf"
@@ -141,8 +144,14 @@ def test_many_poses_at_the_tracker_noise_keep_the_full_model(clm):
     selection = cal.select_model(clm, train)
     assert selection.level == "full"
     assert selection.result.level == "full"
-    assert selection.folds == 5
-    assert [row.level for row in selection.table] == list(cal.LEVELS)
+    assert selection.result.prior == cal.DEFAULT_PRIOR.scaled(selection.prior_scale)
+    assert selection.folds == FOLDS
+    assert [row.label for row in selection.table] == [
+        "registration",
+        "offsets",
+        *(f"full (prior x{s:g})" for s in PRIOR_SCALES),
+    ]
+    assert selection.label in [row.label for row in selection.table if row.chosen]
     _never_worse_than_a_smaller_level(selection)
     # held-out error at the noise floor: measured 5.0 um at 10 um noise (the registration
     # alone: 138 um); 10 um allows twice that
@@ -167,13 +176,66 @@ def test_few_noisy_poses_keep_a_smaller_model_no_worse_than_the_registration(ur5
     )
     train, truth = _split(sim, 10)
     selection = cal.select_model(ur5, train)
-    assert selection.level != "full", selection.table
+    # smaller than the full set with the given prior: fewer unknowns the data pay for (a
+    # smaller level, or a tighter prior)
+    kept = next(row for row in selection.table if row.chosen)
+    (given,) = [row for row in selection.table if row.label == "full (prior x1)"]
+    assert kept.effective_unknowns < given.effective_unknowns, selection.table
     _never_worse_than_a_smaller_level(selection)
     registration = cal.calibrate(ur5, train, level="registration")
     full = cal.calibrate(ur5, train, level="full")
     assert _held_out(full, truth) > 1.1 * _held_out(registration, truth)  # the premise
-    # measured: registration kept (1.35 mm); 5 % allows offsets (1.27 mm) instead
+    # measured: a 3 times tighter prior kept (0.96 mm, the registration 1.35 mm, offsets 1.27 mm)
     assert _held_out(selection.result, truth) <= 1.05 * _held_out(registration, truth)
+
+
+def test_placement_errors_wider_than_the_prior_choose_a_wider_prior(ur5):
+    # 20 UR5 poses at 0.3 mm / 0.3 mrad noise of a robot built 5 mm / 5 mrad off its drawing: the
+    # default 1 mm / 1 mrad prior holds the weak directions far from the truth (held out 15.8 mm,
+    # measured); the cross-validation keeps a 3 times wider prior, which identifies every
+    # direction (0.28 mm held out, measured), and the wider ones are the same fit (not tried)
+    ws = pp.sample_workspace(ur5, 50, seed=2)
+    sim = cal.simulate(
+        ur5,
+        seed=2,
+        actuators=ws.actuators,
+        error_position=5e-3,
+        error_orientation=5e-3,
+        noise_position=3e-4,
+        noise_orientation=3e-4,
+    )
+    train, truth = _split(sim, 20)
+    selection = cal.select_model(ur5, train)
+    _never_worse_than_a_smaller_level(selection)
+    assert selection.level == "full"
+    assert selection.prior_scale > 1, selection.table
+    assert not selection.result.map_fit  # every direction identified: maximum likelihood
+    labels = [row.label for row in selection.table]
+    assert labels[-1] == selection.label  # the wider priors would give the same fit
+    given = cal.calibrate(ur5, train)
+    assert _held_out(given, truth) > 10e-3  # the premise: the given prior binds, far off
+    # 3 times the noise: 30 unknowns from 20 poses at 0.3 mm, held out
+    assert _held_out(selection.result, truth) < 1e-3
+
+
+def test_a_given_prior_strength_only(clm):
+    train, _ = _split(cal.simulate(clm, 30, seed=2), 20)
+    selection = cal.select_model(clm, train, prior_scales=(1.0,), folds=3)
+    assert [row.label for row in selection.table] == ["registration", "offsets", "full (prior x1)"]
+    no_prior = cal.select_model(clm, train, levels=("offsets", "full"), prior=None, folds=3)
+    assert [row.label for row in no_prior.table] == ["offsets", "full"]
+    assert np.isnan(no_prior.table[-1].prior_scale)
+
+
+@pytest.mark.parametrize(
+    ("scales", "match"),
+    [((), "one factor > 0 or more"), ((1.0, 0.0), "a finite factor > 0")],
+    ids=["none", "zero"],
+)
+def test_bad_prior_scales_are_refused(clm, scales, match):
+    meas = cal.simulate(clm, 20, seed=1).measurements
+    with pytest.raises(InvalidValueError, match=match):
+        cal.select_model(clm, meas, prior_scales=scales)
 
 
 def test_a_camera_mounted_50_mrad_off_calibrates_with_the_defaults(ur5):

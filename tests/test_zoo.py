@@ -113,6 +113,35 @@ def test_row_counts(rows, name):
     assert (row.formula, row.closure_rows, row.redundant_rows) == COUNTS[name]
 
 
+#: The error model the default (auto) picks for the redundant rows: the Delta's cheap test
+#: finds 3 directions its subspace then does not see, so it keeps its components too.
+ERROR_MODELS = {"Delta": "components", "3-RRR": "components", "5-bar": "components"}
+
+
+@pytest.mark.parametrize("name", sorted(ERROR_MODELS), ids=sorted(ERROR_MODELS))
+def test_row_says_which_error_model(rows, name):
+    row = _row(rows, name)
+    assert (row.error_model, row.coupled) == (ERROR_MODELS[name], 0)
+    assert row.to_dict()["error_model"] == ERROR_MODELS[name]
+
+
+def test_the_admissible_mode_is_checked():
+    with pytest.raises(
+        pp.InvalidValueError, match=r"admissible.*'pairs'.*auto.*components.*subspace"
+    ):
+        zoo_row("5-bar", admissible="pairs")
+
+
+def test_cli_zoo_admissible(capsys):
+    args = ["--robots", "5-bar", "--poses", "40", "--test-poses", "10", "--trials", "1"]
+    main(["zoo", *args, "--admissible", "subspace", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    five_bar = out["rows"][1]
+    # the planar five-bar's subspace (5 coupled parameters, measured) sees what its components
+    # see: the rank is the finite-difference one either way
+    assert (five_bar["error_model"], five_bar["numeric"]) == ("subspace", NUMERIC["5-bar"])
+
+
 @pytest.mark.parametrize("name", sorted(NUMERIC), ids=sorted(NUMERIC))
 def test_row_numeric_rank_is_the_truth(rows, name):
     row = _row(rows, name)

@@ -750,6 +750,7 @@ def calibrate(
     unknowns: str = "minimal",
     level: str = "full",
     marker_noise: str | Mapping[str, float] = "auto",
+    admissible: str = "auto",
 ) -> CalibrationResult:
     """Identify the minimal CMC parameters and the device registration from measurements.
 
@@ -786,13 +787,16 @@ def calibrate(
             ``"pooled"``: one std for all; a mapping ``{"marker1": std, ..}`` [m]: given stds
             (the position noise is then given: ``noise_position``, when not given, is their
             root mean square).
+        admissible: the error model of a redundant closure system (``"auto"``, ``"components"``
+            or ``"subspace"``: :func:`prru_pin.error_model.build_error_model`); the one used is
+            ``result.unknowns.em.admissible``.
 
     Returns:
         The calibration result (its ``warnings`` say what to look at).
 
     Raises:
-        InvalidValueError: an unknown loss, solver, unknown set or level, or a ``marker_noise``
-            that is neither ``"auto"``, ``"pooled"`` nor a positive std per marker.
+        InvalidValueError: an unknown loss, solver, unknown set, level, ``admissible``, or a
+            ``marker_noise`` neither ``"auto"``, ``"pooled"`` nor a positive std per marker.
         MeasurementError: too few poses for the unknowns.
         IdentifiabilityError: the device registration is undetermined, or (``prior=None``) the
             poses cannot identify the set (names the unseen directions).
@@ -800,7 +804,9 @@ def calibrate(
     """
     t0, chosen, steps = time.perf_counter(), _choose_solver(solver, loss), _steps(unknowns, level)
     given = {"m": noise_position, "rad": noise_orientation}
-    start = _start(clm, meas, reflector, device_M_base, steps, level, given, marker_noise, loss)
+    start = _start(
+        clm, meas, reflector, device_M_base, (steps, level, admissible), given, marker_noise, loss
+    )
     problem, noise, loss_scale, given, estimated, split, r0, weights0 = start
     kind = problem.em.kind
     if unknowns == "identifiable" or level != "full":
@@ -844,19 +850,17 @@ class _Start(NamedTuple):
     weights0: np.ndarray
 
 
-def _start(clm, meas, reflector, device_M_base, steps, level, given, marker_noise, loss) -> _Start:
+def _start(clm, meas, reflector, device_M_base, model, given, marker_noise, loss) -> _Start:
     """The problem at the nominal model and the rigid registration, weighted with the noise its
     residuals show where it is not given (they hold the model's errors too: an upper bound the
     rounds come down from; pooled over the markers, whose differences there are the model's
-    errors, not their noise)."""
+    errors, not their noise). ``model``: (steps, level, admissible) of the unknowns."""
     scales, given = _given_marker_noise(meas.kind, marker_noise, given)
     noise = {
         "m": NOISE_POSITION if given["m"] is None else given["m"],
         "rad": NOISE_ORIENTATION if given["rad"] is None else given["rad"],
     }
-    problem = _problem(
-        clm, meas, reflector, device_M_base, noise["m"], noise["rad"], steps, level, scales
-    )
+    problem = _problem(clm, meas, reflector, device_M_base, noise["m"], noise["rad"], model, scales)
     kind = problem.em.kind
     units = tuple(dict.fromkeys(kind.residual_units))
     estimated = tuple(u for u in units if given[u] is None)
@@ -1035,17 +1039,18 @@ def _cost_at(r0: np.ndarray, kind, weights0: np.ndarray, weights: np.ndarray) ->
     return 0.5 * float(r @ r)
 
 
-def _problem(
-    clm, meas, reflector, device_M_base, noise_position, noise_orientation, steps, level, scales
-):
-    """The calibration problem: unknowns (of the level), data, initial registration, weights
-    (``scales``: the rows' factors of their unit's noise, or None)."""
+def _problem(clm, meas, reflector, device_M_base, noise_position, noise_orientation, model, scales):
+    """The calibration problem: unknowns (``model``: steps, level and admissible mode of the
+    error model), data, initial registration, weights (``scales``: the rows' factors of their
+    unit's noise, or None)."""
+    steps, level, admissible = model
     kind = meas.kind if reflector is None else meas.kind.with_reflector(reflector)
     # the nominal solutions of the marker guess start the registration's, and those the fit's
     # first evaluation: one cold FK batch per calibration
     warm = WarmStarts()
     kind = guess_marker_points(clm, meas, kind, warm=warm)  # unknown marker points: a guess
-    cp = level_parameters(calibration_parameters(build_error_model(clm, kind), steps), level)
+    em = build_error_model(clm, kind, admissible=admissible)
+    cp = level_parameters(calibration_parameters(em, steps), level)
     need = min_poses(cp.n, kind.dim)
     if meas.n < need:
         raise MeasurementError(

@@ -66,6 +66,25 @@ class Prior:
             if isinstance(value, bool) or not (number and np.isfinite(value) and value > 0):
                 raise InvalidValueError(f"prior {name}", value, "a finite std > 0 [m or rad]")
 
+    def scaled(self, factor: float) -> Prior:
+        """This prior with the placement stds (:attr:`position`, :attr:`orientation`) times
+        ``factor`` (> 0); the measured frame's and the joint offsets' wide stds unchanged (they
+        never bind). :func:`prru_pin.calibration.selection.select_model` tries a few such
+        strengths.
+
+        Raises:
+            InvalidValueError: a factor that is not a finite number > 0.
+        """
+        number = isinstance(factor, (int, float, np.integer, np.floating))
+        if isinstance(factor, bool) or not (number and np.isfinite(factor) and factor > 0):
+            raise InvalidValueError("prior scale", factor, "a finite factor > 0")
+        return Prior(
+            self.position * factor,
+            self.orientation * factor,
+            self.reflector,
+            self.frame_orientation,
+        )
+
     def sigma(self, units: tuple[str, ...], measured: tuple[bool, ...] = ()) -> np.ndarray:
         """(k,) the prior std of parameters with these units (``"m"`` or ``"rad"``); those
         flagged in ``measured`` (entries of the measured frame's block, and the actuated joints'

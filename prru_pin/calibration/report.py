@@ -124,6 +124,8 @@ def _fit_details(result: CalibrationResult) -> dict[str, object]:
     markers = result.marker_noise
     return {
         "level": result.level,
+        "error_model_admissible": result.unknowns.em.admissible,
+        "error_model_coupled": result.unknowns.em.n_coupled,
         "noise_given": result.noise_given,
         # a marker set: "m" the pooled std, "markers" each marker's own estimate [m]
         "noise_estimate": {**result.noise_estimate, "markers": markers.estimate}

@@ -1,4 +1,4 @@
-"""Model size from the data: nested unknown sets chosen by cross-validation.
+"""Model size from the data: nested unknown sets and prior strengths chosen by cross-validation.
 
 A fit from few poses must not be worse than a smaller model. :func:`select_model` fits the nested
 :data:`prru_pin.calibration.identify.LEVELS` on all the data:
@@ -6,38 +6,59 @@ A fit from few poses must not be worse than a smaller model. :func:`select_model
 - ``"registration"``: the device frame and the measured frame's own block (the nominal robot,
   registered);
 - ``"offsets"``: + one zero offset per actuated joint;
-- ``"full"``: the minimal set, its weak directions held by the prior;
+- ``"full"``: the minimal set, its weak directions held by the prior, once per **prior
+  strength**: the prior's placement stds times each of :data:`PRIOR_SCALES` (0.3, 1, 3, 10: a
+  factor about 3 apart, from a prior 3 times tighter than the given one, near the registration,
+  to one 10 times wider, near the maximum-likelihood fit). The given prior (1 mm, 1 mrad by
+  default: a machining tolerance) is a guess of the robot's build; a real arm's placement errors
+  can be several times larger (measured, ``scripts/real_robots.py --split all``: on the
+  published UR10 and TALOS data a 3 and a 10 times wider prior are kept, held out 4.0-4.3 mm
+  against 7.3-9.1 mm with the given prior, and 0.8-1.4 mm against 1.9-2.1 mm), and the data say
+  which strength predicts best. The candidates are nested: each is a smaller model than the next
+  (a tighter prior holds more of the set at the design).
 
-and scores each by a **K-fold cross-validated error of the measured quantity**: the poses are
-split into ``K = min(folds, poses)`` folds (seeded permutation, folds by pose), or one pose per
-fold (leave-one-pose-out) when a K-fold training set would have too few poses for the largest
-level the data fit; each fold's poses are predicted by the level fitted on the other poses (its
-own device registration fitted (started from the nominal model's rigid registration on all the
-poses, a start only), the noise fixed at the all-data fit's (each marker's of a set too, when
-it weighted them each with its own), so that every fold weighs the rows alike). The score is the
-root mean square of the held-out residual components, each unit divided by the noise estimate of
-the smallest level fitted, and each marker of a set by its own factor of it where the largest
-level's fit weighted them each with its own std (its residuals the closest to the noise): the
-held-out rows weigh as the fit weighed them (only the relative weight of positions, orientations
-and markers depends on it; for a position-only kind of equal markers the score is the held-out
-position RMS over one constant), with a standard error from the spread of the per-pose mean squares
-(``SE(score) = SE(mean square) / (2 score)``). The outlier rows of the largest level's all-data fit
-(:func:`prru_pin.calibration.diagnostics.outliers`) are left out of every score.
+Each candidate is scored by a **K-fold cross-validated error of the measured quantity**: the
+poses are split into ``K = min(folds, poses)`` folds (seeded permutation, folds by pose), or one
+pose per fold (leave-one-pose-out) when a K-fold training set would have too few poses for the
+largest level the data fit; each fold's poses are predicted by the candidate fitted on the other
+poses (its own device registration fitted (started from the nominal model's rigid registration
+on all the poses, a start only), the noise fixed at the all-data fit's (each marker's of a set
+too, when it weighted them each with its own), so that every fold weighs the rows alike). The
+score is the root mean square of the held-out residual components, each unit divided by the
+noise estimate of the smallest level fitted, and each marker of a set by its own factor of it
+where the full fit with the given prior weighted them each with its own std: the held-out rows
+weigh as the fit weighed them (only the relative weight of positions, orientations and markers
+depends on it; for a position-only kind of equal markers the score is the held-out position RMS
+over one constant), with a standard error from the spread of the per-pose mean squares
+(``SE(score) = SE(mean square) / (2 score)``). The outlier rows of the full fit with the given
+prior (:func:`prru_pin.calibration.diagnostics.outliers`) are left out of every score.
 
-**The rule.** The level kept is the smallest whose held-out mean square exceeds the best level's
-by at most one standard error of that excess (the "one standard error" rule, paired: both are
-scored on the same held-out poses, so the standard error is that of the per-pose difference,
-which the pose-to-pose spread common to all levels does not inflate): a larger model must earn
-its unknowns by more than the noise of the comparison. A level is kept only when its score is
-below every smaller level's, so the kept level is never worse in cross-validation than a smaller
-one. A level that cannot be fitted (too few poses for its unknowns, on all the data or in a fold)
-is not a candidate.
+**Why 10 folds.** A K-fold score is the error of a fit on ``(K - 1) / K`` of the poses; a larger
+model loses more from the poses it is not given, so with few poses a small K favours the smaller
+models (at 17 poses, 5 folds train on 13-14). :data:`FOLDS` = 10 trains on 90 % of them, the
+choice of leave-one-pose-out on the three published data sets (measured: the same candidate on
+each of their 12 splits), at a third of its cost for 30 poses. Averaging several seeded fold
+assignments (repeated K-fold: 5 of 5 folds) was measured too: it changed two choices of those 12,
+both for the worse, so one assignment (``seed``) is used.
+
+**The rule.** The candidate kept is the smallest whose held-out mean square exceeds the best
+candidate's by at most one standard error of that excess (the "one standard error" rule,
+paired: both are scored on the same held-out poses, so the standard error is that of the
+per-pose difference, which the pose-to-pose spread common to all candidates does not inflate):
+a larger model, or a weaker prior, must earn its freedom by more than the noise of the
+comparison. A candidate is kept only when its score is below every smaller one's, so the kept
+candidate is never worse in cross-validation than a smaller one. A candidate that cannot be
+fitted (too few poses for its unknowns, on all the data or in a fold) is not one.
 
 **What a cross-validated error predicts.** The CV RMS is the error of a model fitted on
 ``(K - 1) / K`` of the poses, at poses it did not see, against the readings: the expected
 held-out error of a fit of that size on new poses of the same distribution, noise included (the
 readings are noisy: at the noise floor it is about the noise, not zero). With few poses it is
-pessimistic for the all-data fit, which has more poses than each fold's.
+pessimistic for the all-data fit, which has more poses than each fold's. It cannot separate
+candidates whose held-out errors differ by less than its standard error: on 17 poses of a
+1.5-2.7 mm motion-capture noise (TIAGo) the registration's and the offsets' held-out means differ
+by 0.06-0.46 mm, about one paired standard error (0.18-0.71 mm) or less, and the choice between
+such candidates is a draw.
 """
 
 from __future__ import annotations
@@ -52,34 +73,46 @@ from ..exceptions import ConvergenceError, IdentifiabilityError, InvalidValueErr
 from ..kinematics import solve_forward_kinematics_batch
 from ..measures import Measurements
 from ..model import ClosedLoopModel
-from .identify import LEVELS, CalibrationResult, calibrate, min_poses
+from .identify import DEFAULT_PRIOR, LEVELS, CalibrationResult, calibrate, min_poses
+from .prior import Prior
 
-#: Default number of cross-validation folds (fewer poses: leave-one-pose-out).
-FOLDS = 5
+#: Default number of cross-validation folds (fewer poses: leave-one-pose-out; module doc).
+FOLDS = 10
+
+#: Default multiples of the prior's placement stds tried for the full level (module doc).
+PRIOR_SCALES = (0.3, 1.0, 3.0, 10.0)
 
 
 @dataclass(frozen=True)
 class LevelScore:
-    """One row of the model-size table.
+    """One row of the model-size table: a level, and for the full level one prior strength.
 
     Attributes:
         level: one of :data:`LEVELS`.
+        label: the row's name: the level, with ``(prior xS)`` for a full level's strength.
+        prior_scale: the factor on the prior's placement stds (NaN: no prior, a smaller level's
+            or the full level's maximum-likelihood fit).
         unknowns: the unknowns fitted on all the data (0 when not fitted).
+        effective_unknowns: the unknowns the data pay for (fewer than ``unknowns`` where the
+            prior holds some directions; NaN when not fitted).
         training_rms_position, training_rms_orientation: all-data fit's residual rms per axis
             [m], [rad] (NaN when not fitted or the kind has no such rows).
         cv_rms_position, cv_rms_orientation: cross-validated held-out residual rms per axis [m],
             [rad] over the scored rows (NaN likewise, or when a fold could not be fitted).
         score: the cross-validated RMS of the residuals in units of the reference noise (NaN
             when not scored); standard_error: its standard error.
-        excess, excess_standard_error: the mean over poses of this level's held-out mean square
-            (reference-noise units) minus the best level's, and its standard error (paired:
-            the same poses).
-        chosen: the kept level.
+        excess, excess_standard_error: the mean over poses of this row's held-out mean square
+            (reference-noise units) minus the best row's, and its standard error (paired: the
+            same poses).
+        chosen: the kept row.
         why: the reason it was kept or not (or why it could not be scored).
     """
 
     level: str
+    label: str
+    prior_scale: float
     unknowns: int
+    effective_unknowns: float
     training_rms_position: float
     training_rms_orientation: float
     cv_rms_position: float
@@ -101,13 +134,15 @@ class ModelSelection:
     """The model size chosen from the data and the fit of the kept level.
 
     Attributes:
-        result: the all-data calibration of the kept level.
-        level: the kept level.
-        table: one row per level tried, smallest first.
+        result: the all-data calibration of the kept row.
+        level: the kept level (one of :data:`LEVELS`).
+        table: one row per candidate tried, smallest first.
         folds: the number of cross-validation folds (``poses``: leave-one-pose-out).
         seed: the seed of the folds' permutation.
         rule: the choice rule, in words.
-        excluded_rows: 1-based data rows left out of the scores (the largest fit's outliers).
+        excluded_rows: 1-based data rows left out of the scores (the full fit's outliers).
+        label: the kept row's label (``level``, or ``"full (prior x3)"``).
+        prior_scale: the kept row's factor on the prior's placement stds (NaN: no prior).
     """
 
     result: CalibrationResult
@@ -117,11 +152,15 @@ class ModelSelection:
     seed: int
     rule: str
     excluded_rows: tuple[int, ...] = ()
+    label: str = ""
+    prior_scale: float = float("nan")
 
     def to_dict(self) -> dict[str, object]:
         """Plain data for a JSON report."""
         return {
             "level": self.level,
+            "label": self.label,
+            "prior_scale": self.prior_scale,
             "folds": self.folds,
             "seed": self.seed,
             "rule": self.rule,
@@ -135,10 +174,43 @@ class ModelSelection:
 
 
 _RULE = (
-    "the smallest level whose cross-validated mean square (seeded K-fold by pose, residuals in "
-    "units of the noise) exceeds the best level's by at most one standard error of the "
-    "per-pose difference, and whose score is below every smaller level's"
+    "the smallest candidate (level, then the full level's prior from the tightest to the "
+    "widest) whose cross-validated mean square (seeded K-fold by pose, residuals in units of "
+    "the noise) exceeds the best candidate's by at most one standard error of the per-pose "
+    "difference, and whose score is below every smaller candidate's"
 )
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """A level and the factor on the prior's placement stds of its fit (NaN: no prior)."""
+
+    level: str
+    scale: float = float("nan")
+
+    @property
+    def label(self) -> str:
+        return self.level if np.isnan(self.scale) else f"{self.level} (prior x{self.scale:g})"
+
+    def options(self, options: dict) -> dict:
+        """The keyword arguments of :func:`calibrate` for this candidate."""
+        if np.isnan(self.scale):
+            return {**options, "level": self.level}
+        return {**options, "level": self.level, "prior": options["prior"].scaled(self.scale)}
+
+
+def _candidates(
+    ordered: tuple[str, ...], prior: Prior | None, scales: tuple[float, ...]
+) -> dict[str, _Candidate]:
+    """The candidates by label, smallest first: one per level, the full level once per scale
+    (tightest prior first) when it has a prior."""
+    out: list[_Candidate] = []
+    for level in ordered:
+        if level == "full" and prior is not None:
+            out.extend(_Candidate(level, float(s)) for s in sorted(scales))
+        else:
+            out.append(_Candidate(level))
+    return {c.label: c for c in out}
 
 
 def fold_indices(n_poses: int, folds: int = FOLDS, seed: int = 0) -> tuple[np.ndarray, ...]:
@@ -183,18 +255,18 @@ def _rms(rows: np.ndarray, units: np.ndarray, unit: str) -> float:
 
 
 class _UnscoredError(Exception):
-    """A level that cannot be fitted on some fold's poses."""
+    """A candidate that cannot be fitted on some fold's poses."""
 
 
 def _cross_validate(
     clm: ClosedLoopModel,
     meas: Measurements,
-    level: str,
+    options: dict,
     fitted: CalibrationResult,
     folds: tuple[np.ndarray, ...],
-    options: dict,
 ) -> np.ndarray:
-    """(m, dim) the held-out residuals [m, rad] of every pose, each from the fold leaving it out."""
+    """(m, dim) the held-out residuals [m, rad] of every pose, each from the fold leaving it out
+    (``options``: the candidate's keyword arguments of :func:`calibrate`)."""
     out = np.zeros((meas.n, fitted.unknowns.em.kind.dim))
     noise = {
         "noise_position": fitted.noise.get("m", options.get("noise_position")),
@@ -205,11 +277,7 @@ def _cross_validate(
         train = meas.subset(np.setdiff1d(np.arange(meas.n), held))
         try:
             fold = calibrate(
-                clm,
-                train,
-                **{**options, **noise},
-                level=level,
-                device_M_base=fitted.device_M_base_initial,
+                clm, train, **{**options, **noise}, device_M_base=fitted.device_M_base_initial
             )
             out[held] = _held_out_residuals(fold, meas.subset(held))
         except (MeasurementError, IdentifiabilityError, ConvergenceError) as exc:
@@ -218,25 +286,25 @@ def _cross_validate(
 
 
 def _choose(per_pose, ordered, fits, reasons):
-    """(best, kept, scores, excess) from the per-pose held-out mean squares of each level.
+    """(best, kept, scores, excess) from the per-pose held-out mean squares of each candidate.
 
-    ``scores[level]`` is (RMS, its standard error); ``excess[level]`` the paired mean-square
-    excess over the best level and its standard error (the same held-out poses for every level).
+    ``scores[label]`` is (RMS, its standard error); ``excess[label]`` the paired mean-square
+    excess over the best candidate and its standard error (the same held-out poses for all).
     """
     scores: dict[str, tuple[float, float]] = {}
-    for level, e in per_pose.items():
+    for label, e in per_pose.items():
         score = float(np.sqrt(np.mean(e)))
         se_mean = float(np.std(e, ddof=1) / np.sqrt(len(e)))
-        scores[level] = (score, se_mean / (2 * score) if score > 0 else 0.0)
+        scores[label] = (score, se_mean / (2 * score) if score > 0 else 0.0)
     excess: dict[str, tuple[float, float]] = {}
-    if not scores:  # nothing could be cross-validated: the smallest level that fits
+    if not scores:  # nothing could be cross-validated: the smallest candidate that fits
         kept = next(lv for lv in ordered if lv in fits)
-        reasons[kept] = reasons.get(kept, "") + "; kept: the smallest level that fits"
+        reasons[kept] = reasons.get(kept, "") + "; kept: the smallest candidate that fits"
         return "", kept, scores, excess
     best = min(scores, key=lambda lv: scores[lv][0])
-    for level, e in per_pose.items():
+    for label, e in per_pose.items():
         d = e - per_pose[best]
-        excess[level] = (float(np.mean(d)), float(np.std(d, ddof=1) / np.sqrt(len(d))))
+        excess[label] = (float(np.mean(d)), float(np.std(d, ddof=1) / np.sqrt(len(d))))
     scored = [lv for lv in ordered if lv in scores]
     kept = next(
         (
@@ -245,27 +313,27 @@ def _choose(per_pose, ordered, fits, reasons):
             if excess[lv][0] <= excess[lv][1]
             and all(scores[lv][0] < scores[s][0] for s in scored[:k])
         ),
-        best,  # a tie with a smaller level (equal scores): the best itself
+        best,  # a tie with a smaller candidate (equal scores): the best itself
     )
     return best, kept, scores, excess
 
 
-def _why(level, ordered, reasons, best, kept, over, over_se) -> str:
-    """The table's reason for a level: kept, rejected (and how), or not fitted."""
-    if level in reasons:
-        return reasons[level]
-    if level == kept:
-        if level == best:
+def _why(label, ordered, reasons, best, kept, over, over_se) -> str:
+    """The table's reason for a candidate: kept, rejected (and how), or not fitted."""
+    if label in reasons:
+        return reasons[label]
+    if label == kept:
+        if label == best:
             return "the best cross-validated RMS"
         return (
             f"within one paired standard error of the best ({best}): mean square "
             f"{over:.3g} above it, standard error {over_se:.3g}"
         )
-    if ordered.index(level) < ordered.index(kept):
-        if over <= over_se:  # within the error of the best, but not below a smaller level
+    if ordered.index(label) < ordered.index(kept):
+        if over <= over_se:  # within the error of the best, but not below a smaller candidate
             return (
                 f"within one paired standard error of the best ({best}), but its score is not "
-                "below every smaller level's"
+                "below every smaller candidate's"
             )
         return (
             f"worse than the best ({best}) by more than one paired standard error: mean "
@@ -282,23 +350,31 @@ def _score_noise(reference: CalibrationResult, largest: CalibrationResult) -> np
     return np.array([reference.noise_estimate.get(u, 1.0) for u in units]) * largest.noise_scales
 
 
-def _fit_levels(clm, meas, ordered, options) -> tuple[dict[str, CalibrationResult], dict[str, str]]:
-    """The all-data fit of each level that can be fitted, and why the others cannot.
+def _fit_levels(
+    clm, meas, candidates: dict[str, _Candidate], options
+) -> tuple[dict[str, CalibrationResult], dict[str, str]]:
+    """The all-data fit of each candidate that can be fitted, and why the others cannot; the
+    full level's wider priors are skipped once a full fit is maximum likelihood (its data
+    identify every direction, so no wider prior binds either: the same fit).
 
     Raises:
-        ConvergenceError: no level fits and one diverged (its hint says what to check).
-        MeasurementError: no level fits (too few poses for each).
+        ConvergenceError: no candidate fits and one diverged (its hint says what to check).
+        MeasurementError: no candidate fits (too few poses for each).
     """
     fits: dict[str, CalibrationResult] = {}
     reasons: dict[str, str] = {}
     diverged: ConvergenceError | None = None
-    for level in ordered:
+    identified = False  # a full fit whose data identify every direction: no prior binds
+    for label, candidate in candidates.items():
+        if identified and candidate.level == "full":  # a wider prior: the same ML fit again
+            continue
         try:
-            fits[level] = calibrate(clm, meas, level=level, **options)
+            fits[label] = calibrate(clm, meas, **candidate.options(options))
+            identified = candidate.level == "full" and not fits[label].map_fit
         except MeasurementError as exc:  # too few poses for its unknowns: not a candidate
-            reasons[level] = f"not fitted: {exc}"
+            reasons[label] = f"not fitted: {exc}"
         except ConvergenceError as exc:  # the fit left the assembling region: not a candidate
-            reasons[level] = f"not fitted: {exc}"
+            reasons[label] = f"not fitted: {exc}"
             diverged = exc
     if not fits and diverged is not None:
         raise diverged
@@ -309,82 +385,32 @@ def _fit_levels(clm, meas, ordered, options) -> tuple[dict[str, CalibrationResul
     return fits, reasons
 
 
-def select_model(
-    clm: ClosedLoopModel,
-    meas: Measurements,
-    *,
-    levels: tuple[str, ...] = LEVELS,
-    folds: int = FOLDS,
-    seed: int = 0,
-    reflector: ArrayLike | None = None,
-    **options,
-) -> ModelSelection:
-    """Fit the nested levels and keep the one the cross-validated error chooses (module doc).
+def _anchor(fits: dict[str, CalibrationResult], candidates: dict[str, _Candidate]) -> str:
+    """The label of the full fit with the prior as given (scale 1), else the largest fitted:
+    its outliers are left out of every score and its marker weights weigh the scores."""
+    given = [lb for lb, c in candidates.items() if lb in fits and c.scale == 1.0]
+    return given[0] if given else [lb for lb in candidates if lb in fits][-1]
 
-    Args:
-        clm: the nominal model.
-        meas: the measurements (device frame).
-        levels: the levels to try, a subset of :data:`LEVELS` (tried smallest first).
-        folds: cross-validation folds (``min(folds, poses)``; >= 2).
-        seed: seed of the folds.
-        reflector: (3,) [m] nominal reflector point (kinds of a point), as :func:`calibrate`.
-        **options: the other keyword arguments of :func:`calibrate` (noise, solver, loss,
-            prior, ...), used for every fit.
 
-    Returns:
-        The kept level's all-data fit and the table.
-
-    Raises:
-        InvalidValueError: an unknown level, or fewer than 2 poses or folds.
-        MeasurementError: no level can be fitted (too few poses for each).
-        ConvergenceError: no level can be fitted and one left the region where the robot
-            assembles (a level that diverges while another fits is only not a candidate).
-        IdentifiabilityError: as :func:`calibrate` on all the data (``prior=None`` and data
-            that do not identify a level: the refusal asked for).
-    """
-    if not levels or any(lv not in LEVELS for lv in levels):
-        raise InvalidValueError("levels", list(levels), f"a subset of {', '.join(LEVELS)}")
-    ordered = tuple(lv for lv in LEVELS if lv in levels)
-    split = fold_indices(meas.n, folds, seed)
-    options = {**options, "reflector": reflector}
-    residuals: dict[str, np.ndarray] = {}
-    fits, reasons = _fit_levels(clm, meas, ordered, options)
-    # few poses: leave one pose out when a K-fold training set is too small for a level that the
-    # data fit (every level is then scored on the same split)
-    largest = fits[[lv for lv in ordered if lv in fits][-1]]
-    need = min_poses(largest.unknowns.n, largest.unknowns.em.kind.dim)
-    if meas.n - max(len(f) for f in split) < need <= meas.n - 1:
-        split = fold_indices(meas.n, meas.n, seed)
-    for level in fits:
-        try:
-            residuals[level] = _cross_validate(clm, meas, level, fits[level], split, options)
-        except _UnscoredError as exc:
-            reasons[level] = f"not scored: {exc}"
-    fitted = [lv for lv in ordered if lv in fits]
-    reference = fits[fitted[0]]
-    kind = reference.unknowns.em.kind
-    units = np.array(kind.residual_units)
-    scale = _score_noise(reference, fits[fitted[-1]])
-    # the outlier rows of the largest fit (its residuals the closest to the noise) are left out
-    # of every score: one gross error would otherwise decide the comparison
-    excluded = [o.row - 1 for o in fits[fitted[-1]].outliers]
-    inliers = np.setdiff1d(np.arange(meas.n), excluded)
-    per_pose = {
-        level: np.mean((res[inliers] / scale) ** 2, axis=1) for level, res in residuals.items()
-    }
-    best, kept, scores, excess = _choose(per_pose, ordered, fits, reasons)
+def _table(candidates, fits, residuals, inliers, units, chosen) -> list[LevelScore]:
+    """The rows of the table, smallest candidate first (``chosen``: :func:`_choose`'s result
+    and the reasons)."""
+    best, kept, scores, excess, reasons = chosen
+    ordered = list(candidates)
     nan = float("nan")
     rows = []
-    for level in ordered:
-        fit = fits.get(level)
-        res = residuals.get(level)
-        score, se = scores.get(level, (nan, nan))
-        over, over_se = excess.get(level, (nan, nan))
-        why = _why(level, ordered, reasons, best, kept, over, over_se)
+    for label, candidate in candidates.items():
+        fit = fits.get(label)
+        res = residuals.get(label)
+        score, se = scores.get(label, (nan, nan))
+        over, over_se = excess.get(label, (nan, nan))
         rows.append(
             LevelScore(
-                level=level,
+                level=candidate.level,
+                label=label,
+                prior_scale=candidate.scale,
                 unknowns=0 if fit is None else fit.unknowns.n,
+                effective_unknowns=nan if fit is None else float(fit.effective_unknowns),
                 training_rms_position=nan if fit is None else fit.rms_position,
                 training_rms_orientation=nan if fit is None else fit.rms_orientation,
                 cv_rms_position=nan if res is None else _rms(res[inliers], units, "m"),
@@ -393,13 +419,111 @@ def select_model(
                 standard_error=se,
                 excess=over,
                 excess_standard_error=over_se,
-                chosen=level == kept,
-                why=why,
+                chosen=label == kept,
+                why=_why(label, ordered, reasons, best, kept, over, over_se),
             )
         )
+    return rows
+
+
+def select_model(
+    clm: ClosedLoopModel,
+    meas: Measurements,
+    *,
+    levels: tuple[str, ...] = LEVELS,
+    folds: int = FOLDS,
+    seed: int = 0,
+    prior_scales: tuple[float, ...] = PRIOR_SCALES,
+    reflector: ArrayLike | None = None,
+    **options,
+) -> ModelSelection:
+    """Fit the nested candidates and keep the one the cross-validated error chooses (module doc).
+
+    Args:
+        clm: the nominal model.
+        meas: the measurements (device frame).
+        levels: the levels to try, a subset of :data:`LEVELS` (tried smallest first).
+        folds: cross-validation folds (``min(folds, poses)``; >= 2).
+        seed: seed of the folds.
+        prior_scales: the factors (> 0) on the prior's placement stds tried for the full level
+            (``(1.0,)``: the prior as given only); unused with ``prior=None``.
+        reflector: (3,) [m] nominal reflector point (kinds of a point), as :func:`calibrate`.
+        **options: the other keyword arguments of :func:`calibrate` (noise, solver, loss,
+            prior, ...), used for every fit.
+
+    Returns:
+        The kept candidate's all-data fit and the table.
+
+    Raises:
+        InvalidValueError: an unknown level, no or a non-positive prior scale, or fewer than 2
+            poses or folds.
+        MeasurementError: no level can be fitted (too few poses for each).
+        ConvergenceError: no level can be fitted and one left the region where the robot
+            assembles (a candidate that diverges while another fits is only not one).
+        IdentifiabilityError: as :func:`calibrate` on all the data (``prior=None`` and data
+            that do not identify a level: the refusal asked for).
+    """
+    if not levels or any(lv not in LEVELS for lv in levels):
+        raise InvalidValueError("levels", list(levels), f"a subset of {', '.join(LEVELS)}")
+    if not prior_scales:
+        raise InvalidValueError("prior_scales", list(prior_scales), "one factor > 0 or more")
+    options = {"prior": DEFAULT_PRIOR, **options, "reflector": reflector}
+    if options["prior"] is not None:
+        for s in prior_scales:  # refused before any fit
+            options["prior"].scaled(s)
+    ordered = tuple(lv for lv in LEVELS if lv in levels)
+    candidates = _candidates(ordered, options["prior"], tuple(prior_scales))
+    split = fold_indices(meas.n, folds, seed)
+    fits, reasons = _fit_levels(clm, meas, candidates, options)
+    candidates = {lb: c for lb, c in candidates.items() if lb in fits or lb in reasons}
+    fitted = [lb for lb in candidates if lb in fits]
+    anchor = fits[_anchor(fits, candidates)]
+    # few poses: leave one pose out when a K-fold training set is too small for a level that the
+    # data fit (every candidate is then scored on the same split)
+    largest = fits[fitted[-1]]
+    need = min_poses(largest.unknowns.n, largest.unknowns.em.kind.dim)
+    if meas.n - max(len(f) for f in split) < need <= meas.n - 1:
+        split = fold_indices(meas.n, meas.n, seed)
+    residuals: dict[str, np.ndarray] = {}
+    for label in fitted:
+        try:
+            residuals[label] = _cross_validate(
+                clm, meas, candidates[label].options(options), fits[label], split
+            )
+        except _UnscoredError as exc:
+            reasons[label] = f"not scored: {exc}"
+    reference = fits[fitted[0]]
+    units = np.array(reference.unknowns.em.kind.residual_units)
+    scale = _score_noise(reference, anchor)
+    # the outlier rows of the full fit (its residuals the closest to the noise) are left out of
+    # every score: one gross error would otherwise decide the comparison
+    excluded = [o.row - 1 for o in anchor.outliers]
+    inliers = np.setdiff1d(np.arange(meas.n), excluded)
+    per_pose = {
+        label: np.mean((res[inliers] / scale) ** 2, axis=1) for label, res in residuals.items()
+    }
+    best, kept, scores, excess = _choose(per_pose, list(candidates), fits, reasons)
+    rows = _table(
+        candidates, fits, residuals, inliers, units, (best, kept, scores, excess, reasons)
+    )
     return ModelSelection(
-        fits[kept], kept, tuple(rows), len(split), seed, _RULE, tuple(int(k) + 1 for k in excluded)
+        fits[kept],
+        candidates[kept].level,
+        tuple(rows),
+        len(split),
+        seed,
+        _RULE,
+        tuple(int(k) + 1 for k in excluded),
+        kept,
+        candidates[kept].scale,
     )
 
 
-__all__ = ["FOLDS", "LevelScore", "ModelSelection", "fold_indices", "select_model"]
+__all__ = [
+    "FOLDS",
+    "PRIOR_SCALES",
+    "LevelScore",
+    "ModelSelection",
+    "fold_indices",
+    "select_model",
+]

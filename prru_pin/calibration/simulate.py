@@ -77,6 +77,7 @@ def simulate(
     params_true: ArrayLike | None = None,
     actuators: ArrayLike | None = None,
     truth: ClosedLoopModel | None = None,
+    admissible: str = "auto",
 ) -> Simulation:
     """Simulate measurements of a true robot = nominal + random errors on every placement.
 
@@ -98,12 +99,15 @@ def simulate(
         actuators: (m, n_act) use these actuator positions instead of sampling the workspace.
         truth: measure this true robot instead (``params_true`` is then only recorded; e.g. a
             pose-measure truth measured with a position reflector).
+        admissible: the error model of a redundant closure system the errors are drawn in
+            (``"auto"``, ``"components"``, ``"subspace"``:
+            :func:`prru_pin.error_model.build_error_model`).
 
     Returns:
         The simulation, measurements included.
     """
     rng = np.random.default_rng(seed)
-    em = build_error_model(clm, measure, reflector=reflector)
+    em = build_error_model(clm, measure, reflector=reflector, admissible=admissible)
     if truth is None:
         params = (
             random_errors(em, rng, error_position, error_orientation)
