@@ -15,6 +15,7 @@ folder or a device, and never writes one path twice.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -62,6 +63,7 @@ from .measures import (
     NOISE_POSITION,
     MeasurementKind,
     Measurements,
+    measurement_kind,
     measurement_kinds,
 )
 from .model import ClosedLoopModel, locate_urdf, nominal_measured_link
@@ -424,7 +426,7 @@ def identifiability_payload(
     poses: int,
     seed: int,
     reflector,
-    admissible: str = "auto",
+    admissible: str = "components",
 ) -> dict:
     """The identifiability study as plain data (shared by the CLI and the demo); ``admissible``:
     the error model of a redundant closure system (:func:`build_error_model`)."""
@@ -558,6 +560,7 @@ def cmd_simulate(args) -> int:
     outputs = [args.out] + ([args.truth] if args.truth else [])
     inputs = _model_inputs(args, clm)
     check_outputs(outputs, force=args.force, inputs=inputs)  # refuse at once, before the work
+    _check_reflector(args, measurement_kind(measure))
     sim = cal.simulate(
         clm,
         args.poses,
@@ -814,6 +817,78 @@ def _check_conventional(args, clm: ClosedLoopModel) -> None:
         ) from None
 
 
+#: Exit status of ``calibrate`` when the fit cannot be right (:func:`_implausible_fit`): nothing
+#: is written unless ``--force-write``.
+EXIT_IMPLAUSIBLE_FIT = 4
+#: Largest reduced chi-square at a given noise: 1e4 is residuals 100 times the noise given, two
+#: orders of magnitude (a noise 10 times too small gives 100 and only a warning; a file in the
+#: wrong units gives 1e6 and more).
+MAX_REDUCED_CHI_SQUARE = 1e4
+#: Largest noise std estimated from the residuals that a measurement can have [m, rad]: 10 mm
+#: and 50 mrad (2.9 deg) are several times the worst instrument a calibration uses (motion
+#: capture: about 1 mm and 10 mrad); beyond them the residuals are a model or unit error.
+MAX_NOISE_ESTIMATE = {"m": 0.01, "rad": 0.05}
+#: Smallest travel of the most moving actuator, as a fraction of its range, of a fit that is
+#: written: below it the actuators were read in the wrong units (metres read as millimetres).
+MIN_TRAVEL = 0.01
+
+
+def _implausible_fit(details: dict) -> str | None:
+    """Why the fit of a report's ``details`` cannot be right (None: nothing found): a reduced
+    chi-square beyond :data:`MAX_REDUCED_CHI_SQUARE` at a given noise, or a noise estimate
+    beyond :data:`MAX_NOISE_ESTIMATE`."""
+    chi2 = details.get("noise_check", {}).get("reduced_chi_square")
+    given = {u: v for u, v in details.get("noise_given", {}).items() if v is not None}
+    if given and chi2 is not None and chi2 > MAX_REDUCED_CHI_SQUARE:
+        noise = ", ".join(_magnitude(v, u) for u, v in given.items())
+        return (
+            f"reduced chi-square {chi2:.3g} at the given noise ({noise}), beyond "
+            f"{MAX_REDUCED_CHI_SQUARE:g} (residuals 100 times the noise): a wrong file, units or "
+            "noise"
+        )
+    for unit, estimate in details.get("noise_estimate", {}).items():
+        bound = MAX_NOISE_ESTIMATE.get(unit)
+        if unit not in given and bound is not None and estimate > bound:
+            return (
+                f"the residuals' noise std is {_magnitude(estimate, unit)}, beyond "
+                f"{_magnitude(bound, unit)} (no measurement is that poor): a wrong file, model "
+                "or units (--units, --angles)"
+            )
+    return None
+
+
+def _units_check(clm: ClosedLoopModel, meas: Measurements) -> str | None:
+    """Why the file's units look wrong before any fit (None: nothing found): its actuators
+    moved less than :data:`MIN_TRAVEL` of their ranges (metres read as millimetres). One row
+    has no travel: the fit's own row count check judges it."""
+    if meas.n < 2:
+        return None
+    span = np.diff(clm.actuator_limits, axis=1)[:, 0]
+    held = {name for name, _ in meas.held}
+    free = [
+        k
+        for k, name in enumerate(clm.actuated_joints)
+        if name not in held and np.isfinite(span[k]) and span[k] > 0
+    ]
+    travel = max((np.ptp(meas.actuators[:, k]) / span[k] for k in free), default=1.0)
+    if travel < MIN_TRAVEL:
+        return (
+            f"the actuators moved at most {travel:.2%} of their ranges (below {MIN_TRAVEL:.0%}): "
+            "the poses see too little of the robot, or the file is read in the wrong units"
+        )
+    return None
+
+
+def _refused(reason: str, outputs: Sequence[str]) -> int:
+    """The one line of a fit that cannot be right, and its exit status."""
+    print(
+        f"prru-pin: error: the fit cannot be right: {reason}; nothing written (--force-write "
+        f"writes {', '.join(str(p) for p in outputs)} anyway)",
+        file=sys.stderr,
+    )
+    return EXIT_IMPLAUSIBLE_FIT
+
+
 def cmd_calibrate(args) -> int:
     clm = _load(args)
     outputs = [args.out] + [p for p in (args.report, args.accuracy_plot) if p]
@@ -823,10 +898,24 @@ def cmd_calibrate(args) -> int:
         raise InvalidValueError(
             "--accuracy-plot", args.accuracy_plot, "a CMC fit with --accuracy-poses >= 1"
         )
+    if args.accuracy_plot:
+        try:
+            studies.check_plotting()  # before the fit, not after it
+        except InvalidValueError as exc:
+            raise InvalidValueError("--accuracy-plot", args.accuracy_plot, exc.valid) from None
     if args.model == "conventional":
         _check_conventional(args, clm)
     meas = _read(args.file, clm, args)
+    _check_reflector(args, meas.kind)
+    implausible = _units_check(clm, meas)
+    if implausible:
+        implausible += f" (--units {args.units}, --angles {args.angles})"
+    if implausible and not args.force_write:  # found before the fit: the fit is not run
+        return _refused(implausible, outputs)
     result, report, accuracy = _fit(args, clm, meas)
+    implausible = implausible or _implausible_fit(report.details)
+    if implausible and not args.force_write:
+        return _refused(implausible, outputs)
     payload = {**report.to_dict(), "urdf_out": str(args.out)}
     if clm.held_joints or clm.notes:  # what the model took out of the published file
         payload["details"] = {
@@ -844,6 +933,8 @@ def cmd_calibrate(args) -> int:
     write_outputs(texts, force=args.force, inputs=inputs)
     for line in report.details.get("warnings", []):
         print(f"prru-pin: warning: {line}", file=sys.stderr)
+    if implausible:
+        print(f"prru-pin: warning: the fit cannot be right: {implausible}", file=sys.stderr)
     written = ", ".join(str(p) for p in outputs)
     _emit(
         args,
@@ -899,6 +990,7 @@ def _read_device_frame(path: str) -> tuple[pin.SE3, list | None]:
 def cmd_validate(args) -> int:
     clm = _load(args)
     meas = _read(args.file, clm, args)
+    _check_reflector(args, meas.kind)
     dMb = None
     reflector: ArrayLike | None = _reflector_arg(args)
     how = "fitted to the file (rigid registration of the model's predictions, 6 parameters)"
@@ -1033,6 +1125,7 @@ def cmd_demo(args) -> int:
     if ignored:  # the demo is the 3-PRRU's (or a --urdf with the same declarations)
         raise InvalidValueError(", ".join(ignored), "given to demo", "only --urdf")
     check_output_folder(args.out)
+    studies.check_plotting()  # the demo draws plots: before its work, not after it
     payload, text = run_demo(
         out=Path(args.out),
         urdf=args.urdf,
@@ -1062,6 +1155,12 @@ def _backend(args) -> dict:
             args.workers,
             "left out with --scheduler (the cluster's workers run the jobs)",
         )
+    if importlib.util.find_spec("distributed") is None:  # before the work, not at its first job
+        raise InvalidValueError(
+            "--scheduler",
+            args.scheduler,
+            f"the optional Dask scheduler client installed: {studies.CLUSTER_EXTRA}",
+        )
     return {"backend": "dask", "workers": 1, "scheduler": args.scheduler}
 
 
@@ -1074,7 +1173,7 @@ def _backend_text(backend: dict) -> str:
 
 def _check_folder_outputs(args, names: Sequence[str], inputs) -> tuple[Path, list[Path]]:
     """``--out`` a folder (or missing) and its outputs writable (refused before the work)."""
-    folder = check_output_folder(args.out)
+    folder = check_output_folder(args.out, names)
     paths = [Path(args.out) / n for n in names]
     if folder.is_dir():
         check_outputs(paths, force=args.force, inputs=inputs)
@@ -1189,9 +1288,19 @@ def cmd_calibrate_many(args) -> int:
     folder, paths = _check_folder_outputs(args, outputs, inputs)
     backend = _backend(args)
     robots = [(n, _read(f, clm)) for n, f in zip(names, args.files, strict=True)]  # all, first
+    implausible = [f"{n}: {why}" for n, m in robots if (why := _units_check(clm, m))]
+    if implausible and not args.force_write:  # found before the fits: they are not run
+        return _refused("; ".join(implausible), [str(folder)])
     results = studies.calibrate_fleet(
         robots, source=studies.ModelSource.of(clm), progress=not args.json, **backend
     )
+    implausible += [
+        f"{r['row']['robot']}: {why}"
+        for r in results
+        if (why := _implausible_fit(r["report"]["details"]))
+    ]
+    if implausible and not args.force_write:
+        return _refused("; ".join(implausible), [str(folder)])
     texts: dict[str | os.PathLike[str], str | bytes] = {}
     for k, r in enumerate(results):
         report, urdf = paths[2 * k], paths[2 * k + 1]
@@ -1204,6 +1313,8 @@ def cmd_calibrate_many(args) -> int:
     for r in results:
         for line in r["warnings"]:
             print(f"prru-pin: warning: {r['row']['robot']}: {line}", file=sys.stderr)
+    for line in implausible:
+        print(f"prru-pin: warning: the fit cannot be right: {line}", file=sys.stderr)
     table = [
         (
             row["robot"],
@@ -1356,6 +1467,22 @@ def _limit_value(text: str) -> tuple[str, tuple[float, float]]:
 def _start_values(text: str) -> list[tuple[str, float]]:
     """An argparse type: ``JOINT=VALUE,...`` with finite values [m or rad]."""
     return [_hold_value(item) for item in text.split(",")]
+
+
+def _check_reflector(args, kind: MeasurementKind) -> None:
+    """Refuse ``--reflector`` with a kind that measures no point (a pose): it would do nothing."""
+    if args.reflector and type(kind).with_reflector is MeasurementKind.with_reflector:
+        points = [
+            k
+            for k in measurement_kinds()
+            if type(measurement_kind(k)).with_reflector is not MeasurementKind.with_reflector
+        ]
+        raise InvalidValueError(
+            "--reflector",
+            args.reflector,
+            f"left out with {kind.name} measurements, which measure no point (--reflector is "
+            f"the point of {', '.join(points)} measurements)",
+        )
 
 
 def _reflector_arg(args) -> np.ndarray | None:
@@ -1543,10 +1670,11 @@ def _add_admissible(p) -> None:
     p.add_argument(
         "--admissible",
         choices=ADMISSIBLE_MODES,
-        default="auto",
+        default="components",
         help="errors of an overconstrained closure system: the single components that keep it "
-        "assemblable, the exactly admissible subspace (coupled parameters), or auto: the "
-        "subspace where a cheap test finds directions the components miss (default %(default)s)",
+        "assemblable (default), the exactly admissible subspace (coupled parameters), or auto: "
+        "the subspace where a cheap test finds directions the components miss; subspace and "
+        "auto are not reproducible across solvers and BLAS builds on every mechanism yet",
     )
 
 
@@ -1744,6 +1872,15 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_force_write(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force-write",
+        action="store_true",
+        help=f"write the outputs of a fit that cannot be right (otherwise: exit "
+        f"{EXIT_IMPLAUSIBLE_FIT}, nothing written)",
+    )
+
+
 def _add_calibration_commands(sub, parents) -> None:
     """``simulate``, ``calibrate``, ``validate``, ``demo``."""
     common, refl, noise, force = (parents[k] for k in ("common", "reflector", "noise", "force"))
@@ -1789,6 +1926,7 @@ def _add_calibration_commands(sub, parents) -> None:
     p.add_argument("file", help="measurement CSV")
     p.add_argument("--out", required=True, help="calibrated URDF to write")
     p.add_argument("--report", default=None, help="JSON report to write")
+    _add_force_write(p)
     p.add_argument(
         "--model",
         choices=("cmc", "conventional"),
@@ -1910,6 +2048,7 @@ def _add_study_commands(sub, parents) -> None:
     p.add_argument(
         "--out", required=True, metavar="DIR", help="folder of the reports, URDFs and fleet.csv"
     )
+    _add_force_write(p)
     p.set_defaults(func=cmd_calibrate_many)
 
 

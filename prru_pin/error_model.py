@@ -23,11 +23,14 @@ Error parameters (see README, "Error model"):
 
 An overconstrained (redundant) closure system, whose equations are dependent (planar mechanisms,
 parallelograms, spherical mechanisms), assembles only for errors that keep the equations
-consistent. Two ways of keeping them (:func:`build_error_model`, ``admissible``; the default
-``"auto"`` takes the subspace only where :func:`missed_directions`, a cheap upper bound, says the
-components miss directions the measurement sees and the subspace built then sees more than
-them: the spherical and ball-loop mechanisms; the cheap test triggers on the Deltas too, but
-their subspace sees no more, and they keep the components):
+consistent. Two ways of keeping them (:func:`build_error_model`, ``admissible``: the default
+``"components"``, ``"subspace"``, and ``"auto"``, which takes the subspace only where
+:func:`missed_directions`, a cheap upper bound, says the components miss directions the
+measurement sees and the subspace built then sees more than them: the spherical and ball-loop
+mechanisms; the cheap test triggers on the Deltas too. Auto is not the default yet: on the
+shipped Delta the subspace's exact lines are decided at the edge of rounding, 0 coupled
+parameters with the compiled solver and 4 (the parallelograms' equal-length pairs, it seems:
+analytic = numeric 24) with the Python solver and two BLAS threads):
 
 - ``"components"``: a component of a placement error is kept when it moves the
   closure residual only within the range of the passive closure Jacobian at generic assembled
@@ -70,6 +73,7 @@ come from Pinocchio's kinematic regressors.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import functools
@@ -92,6 +96,7 @@ from .kinematics import (
     ForwardKinematics,
     assemble_home,
     linearize_closure,
+    solve_closure,
     solve_forward_kinematics,
     workspace,
 )
@@ -99,6 +104,8 @@ from .measures import MeasurementKind, measurement_kind
 from .model import ClosedLoopModel
 
 _ALL = (0, 1, 2, 3, 4, 5)
+#: Closure residual [m and rad] the generic poses of the admissibility tests are polished to.
+_POLISH_TOL = 1e-14
 
 
 class Placement(enum.Enum):
@@ -357,7 +364,7 @@ def build_error_model(
     measure: str | MeasurementKind = "pose",
     *,
     reflector: ArrayLike | None = None,
-    admissible: str = "auto",
+    admissible: str = "components",
 ) -> ErrorModel:
     """The complete error model of a model: every joint placement, closure anchor, measured frame.
 
@@ -369,10 +376,14 @@ def build_error_model(
         admissible: how a redundant closure system's errors are kept: ``"components"`` single
             components admissible alone (:func:`admissible_components`); ``"subspace"`` the
             exactly admissible subspace, coupled parameters included (:func:`_admissible_unit`,
-            module doc); ``"auto"`` (the default) the subspace only when the cheap test
+            module doc); ``"auto"`` the subspace only when the cheap test
             :func:`missed_directions` finds directions the components miss and the measurement
             sees, and the subspace then sees more than they (identification Jacobian with the
-            device registration, :data:`RANK_RTOL`); else the components. A square closure
+            device registration, :data:`RANK_RTOL`); else the components. ``"components"`` is the
+            default: the subspace's exact lines are decided at the edge of rounding on some
+            mechanisms (the Delta: 0 coupled parameters with the compiled solver, 4 with the
+            Python solver and two BLAS threads), so neither it nor auto is yet reproducible
+            across solvers and BLAS builds. A square closure
             system ignores it. Each model is built once per nominal model and measured block
             (cached): the subspace costs seconds.
 
@@ -661,9 +672,15 @@ def _generic_poses(
     for _ in range(count):
         a = np.clip(home + rng.uniform(-half, half), lim[:, 0], lim[:, 1])
         try:
-            qs.append(solve_forward_kinematics(clm, a).q)
+            q = solve_forward_kinematics(clm, a).q
         except PrruError:  # out of reach or another assembly mode: home and the others decide
             continue
+        # polished to rounding level: the second-order tests read residuals of 1e-12 (a pose
+        # closed only to the solver's 1e-12, as the Python solver leaves it, halves the exact
+        # subspace of the coaxial rings)
+        with contextlib.suppress(PrruError):
+            q = solve_closure(clm, q, tol=_POLISH_TOL, max_iter=5).q
+        qs.append(q)
     return qs
 
 

@@ -74,9 +74,10 @@ class ActuatorLimitError(PrruError):
         self.value = float(value)
         self.lower = float(lower)
         self.upper = float(upper)
-        super().__init__(
-            f"actuator {joint} = {self.value:.6g} is outside its limits "
-            f"[{self.lower:.6g}, {self.upper:.6g}]"
+        excess = max(self.lower - self.value, self.value - self.upper)
+        super().__init__(  # repr: the digits that put the value outside
+            f"actuator {joint} = {self.value!r} is outside its limits "
+            f"[{self.lower!r}, {self.upper!r}] by {excess:.3g} (compared exactly: tolerance 0)"
         )
 
 

@@ -10,7 +10,11 @@ in a note (``Measurements.notes``), never dropped silently.
   - the URDF names of the actuated joints (``limb1_p``, ...), in any order, as ROS exports and
     FIGAROH's files have them; an actuated joint the file does not list is *held*: its actuator
     column is one value on every row (``hold=``, default its home value, or the middle of its
-    limits when the home is outside them), recorded in ``Measurements.held`` and a note;
+    limits when the home is outside them), recorded in ``Measurements.held`` and a note; but a
+    column that names no joint of the model and whose closest actuated joint
+    (:func:`prru_pin.reduction.close_matches`; an absent joint first among equals) is one the
+    file does not list is a misspelt actuator column (``elbow`` for ``elbow_joint``): an error
+    naming both, unless ``hold=`` gives that joint (its absence is then deliberate);
 
 - the columns of one measurement kind (:mod:`prru_pin.measures`), in the device frame: ``x, y, z``
   [m] for one point (``position``); ``x, y, z, qx, qy, qz, qw`` for a pose (unit quaternion,
@@ -80,6 +84,7 @@ from .model import ClosedLoopModel, calibrated_link_name
 from .outputs import write_outputs
 from .reduction import (
     REASON_LOCKED,
+    close_matches,
     closest_first,
     joint_origin,
     published_origin,
@@ -505,6 +510,41 @@ class _Layout:
     angles: str
 
 
+def _check_misspelt(
+    index: dict[str, int],
+    used: list[str],
+    read: list[int],
+    clm: ClosedLoopModel,
+    hold: dict[str, float],
+    source: str,
+) -> None:
+    """Refuse a column that is no name of the model and whose closest actuated joint the file
+    does not list (``elbow`` for ``elbow_joint``): a typo, which would hold that joint instead of
+    reading it. A ``hold`` of that joint makes its absence deliberate (the column is then noted
+    as not used)."""
+    loader = _loader_held(clm)
+    joints = clm.actuated_joints
+    absent = {joints[j] for j in range(len(joints))} - {joints[j] for j in read}
+    absent -= set(loader) | set(hold)
+    known = set(clm.model.names) | set(loader) | set(used)
+    # the absent joints first: a tie between an absent and a listed joint is the typo
+    order = sorted(joints, key=lambda j: j not in absent)
+    for column in index:
+        if column in known or _ACTUATOR_COLUMN.fullmatch(column):
+            continue
+        close = close_matches(column, order)
+        if close and close[0] in absent:
+            joint = close[0]
+            raise MeasurementError(
+                source,
+                f"column {column!r} (column {index[column] + 1}, 1-based) names no joint of the "
+                f"model, and its closest actuated joint {joint!r} is not in the file: a "
+                f"misspelt actuator column? Rename it {joint!r}, or hold the joint deliberately "
+                f"(--hold {joint}=VALUE, hold={{{joint!r}: value}}); actuated joints: "
+                f"{', '.join(closest_first(column, order))}",
+            )
+
+
 def _columns(
     header: list[str],
     clm: ClosedLoopModel,
@@ -525,6 +565,10 @@ def _columns(
     else:
         kind = detect_kind(list(index), source)
         kind_columns = list(kind.columns) if kind is not None else []
+    present = [(c, j) for c, j in actuators if c in index]
+    _check_misspelt(
+        index, [c for c, _ in present] + kind_columns, [j for _, j in present], clm, hold, source
+    )
     missing = [c for c, _ in actuators if c not in index]
     if kind is None:
         missing += missing_columns(list(index))
@@ -959,7 +1003,8 @@ def read_measurements(
 
     Raises:
         MeasurementError: missing, unreadable, empty or too large (``max_bytes``) file, a line
-            longer than 2**20 characters, no data rows, missing columns, actuators both numbered
+            longer than 2**20 characters, no data rows, missing columns, a misspelt actuator
+            column (module docstring), actuators both numbered
             and named, only some of a kind's (or an orientation's) columns, several orientation
             sets, ``rx, ry, rz`` without ``orientation``, a non-numeric, empty, NaN or inf
             value, a non-unit quaternion, an actuator outside its limits by more than the slack

@@ -35,12 +35,18 @@ Files as exporters write them (:func:`load_model`):
 
 from __future__ import annotations
 
+import ctypes
+import importlib
 import math
+import multiprocessing as mp
+import os
+import signal
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -88,6 +94,16 @@ SINGULAR_RTOL = 1e-10
 #: A passive joint is named in a singular direction when its weight in the null space is above
 #: this (a free spin has weight 1, rounding leaves 1e-15).
 _NULL_WEIGHT = 1e-6
+#: Address space [bytes] a xacro's evaluation may add to the process it runs in (a forked child):
+#: a robot description is at most a few MB of text, its DOM some times that; a 4 GB string
+#: built by one expression fails at once instead of taking the machine's memory for 40 s.
+XACRO_MEMORY = 2**30
+#: Wall-clock bound [s] of a xacro's evaluation: the shipped one takes ~0.03 s (fork included),
+#: a large published one seconds; an expression that does not end is stopped here.
+XACRO_SECONDS = 30.0
+#: Longest URDF text [characters] a xacro may expand to: 64 Mi, ten times the largest published
+#: descriptions (meshes are files, not text); more is an expression that builds a huge value.
+XACRO_MAX_CHARS = 64 * 2**20
 #: Generic poses (besides home) the singularity check runs forward kinematics at, in a quarter of
 #: the actuator range about home, seeded (a structural singularity shows at any pose).
 _SINGULARITY_POSES = 2
@@ -115,17 +131,163 @@ def _read_source(
     if is_mjcf(path):  # a MuJoCo model, any suffix: written as URDF with its loops and actuators
         return str(path), mjcf_to_urdf(path)
     if path.name.endswith(".xacro"):
-        import xacro  # imported on demand: a plain URDF needs none of xacro's start-up
-
-        try:
-            doc = xacro.process_file(str(path), mappings=dict(xacro_args or {}))
-        except Exception as exc:  # xacro raises many types (XacroException, YAML, XML, OSError)
-            raise UrdfError(str(path), "xacro failed: " + " ".join(str(exc).split())) from exc
-        return str(path), doc.toprettyxml(indent="  ")
+        return str(path), _expand_xacro(path, dict(xacro_args or {}))
     try:
         return str(path), path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise UrdfError(str(path), f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+
+
+def _expand_xacro(path: Path, mappings: dict[str, str]) -> str:
+    """The URDF text of a xacro, evaluated in a forked child under :data:`XACRO_MEMORY`,
+    :data:`XACRO_SECONDS` and :data:`XACRO_MAX_CHARS` (one line naming the bound exceeded)."""
+    if not hasattr(os, "fork"):  # Windows: evaluated here, without the bounds
+        kind, text = _xacro_outcome(path, mappings)
+    else:
+        importlib.import_module("xacro")  # once, here: each forked child inherits it
+        # os.fork, not multiprocessing.Process: that refuses to start from a daemonic process
+        # (a Dask or Pool worker); the child needs no import either way (a few ms)
+        receiver, sender = mp.Pipe(duplex=False)
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:
+            _run_xacro_child(path, mappings, sender, parent)
+        sender.close()  # the child's end: recv then sees EOF if the child dies
+        status = None
+        try:
+            if not receiver.poll(XACRO_SECONDS):
+                raise UrdfError(
+                    str(path),
+                    f"xacro evaluation ran longer than {XACRO_SECONDS:g} s (a macro or "
+                    "expression that does not end?); stopped",
+                )
+            try:
+                kind, text = receiver.recv()
+            except EOFError:
+                status = os.waitpid(pid, 0)[1]
+                raise UrdfError(
+                    str(path),
+                    "xacro evaluation ended without a result (exit code "
+                    f"{os.waitstatus_to_exitcode(status)})",
+                ) from None
+        finally:
+            receiver.close()
+            if status is None:
+                os.kill(pid, signal.SIGKILL)  # done or not, the child has nothing more to give
+                os.waitpid(pid, 0)
+    if kind != "ok":
+        raise UrdfError(str(path), text)
+    return text
+
+
+def _run_xacro_child(path: Path, mappings: dict[str, str], sender, parent: int) -> NoReturn:
+    """The forked child of :func:`_expand_xacro`: bound it, evaluate, send the outcome, and end
+    without running the parent's exit handlers."""
+    code = 1
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it kills the child
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler (its cleanup)
+        _bound_child(parent)
+        sender.send(_xacro_outcome(path, mappings))
+        sender.close()
+        code = 0
+    finally:
+        os._exit(code)
+
+
+def _bound_child(parent: int) -> None:
+    """Bound this forked child: address space its present size plus :data:`XACRO_MEMORY`, CPU
+    time :data:`XACRO_SECONDS` (and on Linux, killed with its parent): a parent killed (SIGTERM,
+    SIGKILL) leaves no evaluation running."""
+    try:
+        import resource
+    except ImportError:  # not Unix: the parent's time bound only
+        return
+    try:
+        # SIGKILL when the parent dies (Linux prctl PR_SET_PDEATHSIG = 1); a parent already gone
+        # is seen by the getppid check
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+    except (OSError, AttributeError):  # no prctl (macOS): the CPU bound below ends it
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
+    # a fork starts with no CPU time used: SIGXCPU ends a busy orphan a second after the bound
+    cpu = int(XACRO_SECONDS) + 1
+    soft, hard = resource.getrlimit(resource.RLIMIT_CPU)
+    if soft == resource.RLIM_INFINITY or cpu < soft:  # a lower limit already set is kept
+        resource.setrlimit(resource.RLIMIT_CPU, (cpu, hard))
+    try:
+        with open("/proc/self/statm") as fh:  # the parent's mappings, inherited, are not counted
+            start = int(fh.read().split()[0]) * resource.getpagesize()
+    except (OSError, ValueError):  # no /proc (macOS, which does not enforce RLIMIT_AS anyway)
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    bound = start + XACRO_MEMORY  # a lower limit already set (ulimit -v) is kept
+    if soft == resource.RLIM_INFINITY or bound < soft:
+        resource.setrlimit(resource.RLIMIT_AS, (bound, hard))
+
+
+def _xacro_outcome(path: Path, mappings: dict[str, str]) -> tuple[str, str]:
+    """("ok", URDF text) or ("error", the reason) of evaluating a xacro."""
+    import xacro  # imported on demand: a plain URDF needs none of xacro's start-up
+    from xacro import substitution_args
+
+    missing: list[str] = []  # packages $(find) did not find
+    find = substitution_args._eval_find
+
+    def _find_noting(pkg: str) -> str:
+        try:
+            return find(pkg)
+        except Exception:  # ImportError (no ROS) or the ROS index's PackageNotFoundError
+            missing.append(pkg)
+            raise
+
+    substitution_args._eval_find = _find_noting
+    try:
+        text = xacro.process_file(str(path), mappings=mappings).toprettyxml(indent="  ")
+    except MemoryError:
+        return "error", (
+            f"xacro evaluation needed more than {XACRO_MEMORY / 2**30:g} GiB of memory (a "
+            "property or expression that builds a huge value?); stopped"
+        )
+    except Exception as exc:  # xacro raises many types (XacroException, YAML, XML, OSError)
+        return "error", _xacro_reason(exc, missing)
+    finally:
+        substitution_args._eval_find = find
+    if len(text) > XACRO_MAX_CHARS:
+        return "error", (
+            f"xacro output is {len(text)} characters, more than {XACRO_MAX_CHARS} (a robot "
+            "description is at most a few MB; an expression that builds a huge value?)"
+        )
+    return "ok", text
+
+
+def _xacro_reason(exc: Exception, missing: list[str]) -> str:
+    """The one-line reason of a failed xacro evaluation (``missing``: packages $(find) missed)."""
+    if missing:
+        pkg = missing[-1]
+        return (
+            f"$(find {pkg}): package {pkg!r} not found; $(find) needs a ROS package path (a "
+            "sourced ROS 2 workspace with ament_index_python). Without ROS, expand the xacro "
+            f"where it is installed (xacro FILE > robot.urdf) and pass that URDF, or write the "
+            f"path instead of $(find {pkg}) ($(dirname) is this file's folder)"
+        )
+    chain: list[BaseException] = []
+    cause: BaseException | None = exc
+    while cause is not None and cause not in chain:  # xacro wraps the cause in .exc
+        chain.append(cause)
+        cause = getattr(cause, "exc", None) or cause.__cause__ or cause.__context__
+    if any(isinstance(c, RecursionError) for c in chain):
+        return (
+            "xacro evaluation recursed too deeply (a macro that calls itself, or includes "
+            "that include each other?)"
+        )
+    if any(isinstance(c, MemoryError) for c in chain):
+        return (
+            f"xacro evaluation needed more than {XACRO_MEMORY / 2**30:g} GiB of memory (a "
+            "property or expression that builds a huge value?); stopped"
+        )
+    return "xacro failed: " + " ".join(str(exc).split())
 
 
 def load_model(
@@ -189,8 +351,10 @@ def load_model(
         point of loops inconsistent at rounding level, see above).
 
     Raises:
-        UrdfError: missing or malformed file, declarations that do not fit the tree, or a
-            ``mimic`` joint that moves the measured frame.
+        UrdfError: missing or malformed file, declarations that do not fit the tree, a
+            ``mimic`` joint that moves the measured frame, or a xacro whose evaluation exceeds
+            :data:`XACRO_MEMORY`, :data:`XACRO_SECONDS` or :data:`XACRO_MAX_CHARS`, recurses
+            without end, or names a package ``$(find)`` does not find (each named).
         UnknownNameError: a ``locked`` pattern that matches no movable joint, or a ``limits``
             or ``start`` name that is no movable joint (closest names first).
         InvalidValueError: a ``hold`` or ``start`` value outside its joint's limits, or a
@@ -490,6 +654,9 @@ __all__ = [
     "DEFAULT_REVOLUTE_HALF_RANGE",
     "ROUNDING_LEVEL",
     "SINGULAR_RTOL",
+    "XACRO_MAX_CHARS",
+    "XACRO_MEMORY",
+    "XACRO_SECONDS",
     "load_model",
     "load_model_from_string",
 ]

@@ -28,6 +28,7 @@ import importlib.resources
 import math
 import sysconfig
 import xml.etree.ElementTree as ET
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +50,11 @@ _MIN_AXIS_NORM = 1e-12
 #: refuses bad ones only with lines on stderr and a generic error): attribute -> count.
 _VECTOR = 3
 _LIMIT_ATTRIBUTES = ("lower", "upper", "effort", "velocity")
+#: Largest |x|, |y| or |z| [m] of an ``<origin xyz>``: no robot has a joint or a body 100 m from
+#: the frame it is given in, so more is a file in other units (millimetres, most likely) or a
+#: corrupt number (1e300: the loops cannot be closed at home). The bound of a measured coordinate
+#: too (:data:`prru_pin.io.PLAUSIBLE_RANGE`).
+MAX_ORIGIN = 100.0
 #: Kinds of :attr:`ClosedLoopModel.cautions` (the first words of each line).
 CAUTION_INCONSISTENT = "inconsistent loops"
 CAUTION_SINGULAR = "singular closures"
@@ -276,8 +282,10 @@ def build_model(
     count (noted).
 
     Raises:
-        UrdfError: malformed XML, a tree Pinocchio cannot build, unsupported joints, or
-            declarations that do not fit the tree.
+        UrdfError: malformed XML, duplicate link or joint names, joints that make no tree (a
+            joint from a link to itself, a link with two parents, several roots), an origin
+            farther than :data:`MAX_ORIGIN` [m], a tree Pinocchio cannot build, unsupported
+            joints, or declarations that do not fit the tree.
     """
     root = _parse_root(xml, source)
     held, notes = reduction_record(root)
@@ -416,8 +424,7 @@ def _check_joint_numbers(root: ET.Element, source: str) -> None:
         what = f"joint {joint.get('name')!r}"
         origin = joint.find("origin")
         if origin is not None:
-            for attr in ("xyz", "rpy"):
-                _numbers(origin, attr, f"{what} <origin>", source, _VECTOR)
+            _check_origin(origin, f"{what} <origin>", source)
         limit = joint.find("limit")
         if limit is not None:
             for attr in _LIMIT_ATTRIBUTES:
@@ -448,9 +455,21 @@ def _check_link_origins(root: ET.Element, source: str) -> None:
         for child in link:
             origin = child.find("origin")
             if origin is not None:
-                what = f"link {link.get('name')!r} <{child.tag}> <origin>"
-                for attr in ("xyz", "rpy"):
-                    _numbers(origin, attr, what, source, _VECTOR)
+                _check_origin(origin, f"link {link.get('name')!r} <{child.tag}> <origin>", source)
+
+
+def _check_origin(origin: ET.Element, what: str, source: str) -> None:
+    """An ``<origin>``'s xyz and rpy are finite, and xyz within :data:`MAX_ORIGIN` [m]."""
+    _numbers(origin, "rpy", what, source, _VECTOR)
+    xyz = _numbers(origin, "xyz", what, source, _VECTOR)
+    far = [v for v in xyz or () if abs(v) > MAX_ORIGIN]
+    if far:
+        raise UrdfError(
+            source,
+            f"{what}: xyz={origin.get('xyz')!r} is {abs(far[0])!r} m along an axis of its parent "
+            f"frame, beyond {MAX_ORIGIN:g} m (each of |x|, |y|, |z| at most {MAX_ORIGIN:g} m): no "
+            "robot is that large (lengths in millimetres? URDF lengths are metres)",
+        )
 
 
 def _check_actuator_limits(root: ET.Element, actuated: list[str], source: str) -> None:
@@ -609,23 +628,60 @@ def _check_closure_frames(el: ET.Element, model: pin.Model, ids: list[int], sour
 
 
 def _check_tree(root: ET.Element, source: str) -> None:
-    """Joint parent and child links must exist (Pinocchio reports these only on stderr)."""
+    """Names are unique, and the joints make one tree of the links (urdfdom reports these only on
+    stderr, and Pinocchio then says it could not build the model, or drops the joint)."""
+    for tag in ("link", "joint"):
+        names = Counter(str(el.get("name")) for el in root.findall(tag))
+        twice = sorted(n for n, count in names.items() if count > 1)
+        if twice:
+            raise UrdfError(
+                source,
+                f"{tag} name {twice[0]!r} is used by {names[twice[0]]} <{tag}> elements"
+                f"{' (also: ' + ', '.join(twice[1:]) + ')' if twice[1:] else ''}; each <{tag}> "
+                "needs its own name",
+            )
     links = {el.get("name") for el in root.findall("link")}
+    parent_of: dict[str, str] = {}
     for joint in root.findall("joint"):
+        name = joint.get("name")
+        ends = []
         for key in ("parent", "child"):
             el = joint.find(key)
             link = None if el is None else el.get("link")
             if link not in links:
                 raise UrdfError(
                     source,
-                    f"joint {joint.get('name')!r}: {key} link {link!r} does not exist; links: "
+                    f"joint {name!r}: {key} link {link!r} does not exist; links: "
                     f"{', '.join(sorted(n for n in links if n))}",
                 )
+            ends.append(str(link))
+        if ends[0] == ends[1]:
+            raise UrdfError(
+                source,
+                f"joint {name!r}: parent and child are both link {ends[0]!r}; a joint joins two "
+                "different links",
+            )
+        if ends[1] in parent_of:
+            raise UrdfError(
+                source,
+                f"link {ends[1]!r} is the child of joints {parent_of[ends[1]]!r} and {name!r}; "
+                "in a URDF each link has one parent joint (declare a loop with <loop_closure>)",
+            )
+        parent_of[ends[1]] = str(name)
+    roots = sorted(str(n) for n in links if n not in parent_of)
+    if len(roots) != 1:
+        listed = ", ".join(roots) or "none: a cycle of joints"
+        raise UrdfError(
+            source,
+            f"the joints leave {len(roots)} root links ({listed}); a URDF is one tree: every "
+            "link but its root is one joint's child",
+        )
 
 
 __all__ = [
     "CAUTION_INCONSISTENT",
     "CAUTION_SINGULAR",
+    "MAX_ORIGIN",
     "ClosedLoopModel",
     "build_model",
     "calibrated_link_name",

@@ -12,7 +12,13 @@ c. an existing target is a regular file: a folder, a device (``/dev/null``), a F
    is refused whether overwriting is allowed or not; a symlink is followed and its target judged
    (and written: the link stays a link);
 d. an existing regular file is replaced only with ``force``;
-e. the target's folder exists and is writable.
+e. the target's folder exists and is writable;
+f. the target's temporary name (``.NAME.<12 hex>.tmp``, 18 bytes more than NAME) fits the file
+   system's longest name (``NAME_MAX``, 255 bytes on most).
+
+A folder that a run creates (:func:`check_output_folder`) is checked before the work too: the
+nearest existing folder on its path is a writable folder, and the names of the files it will
+hold fit ``NAME_MAX`` with their temporary names.
 
 Then every text goes to a temporary file beside its target (``.NAME.<random hex>.tmp``, the same
 file system, so the rename is atomic) and is flushed to disk (``fsync``); only when all of them
@@ -55,6 +61,12 @@ _FILE_KINDS = (
     (stat.S_ISSOCK, "a socket"),
 )
 _NEVER = "never replaced, even with force"
+#: Random bytes of a temporary name (twice as many hex digits).
+_TEMP_BYTES = 6
+#: What a temporary name adds to its target's name: the dots, the hex digits and ``.tmp``.
+_TEMP_EXTRA = len(f"..{'0' * 2 * _TEMP_BYTES}.tmp")
+#: The longest name when the file system does not say (POSIX's NAME_MAX on Linux).
+_DEFAULT_NAME_MAX = 255
 
 
 @dataclass(frozen=True)
@@ -149,6 +161,35 @@ def _check_folder(t: _Target) -> None:
         raise OutputPathError(t.given, f"the folder {folder} is not writable")
 
 
+def _existing_ancestor(path: Path) -> Path:
+    """The nearest ancestor of ``path`` (itself included) that exists."""
+    while not os.path.lexists(path) and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _name_max(folder: Path) -> int:
+    """The longest file name [bytes] of the file system holding ``folder`` (or its nearest
+    existing ancestor)."""
+    try:
+        return int(os.pathconf(_existing_ancestor(folder), "PC_NAME_MAX"))
+    except (OSError, ValueError):  # not reported by this file system
+        return _DEFAULT_NAME_MAX
+
+
+def _check_name(given: str, name: str, folder: Path) -> None:
+    """(f) the temporary name of ``name`` fits the longest name of ``folder``'s file system."""
+    size = len(os.fsencode(name))
+    limit = _name_max(folder)
+    if size + _TEMP_EXTRA > limit:
+        raise OutputPathError(
+            given,
+            f"its name {name[:20]!r}... is {size} bytes long; its temporary name "
+            f"(.NAME.<hex>.tmp) is {size + _TEMP_EXTRA} bytes, beyond the file system's longest "
+            f"name, {limit} bytes: use a name of at most {limit - _TEMP_EXTRA} bytes",
+        )
+
+
 def _validate(
     paths: Iterable[object], force: bool, inputs: Iterable[PathLike | None]
 ) -> list[_Target]:
@@ -157,6 +198,7 @@ def _validate(
     for t in targets:
         _check_kind(t, t.existing)
         _check_folder(t)
+        _check_name(t.given, t.path.name, t.path.parent)
     for t in targets:  # last: "pass force" is the advice only when nothing else is wrong
         if t.existing is not None and not force:
             raise OutputExistsError(t.given)
@@ -187,23 +229,38 @@ def check_outputs(
     return [t.path for t in _validate(paths, force, inputs)]
 
 
-def check_output_folder(path: PathLike) -> Path:
+def check_output_folder(path: PathLike, names: Sequence[str] = ()) -> Path:
     """Validate a folder that a run writes its files into: it exists as a folder, or not at all.
 
     Args:
         path: the folder.
+        names: the files it will hold (their names, with their temporary names, must fit).
 
     Returns:
         The resolved folder (absolute, symlinks followed).
 
     Raises:
-        OutputPathError: the path exists and is not a folder (a file, a device, a FIFO, a socket).
+        OutputPathError: the path exists and is not a folder (a file, a device, a FIFO, a socket);
+            or it does not exist and cannot be created: its nearest existing ancestor is no
+            folder or is not writable; or a name of ``names`` whose temporary name is longer
+            than the file system's longest.
     """
     t = _target(path)
     if t.existing is not None and not stat.S_ISDIR(t.existing.st_mode):
         raise OutputPathError(
             t.given, f"it is {_file_kind(t.existing.st_mode)}, and the files go into a folder"
         )
+    if t.existing is None:
+        ancestor = _existing_ancestor(t.path)
+        st = _stat(ancestor, t.given)
+        cannot = "the folder cannot be created"
+        if st is None or not stat.S_ISDIR(st.st_mode):
+            kind = "missing" if st is None else _file_kind(st.st_mode)
+            raise OutputPathError(t.given, f"{cannot}: {ancestor} is {kind}, not a folder")
+        if not os.access(ancestor, os.W_OK | os.X_OK):
+            raise OutputPathError(t.given, f"{cannot}: the folder {ancestor} is not writable")
+    for name in names:
+        _check_name(os.path.join(t.given, name), name, t.path)
     return t.path
 
 
@@ -237,7 +294,7 @@ def check_input_files(inputs: Mapping[str, PathLike | None]) -> None:
 def _write_temp(t: _Target, text: str | bytes) -> Path:
     """Write text (UTF-8) or bytes to a new temporary file beside the target, flushed to disk;
     its path."""
-    tmp = t.path.with_name(f".{t.path.name}.{secrets.token_hex(6)}.tmp")
+    tmp = t.path.with_name(f".{t.path.name}.{secrets.token_hex(_TEMP_BYTES)}.tmp")
     try:
         # mode 0o666: the umask decides the permissions, as open() would
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)

@@ -22,7 +22,8 @@ keeps the earlier ones.
 limited to one thread each; ``workers=1``: a loop in this process); ``"dask"`` sends the same
 function to a Dask cluster (``distributed.Client(scheduler)``, ``client.map`` then
 ``client.gather``; without a scheduler address a ``LocalCluster`` of ``workers`` processes is
-started for the call). ``distributed`` is optional (``pip install "prru_pin[cluster]"``) and
+started for the call; reaching a scheduler, TCP connect and Dask handshake together, is bounded
+by :data:`CONNECT_SECONDS`). ``distributed`` is optional (``pip install "prru_pin[cluster]"``) and
 imported only by the Dask backend; the cluster's workers need prru_pin (the client's version)
 but not the URDF file: the model travels as its text (:class:`ModelSource`). Results come back in
 the order of the specs (sorted by trial index), whatever finished first. Spawned processes import
@@ -48,6 +49,7 @@ gets a :class:`prru_pin.PrruError` with that text.
 
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures
 import contextlib
 import csv
@@ -87,8 +89,12 @@ TEST_POSES = 50
 REFLECTOR = (0.12, 0.05, 0.03)
 #: Workspace poses of the predicted accuracy in a fleet report (``calibrate``'s default).
 ACCURACY_POSES = 50
-#: Connection timeout to a Dask scheduler: an unreachable address fails this fast.
-CONNECT_TIMEOUT = "3s"
+#: Bound on reaching a Dask scheduler [s]: the TCP connect, the handshake and the client's
+#: registration together; an unreachable address, or one that accepts and never answers as a Dask
+#: scheduler (an HTTP server, a silent port), fails this fast.
+CONNECT_SECONDS = 3.0
+#: :data:`CONNECT_SECONDS` as the messages and the command's help write it.
+CONNECT_TIMEOUT = f"{CONNECT_SECONDS:g}s"
 #: Backends of :func:`parallel_map`.
 BACKENDS = ("local", "dask")
 #: The axes of a study.
@@ -384,15 +390,20 @@ class _NoProgress:
         """Nothing to close."""
 
 
-def _progress(enabled: bool, total: int, desc: str):
-    """A tqdm bar on stderr (the ``[demo]`` extra), or nothing when disabled or not installed."""
-    if not enabled:
-        return _NoProgress()
+@contextlib.contextmanager
+def _progress(enabled: bool, total: int, desc: str) -> Iterator[Any]:
+    """A tqdm bar on stderr (the ``[demo]`` extra), or nothing when disabled or not installed;
+    closed afterwards."""
+    bar: Any = _NoProgress()
+    if enabled:
+        with contextlib.suppress(ImportError):
+            from tqdm import tqdm  # type: ignore[import-untyped]  # the [demo] extra, on demand
+
+            bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False)
     try:
-        from tqdm import tqdm  # type: ignore[import-untyped]  # the [demo] extra, on demand
-    except ImportError:
-        return _NoProgress()
-    return tqdm(total=total, desc=desc, file=sys.stderr, leave=False)
+        yield bar
+    finally:
+        bar.close()
 
 
 @contextlib.contextmanager
@@ -463,8 +474,9 @@ def dask_client(scheduler: str | None, workers: int = 1) -> Iterator[Any]:
         The client (closed afterwards).
 
     Raises:
-        InvalidValueError: ``distributed`` is not installed (names :data:`CLUSTER_EXTRA`), or
-            the scheduler cannot be reached within :data:`CONNECT_TIMEOUT`.
+        InvalidValueError: ``distributed`` is not installed (names :data:`CLUSTER_EXTRA`), the
+            address is not one, or no Dask scheduler there connects and answers within
+            :data:`CONNECT_SECONDS` (the client is closed then: nothing prints later).
     """
     distributed = _distributed()
     if scheduler is None:
@@ -475,22 +487,53 @@ def dask_client(scheduler: str | None, workers: int = 1) -> Iterator[Any]:
             yield client
         return
     try:
-        client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
+        client = _bounded_client(distributed)(
+            scheduler, timeout=CONNECT_SECONDS, set_as_default=False
+        )
     except Exception as exc:  # refused, timed out, a bad address, or no Dask scheduler there
-        reason = " ".join(f"{type(exc).__name__}: {exc}".split())
         raise InvalidValueError(
             "scheduler",
             scheduler,
-            f"the address of a running Dask scheduler (tcp://HOST:PORT) reachable within "
-            f"{CONNECT_TIMEOUT} ({reason})",
+            f"the address of a running Dask scheduler (tcp://HOST:PORT) that connects and "
+            f"answers within {CONNECT_TIMEOUT} ({_why_not_connected(exc)})",
         ) from None
     with client:
         yield client
 
 
-def _map_dask(function, arguments: Sequence[tuple], scheduler, workers: int, bar) -> list:
+def _why_not_connected(exc: Exception) -> str:
+    if isinstance(exc, TimeoutError | asyncio.TimeoutError):  # distinct types before 3.11
+        return "none answered: the connection was refused, or what listens does not speak Dask"
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
+
+
+@functools.cache
+def _bounded_client(distributed) -> type:
+    """A ``distributed.Client`` whose start (TCP connect, handshake, registration) ends within
+    :data:`CONNECT_SECONDS` and which is closed (its event loop thread stopped) when the start
+    fails, so that nothing is left to fail again at interpreter exit.
+
+    The client's own ``timeout`` bounds the TCP connect only: a port that accepts and never
+    answers would leave its handshake waiting for ever."""
+
+    class _BoundedClient(distributed.Client):
+        def start(self, **kwargs):
+            try:
+                # start() hands its keywords to distributed.utils.sync, whose callback_timeout
+                # bounds the whole start coroutine (cancelled there) and the wait for it here
+                super().start(callback_timeout=CONNECT_SECONDS, **kwargs)
+            except BaseException:  # Ctrl-C too: no loop thread or half-open client left behind
+                with contextlib.suppress(Exception):
+                    self.close(timeout=CONNECT_SECONDS)
+                raise
+
+    return _BoundedClient
+
+
+def _map_dask(function, arguments: Sequence[tuple], scheduler, workers: int, new_bar) -> list:
     distributed = _distributed()
-    with dask_client(scheduler, workers) as client:
+    # the bar after the connection: a scheduler that is not reached prints its one line only
+    with dask_client(scheduler, workers) as client, new_bar() as bar:
         futures = client.map(_call, [function] * len(arguments), list(arguments), pure=False)
         try:
             for _ in distributed.as_completed(futures, loop=client.loop):
@@ -543,14 +586,12 @@ def parallel_map(
         raise InvalidValueError("scheduler", scheduler, "None with the local backend")
     if not arguments:
         return []
-    bar = _progress(progress, len(arguments), desc)
-    try:
-        if backend in BACKENDS[1:]:
-            outcomes = _map_dask(function, arguments, scheduler, int(workers), bar)
-        else:
+    new_bar = functools.partial(_progress, progress, len(arguments), desc)
+    if backend in BACKENDS[1:]:
+        outcomes = _map_dask(function, arguments, scheduler, int(workers), new_bar)
+    else:
+        with new_bar() as bar:
             outcomes = _map_local(function, arguments, int(workers), bar)
-    finally:
-        bar.close()
     for ok, value in outcomes:
         if not ok:
             raise PrruError(value)
@@ -885,6 +926,7 @@ __all__ = [
     "BACKENDS",
     "BASE_POSES",
     "CLUSTER_EXTRA",
+    "CONNECT_SECONDS",
     "CONNECT_TIMEOUT",
     "FLEET_COLUMNS",
     "NOISE_LEVELS",

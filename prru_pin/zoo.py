@@ -463,7 +463,7 @@ def zoo_row(
     test_poses: int = 50,
     trials: int = 5,
     seed: int = 0,
-    admissible: str = "auto",
+    admissible: str = "components",
 ) -> ZooRow:
     """The zoo's figures of one mechanism of the library (see the module doc).
 
@@ -548,7 +548,7 @@ def build_zoo(
     trials: int = 5,
     seed: int = 0,
     thirdparty: bool = False,
-    admissible: str = "auto",
+    admissible: str = "components",
 ) -> Zoo:
     """The zoo table of some (default: all) mechanisms of the library.
 

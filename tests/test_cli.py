@@ -24,7 +24,7 @@ import yourdfpy
 
 import prru_pin as pp
 from prru_pin import calibration as cal
-from prru_pin.cli import main
+from prru_pin.cli import EXIT_IMPLAUSIBLE_FIT, MAX_NOISE_ESTIMATE, main
 from prru_pin.io import read_measurements, write_measurements
 
 # Closure residual of a converged forward kinematics (the solver's own tolerance, CLOSURE_TOL).
@@ -1322,3 +1322,43 @@ def test_identifiability_names_an_under_count_as_a_defect(capsys):
     assert "the analytic count is the lower one" in err
     assert "identified, though called unidentifiable:" in out
     assert "lost by the mechanism" not in out
+
+
+@pytest.mark.parametrize(
+    ("given", "why"),
+    [
+        (("--units", "mm"), "the actuators moved at most 0.10% of their ranges (below 1%)"),
+        # the file's noise is 1e-5 m: a reduced chi-square near 1e6, 100 times the threshold
+        (("--noise-position", "1e-8"), "reduced chi-square"),
+    ],
+    ids=["metres-read-as-mm", "noise-1000-times-too-small"],
+)
+@pytest.mark.parametrize("force_write", [False, True], ids=["refused", "force-write"])
+def test_a_fit_that_cannot_be_right_is_not_written(
+    capsys, pose_file, tmp_path, given, why, force_write
+):
+    urdf, report = tmp_path / "c.urdf", tmp_path / "r.json"
+    argv = ["calibrate", pose_file, "--out", urdf, "--report", report, "--level", "offsets"]
+    rc, out, err = run(capsys, *argv, *given, *(["--force-write"] if force_write else []))
+    assert "Traceback" not in err
+    if not force_write:
+        assert rc == EXIT_IMPLAUSIBLE_FIT == 4
+        assert out == "" and len(err.splitlines()) == 1, err
+        assert err.startswith("prru-pin: error: the fit cannot be right: "), err
+        assert why in err and "--force-write writes" in err
+        assert not urdf.exists() and not report.exists()
+    else:
+        assert rc == 0, err
+        assert f"prru-pin: warning: the fit cannot be right: {why}" in err
+        assert urdf.is_file() and report.is_file()
+
+
+def test_the_plausibility_bounds_leave_good_fits_alone(capsys, pose_file, tmp_path):
+    # the simulated noise (10 um, 20 urad) is 1000 and 2500 times below the bounds
+    assert MAX_NOISE_ESTIMATE == {"m": 0.01, "rad": 0.05}
+    urdf, report = tmp_path / "c.urdf", tmp_path / "r.json"
+    rc, _, err = run(capsys, "calibrate", pose_file, "--out", urdf, "--report", report, *FULL)
+    assert rc == 0, err
+    details = json.loads(report.read_text())["details"]
+    assert details["noise_estimate"]["m"] < MAX_NOISE_ESTIMATE["m"] / 100
+    assert details["noise_estimate"]["rad"] < MAX_NOISE_ESTIMATE["rad"] / 100

@@ -16,9 +16,13 @@ replace ``/dev/null`` on the machine running them.
 
 from __future__ import annotations
 
+import http.server
 import os
 import re
+import socket
 import stat
+import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +33,7 @@ import prru_pin as pp
 import prru_pin.cli as cli
 import prru_pin.outputs as outputs
 from prru_pin import calibration as cal
+from prru_pin import loading
 from prru_pin.io import write_measurements
 
 E = "prru-pin: error: "  # every error line starts so
@@ -230,7 +235,19 @@ NUMERIC = [
         "fk-1e308",
         lambda e: ["fk", "1e308", "0", "0"],
         2,
-        err("actuator limb1_p = 1e+308 is outside its limits [-0.1, 0.1]"),
+        err(
+            "actuator limb1_p = 1e+308 is outside its limits [-0.1, 0.1] by 1e+308 (compared "
+            "exactly: tolerance 0)"
+        ),
+    ),
+    case(
+        "fk-just-beyond-a-limit",  # the digits that put it outside are printed
+        lambda e: ["fk", "0.1000000001", "0", "0"],
+        2,
+        err(
+            "actuator limb1_p = 0.1000000001 is outside its limits [-0.1, 0.1] by 1e-10 "
+            "(compared exactly: tolerance 0)"
+        ),
     ),
     case(
         "fk-text", lambda e: ["fk", "0", "0", "x"], 2, err("argument Q: invalid float value: 'x'")
@@ -795,7 +812,336 @@ OPTIONS = [
     ),
 ]
 
-HAZARDS = NUMERIC + OUTPUT_PATHS + URDFS + CSVS + OPTIONS + SIGNALS
+
+def _renamed(env: Env, old: str, new: str) -> Path:
+    """The valid file with one header cell renamed."""
+    header, rest = env.good_csv.split("\n", 1)
+    return env.csv(",".join(new if c == old else c for c in header.split(",")) + "\n" + rest)
+
+
+def _named(env: Env, misspelt: str) -> Path:
+    """The valid file with its actuators named by their joints, limb3_p spelt ``misspelt``."""
+    path = _renamed(env, "q1", "limb1_p")
+    env.good_csv = path.read_text()
+    path = _renamed(env, "q2", "limb2_p")
+    env.good_csv = path.read_text()
+    return _renamed(env, "q3", misspelt)
+
+
+def _only_the_csv(env: Env) -> None:
+    assert sorted(p.name for p in env.tmp.iterdir()) == ["m.csv"]
+
+
+def _shrunk(env: Env) -> Path:
+    """The valid file with its actuators 1000 times smaller (metres written as kilometres)."""
+    lines = env.good_csv.splitlines()
+    rows = [
+        ",".join([*(repr(float(c) * 1e-3) for c in cells[:3]), *cells[3:]])
+        for cells in (line.split(",") for line in lines[1:])
+    ]
+    return env.csv("\n".join([lines[0], *rows]) + "\n")
+
+
+_STUDY = ["montecarlo", "--trials", "1", "--seed", "0", "--out"]
+_LONG = "a" * 240  # a legal name whose temporary name (18 bytes more) is not
+#: A fit that cannot be right is not written (exit 4), and everything is checked before the work:
+#: a misspelt actuator column, the units, output folders and names, optional dependencies and
+#: options that would do nothing.
+FITS = [
+    case(
+        "csv-misspelt-actuator-column",
+        lambda e: ["calibrate", _named(e, "limb3"), "--out", e.tmp / "c.urdf"],
+        2,
+        err(
+            "<>/m.csv: column 'limb3' (column 3, 1-based) names no joint of the model, and its "
+            "closest actuated joint 'limb3_p' is not in the file: a misspelt actuator column? "
+            "Rename it 'limb3_p', or hold the joint deliberately (--hold limb3_p=VALUE, "
+            "hold={'limb3_p': value}); actuated joints: limb3_p, limb1_p, limb2_p"
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "calibrate-metres-read-as-mm",
+        lambda e: _calibrate(e, "--units", "mm", "--report", e.tmp / "r.json"),
+        cli.EXIT_IMPLAUSIBLE_FIT,
+        err(
+            "the fit cannot be right: the actuators moved at most <>% of their ranges (below "
+            "1%): the poses see too little of the robot, or the file is read in the wrong units "
+            "(--units mm, --angles rad); nothing written (--force-write writes <>/c.urdf, "
+            "<>/r.json anyway)"
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "calibrate-noise-far-below-the-residuals",  # chi-square about 1e6 on this file
+        lambda e: _calibrate(e, "--noise-position", "1e-8", "--level", "offsets"),
+        cli.EXIT_IMPLAUSIBLE_FIT,
+        err(
+            "the fit cannot be right: reduced chi-square <> at the given noise (0.01 um), "
+            "beyond 10000 (residuals 100 times the noise): a wrong file, units or noise; nothing "
+            "written (--force-write writes <>/c.urdf anyway)"
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "calibrate-many-actuators-that-barely-move",  # refused before the fits
+        lambda e: ["calibrate-many", _shrunk(e), "--out", e.tmp / "fleet"],
+        cli.EXIT_IMPLAUSIBLE_FIT,
+        err(
+            "the fit cannot be right: m: the actuators moved at most <>% of their ranges (below "
+            "1%): the poses see too little of the robot, or the file is read in the wrong units; "
+            "nothing written (--force-write writes <>/fleet anyway)"
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "reflector-with-pose-data",
+        lambda e: _calibrate(e, "--reflector", "0", "0", "0.1"),
+        2,
+        err(
+            "--reflector = [[0.0, 0.0, 0.1]] is invalid; expected left out with pose "
+            "measurements, which measure no point (--reflector is the point of position, "
+            "reflectors, height measurements)"
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "simulate-reflector-with-pose",
+        lambda e: _simulate(e, "--reflector", "0", "0", "0.1"),
+        2,
+        err(
+            "--reflector = [[0.0, 0.0, 0.1]] is invalid; expected left out with pose "
+            "measurements, which measure no point (--reflector is the point of position, "
+            "reflectors, height measurements)"
+        ),
+    ),
+    case(
+        "calibrate-name-whose-temporary-name-is-too-long",
+        lambda e: ["calibrate", e.csv(), "--out", e.tmp / f"{_LONG}.urdf"],
+        2,
+        err(
+            f"cannot write <>/{_LONG}.urdf: its name 'aaaaaaaaaaaaaaaaaaaa'... is 245 bytes "
+            "long; its temporary name (.NAME.<hex>.tmp) is 263 bytes, beyond the file system's "
+            "longest name, 255 bytes: use a name of at most 237 bytes"
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "montecarlo-out-below-a-file",
+        lambda e: [*_STUDY, e.file("plain") / "mc"],
+        2,
+        err(
+            "cannot write <>/plain/mc: the folder cannot be created: <>/plain is a file, not a "
+            "folder"
+        ),
+    ),
+    case(
+        "montecarlo-out-too-long-a-name",
+        lambda e: [*_STUDY, e.tmp / ("b" * 256)],
+        2,
+        err("cannot write <>: it cannot be examined (File name too long)"),
+    ),
+    case(
+        "accuracy-plot-without-matplotlib",
+        lambda e: (
+            e.monkeypatch.setitem(sys.modules, "matplotlib", None),
+            _calibrate(e, "--accuracy-plot", e.tmp / "a.png", "--accuracy-poses", "5"),
+        )[1],
+        2,
+        err(
+            "--accuracy-plot = '<>/a.png' is invalid; expected matplotlib installed: pip "
+            'install "prru_pin[demo]"'
+        ),
+        _only_the_csv,
+    ),
+    case(
+        "demo-without-matplotlib",
+        lambda e: (
+            e.monkeypatch.setitem(sys.modules, "matplotlib", None),
+            ["demo", "--out", e.tmp / "demo", "--trials", "1"],
+        )[1],
+        2,
+        err(
+            "plots = 'matplotlib' is invalid; expected matplotlib installed: pip install "
+            '"prru_pin[demo]"'
+        ),
+        _nothing_written,
+    ),
+    case(
+        "scheduler-without-distributed",
+        lambda e: (
+            e.monkeypatch.setitem(sys.modules, "distributed", None),
+            [*_STUDY, e.tmp / "mc", "--scheduler", "tcp://127.0.0.1:1"],
+        )[1],
+        2,
+        err(
+            "--scheduler = 'tcp://127.0.0.1:1' is invalid; expected the optional Dask scheduler "
+            'client installed: pip install "prru_pin[cluster]"'
+        ),
+    ),
+]
+
+_NO_DASK = (
+    "expected the address of a running Dask scheduler (tcp://HOST:PORT) that connects and "
+    "answers within 3s"
+)
+
+
+def _silent_scheduler(env: Env) -> str:
+    """A port the kernel accepts connections on (the listen backlog) and nothing answers."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    env.notes["close"] = listener.close
+    return f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+
+
+def _http_scheduler(env: Env) -> str:
+    """An HTTP server on a thread (it answers the Dask handshake with 400 Bad Request)."""
+
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, fmt, *args):
+            """Not on stderr (the row checks it)."""
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    env.notes["close"] = lambda: (server.shutdown(), server.server_close())
+    return f"tcp://127.0.0.1:{server.server_address[1]}"
+
+
+def _closed(env: Env) -> None:
+    env.notes["close"]()
+    assert not (env.tmp / "mc").exists()
+
+
+_NONE_ANSWERED = "(none answered: the connection was refused, or what listens does not speak Dask)"
+#: Network calls bounded end to end: connect and handshake within the stated 3 s, one line, the
+#: client closed quietly (nothing printed later at exit).
+NETWORK = [
+    case(
+        "scheduler-accepts-never-answers",
+        lambda e: [*_STUDY, e.tmp / "mc", "--scheduler", _silent_scheduler(e)],
+        2,
+        err(f"scheduler = 'tcp://127.0.0.1:<>' is invalid; {_NO_DASK} {_NONE_ANSWERED}"),
+        _closed,
+    ),
+    case(
+        "scheduler-is-an-http-server",
+        lambda e: [*_STUDY, e.tmp / "mc", "--scheduler", _http_scheduler(e)],
+        2,
+        err(f"scheduler = 'tcp://127.0.0.1:<>' is invalid; {_NO_DASK} {_NONE_ANSWERED}"),
+        _closed,
+    ),
+    case(
+        "scheduler-not-an-address",
+        lambda e: [*_STUDY, e.tmp / "mc", "--scheduler", "nonsense"],
+        2,
+        err(
+            f"scheduler = 'nonsense' is invalid; {_NO_DASK} (ValueError: missing port number "
+            "in address 'nonsense')"
+        ),
+    ),
+]
+
+XACRO = (
+    '<?xml version="1.0"?>\n<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="r">\n'
+    "  {}\n</robot>\n"
+)
+
+
+def _xacro(body: str, *setattrs: tuple) -> Setup:
+    """``info --urdf`` of a xacro whose <robot> holds ``body`` (after monkeypatching setattrs)."""
+
+    def setup(e):
+        for target, name, value in setattrs:
+            e.monkeypatch.setattr(target, name, value)
+        return ["info", "--urdf", e.file("robot.urdf.xacro", XACRO.format(body))]
+
+    return setup
+
+
+def xacro_row(ident, setup, message):
+    return case(ident, setup, 2, err("<>/robot.urdf.xacro: " + message))
+
+
+_MM = (
+    "beyond 100 m (each of |x|, |y|, |z| at most 100 m): no robot is that large (lengths in "
+    "millimetres? URDF lengths are metres)"
+)
+#: Bounded inputs: descriptions that cannot be a robot, refused with the element named.
+BOUNDED = [
+    urdf_row(
+        "urdf-joint-to-itself",
+        _bad_urdf('<child link="limb1_link1"/>', '<child link="limb1_carriage"/>'),
+        "joint 'limb1_r1': parent and child are both link 'limb1_carriage'; a joint joins two "
+        "different links",
+    ),
+    urdf_row(
+        "urdf-duplicate-link",
+        _bad_urdf('<link name="base"/>', '<link name="base"/><link name="base"/>'),
+        "link name 'base' is used by 2 <link> elements; each <link> needs its own name",
+    ),
+    urdf_row(
+        "urdf-duplicate-joint",
+        _bad_urdf('<joint name="limb2_r1"', '<joint name="limb1_r1"'),
+        "joint name 'limb1_r1' is used by 2 <joint> elements; each <joint> needs its own name",
+    ),
+    urdf_row(
+        "urdf-link-with-two-parents",
+        _bad_urdf('<child link="limb1_link1"/>', '<child link="limb1_link2"/>'),
+        "link 'limb1_link2' is the child of joints 'limb1_r1' and 'limb1_r2'; in a URDF each "
+        "link has one parent joint (declare a loop with <loop_closure>)",
+    ),
+    urdf_row(
+        "urdf-two-roots",
+        _bad_urdf('<link name="base"/>', '<link name="base"/><link name="lost"/>'),
+        "the joints leave 2 root links (base, lost); a URDF is one tree: every link but its "
+        "root is one joint's child",
+    ),
+    urdf_row(
+        "urdf-origin-1e300",
+        _bad_urdf('xyz="0.12500000000000003 0 0.21650635094610965"', 'xyz="1e300 0 0"'),
+        f"joint 'limb1_r2' <origin>: xyz='1e300 0 0' is 1e+300 m along an axis of its parent "
+        f"frame, {_MM}",
+    ),
+    urdf_row(
+        "urdf-origin-in-millimetres",
+        _bad_urdf(
+            'xyz="0.12500000000000003 0 0.21650635094610965"',
+            'xyz="125.00000000000003 0 216.50635094610965"',
+        ),
+        "joint 'limb1_r2' <origin>: xyz='125.00000000000003 0 216.50635094610965' is "
+        f"125.00000000000003 m along an axis of its parent frame, {_MM}",
+    ),
+    xacro_row(
+        "xacro-huge-value",
+        _xacro("<link name=\"${'x' * (4 * 1024**3)}\"/>"),
+        "xacro evaluation needed more than 1 GiB of memory (a property or expression that "
+        "builds a huge value?); stopped",
+    ),
+    xacro_row(
+        "xacro-never-ends",
+        # 7 ** 10 ** 7 takes ~8 s: a 0.5 s bound keeps the row short
+        _xacro('<link name="l${7 ** (10 ** 7) % 3}"/>', (loading, "XACRO_SECONDS", 0.5)),
+        "xacro evaluation ran longer than 0.5 s (a macro or expression that does not end?); "
+        "stopped",
+    ),
+    xacro_row(
+        "xacro-macro-calls-itself",
+        _xacro('<xacro:macro name="m"><xacro:m/></xacro:macro><xacro:m/>'),
+        "xacro evaluation recursed too deeply (a macro that calls itself, or includes that "
+        "include each other?)",
+    ),
+    xacro_row(
+        "xacro-find-missing-package",
+        _xacro('<xacro:include filename="$(find my_arm_description)/urdf/arm.xacro"/>'),
+        "$(find my_arm_description): package 'my_arm_description' not found; $(find) needs a "
+        "ROS package path (a sourced ROS 2 workspace with ament_index_python). Without ROS, "
+        "expand the xacro where it is installed (xacro FILE > robot.urdf) and pass that URDF, "
+        "or write the path instead of $(find my_arm_description) ($(dirname) is this file's "
+        "folder)",
+    ),
+]
+
+HAZARDS = NUMERIC + OUTPUT_PATHS + URDFS + CSVS + OPTIONS + SIGNALS + FITS + NETWORK + BOUNDED
 
 
 @pytest.fixture(scope="module")

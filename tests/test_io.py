@@ -593,6 +593,50 @@ def test_csv_two_joints_held_in_actuated_order(clm, tmp_path):
     np.testing.assert_array_equal(got.actuators, [[0.03, 0.01, -0.05], [0.03, 0.02, -0.05]])
 
 
+@pytest.mark.parametrize(
+    ("column", "joint", "position"),
+    [("limb2", "limb2_p", 2), ("limb_2p", "limb2_p", 2), ("lmb2_p", "limb2_p", 2)],
+    ids=["suffix-dropped", "underscore-moved", "letter-dropped"],
+)
+def test_csv_misspelt_actuator_column_is_refused(clm, tmp_path, rng, column, joint, position):
+    # a column that names no joint, closest to an actuated joint the file does not list: a typo
+    meas = _random_measurements(clm, rng, 5, "pose")
+    header = ["limb1_p", column, "limb3_p", *meas.kind.columns]
+    path = tmp_path / "typo.csv"
+    path.write_text(
+        _csv_text(header, [[*a, *v] for a, v in zip(meas.actuators, meas.values, strict=True)])
+    )
+    with pytest.raises(
+        pp.MeasurementError,
+        match=rf"column '{column}' \(column {position}, 1-based\) names no joint of the model, "
+        rf"and its closest actuated joint '{joint}' is not in the file: a misspelt actuator "
+        rf"column\? Rename it '{joint}', or hold the joint deliberately \(--hold {joint}=VALUE",
+    ):
+        read_measurements(path, clm)
+    # a hold makes the absence deliberate: the column is then only not used
+    got = read_measurements(path, clm, hold={joint: 0.01})
+    assert got.held == ((joint, 0.01),)
+    assert f"columns not used: {column}" in got.notes
+
+
+@pytest.mark.parametrize(
+    "extra",
+    ["label", "limb3_pp", "limb2_r1"],
+    ids=["like-no-joint", "like-a-listed-joint", "a-passive-joint"],
+)
+def test_csv_unknown_column_not_like_an_absent_joint_leaves_it_held(clm, tmp_path, rng, extra):
+    # limb2_p is absent and held at home; the extra column is no typo of it (closest to none, to
+    # a listed joint, or a joint of the model)
+    meas = _random_measurements(clm, rng, 5, "pose")
+    header = ["limb1_p", "limb3_p", extra, *meas.kind.columns]
+    rows = [[a[0], a[2], 0.0, *v] for a, v in zip(meas.actuators, meas.values, strict=True)]
+    path = tmp_path / "extra.csv"
+    path.write_text(_csv_text(header, rows))
+    got = read_measurements(path, clm)
+    assert got.held == (("limb2_p", 0.0),)
+    assert f"columns not used: {extra}" in got.notes
+
+
 MM_HINT = r'the file looks like millimetres: pass units="mm" \(--units mm\)'
 DEG_HINT = r'the joints look like degrees: pass angles="deg" \(--angles deg\)'
 NAMED_HEAD = "limb1_p,limb2_p,limb3_p,x,y,z\n"

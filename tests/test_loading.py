@@ -6,15 +6,21 @@ The rounded-geometry acceptance and its repair are tested in ``test_repair.py``.
 from __future__ import annotations
 
 import math
+import os
 import re
+import subprocess
+import sys
+import time
 import warnings
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
 import xacro
 
-from prru_pin.exceptions import InvalidValueError, PrruWarning, UnknownNameError
+from prru_pin import loading
+from prru_pin.exceptions import InvalidValueError, PrruWarning, UnknownNameError, UrdfError
 from prru_pin.kinematics import closure_residual, sample_workspace
 from prru_pin.library import mechanism_path
 from prru_pin.loading import (
@@ -23,7 +29,7 @@ from prru_pin.loading import (
     SINGULAR_RTOL,
     load_model_from_string,
 )
-from prru_pin.model import CAUTION_SINGULAR
+from prru_pin.model import CAUTION_SINGULAR, locate_urdf
 
 # An assembled home closes to the solver's tolerance (CLOSURE_TOL).
 CLOSURE_TOL = 1e-12
@@ -247,3 +253,112 @@ def test_the_pose_sampling_error_names_the_singularity():
     clm = _load_quietly(_underactuated_five_bar())
     with pytest.raises(InvalidValueError, match=rf"only 0 of 1 found .*{CAUTION_SINGULAR}"):
         sample_workspace(clm, 1, seed=0)
+
+
+# --------------------------------------------------------------------------------------------
+# xacro evaluation is bounded: memory, time, output size, recursion, $(find)
+# --------------------------------------------------------------------------------------------
+def _xacro(tmp_path, body: str) -> str:
+    """A xacro file with ``body`` inside its <robot>."""
+    path = tmp_path / "hostile.urdf.xacro"
+    path.write_text(
+        '<?xml version="1.0"?>\n<robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="r">\n'
+        f"{body}\n</robot>\n"
+    )
+    return str(path)
+
+
+def test_a_xacro_building_a_huge_value_is_stopped_by_the_memory_bound(tmp_path, monkeypatch):
+    # a smaller bound than the shipped 1 GiB keeps the test light; 512 MiB is 4 times over it
+    monkeypatch.setattr(loading, "XACRO_MEMORY", 128 * 2**20)
+    path = _xacro(tmp_path, "<link name=\"${'x' * (512 * 1024**2)}\"/>")
+    with pytest.raises(UrdfError, match=r"hostile\.urdf\.xacro: xacro evaluation needed more "):
+        loading.load_model(path)
+
+
+def test_a_xacro_that_does_not_end_is_stopped_by_the_time_bound(tmp_path, monkeypatch):
+    monkeypatch.setattr(loading, "XACRO_SECONDS", 0.5)
+    # ~8 s of big-integer arithmetic on this machine, 16 times the bound
+    path = _xacro(tmp_path, '<link name="l${7 ** (10 ** 7) % 3}"/>')
+    started = time.perf_counter()
+    with pytest.raises(UrdfError, match=r"xacro evaluation ran longer than 0\.5 s .*; stopped"):
+        loading.load_model(path)
+    # the child is stopped at the bound, not left to finish (4 s: slack for a loaded machine)
+    assert time.perf_counter() - started < 4.0
+
+
+def test_a_xacro_longer_than_the_output_bound_is_refused(monkeypatch):
+    monkeypatch.setattr(loading, "XACRO_MAX_CHARS", 1000)
+    with pytest.raises(UrdfError, match=r"xacro output is \d+ characters, more than 1000"):
+        loading.load_model(locate_urdf("prru.urdf.xacro"))
+
+
+def test_a_macro_that_calls_itself_is_named_as_recursion(tmp_path):
+    path = _xacro(tmp_path, '<xacro:macro name="m"><xacro:m/></xacro:macro><xacro:m/>')
+    with pytest.raises(UrdfError, match=r"xacro evaluation recursed too deeply \(a macro that"):
+        loading.load_model(path)
+
+
+def test_find_of_a_missing_package_names_it_and_the_way_out(tmp_path):
+    path = _xacro(tmp_path, '<xacro:include filename="$(find my_arm_description)/arm.xacro"/>')
+    with pytest.raises(
+        UrdfError,
+        match=r"\$\(find my_arm_description\): package 'my_arm_description' not found; \$\(find\) "
+        r"needs a ROS package path .* pass that URDF",
+    ):
+        loading.load_model(path)
+
+
+def test_a_xacro_child_that_dies_is_one_error(tmp_path, monkeypatch):
+    # the forked child runs the patched function: it ends without sending anything
+    monkeypatch.setattr(loading, "_xacro_outcome", lambda path, mappings: os._exit(3))
+    with pytest.raises(UrdfError, match=r"xacro evaluation ended without a result \(exit code 3\)"):
+        loading.load_model(locate_urdf("prru.urdf.xacro"))
+
+
+def test_the_bounded_xacro_gives_the_same_text_as_xacro_itself():
+    path = locate_urdf("prru.urdf.xacro")
+    expected = xacro.process_file(str(path), mappings={}).toprettyxml(indent="  ")
+    assert loading._read_source(path, None, None) == (str(path), expected)
+
+
+def _children(pid: int) -> list[int]:
+    """The live (not zombie) processes whose parent is ``pid`` (Linux /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended while listed
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_loader_leaves_no_xacro_evaluation_running(tmp_path):
+    # minutes of big-integer arithmetic: only the parent's death can end it within the test
+    path = _xacro(tmp_path, '<link name="l${7 ** (10 ** 8) % 3}"/>')
+    code = "import sys; from prru_pin.loading import load_model; load_model(sys.argv[1])"
+    loader = subprocess.Popen([sys.executable, "-c", code, path])
+    try:
+        deadline = time.monotonic() + 60  # the loader's imports, on a loaded machine
+        kids: list[int] = []
+        while not kids and time.monotonic() < deadline and loader.poll() is None:
+            kids = _children(loader.pid)
+            time.sleep(0.05)
+    finally:
+        loader.kill()  # SIGKILL: no handler, no finally of the loader runs
+        loader.wait()
+    assert kids, "the loader forked no xacro evaluation"
+    deadline = time.monotonic() + 10  # the kernel's SIGKILL to the child: at once, slack added
+    while any(map(_alive, kids)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(map(_alive, kids)), f"xacro evaluation {kids} outlived its killed loader"

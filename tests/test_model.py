@@ -613,6 +613,70 @@ BAD_URDFS = [
         lambda t: _replace_once(t, '<parent link="limb1_carriage"/>', '<parent link="nowhere"/>'),
         r"joint 'limb1_r1': parent link 'nowhere' does not exist; links: base, ",
     ),
+    (
+        "joint-from-a-link-to-itself",
+        lambda t: _replace_once(t, '<child link="limb1_link1"/>', '<child link="limb1_carriage"/>'),
+        r"joint 'limb1_r1': parent and child are both link 'limb1_carriage'; a joint joins two",
+    ),
+    (
+        "fixed-joint-welding-a-leaf-to-itself",
+        lambda t: _replace_once(
+            t,
+            "</robot>",
+            '<joint name="weld" type="fixed"><parent link="platform"/>'
+            '<child link="platform"/></joint></robot>',
+        ),
+        r"joint 'weld': parent and child are both link 'platform'",
+    ),
+    (
+        "duplicate-link",
+        lambda t: _replace_once(t, '<link name="base"/>', '<link name="base"/><link name="base"/>'),
+        r"link name 'base' is used by 2 <link> elements; each <link> needs its own name",
+    ),
+    (
+        "duplicate-joint",
+        lambda t: _replace_once(t, '<joint name="limb2_r1"', '<joint name="limb1_r1"'),
+        r"joint name 'limb1_r1' is used by 2 <joint> elements",
+    ),
+    (
+        "link-with-two-parents",
+        lambda t: _replace_once(t, '<child link="limb1_link1"/>', '<child link="limb1_link2"/>'),
+        r"link 'limb1_link2' is the child of joints 'limb1_r1' and 'limb1_r2'; in a URDF each "
+        r"link has one parent joint",
+    ),
+    (
+        "two-roots",
+        lambda t: _replace_once(t, '<link name="base"/>', '<link name="base"/><link name="lost"/>'),
+        r"the joints leave 2 root links \(base, lost\); a URDF is one tree",
+    ),
+    (
+        # the issue's case: 1e300 overflowed while the loops were closed at home
+        "origin-1e300",
+        lambda t: _replace_once(
+            t, 'xyz="0.12500000000000003 0 0.21650635094610965"', 'xyz="1e300 0 0.2"'
+        ),
+        r"joint 'limb1_r2' <origin>: xyz='1e300 0 0.2' is 1e\+300 m along an axis of its parent "
+        r"frame, beyond 100 m",
+    ),
+    (
+        # just beyond the bound: the message's digits show why it is outside
+        "origin-just-beyond-100m",
+        lambda t: _replace_once(
+            t, 'xyz="0.12500000000000003 0 0.21650635094610965"', 'xyz="0 -100.000001 0"'
+        ),
+        r"xyz='0 -100\.000001 0' is 100\.000001 m along an axis .* beyond 100 m \(each of",
+    ),
+    (
+        "link-origin-in-millimetres",
+        lambda t: _replace_once(
+            t,
+            '<link name="platform"/>',
+            '<link name="platform"><inertial><origin xyz="0 0 250"/><mass value="1"/>'
+            '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>',
+        ),
+        r"link 'platform' <inertial> <origin>: xyz='0 0 250' is 250\.0 m .* \(lengths in "
+        r"millimetres\? URDF lengths are metres\)",
+    ),
 ]
 
 
@@ -628,6 +692,25 @@ def test_bad_urdf(tmp_path, urdf_text, edit, match):
     # the file is named, so the user knows which description to fix
     assert str(exc.value).startswith(f"{path}: ")
     assert exc.value.source == str(path)
+
+
+def test_an_origin_at_the_bound_is_accepted(urdf_text):
+    """100 m itself is no error (the bound is |x| <= 100 m): the check refuses only beyond it."""
+    edited = _replace_once(
+        urdf_text,
+        '<link name="platform"/>',
+        '<link name="platform"><visual><origin xyz="100 0 -100"/>'
+        '<geometry><box size="1 1 1"/></geometry></visual></link>',
+    )
+    assert build_model(edited).measured_frame == "platform"
+
+
+def test_the_origin_bound_is_the_measurement_bound():
+    """One rule for what cannot be a robot: the CSV reader's plausible range."""
+    from prru_pin.io import PLAUSIBLE_RANGE
+    from prru_pin.model import MAX_ORIGIN
+
+    assert MAX_ORIGIN == PLAUSIBLE_RANGE
 
 
 def test_inconsistent_redundant_closures_are_refused_at_assembly(urdf_text):

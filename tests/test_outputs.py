@@ -389,6 +389,53 @@ def test_check_output_folder(tmp_path):
         check_output_folder("/dev/null")
 
 
+def _read_only(monkeypatch, folder: Path) -> None:
+    # os.access, not chmod: the tests may run as root, for whom every folder is writable
+    real = os.access
+    monkeypatch.setattr(
+        os, "access", lambda p, mode: False if Path(p) == folder.resolve() else real(p, mode)
+    )
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda t: t / "f" / "a" / "b", r"the folder cannot be created: \S+/f is a file, not a"),
+        (lambda t: t / "ro" / "new", r"the folder cannot be created: the folder \S+/ro is not"),
+        (lambda t: t / ("n" * 256) / "x", r"it cannot be examined \(File name too long\)"),
+    ],
+    ids=["file-in-the-path", "read-only-parent", "name-too-long"],
+)
+def test_check_output_folder_that_cannot_be_created(tmp_path, monkeypatch, make, match):
+    (tmp_path / "ro").mkdir()
+    (tmp_path / "f").write_text("x")
+    _read_only(monkeypatch, tmp_path / "ro")
+    with pytest.raises(OutputPathError, match=match):
+        check_output_folder(make(tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "ro"]  # nothing created
+
+
+# the longest name of tmp_path's file system, whose temporary name (18 bytes more) fits
+LONGEST = 255 - 18
+
+
+@pytest.mark.parametrize(
+    ("length", "refused"), [(LONGEST, False), (LONGEST + 1, True)], ids=["fits", "one-too-many"]
+)
+def test_a_name_whose_temporary_name_is_too_long_is_refused(tmp_path, length, refused):
+    assert os.pathconf(tmp_path, "PC_NAME_MAX") == 255  # the file system the lengths assume
+    target = tmp_path / ("c" * length)
+    if not refused:
+        write_outputs({target: TEXT_A}, force=False)
+        assert target.read_text() == TEXT_A
+        return
+    with pytest.raises(OutputPathError, match=rf"temporary name .* is {length + 18} bytes"):
+        check_outputs([target], force=False)
+    with pytest.raises(OutputPathError, match=rf"use a name of at most {LONGEST} bytes"):
+        check_output_folder(tmp_path / "new", [target.name])
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_check_input_files(tmp_path):
     os.mkfifo(tmp_path / "pipe")
     (tmp_path / "ok.csv").write_text("x")

@@ -11,14 +11,20 @@ and one pose count, 40 training and 20 held-out poses: 6 trials of about half a 
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import http.server
 import io
 import json
 import math
 import os
+import re
 import socket
+import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import distributed
@@ -42,6 +48,14 @@ CMC_MAX = 5e-5
 NOMINAL_MIN = 5e-4
 # An unreachable scheduler fails after the 3 s connection timeout: 15 s leaves room for a slow CI.
 UNREACHABLE_MAX_SECONDS = 15.0
+# A scheduler that does not answer fails within CONNECT_SECONDS + 2 s: the bound ends the start
+# at CONNECT_SECONDS and closing the client (its start cancelled, its loop thread stopped) takes
+# milliseconds; the 2 s are room for a loaded machine's scheduling. An unbounded handshake never
+# ends, so the margin still tells the two apart.
+NO_ANSWER_MARGIN = 2.0
+# The command in a new process: the interpreter start, the imports and the model load come on top
+# of the bound (3-4 s observed on a loaded 2-core machine); a hang never ends, whatever the room.
+STARTUP_SECONDS = 30.0
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # Agreement of one computation in two processes [relative]: the workers run BLAS on one thread,
 # this process on as many as it has, and a threaded BLAS sums in another order (~1e-16 relative
@@ -122,6 +136,58 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def silent_server() -> Iterator[tuple[str, list]]:
+    """A port that accepts connections and never answers (reads nothing, sends nothing): its
+    address and the connections it accepted."""
+    accepted: list[socket.socket] = []
+    stop = threading.Event()
+    with socket.create_server(("127.0.0.1", 0)) as listener:
+        listener.settimeout(0.05)  # to see `stop` (a blocked accept ignores a close)
+
+        def accept() -> None:
+            while not stop.is_set():
+                with contextlib.suppress(TimeoutError):
+                    accepted.append(listener.accept()[0])
+
+        thread = threading.Thread(target=accept, daemon=True)
+        thread.start()
+        try:
+            yield f"tcp://127.0.0.1:{listener.getsockname()[1]}", accepted
+        finally:
+            stop.set()
+            thread.join()
+            for conn in accepted:
+                conn.close()
+
+
+@contextlib.contextmanager
+def http_server() -> Iterator[tuple[str, list]]:
+    """An HTTP server (it answers a Dask handshake with 400 Bad Request): its address as a Dask
+    scheduler's and the log lines of the requests it received."""
+    requests: list[str] = []
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def log_message(self, fmt, *args):
+            requests.append(fmt % args)  # kept, not printed on stderr
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.server_address[1]}", requests
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join()
+
+
+@contextlib.contextmanager
+def no_server(address: str) -> Iterator[tuple[str, list]]:
+    """An address that is not one: nothing to contact (a non-empty list: nothing to check)."""
+    yield address, [address]
 
 
 # ------------------------------------------------------------------------------------- montecarlo
@@ -226,6 +292,77 @@ def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
     assert rc == 2 and err.count("\n") == 1, err
     assert f"scheduler = '{address}' is invalid" in err and "within 3s" in err
     assert not (tmp_path / "x").exists()
+
+
+NO_ANSWER = r"none answered: the connection was refused, or what listens does not speak Dask"
+
+
+@pytest.mark.parametrize(
+    ("server", "reason"),
+    [
+        (silent_server, NO_ANSWER),
+        (http_server, NO_ANSWER),
+        (lambda: no_server("nonsense"), r"ValueError: missing port number in address 'nonsense'"),
+        (lambda: no_server("tcp://"), r"ValueError: missing port number in address ''"),
+        (
+            lambda: no_server("http://127.0.0.1:8786"),
+            r"ValueError: unknown address scheme 'http' \(known schemes: \[.*'tcp'.*\]\)",
+        ),
+    ],
+    ids=["accepts-never-answers", "http-server", "no-port", "empty", "http-scheme"],
+)
+def test_a_scheduler_that_does_not_answer_fails_within_the_timeout(server, reason):
+    """Connect and handshake within CONNECT_SECONDS, one error naming the address and the
+    timeout, and the client closed: no thread of it left (the old client's 'IO loop' thread
+    stayed, to time out at interpreter exit with a traceback)."""
+    with server() as (address, contacts):
+        threads = set(threading.enumerate())
+        expected = (
+            rf"scheduler = '{re.escape(address)}' is invalid; expected the address of a running "
+            rf"Dask scheduler \(tcp://HOST:PORT\) that connects and answers within 3s \({reason}\)"
+        )
+        t0 = time.perf_counter()
+        with pytest.raises(pp.InvalidValueError) as info, studies.dask_client(address):
+            pass
+        elapsed = time.perf_counter() - t0
+        assert re.fullmatch(expected, str(info.value)), str(info.value)
+        assert elapsed < studies.CONNECT_SECONDS + NO_ANSWER_MARGIN, elapsed
+        assert contacts  # the server was reached: the wait was its (missing) answer
+        assert [t.name for t in threading.enumerate() if t not in threads] == []
+
+
+@pytest.mark.parametrize(
+    ("server", "reason"),
+    [
+        (silent_server, NO_ANSWER),
+        (lambda: no_server("nonsense"), r"ValueError: missing port number in address 'nonsense'"),
+    ],
+    ids=["accepts-never-answers", "not-an-address"],
+)
+def test_the_command_ends_with_one_line_and_nothing_later(server, reason, tmp_path):
+    """``prru-pin montecarlo --scheduler`` in its own process: one stderr line, in full (no
+    progress bar before it, no client traceback at exit), exit 2, within the bound."""
+    out = tmp_path / "x"
+    with server() as (address, contacts):
+        argv = [sys.executable, "-m", "prru_pin.cli", "montecarlo", *STUDY, "--scheduler"]
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}  # 2 cores shared: no BLAS threads
+        done = subprocess.run(
+            [*argv, address, "--out", str(out)],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=studies.CONNECT_SECONDS + NO_ANSWER_MARGIN + STARTUP_SECONDS,
+        )
+        assert contacts
+    line = (
+        rf"prru-pin: error: scheduler = '{re.escape(address)}' is invalid; expected the address "
+        rf"of a running Dask scheduler \(tcp://HOST:PORT\) that connects and answers within 3s "
+        rf"\({reason}\)\n"
+    )
+    assert done.returncode == 2, done.stderr
+    assert re.fullmatch(line, done.stderr), done.stderr
+    assert done.stdout == ""
+    assert not out.exists()
 
 
 def test_missing_distributed_names_the_extra(monkeypatch, tmp_path, capsys):

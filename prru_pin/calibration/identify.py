@@ -750,7 +750,7 @@ def calibrate(
     unknowns: str = "minimal",
     level: str = "full",
     marker_noise: str | Mapping[str, float] = "auto",
-    admissible: str = "auto",
+    admissible: str = "components",
 ) -> CalibrationResult:
     """Identify the minimal CMC parameters and the device registration from measurements.
 

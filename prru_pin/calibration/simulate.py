@@ -77,7 +77,7 @@ def simulate(
     params_true: ArrayLike | None = None,
     actuators: ArrayLike | None = None,
     truth: ClosedLoopModel | None = None,
-    admissible: str = "auto",
+    admissible: str = "components",
 ) -> Simulation:
     """Simulate measurements of a true robot = nominal + random errors on every placement.
 
