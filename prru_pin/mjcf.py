@@ -77,6 +77,7 @@ import pinocchio as pin
 
 from .closures import Closure3D, Closure6D
 from .exceptions import UrdfError
+from .reduction import transmission_element
 
 #: The MJCF equality elements that hold two sites together.
 SITE_EQUALITY_KINDS = ("connect", "weld")
@@ -704,14 +705,7 @@ class _Urdf:
                     self.source,
                     f"an actuator drives {name!r}, which is no joint; joints: {sorted(joints)}",
                 )
-            trans = ET.Element("transmission", name=f"{name}_transmission")
-            ET.SubElement(trans, "type").text = "transmission_interface/SimpleTransmission"
-            joint = ET.SubElement(trans, "joint", name=name)
-            interface = "hardware_interface/PositionJointInterface"
-            ET.SubElement(joint, "hardwareInterface").text = interface
-            actuator = ET.SubElement(trans, "actuator", name=f"{name}_motor")
-            ET.SubElement(actuator, "mechanicalReduction").text = "1"
-            self.tail.append(trans)
+            self.tail.append(transmission_element(name))
 
     def text(self, notes: Sequence[str]) -> str:
         """The URDF text, a comment with the notes first."""

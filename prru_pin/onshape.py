@@ -40,6 +40,7 @@ import pinocchio as pin
 from .closures import closure_class, closure_types
 from .exceptions import UnknownNameError, UrdfError
 from .mjcf import SiteEquality, site_equalities
+from .reduction import parse_urdf
 
 #: The closure type of each onshape-to-robot mate type that closes a loop.
 MATE_CLOSURE_TYPES: dict[str, str] = {"fixed": "6d", "ball": "3d", "revolute": "revolute"}
@@ -125,7 +126,7 @@ def onshape_closures(
             a closure whose type nobody gives, or one that does not hold at the exported home.
         UnknownNameError: a name in ``types`` that is no closure to declare, or an invalid type.
     """
-    root = _parse(urdf_text, source)
+    root = parse_urdf(urdf_text, source)
     pairs = _closing_pairs(root, source)
     declared = _declared(root, pairs, source)
     todo = {name: pair for name, pair in pairs.items() if name not in declared}
@@ -183,16 +184,6 @@ def _axis_xml(frame: AxisFrame) -> list[str]:
         f'<origin xyz="0 0 0" rpy="{rpy}"/><parent link={quoteattr(frame.parent)}/>'
         f"<child link={quoteattr(frame.link)}/></joint>",
     ]
-
-
-def _parse(urdf_text: str, source: str) -> ET.Element:
-    try:
-        root = ET.fromstring(urdf_text)
-    except ET.ParseError as exc:
-        raise UrdfError(source, f"not well-formed XML: {exc}") from None
-    if root.tag != "robot":
-        raise UrdfError(source, f"root element is <{root.tag}>; a URDF's is <robot>")
-    return root
 
 
 def _closing_pairs(root: ET.Element, source: str) -> dict[str, _Pair]:

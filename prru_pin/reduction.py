@@ -551,6 +551,33 @@ def _add_serial_transmissions(root: ET.Element, joints: dict[str, ET.Element]) -
             ET.SubElement(trans, "joint", {"name": name})
 
 
+def parse_urdf(urdf_text: str, source: str) -> ET.Element:
+    """The root ``<robot>`` element of URDF text.
+
+    Raises:
+        UrdfError: the text is not well-formed XML, or its root is not ``<robot>``.
+    """
+    try:
+        root = ET.fromstring(urdf_text)
+    except ET.ParseError as exc:
+        raise UrdfError(source, f"not well-formed XML: {exc}") from None
+    if root.tag != "robot":
+        raise UrdfError(source, f"root element is <{root.tag}>; a URDF's is <robot>")
+    return root
+
+
+def transmission_element(joint: str) -> ET.Element:
+    """A standard ``<transmission>`` declaring ``joint`` actuated (a simple transmission, one
+    motor, reduction 1), as the converters write them."""
+    trans = ET.Element("transmission", name=f"{joint}_transmission")
+    ET.SubElement(trans, "type").text = "transmission_interface/SimpleTransmission"
+    element = ET.SubElement(trans, "joint", name=joint)
+    ET.SubElement(element, "hardwareInterface").text = "hardware_interface/PositionJointInterface"
+    actuator = ET.SubElement(trans, "actuator", name=f"{joint}_motor")
+    ET.SubElement(actuator, "mechanicalReduction").text = "1"
+    return trans
+
+
 __all__ = [
     "BASE_TYPES",
     "CONTINUOUS_RANGE",
@@ -560,10 +587,12 @@ __all__ = [
     "close_matches",
     "closest_first",
     "joint_origin",
+    "parse_urdf",
     "published_origin",
     "reapply_held",
     "reduce_description",
     "reduction_record",
     "restore_published",
     "template_origin",
+    "transmission_element",
 ]

@@ -191,7 +191,7 @@ def _close(
     """
     errors: list[float] = []
     for it in range(_MAX_ITERATIONS + 1):
-        model = _perturbed(em, scale * x)
+        model = em.perturbed_model(scale * x)
         systems = [_closure_system(em, model, scale * x, q) for q in qs]
         errors.append(max(float(np.max(np.abs(r), initial=0.0)) for r, _, _ in systems))
         if errors[-1] <= _TARGET:
@@ -276,21 +276,6 @@ def _least_squares(clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
         res, jac = linearize_closure(clm, q)
         q[clm.passive_idx] -= np.linalg.lstsq(jac[:, clm.passive_idx], res, rcond=None)[0]
     return q
-
-
-def _perturbed(em: ErrorModel, params: np.ndarray) -> pin.Model:
-    """A copy of the Pinocchio model with the placements moved by ``params`` (not assembled:
-    :meth:`ErrorModel.apply` assembles, which inconsistent loops do not)."""
-    model = pin.Model(em.clm.model)
-    for b in em.blocks:
-        error = b.error(params[b.slice])
-        if b.placement is Placement.JOINT:
-            model.jointPlacements[b.index] = model.jointPlacements[b.index] * error
-        else:
-            frame = model.frames[b.index]
-            frame.placement = frame.placement * error
-            model.frames[b.index] = frame
-    return model
 
 
 def _closure_system(

@@ -90,6 +90,7 @@ import pinocchio as pin
 from .closures import closure_class
 from .closures import closure_types as registered_closure_types
 from .exceptions import InvalidValueError, UnknownNameError, UrdfError
+from .reduction import transmission_element
 
 #: SDF's own "no limit" values (its defaults for ``<limit><lower>/<upper>``): also what is
 #: written for effort and velocity when the file gives none (SDF's -1).
@@ -877,14 +878,7 @@ class _Robot:
         """Transmissions of the actuated joints, the measured frame, the inverse-kinematics task
         (the model validates the task's names)."""
         for name in actuated:
-            trans = ET.Element("transmission", name=f"{name}_transmission")
-            ET.SubElement(trans, "type").text = "transmission_interface/SimpleTransmission"
-            joint = ET.SubElement(trans, "joint", name=name)
-            interface = "hardware_interface/PositionJointInterface"
-            ET.SubElement(joint, "hardwareInterface").text = interface
-            actuator = ET.SubElement(trans, "actuator", name=f"{name}_motor")
-            ET.SubElement(actuator, "mechanicalReduction").text = "1"
-            self.tail.append(trans)
+            self.tail.append(transmission_element(name))
         if measured_frame is not None:
             if measured_frame not in self.link_names:
                 raise UnknownNameError(

@@ -50,7 +50,7 @@ from xml.sax.saxutils import quoteattr
 import yaml
 
 from .exceptions import InvalidValueError, UrdfError
-from .reduction import close_matches
+from .reduction import close_matches, parse_urdf
 
 #: Top-level keys of a sidecar: required, then optional.
 REQUIRED_KEYS = ("closed_loop", "type", "name_mot")
@@ -230,7 +230,7 @@ def declare_sidecar_closures(
         InvalidValueError: see :func:`read_sidecar`.
     """
     car = read_sidecar(yaml_path_or_text)
-    root = _parse(urdf_text, source)
+    root = parse_urdf(urdf_text, source)
     where = f"{source} with sidecar {car.source}"
     joints = {str(j.get("name")): j for j in root.findall("joint")}
     links = [str(el.get("name")) for el in root.findall("link")]
@@ -260,16 +260,6 @@ def declare_sidecar_closures(
     ]
     end = list(re.finditer(r"</robot\s*>", text))[-1].start()
     return text[:end] + "".join(f"  {line}\n" for line in lines) + text[end:]
-
-
-def _parse(urdf_text: str, source: str) -> ET.Element:
-    try:
-        root = ET.fromstring(urdf_text)
-    except ET.ParseError as exc:
-        raise UrdfError(source, f"not well-formed XML: {exc}") from None
-    if root.tag != "robot":
-        raise UrdfError(source, f"root element is <{root.tag}>; a URDF's is <robot>")
-    return root
 
 
 def _check_joint(name: str, joints: dict[str, ET.Element], where: str, key: str) -> None:
