@@ -31,15 +31,15 @@ test-python-solver: $(VENV)/.installed-test
 		tests/test_error_model.py
 
 lint: $(VENV)/.installed-test
-	$(BIN)/ruff check prru_pin tests scripts
-	$(BIN)/ruff format --check prru_pin tests scripts
+	$(BIN)/ruff check prru_pin tests scripts examples
+	$(BIN)/ruff format --check prru_pin tests scripts examples
 
 typecheck: $(VENV)/.installed-test
 	$(BIN)/mypy
 
 format: $(VENV)/.installed-test
-	$(BIN)/ruff format prru_pin tests scripts
-	$(BIN)/ruff check --fix prru_pin tests scripts
+	$(BIN)/ruff format prru_pin tests scripts examples
+	$(BIN)/ruff check --fix prru_pin tests scripts examples
 
 # our figures, then the peers measured in the same run: FIGAROH (the [bench] extra, this venv; if it
 # cannot be installed its row says why) and every peer environment that `make bench-peers` made (a

@@ -45,6 +45,7 @@ SLOW_MODULES = frozenset(
         "test_cli.py",
         "test_demo.py",
         "test_docs.py",
+        "test_examples.py",
         "test_gauge.py",
         "test_html_report.py",
         "test_identify.py",
@@ -163,8 +164,7 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
     ),
     "test_readme.py": frozenset(
         {
-            "test_extending_snippet_runs",
-            "test_usage_snippet_runs",
+            "test_readme_snippet_runs",
         }
     ),
     "test_reduction.py": frozenset(
