@@ -14,6 +14,9 @@ from __future__ import annotations
 import importlib
 
 from ._version import __version__ as __version__  # the one version source
+from ._aliases import install as _install_aliases
+
+_install_aliases()  # the old paths of moved modules (prru_pin.io, prru_pin.sdf, ...) kept
 
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (type checkers: True)
 

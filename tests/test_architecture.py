@@ -74,16 +74,21 @@ LAYERS: dict[str, float] = {
     "_version": 0,  # the one version source (pyproject reads it without importing the package)
     "_boundary": 0,  # signal handlers and the one-line failure boundary (before heavy imports)
     "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
-    "stillness": 1,  # still windows of recorded streams (numpy only)
+    "_aliases": 0,  # the old import paths of moved modules (a meta path finder; stdlib only)
+    "formats.stillness": 1,  # still windows of recorded streams (numpy only)
     "closures": 1,
     "measures": 1,
     "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")
     "reflectors": 1.5,
-    "mjcf": 1.5,  # MJCF -> URDF text with the declarations (Pinocchio's parser; no model)
-    "onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (URDF text -> text)
-    "sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model/kinematics)
-    "sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure> (text -> text)
-    "reduction": 1.5,  # a published URDF reduced to what moves the measured frame (text -> text)
+    # the formats subpackage: readers (text -> text, no model) ...
+    "formats.mjcf": 1.5,  # MJCF -> URDF text with the declarations (Pinocchio's parser; no model)
+    "formats.onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (text -> text)
+    "formats.sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model)
+    "formats._sdf_parse": 1.5,  # SDF elements as joints, links, axes and poses
+    "formats._sdf_tree": 1.5,  # the spanning tree, the cut joints and the loops' closure types
+    "formats._sdf_urdf": 1.5,  # the URDF text of the tree
+    "formats.sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure>
+    "formats.reduction": 1.5,  # a published URDF reduced to what moves the measured frame
     "model": 2,
     "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
     "kinematics": 3,
@@ -108,17 +113,41 @@ LAYERS: dict[str, float] = {
     "calibration.selection": 7.25,  # nested models scored by cross-validation (above identify)
     "calibration.report": 7.3,
     "calibration": 7.4,
-    "io": 8,
+    # ... the measurement CSV and the writers and recorders (formats/__init__ is lazy: it names
+    # every member for type checkers, so it sits at their top)
+    "formats._files": 8,  # atomic text and JSON writing, the shortest float text that reads back
+    "formats._csv_stream": 8,  # the CSV file as a bounded stream of rows
+    "formats._csv_columns": 8,  # the header: actuator, kind and orientation columns
+    "formats._csv_values": 8,  # the rows: numbers, ranges, limits, marker sets
+    "formats.measurements": 8,  # the measurement CSV read and written
+    "formats.urdf": 8,  # URDF text of a nominal or calibrated model
+    "formats.mjcf_export": 8,  # MJCF text of a closed-loop model, loops as <equality>
+    "formats._export_record": 8.1,  # a calibrated model as a JSON record and back
+    "formats._export_xacro": 8.1,  # the xacro calibration overlay YAML
+    "formats._export_ur": 8.1,  # UR's kinematics YAML and its forward kinematics
+    "formats.export": 8.2,  # calibrated model to urdf, xacro overlay, UR kinematics YAML, MJCF
+    "formats.bags": 8.2,  # ROS 2 bags to the measurement CSV (rosbags)
+    "formats.mocap": 8.2,  # C3D motion capture and a joint CSV to the measurement CSV (ezc3d)
+    "formats": 8.3,
     "outputs": 8,  # all-or-nothing writing of a run's outputs (beside io, which it does not import)
     "html_report": 8,  # the self-contained HTML report of a run (the report JSON in, no model)
-    "mjcf_export": 8,  # MJCF text of a closed-loop model, loops as <equality>
-    "export": 8.2,  # calibrated model to urdf, xacro overlay, UR kinematics YAML, MJCF; reloaded
-    "bags": 8.2,  # ROS 2 bags to the measurement CSV (rosbags)
-    "mocap": 8.2,  # C3D motion capture and a joint CSV to the measurement CSV (ezc3d)
     "studies": 8.5,  # Monte Carlo and fleet calibration on processes or Dask (above io, outputs)
     "cli": 9,
     "demo": 9,
     "zoo": 9,
+    # the old paths of the moved modules (prru_pin._aliases), at their modules' layers, while
+    # modules outside formats/ still import them (scripts/_rewrite_imports.py rewrites them)
+    "stillness": 1,
+    "mjcf": 1.5,
+    "onshape": 1.5,
+    "sdf": 1.5,
+    "sidecar": 1.5,
+    "reduction": 1.5,
+    "io": 8,
+    "mjcf_export": 8,
+    "export": 8.2,
+    "bags": 8.2,
+    "mocap": 8.2,
     "_entry": 10,  # the console entry point: handlers first, then the CLI
     "__main__": 10,  # python -m prru_pin: the entry point
 }

@@ -50,11 +50,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
-from .exceptions import InvalidValueError, PrruError, UrdfError
-from .kinematics import solve_forward_kinematics_batch
-from .loading import load_model
-from .model import ClosedLoopModel
+from ..closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
+from ..exceptions import InvalidValueError, PrruError, UrdfError
+from ..kinematics import solve_forward_kinematics_batch
+from ..loading import load_model
+from ..model import ClosedLoopModel
 
 #: Distance [m] along the shared z axis of a hinge closure's second ``connect`` (its ``_z``
 #: sites): any length gives the same assembled set; 0.1 m, a link's length on a bench-size robot,
@@ -218,7 +218,7 @@ def mjcf_string(clm: ClosedLoopModel, *, actuator: str = "position", kp: float =
         raise InvalidValueError("actuator", actuator, f"one of {', '.join(ACTUATOR_KINDS)}")
     if not (np.isfinite(kp) and kp > 0):
         raise InvalidValueError("kp", kp, "a finite gain > 0 [N/m or N m/rad]")
-    from ._version import __version__
+    from .._version import __version__
 
     layout = _layout(clm)
     model = clm.model

@@ -35,11 +35,11 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import InvalidValueError, RecordingError
-from .io import measurements_csv
-from .measures import MeasurementKind, Measurements, PointMeasurement, PoseMeasurement
-from .model import ClosedLoopModel
-from .outputs import PathLike, write_outputs
+from ..exceptions import InvalidValueError, RecordingError
+from .measurements import measurements_csv
+from ..measures import MeasurementKind, Measurements, PointMeasurement, PoseMeasurement
+from ..model import ClosedLoopModel
+from ..outputs import PathLike, write_outputs
 from .reduction import close_matches
 from .stillness import (
     MIN_DURATION,

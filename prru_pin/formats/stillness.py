@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exceptions import InvalidValueError
+from ..exceptions import InvalidValueError
 
 #: Default joint threshold [m or rad]: encoders resolve 1e-6 .. 1e-5 and a robot holding a pose
 #: servos within a few counts; 1e-4 is ten times a noisy encoder and far below any move.

@@ -51,20 +51,20 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from ._boundary import signals_raise
-from ._version import __version__
-from .exceptions import ExportCheckError, InvalidValueError, PrruError, UrdfError
-from .io import urdf_string
-from .kinematics import (
+from .._boundary import signals_raise
+from .._version import __version__
+from ..exceptions import ExportCheckError, InvalidValueError, PrruError, UrdfError
+from .measurements import urdf_string
+from ..kinematics import (
     WorkspaceSamples,
     assemble_home,
     measured_pose,
     sample_workspace,
     solve_forward_kinematics,
 )
-from .loading import load_model
-from .model import ClosedLoopModel, locate_urdf
-from .outputs import check_outputs, write_outputs
+from ..loading import load_model
+from ..model import ClosedLoopModel, locate_urdf
+from ..outputs import check_outputs, write_outputs
 from .reduction import (
     REASON_BASE,
     REASON_LOCKED,

@@ -38,12 +38,12 @@ from typing import Any
 import numpy as np
 
 from .bags import MAX_OFFSET, RecordingImport, join_streams
-from .exceptions import InvalidValueError, RecordingError
-from .measures import Measurements
-from .model import ClosedLoopModel
-from .outputs import PathLike
+from ..exceptions import InvalidValueError, RecordingError
+from ..measures import Measurements
+from ..model import ClosedLoopModel
+from ..outputs import PathLike
 from .reduction import close_matches, closest_first
-from .reflectors import ReflectorsMeasurement
+from ..reflectors import ReflectorsMeasurement
 from .stillness import MIN_DURATION, STILL_JOINTS, STILL_MARKERS, in_interval
 
 #: C3D ``POINT:UNITS`` -> factor to metres.

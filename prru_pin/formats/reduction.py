@@ -40,7 +40,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import InvalidValueError, UnknownNameError, UrdfError
+from ..exceptions import InvalidValueError, UnknownNameError, UrdfError
 
 #: Limits [rad] given to a kept ``continuous`` joint (a revolute without limits in URDF).
 CONTINUOUS_RANGE = (-2.0 * math.pi, 2.0 * math.pi)

@@ -37,8 +37,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
-from .closures import closure_class, closure_types
-from .exceptions import UnknownNameError, UrdfError
+from ..closures import closure_class, closure_types
+from ..exceptions import UnknownNameError, UrdfError
 from .mjcf import SiteEquality, site_equalities
 from .reduction import parse_urdf
 

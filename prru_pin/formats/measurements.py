@@ -63,15 +63,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from ._json import to_json
-from .exceptions import (
+from .._json import to_json
+from ..exceptions import (
     InvalidValueError,
     MeasurementError,
     PrruWarning,
     UnknownNameError,
     UrdfError,
 )
-from .measures import (
+from ..measures import (
     MeasurementKind,
     Measurements,
     detect_kind,
@@ -80,8 +80,8 @@ from .measures import (
     measurement_kinds,
     missing_columns,
 )
-from .model import ClosedLoopModel, calibrated_link_name
-from .outputs import write_outputs
+from ..model import ClosedLoopModel, calibrated_link_name
+from ..outputs import write_outputs
 from .reduction import (
     REASON_LOCKED,
     close_matches,
@@ -92,7 +92,7 @@ from .reduction import (
     restore_published,
     template_origin,
 )
-from .reflectors import ReflectorsMeasurement
+from ..reflectors import ReflectorsMeasurement
 
 if TYPE_CHECKING:
     from _typeshed import WriteableBuffer
@@ -1401,7 +1401,7 @@ def urdf_string(clm: ClosedLoopModel) -> str:
             the measured frame offset from its parent joint, a moved root link), or was not built
             from ``clm.urdf_xml``.
     """
-    from ._version import __version__
+    from .._version import __version__
 
     prolog, root = _parse_template(clm.urdf_xml, clm.source)
     origins, link_M_measured = _joint_origins(clm, root)

@@ -87,9 +87,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .closures import closure_class
-from .closures import closure_types as registered_closure_types
-from .exceptions import InvalidValueError, UnknownNameError, UrdfError
+from ..closures import closure_class
+from ..closures import closure_types as registered_closure_types
+from ..exceptions import InvalidValueError, UnknownNameError, UrdfError
 from .reduction import transmission_element
 
 #: SDF's own "no limit" values (its defaults for ``<limit><lower>/<upper>``): also what is

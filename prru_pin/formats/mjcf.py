@@ -75,8 +75,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .closures import Closure3D, Closure6D
-from .exceptions import UrdfError
+from ..closures import Closure3D, Closure6D
+from ..exceptions import UrdfError
 from .reduction import transmission_element
 
 #: The MJCF equality elements that hold two sites together.

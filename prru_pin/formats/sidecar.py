@@ -49,7 +49,7 @@ from xml.sax.saxutils import quoteattr
 
 import yaml
 
-from .exceptions import InvalidValueError, UrdfError
+from ..exceptions import InvalidValueError, UrdfError
 from .reduction import close_matches, parse_urdf
 
 #: Top-level keys of a sidecar: required, then optional.
