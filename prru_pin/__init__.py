@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import importlib
 
-from ._version import __version__ as __version__  # the one version source
 from ._aliases import install as _install_aliases
+from ._version import __version__ as __version__  # the one version source
 
-_install_aliases()  # the old paths of moved modules (prru_pin.io, prru_pin.sdf, ...) kept
+_install_aliases()  # the old import paths of the moved modules (io, sdf, export, ...) kept
 
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (type checkers: True)
 

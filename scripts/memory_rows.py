@@ -65,7 +65,7 @@ def write_rows(path: Path, n: int, seed: int, chunk: int = CHUNK_ROWS) -> float:
     each chunk's noise seeded by its index). Returns the seconds it took."""
     import prru_pin as pp
     from prru_pin.calibration import simulate
-    from prru_pin.io import measurements_csv
+    from prru_pin.formats.measurements import measurements_csv
 
     t0 = time.perf_counter()
     clm = pp.load_model()

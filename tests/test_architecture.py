@@ -82,6 +82,8 @@ LAYERS: dict[str, float] = {
     "reflectors": 1.5,
     # the formats subpackage: readers (text -> text, no model) ...
     "formats.mjcf": 1.5,  # MJCF -> URDF text with the declarations (Pinocchio's parser; no model)
+    "formats._mjcf_parse": 1.5,  # the MJCF prepared for Pinocchio's parser (classes, sites, world)
+    "formats._mjcf_urdf": 1.5,  # the URDF text of the parsed tree, equalities as loop closures
     "formats.onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (text -> text)
     "formats.sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model)
     "formats._sdf_parse": 1.5,  # SDF elements as joints, links, axes and poses

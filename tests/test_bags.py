@@ -1,5 +1,5 @@
-"""Tests of :mod:`prru_pin.bags`: ROS 2 bags written with rosbags from a simulated run of the
-shipped 3-PRRU import to the poses they recorded, and calibrate as well as the simulated CSV."""
+"""Tests of :mod:`prru_pin.formats.bags`: ROS 2 bags written with rosbags from a simulated run of
+the shipped 3-PRRU import to the poses they recorded, and calibrate as well as the simulated CSV."""
 
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from prru_pin import calibration as cal
-from prru_pin.bags import import_bag, write_recording_csv
 from prru_pin.exceptions import (
     InvalidValueError,
     OutputExistsError,
     RecordingError,
 )
-from prru_pin.io import read_measurements, write_measurements
+from prru_pin.formats.bags import import_bag, write_recording_csv
+from prru_pin.formats.measurements import read_measurements, write_measurements
 from prru_pin.kinematics import solve_forward_kinematics_batch
 from prru_pin.measures import PointMeasurement
 

@@ -1,5 +1,5 @@
-"""Tests of :mod:`prru_pin.export`: every kind reloads within 1e-12 of the calibrated model, a
-tampered file fails and leaves nothing, the xacro overlay through the real ``xacro`` package, the
+"""Tests of :mod:`prru_pin.formats.export`: every kind reloads within 1e-12 of the calibrated model,
+a tampered file fails and leaves nothing, the xacro overlay through the real ``xacro`` package, the
 model record through JSON, and overwriting."""
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import yaml
 
 import prru_pin as pp
 from prru_pin import calibration as cal
-from prru_pin import export
 from prru_pin.exceptions import (
     ExportCheckError,
     InvalidValueError,
@@ -25,17 +24,20 @@ from prru_pin.exceptions import (
     OutputPathError,
     UrdfError,
 )
-from prru_pin.io import write_json
+from prru_pin.formats import export
+from prru_pin.formats.measurements import write_json
 from prru_pin.kinematics import measured_pose
 
 #: The issue's figure: a reloaded export reproduces the calibrated model to 1e-12 m and rad
 #: (17-digit numbers leave ~1e-15; measured 2e-16 .. 1.2e-15 on these models).
 TOL = 1e-12
 
-HAS_MJCF_EXPORT = importlib.util.find_spec("prru_pin.mjcf_export") is not None
+HAS_MJCF_EXPORT = importlib.util.find_spec("prru_pin.formats.mjcf_export") is not None
 MJCF = pytest.param(
     "mjcf",
-    marks=pytest.mark.skipif(not HAS_MJCF_EXPORT, reason="prru_pin.mjcf_export not written yet"),
+    marks=pytest.mark.skipif(
+        not HAS_MJCF_EXPORT, reason="prru_pin.formats.mjcf_export not written yet"
+    ),
     id="mjcf",
 )
 #: Per kind, a number of the written file that the tamper test changes (at its 1e-3 digit, so

@@ -19,13 +19,8 @@ import yourdfpy
 import prru_pin as pp
 from prru_pin import cli
 from prru_pin.exceptions import OutputExistsError, UnknownNameError
-from prru_pin.io import (
-    DEFAULT_MAX_BYTES,
-    read_measurements,
-    urdf_string,
-    write_measurements,
-    write_urdf,
-)
+from prru_pin.formats.measurements import DEFAULT_MAX_BYTES, read_measurements, write_measurements
+from prru_pin.formats.urdf import urdf_string, write_urdf
 from prru_pin.measures import Measurements, PointMeasurement, PoseMeasurement
 
 # Placements rebuilt from a written URDF: 17-digit text and rpy -> matrix lose ~1e-16.
@@ -532,7 +527,8 @@ def test_urdf_export_of_offset_parents_and_missing_origins(tmp_path, rng):
 # ---------------------------------------------------------------------------------------------
 
 JOINTS = ("limb1_p", "limb2_p", "limb3_p")  # the shipped 3-PRRU's actuated joints, in order
-# The longest line read_measurements accepts [characters, terminator not counted] (io._MAX_LINE).
+# The longest line read_measurements accepts [characters, terminator not counted]
+# (prru_pin.formats._csv_stream.MAX_LINE).
 MAX_LINE = 1 << 20
 
 

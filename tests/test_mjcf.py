@@ -1,4 +1,4 @@
-"""Tests of :mod:`prru_pin.mjcf`: MJCF equalities between sites, and MJCF models as URDF.
+"""Tests of :mod:`prru_pin.formats.mjcf`: MJCF equalities between sites, and MJCF models as URDF.
 
 The converted models are checked against MuJoCo's own kinematics: stored in
 ``tests/data/mjcf/mujoco_reference.json`` (its README gives the script), and live where the
@@ -18,11 +18,11 @@ import pytest
 from prru_pin.calibration import calibrate, simulate
 from prru_pin.cli import main
 from prru_pin.exceptions import UrdfError
-from prru_pin.io import write_urdf
+from prru_pin.formats.mjcf import SiteEquality, is_mjcf, mjcf_to_urdf, site_equalities
+from prru_pin.formats.urdf import write_urdf
 from prru_pin.kinematics import solve_forward_kinematics
 from prru_pin.loading import load_model
 from prru_pin.measures import NOISE_POSITION
-from prru_pin.mjcf import SiteEquality, is_mjcf, mjcf_to_urdf, site_equalities
 
 DATA = Path(__file__).parent / "data" / "onshape"
 MJCF = Path(__file__).parent / "data" / "mjcf"

@@ -1,4 +1,5 @@
-"""Tests of :mod:`prru_pin.mjcf_export`: the MJCF of a nominal or calibrated closed-loop model.
+"""Tests of :mod:`prru_pin.formats.mjcf_export`: the MJCF of a nominal or calibrated closed-loop
+model.
 
 Each written file is reloaded through the package's MJCF loader (its forward kinematics must be
 the model's) and, where the ``mujoco`` package is installed, compiled by MuJoCo itself: at the
@@ -20,15 +21,15 @@ import prru_pin as pp
 from prru_pin.closures import LoopClosure
 from prru_pin.error_model import build_error_model
 from prru_pin.exceptions import InvalidValueError, UrdfError
-from prru_pin.kinematics import measured_pose, sample_workspace
-from prru_pin.library import load_mechanism
-from prru_pin.loading import load_model, load_model_from_string
-from prru_pin.mjcf_export import (
+from prru_pin.formats.mjcf_export import (
     HINGE_LEVER,
     mjcf_fk_difference,
     mjcf_measured_site,
     mjcf_string,
 )
+from prru_pin.kinematics import measured_pose, sample_workspace
+from prru_pin.library import load_mechanism
+from prru_pin.loading import load_model, load_model_from_string
 
 #: Reload and MuJoCo agreement [m, rad]: the file's numbers are exact (repr), so what is left is
 #: the rotation -> quaternion -> rotation round trip, poses composed in another order, and the two

@@ -1,4 +1,4 @@
-"""Tests of :mod:`prru_pin.mocap`: a C3D file written with ezc3d from a simulated run of the
+"""Tests of :mod:`prru_pin.formats.mocap`: a C3D file written with ezc3d from a simulated run of the
 shipped 3-PRRU (three markers on the platform) and a joint CSV import to the marker readings they
 recorded, and calibrate as well as the simulated CSV."""
 
@@ -17,12 +17,12 @@ pytest.importorskip("ezc3d", reason="the recorders extra (ezc3d) is not installe
 import ezc3d
 
 from prru_pin import calibration as cal
-from prru_pin.bags import write_recording_csv
 from prru_pin.exceptions import InvalidValueError, RecordingError
-from prru_pin.io import read_measurements, write_measurements
+from prru_pin.formats.bags import write_recording_csv
+from prru_pin.formats.measurements import read_measurements, write_measurements
+from prru_pin.formats.mocap import import_c3d, read_joint_csv
 from prru_pin.kinematics import solve_forward_kinematics_batch
 from prru_pin.measures import Measurements
-from prru_pin.mocap import import_c3d, read_joint_csv
 from prru_pin.reflectors import ReflectorsMeasurement
 
 #: Three markers about 10 cm apart on the platform [m] (as tests/test_reflectors.py).

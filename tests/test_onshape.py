@@ -1,4 +1,5 @@
-"""Tests of :mod:`prru_pin.onshape`: onshape-to-robot's ``closing_`` frames as loop closures.
+"""Tests of :mod:`prru_pin.formats.onshape`: onshape-to-robot's ``closing_`` frames as loop
+closures.
 
 The data (``tests/data/onshape/``, written by its ``make_data.py`` in onshape-to-robot 1.x's
 layout) are one spatial RUSR four-bar cut three ways (at its ball: a ``3d`` closure; at the
@@ -19,7 +20,7 @@ from scipy.optimize import brentq
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.exceptions import UnknownNameError, UrdfError
-from prru_pin.onshape import declare_onshape_closures, onshape_closures
+from prru_pin.formats.onshape import declare_onshape_closures, onshape_closures
 
 DATA = Path(__file__).parent / "data" / "onshape"
 RUSR = ("rusr_ball", "rusr_hinge", "rusr_weld")

@@ -1,4 +1,5 @@
-"""Published robot descriptions reduced to what moves the measured frame (prru_pin.reduction)."""
+"""Published robot descriptions reduced to what moves the measured frame
+(:mod:`prru_pin.formats.reduction`)."""
 
 from __future__ import annotations
 
@@ -12,14 +13,14 @@ from test_sdf import cassie_urdf  # the rigid-spring Cassie of the SDF tests
 
 import prru_pin as pp
 from prru_pin.cli import main
-from prru_pin.io import urdf_string
-from prru_pin.reduction import (
+from prru_pin.formats.reduction import (
     CONTINUOUS_RANGE,
     REASON_BASE,
     REASON_LOCKED,
     REASON_PRUNED,
     reduce_description,
 )
+from prru_pin.formats.urdf import urdf_string
 
 TIAGO = "tiago_description/robots/tiago.urdf"
 TALOS = "talos_data/robots/talos_full_v2.urdf"

@@ -1,11 +1,11 @@
-"""Tests of :mod:`prru_pin.sdf`: SDF robot descriptions written as prru_pin URDFs.
+"""Tests of :mod:`prru_pin.formats.sdf`: SDF robot descriptions written as prru_pin URDFs.
 
 Small SDFs written for these tests (``tests/data/sdf``) whose forward kinematics is known in
 closed form: a planar four-bar closed by a revolute, the same with its coupler welded (a 6d
 closure), and a spatial RSSR whose rod between two balls becomes a U. Then Cassie
 (example-robot-data's ``cassie.sdf``): it loads, its achilles and plantar loops close, the forward
 kinematics of the left leg agrees with an independent computation from the SDF's own poses
-(numpy and SciPy, neither Pinocchio nor prru_pin.sdf), and its identifiability study runs.
+(numpy and SciPy, neither Pinocchio nor prru_pin.formats.sdf), and its identifiability study runs.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import pytest
 import scipy.optimize
 
 import prru_pin as pp
+from prru_pin.formats.sdf import UNLIMITED, sdf_to_urdf
 from prru_pin.identifiability import rank_study
 from prru_pin.model import locate_example_robot
-from prru_pin.sdf import UNLIMITED, sdf_to_urdf
 
 DATA = Path(__file__).parent / "data" / "sdf"
 #: Forward kinematics closes the loops to 1e-12 (CLOSURE_TOL); with closure Jacobians whose

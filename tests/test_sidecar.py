@@ -1,4 +1,4 @@
-"""Tests of :mod:`prru_pin.sidecar`: Gepetto's loop sidecar YAML declared on URDF text.
+"""Tests of :mod:`prru_pin.formats.sidecar`: Gepetto's loop sidecar YAML declared on URDF text.
 
 The expected declarations are read from the published files by hand (the YAML's pairs, the URDF's
 joints); the end-to-end test closes the five-bar's loop and compares its home with an independent
@@ -14,9 +14,9 @@ import pinocchio as pin
 import pytest
 
 from prru_pin.exceptions import InvalidValueError, UrdfError
+from prru_pin.formats.sidecar import declare_sidecar_closures, read_sidecar, sidecar_beside
 from prru_pin.kinematics import closure_residual
 from prru_pin.loading import load_model
-from prru_pin.sidecar import declare_sidecar_closures, read_sidecar, sidecar_beside
 from prru_pin.zoo import thirdparty
 
 FIVEBAR = thirdparty("thirdparty:gepetto/5bar_linkage").path

@@ -1,5 +1,5 @@
-"""Tests of :mod:`prru_pin.stillness`: the stillness rule, orientation signals, quaternion means,
-the lag between two streams and their common windows."""
+"""Tests of :mod:`prru_pin.formats.stillness`: the stillness rule, orientation signals, quaternion
+means, the lag between two streams and their common windows."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from prru_pin.exceptions import InvalidValueError
-from prru_pin.stillness import (
+from prru_pin.formats.stillness import (
     common_windows,
     mean_quaternion,
     motion_lag,

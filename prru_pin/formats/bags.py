@@ -13,16 +13,18 @@ extra) with two topics:
 
 Times are the messages' header stamps (the sensors' clocks); a topic whose stamps are zero (an
 unstamped driver) uses the bag's receive times, with a note. The two clocks are aligned by the
-lag that best matches the two streams' motion (:func:`prru_pin.stillness.motion_lag`, searched
-within ``max(10 max_offset, 1 s)``); a lag beyond ``max_offset`` is refused with its figure.
+lag that best matches the two streams' motion (:func:`prru_pin.formats.stillness.motion_lag`,
+searched within ``max(10 max_offset, 1 s)``); a lag beyond ``max_offset`` is refused with its
+figure.
 
-Each still window of the joints (:mod:`prru_pin.stillness`: every joint within
-:data:`~prru_pin.stillness.STILL_JOINTS` peak to peak) that overlaps a still window of the
-measurement (position within :data:`~prru_pin.stillness.STILL_POSITION`, orientation within
-:data:`~prru_pin.stillness.STILL_ORIENTATION`) for at least ``min_duration`` becomes one row: the
-mean of the joints and of the measurement over the overlap (the orientation by
-:func:`prru_pin.stillness.mean_quaternion`). Every refusal is one :class:`RecordingError` line,
-raised before anything is written; :func:`write_recording_csv` writes the rows (all or nothing).
+Each still window of the joints (:mod:`prru_pin.formats.stillness`: every joint within
+:data:`~prru_pin.formats.stillness.STILL_JOINTS` peak to peak) that overlaps a still window of the
+measurement (position within :data:`~prru_pin.formats.stillness.STILL_POSITION`, orientation within
+:data:`~prru_pin.formats.stillness.STILL_ORIENTATION`) for at least ``min_duration`` becomes one
+row: the mean of the joints and of the measurement over the overlap (the orientation by
+:func:`prru_pin.formats.stillness.mean_quaternion`). Every refusal is one :class:`RecordingError`
+line, raised before anything is written; :func:`write_recording_csv` writes the rows (all or
+nothing).
 """
 
 from __future__ import annotations
@@ -36,10 +38,10 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InvalidValueError, RecordingError
-from .measurements import measurements_csv
 from ..measures import MeasurementKind, Measurements, PointMeasurement, PoseMeasurement
 from ..model import ClosedLoopModel
 from ..outputs import PathLike, write_outputs
+from .measurements import measurements_csv
 from .reduction import close_matches
 from .stillness import (
     MIN_DURATION,
@@ -114,8 +116,8 @@ class RecordingImport:
         }
 
     def csv_text(self) -> str:
-        """The measurement CSV (:func:`prru_pin.io.measurements_csv`) with four more columns,
-        noted as not used when read: ``t_start``, ``t_stop`` [s] (``intervals``),
+        """The measurement CSV (:func:`prru_pin.formats.measurements.measurements_csv`) with four
+        more columns, noted as not used when read: ``t_start``, ``t_stop`` [s] (``intervals``),
         ``joint_samples``, ``measure_samples`` (``samples``)."""
         return measurements_csv(
             self.measurements,
@@ -359,15 +361,16 @@ def join_streams(
 ) -> tuple[list[tuple[float, float]], float, list[str]]:
     """The common still windows of two streams [s, joints' clock], the lag [s] and the notes.
 
-    The lag of the measurement's clock (:func:`prru_pin.stillness.motion_lag`) is searched within
-    ``max(10 max_offset, 1 s)`` and refused beyond ``max_offset``; when the streams do not move
-    enough to show it, it is NaN and taken 0 (noted). Each still window of the joints gives at
+    The lag of the measurement's clock (:func:`prru_pin.formats.stillness.motion_lag`) is searched
+    within ``max(10 max_offset, 1 s)`` and refused beyond ``max_offset``; when the streams do not
+    move enough to show it, it is NaN and taken 0 (noted). Each still window of the joints gives at
     most one interval, its longest overlap with a still window of the measurement
-    (:func:`prru_pin.stillness.common_windows`).
+    (:func:`prru_pin.formats.stillness.common_windows`).
 
     Args:
         t_joints: (N_j,) joint sample times [s].
-        joint_signals: the joints' signals and thresholds (:func:`prru_pin.stillness.stillness`).
+        joint_signals: the joints' signals and thresholds
+            (:func:`prru_pin.formats.stillness.stillness`).
         t_measure: (N_m,) measurement sample times [s, its own clock].
         measure_signals: the measurement's signals and thresholds.
         min_duration: shortest common window [s].
@@ -458,7 +461,8 @@ def import_bag(
         frame: the child frame of a TFMessage or TransformStamped topic; None: its only one.
         joint_threshold: largest peak-to-peak range of every joint in a still window [m or rad].
         position_threshold: the same of each measured coordinate [m].
-        orientation_threshold: the same of the orientation [rad] (:mod:`prru_pin.stillness`).
+        orientation_threshold: the same of the orientation [rad]
+            (:mod:`prru_pin.formats.stillness`).
         min_duration: shortest still window, common to both streams [s].
         max_offset: largest accepted clock offset between the topics [s].
 

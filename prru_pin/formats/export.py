@@ -2,7 +2,8 @@
 
 Kinds (:data:`EXPORT_KINDS`):
 
-- ``"urdf"``: the calibrated URDF (:func:`prru_pin.io.urdf_string`: closures and transmissions
+- ``"urdf"``: the calibrated URDF (:func:`prru_pin.formats.urdf.urdf_string`: closures and
+transmissions
   kept), reloaded with :func:`prru_pin.loading.load_model`;
 - ``"xacro-yaml"``: for a robot loaded from a xacro that reads a calibration overlay (the shipped
   ``prru.urdf.xacro`` does, through ``urdf/calibration.xacro``), a YAML file of per-joint placement
@@ -17,7 +18,8 @@ Kinds (:data:`EXPORT_KINDS`):
   definition alone: ``base_link_M_wrist_3(q) = Rz(pi) prod_i origin_i Rz(q_i)`` (``Rz(pi)``:
   ``ur_description``'s fixed ``base_link -> base_link_inertia``), then the fixed
   ``wrist_3_M_measured`` that the file's comments and :attr:`ExportCheck.notes` state;
-- ``"mjcf"``: an MJCF of the closed-loop robot (:mod:`prru_pin.mjcf_export`), reloaded through
+- ``"mjcf"``: an MJCF of the closed-loop robot (:mod:`prru_pin.formats.mjcf_export`), reloaded
+through
   its MJCF reader.
 
 Every writer compares the forward kinematics of the measured frame of the reloaded file with the
@@ -36,41 +38,27 @@ kinematics read, so that ``prru-pin export REPORT.json`` rebuilds the model with
 
 from __future__ import annotations
 
-import hashlib
-import math
 import os
 import shutil
 import tempfile
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from .._boundary import signals_raise
-from .._version import __version__
-from ..exceptions import ExportCheckError, InvalidValueError, PrruError, UrdfError
-from .measurements import urdf_string
-from ..kinematics import (
-    WorkspaceSamples,
-    assemble_home,
-    measured_pose,
-    sample_workspace,
-    solve_forward_kinematics,
-)
+from ..exceptions import ExportCheckError, InvalidValueError, PrruError
+from ..kinematics import WorkspaceSamples, measured_pose, sample_workspace, solve_forward_kinematics
 from ..loading import load_model
-from ..model import ClosedLoopModel, locate_urdf
+from ..model import ClosedLoopModel
 from ..outputs import check_outputs, write_outputs
-from .reduction import (
-    REASON_BASE,
-    REASON_LOCKED,
-    joint_origin,
-    template_origin,
-)
+from ._export_record import apply_record, model_record
+from ._export_ur import se3_text, ur_chain, ur_kinematics_fk, ur_kinematics_text
+from ._export_xacro import OVERLAY_ARG, OVERLAY_MACRO, overlay_text, overlay_yaml
+from .reduction import REASON_BASE, REASON_LOCKED
+from .urdf import urdf_string
 
 #: The export kinds, in the order the CLI lists them.
 EXPORT_KINDS = ("urdf", "xacro-yaml", "ur-kinematics", "mjcf")
@@ -78,27 +66,11 @@ EXPORT_KINDS = ("urdf", "xacro-yaml", "ur-kinematics", "mjcf")
 #: export and the calibrated model (the issue's figure): 17-digit numbers and a Newton solve from
 #: the calibrated configuration leave ~1e-15, a wrong digit in the file far more.
 EXPORT_TOL = 1e-12
-#: ``format`` and ``version`` of :func:`model_record`'s dictionary.
-RECORD_FORMAT = "prru_pin.model_record"
-RECORD_VERSION = 1
-#: A joint's overlay correction is written when it moves the origin by more than this [m or rad
-#: per entry of the homogeneous matrix]: Pinocchio's URDF parser and the xacro's numbers differ by
-#: rounding (~1e-16) on every joint, which the overlay would otherwise list as corrections.
-OVERLAY_ZERO = 1e-15
-#: A rotation in a record is orthonormal to this [-] (17 digits leave ~1e-16).
-_ORTHONORMAL_TOL = 1e-9
+
+
 #: Closure residual [m and rad] the reloaded model's configurations are polished to, the level
 #: of :func:`prru_pin.kinematics.sample_workspace`'s samples.
 _POLISH_TOL = 1e-14
-#: The six segments of UR's kinematics YAML, joint 1 to 6.
-UR_SEGMENTS = ("shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
-#: ``ur_description``'s fixed ``base_link -> base_link_inertia`` (REP-103 base_link, the
-#: controller's frames turned by pi about z): the parent frame of the ``shoulder`` entry.
-UR_BASE_LINK_M_INERTIA = pin.SE3(pin.utils.rotate("z", math.pi), np.zeros(3))
-#: The xacro argument of the calibration overlay (``urdf/calibration.xacro``).
-OVERLAY_ARG = "calibration"
-#: The macro a xacro writes each joint origin with to read the overlay.
-OVERLAY_MACRO = "calibrated_origin"
 
 
 @dataclass(frozen=True)
@@ -155,199 +127,11 @@ class ExportCheck:
         )
 
 
-# ----------------------------------------------------------------------------- numbers and SE3
-
-
-def _yaml_float(value: float) -> str:
-    """Shortest text that reads back as exactly ``value``, also for PyYAML (YAML 1.1 reads
-    ``1e-05`` as a string: its floats need a dot)."""
-    text = repr(float(value) + 0.0)
-    mantissa, e, exponent = text.partition("e")
-    if e and "." not in mantissa:
-        text = f"{mantissa}.0e{exponent}"
-    return text
-
-
-def _placement_dict(placement: pin.SE3) -> dict[str, list]:
-    return {
-        "translation": [float(v) for v in placement.translation],
-        "rotation": [[float(v) for v in row] for row in placement.rotation],
-    }
-
-
-def _placement_of(entry: object, what: str) -> pin.SE3:
-    """The SE3 of a record entry ``{"translation": [3], "rotation": [[3] x 3]}``."""
-    expected = '{"translation": [x, y, z], "rotation": [[3 numbers] x 3]}'
-    if not isinstance(entry, Mapping):
-        raise InvalidValueError(what, entry, expected)
-    try:
-        t = np.asarray(entry["translation"], dtype=np.float64)
-        r = np.asarray(entry["rotation"], dtype=np.float64)
-    except (TypeError, KeyError, ValueError) as exc:
-        raise InvalidValueError(what, entry, expected) from exc
-    if t.shape != (3,) or r.shape != (3, 3) or not (np.isfinite(t).all() and np.isfinite(r).all()):
-        raise InvalidValueError(what, entry, "a finite translation (3,) [m] and rotation (3, 3)")
-    if np.max(np.abs(r.T @ r - np.eye(3))) > _ORTHONORMAL_TOL or np.linalg.det(r) < 0:
-        raise InvalidValueError(
-            what, r.tolist(), f"a rotation matrix (orthonormal to {_ORTHONORMAL_TOL:g}, det +1)"
-        )
-    return pin.SE3(r, t)
-
-
 def _pose_difference(a: pin.SE3, b: pin.SE3) -> tuple[float, float]:
     """Position distance [m] and rotation angle [rad] between two poses."""
     position = float(np.linalg.norm(a.translation - b.translation))
     orientation = float(np.linalg.norm(pin.log3(a.rotation.T @ b.rotation)))
     return position, orientation
-
-
-# ------------------------------------------------------------------------------- model record
-
-
-def _template_model(clm: ClosedLoopModel) -> pin.Model:
-    """The Pinocchio tree of the model's own URDF text (its nominal placements)."""
-    try:
-        return pin.buildModelFromXML(clm.urdf_xml)
-    except (RuntimeError, ValueError) as exc:
-        raise UrdfError(clm.source, f"Pinocchio could not rebuild the template: {exc}") from exc
-
-
-def model_record(clm: ClosedLoopModel) -> dict:
-    """Every placement of a (calibrated) model that its URDF and its forward kinematics read.
-
-    Args:
-        clm: the model (typically ``CalibrationResult.model``).
-
-    Returns:
-        A JSON-safe dictionary (numbers as Python floats, written by ``json`` to 17 significant
-        digits, so they read back exactly): ``format``, ``version``, ``source``,
-        ``template_sha256`` (of ``clm.urdf_xml``), ``measured_frame``, ``actuated_joints``,
-        ``joints`` (every movable joint's placement in its parent joint, by joint name:
-        ``{"translation": (3,) [m], "rotation": (3, 3)}``), ``frames`` (the body frames'
-        placements in their joints: the measured frame, every closure's two frames, and each
-        other link whose placement differs from the template's), ``closures`` (name, type,
-        frame_a, frame_b) and ``q_home`` ((nq,) [m or rad]).
-    """
-    model = clm.model
-    template = _template_model(clm)
-    joints = {
-        model.names[j]: _placement_dict(model.jointPlacements[j]) for j in range(1, model.njoints)
-    }
-    always = (
-        {clm.measured_frame} | {c.frame_a for c in clm.closures} | {c.frame_b for c in clm.closures}
-    )
-    frames = {}
-    for frame in model.frames:
-        if frame.type != pin.FrameType.BODY:
-            continue
-        moved = True
-        if template.existFrame(frame.name, pin.FrameType.BODY):
-            nominal = template.frames[template.getFrameId(frame.name, pin.FrameType.BODY)]
-            moved = not np.array_equal(nominal.placement.homogeneous, frame.placement.homogeneous)
-        if moved or frame.name in always:
-            frames[frame.name] = _placement_dict(frame.placement)
-    return {
-        "format": RECORD_FORMAT,
-        "version": RECORD_VERSION,
-        "source": clm.source,
-        "template_sha256": hashlib.sha256(clm.urdf_xml.encode("utf-8")).hexdigest(),
-        "measured_frame": clm.measured_frame,
-        "actuated_joints": list(clm.actuated_joints),
-        "joints": joints,
-        "frames": frames,
-        "closures": [
-            {"name": c.name, "type": type(c).__name__, "frame_a": c.frame_a, "frame_b": c.frame_b}
-            for c in clm.closures
-        ],
-        "q_home": [float(v) for v in clm.q_home],
-    }
-
-
-def _record_field(record: Mapping, key: str, kind: type) -> Any:
-    value = record.get(key) if isinstance(record, Mapping) else None
-    if not isinstance(value, kind):
-        raise InvalidValueError(
-            f"model record {key!r}", value, f"a {kind.__name__} (written by model_record)"
-        )
-    return value
-
-
-def apply_record(nominal: ClosedLoopModel, record: Mapping) -> ClosedLoopModel:
-    """The nominal model with the placements of a :func:`model_record` set, its home assembled.
-
-    Args:
-        nominal: the robot loaded the same way as the model the record was made from (same
-            file, measured frame and load options).
-        record: :func:`model_record`'s dictionary (e.g. read back from a report's JSON).
-
-    Returns:
-        A new model: ``nominal`` with every recorded joint and frame placement, its home closed
-        from the recorded ``q_home``.
-
-    Raises:
-        InvalidValueError: not a record of this format and version, a placement that is not a
-            finite rigid transform, or a ``q_home`` of another size.
-        UrdfError: the record's joints, actuated joints, measured frame or frames are not the
-            nominal model's (each difference named).
-        ConvergenceError: the loops do not close on the recorded geometry.
-    """
-    fmt = record.get("format") if isinstance(record, Mapping) else None
-    if fmt != RECORD_FORMAT or record.get("version") != RECORD_VERSION:
-        raise InvalidValueError(
-            "model record format",
-            f"{fmt!r} version {record.get('version') if isinstance(record, Mapping) else None!r}",
-            f"{RECORD_FORMAT!r} version {RECORD_VERSION} (written by prru_pin.model_record)",
-        )
-    model = pin.Model(nominal.model)
-    joints = _record_field(record, "joints", Mapping)
-    names = list(model.names)[1:]
-    missing = [n for n in names if n not in joints]
-    extra = [str(n) for n in joints if n not in names]
-    if missing or extra:
-        raise UrdfError(
-            nominal.source,
-            f"the record's joints are not this model's: missing {missing or 'none'}, not in the "
-            f"model {extra or 'none'} (record of {record.get('source')!r}; load the robot it "
-            "was calibrated from, with the same options)",
-        )
-    actuated = record.get("actuated_joints")
-    if list(actuated or ()) != list(nominal.actuated_joints):
-        raise UrdfError(
-            nominal.source,
-            f"the record's actuated joints {actuated} are not this model's "
-            f"{list(nominal.actuated_joints)}",
-        )
-    if record.get("measured_frame") != nominal.measured_frame:
-        raise UrdfError(
-            nominal.source,
-            f"the record's measured frame {record.get('measured_frame')!r} is not this model's "
-            f"{nominal.measured_frame!r} (load it with measured_frame="
-            f"{record.get('measured_frame')!r})",
-        )
-    for name in names:
-        model.jointPlacements[model.getJointId(name)] = _placement_of(
-            joints[name], f"record joint {name!r}"
-        )
-    frames = _record_field(record, "frames", Mapping)
-    for name, entry in frames.items():
-        if not model.existFrame(str(name), pin.FrameType.BODY):
-            links = sorted(f.name for f in model.frames if f.type == pin.FrameType.BODY)
-            raise UrdfError(
-                nominal.source,
-                f"the record's frame {name!r} is not a link of this model; links: "
-                f"{', '.join(links)}",
-            )
-        fid = model.getFrameId(str(name), pin.FrameType.BODY)
-        frame = model.frames[fid]
-        frame.placement = _placement_of(entry, f"record frame {name!r}")
-        model.frames[fid] = frame
-    q_home = np.asarray(_record_field(record, "q_home", list), dtype=float)
-    if q_home.shape != (nominal.nq,) or not np.isfinite(q_home).all():
-        raise InvalidValueError("record q_home", q_home.tolist(), f"{nominal.nq} finite values")
-    return assemble_home(replace(nominal, model=model), q_home)
-
-
-# ------------------------------------------------------------------------ comparison with FK
 
 
 def _reload_options(clm: ClosedLoopModel) -> dict:
@@ -416,9 +200,6 @@ def _worst_placement(clm: ClosedLoopModel, reloaded: ClosedLoopModel) -> str:
     return where
 
 
-# ----------------------------------------------------------------------------------- writers
-
-
 def _urdf_writer(clm: ClosedLoopModel, kind: str, path: str) -> tuple[str, Callable, str, tuple]:
     text = urdf_string(clm)
 
@@ -450,126 +231,6 @@ def _checked(
     return position, orientation
 
 
-def _overlay_refusal(clm: ClosedLoopModel) -> str:
-    return (
-        f"{clm.source} is not a xacro that reads a calibration overlay; the shipped "
-        f"{locate_urdf('prru.urdf.xacro')} does; to give your own xacro one, add "
-        f'<xacro:include filename="{locate_urdf("calibration.xacro")}"/> and write each joint\'s '
-        f'<origin xyz=".." rpy=".."/> as <xacro:{OVERLAY_MACRO} joint="NAME" xyz=".." rpy=".."/>, '
-        "then export a model loaded from that xacro (apply_record carries a calibration over "
-        "to it), or export --as urdf"
-    )
-
-
-def _written_origins(clm: ClosedLoopModel) -> dict[str, pin.SE3]:
-    """``parent_M_child`` of every joint of the model's URDF (:func:`urdf_string`: the published
-    joints, their origins from the Pinocchio model, checked there)."""
-    root = ET.fromstring(urdf_string(clm))
-    return {str(j.get("name")): joint_origin(j, clm.source) for j in root.findall("joint")}
-
-
-def _joint_corrections(
-    clm: ClosedLoopModel, nominal: ClosedLoopModel | None, kind: str, path: str
-) -> dict[str, pin.SE3]:
-    """``nominal_M_calibrated`` of every URDF joint origin that the calibration moved."""
-    template = ET.fromstring(clm.urdf_xml).findall("joint")
-    origins = _written_origins(clm)
-    added = sorted(set(origins) - {str(j.get("name")) for j in template})
-    if added:
-        raise ExportCheckError(
-            kind,
-            path,
-            f"the calibration moved the measured frame off link {clm.measured_frame!r}, which is "
-            f"a movable joint's child (the URDF adds joint {added[0]!r} for it); a joint-origin "
-            "overlay cannot express that: export --as urdf",
-        )
-    if nominal is None:  # the template's origins: what the xacro writes without the overlay
-        reference = {
-            str(j.get("name")): joint_origin(j, clm.source, template_origin(j)) for j in template
-        }
-    else:
-        reference = _written_origins(nominal)
-    if sorted(reference) != sorted(origins):
-        raise ExportCheckError(
-            kind,
-            path,
-            f"the nominal model {getattr(nominal, 'source', clm.source)} has joints "
-            f"{sorted(reference)}, the calibrated one {sorted(origins)}: give the nominal robot "
-            "it was calibrated from",
-        )
-    corrections = {}
-    for name, calibrated in origins.items():
-        correction = reference[name].actInv(calibrated)
-        if np.max(np.abs(correction.homogeneous - np.eye(4))) > OVERLAY_ZERO:
-            corrections[name] = correction
-    return corrections
-
-
-def overlay_text(
-    clm: ClosedLoopModel,
-    *,
-    nominal: ClosedLoopModel | None = None,
-    xacro_args: Mapping[str, str] | None = None,
-) -> str:
-    """The calibration overlay YAML of a model loaded from an overlay-reading xacro.
-
-    Args:
-        clm: the calibrated model.
-        nominal: the nominal model the corrections are relative to; None: the origins of the
-            model's own template text (what the xacro writes without the overlay).
-        xacro_args: the xacro arguments the model was loaded with (recorded in the comments).
-
-    Returns:
-        YAML text: ``joint_corrections: {joint: {xyz: [3] [m], rpy: [3] [rad]}}``, the
-        ``nominal_M_calibrated`` of each joint origin moved by more than :data:`OVERLAY_ZERO`.
-
-    Raises:
-        ExportCheckError: the model was not loaded from such a xacro (the line says which
-            xacros read the overlay and what to add to one's own), or its measured frame was
-            moved off a movable joint's child link.
-    """
-    return _overlay_text(clm, nominal, dict(xacro_args or {}), "xacro-yaml", "<text>")
-
-
-def _overlay_source(clm: ClosedLoopModel, kind: str, path: str) -> Path:
-    source = Path(clm.source)
-    try:
-        readable = source.name.endswith(".xacro") and OVERLAY_MACRO in source.read_text("utf-8")
-    except (OSError, UnicodeDecodeError):
-        readable = False
-    if not readable:
-        raise ExportCheckError(kind, path, _overlay_refusal(clm))
-    return source
-
-
-def _overlay_text(
-    clm: ClosedLoopModel,
-    nominal: ClosedLoopModel | None,
-    xacro_args: dict[str, str],
-    kind: str,
-    path: str,
-) -> str:
-    source = _overlay_source(clm, kind, path)
-    corrections = _joint_corrections(clm, nominal, kind, path)
-    args = " ".join(f"{k}:={v}" for k, v in sorted(xacro_args.items()) if k != OVERLAY_ARG)
-    lines = [
-        f"# Calibration overlay of {source}, written by prru_pin {__version__}.",
-        f"# Expand it with: xacro {source} {args + ' ' if args else ''}{OVERLAY_ARG}:=THIS_FILE",
-        "# joint_corrections: per joint, nominal_M_calibrated of its <origin> (xyz [m], rpy [rad],",
-        "# URDF roll-pitch-yaw), composed onto the nominal origin by calibration.xacro's",
-        f"# {OVERLAY_MACRO} macro: origin_calibrated = origin_nominal * correction. Joints not",
-        f"# listed keep their nominal origin ({len(corrections)} corrected).",
-        "prru_pin_overlay: 1",
-        f"measured_frame: {clm.measured_frame}",
-        "joint_corrections:" + ("" if corrections else " {}"),
-    ]
-    for name, correction in corrections.items():
-        xyz = ", ".join(_yaml_float(v) for v in correction.translation)
-        rpy = ", ".join(_yaml_float(v) for v in pin.rpy.matrixToRpy(correction.rotation))
-        lines += [f"  {name}:", f"    xyz: [{xyz}]", f"    rpy: [{rpy}]"]
-    return "\n".join(lines) + "\n"
-
-
 def _xacro_writer(
     clm: ClosedLoopModel,
     nominal: ClosedLoopModel | None,
@@ -577,7 +238,7 @@ def _xacro_writer(
     kind: str,
     path: str,
 ) -> tuple[str, Callable, str, tuple]:
-    text = _overlay_text(clm, nominal, xacro_args, kind, path)
+    text = overlay_yaml(clm, nominal, xacro_args, kind, path)
     source = Path(clm.source)
 
     def reload(staged: Path, samples: WorkspaceSamples) -> tuple[float, float]:
@@ -595,158 +256,6 @@ def _xacro_writer(
     args = " ".join(f"{k}:={v}" for k, v in sorted(xacro_args.items()))
     note = f"expand with: xacro {source} {args + ' ' if args else ''}{OVERLAY_ARG}:={path}"
     return text, reload, "the xacro package on the robot's xacro with the overlay", (note,)
-
-
-# --------------------------------------------------------------------------- UR kinematics
-
-
-def _z_onto(axis: np.ndarray) -> np.ndarray:
-    """(3, 3) the smallest rotation taking z onto the unit ``axis``."""
-    a = axis / np.linalg.norm(axis)
-    v = np.cross([0.0, 0.0, 1.0], a)
-    s = float(np.linalg.norm(v))
-    if s < 1e-15:
-        return np.eye(3) if a[2] > 0 else pin.utils.rotate("x", math.pi)
-    return pin.exp3(v / s * math.atan2(s, float(a[2])))
-
-
-def ur_chain(clm: ClosedLoopModel) -> tuple[list[pin.SE3], pin.SE3]:
-    """The six joint origins of a UR-like arm with every joint turning about its local z.
-
-    Joint i's frame is turned by ``R_i`` (``R_i z = axis_i``; joint 1 also by pi about its axis,
-    so that ``ur_description``'s ``base_link_inertia`` flip is undone, and joint 6 about its axis
-    so that its frame is nearest the measured frame): ``origin_1 = Rz(pi)^-1 M_1 R_1``,
-    ``origin_i = R_{i-1}^-1 M_i R_i``, with ``M_i`` the model's joint placements, so that
-    ``Rz(pi) prod_i origin_i Rz(q_i) wrist_3_M_measured`` is the model's measured frame at ``q``.
-
-    Args:
-        clm: a 6-revolute serial arm (no closures), its measured frame on the sixth joint.
-
-    Returns:
-        ``(origins, wrist_3_M_measured)``: the six ``parent_M_joint`` (in ``base_link_inertia``
-        for the shoulder), and the fixed placement of the measured frame in the wrist_3 frame.
-
-    Raises:
-        InvalidValueError: the model is not such an arm (the reason named).
-    """
-    model = clm.model
-    why = None
-    if clm.closures:
-        why = f"it has {len(clm.closures)} loop closures (a UR arm is a serial chain)"
-    elif model.njoints - 1 != len(UR_SEGMENTS):
-        why = f"it has {model.njoints - 1} movable joints, a UR arm 6"
-    else:
-        for j in range(1, model.njoints):
-            if clm.joint_kind(model.names[j]) != "revolute":
-                why = f"joint {model.names[j]!r} is {clm.joint_kind(model.names[j])}, not revolute"
-            elif model.parents[j] != j - 1:
-                why = (
-                    f"joint {model.names[j]!r} hangs from {model.names[model.parents[j]]!r}, not "
-                    f"from the joint before it (not one serial chain)"
-                )
-            if why:
-                break
-        frame = model.frames[clm.measured_frame_id]
-        if why is None and frame.parentJoint != len(UR_SEGMENTS):
-            why = (
-                f"its measured frame {clm.measured_frame!r} moves with joint "
-                f"{model.names[frame.parentJoint]!r}, not with the sixth joint"
-            )
-    if why:
-        raise InvalidValueError(
-            "model for ur-kinematics", clm.source, f"a 6-revolute serial UR-like arm: {why}"
-        )
-    names = list(model.names)[1:]
-    turns = [_z_onto(clm.joint_axis(n)) for n in names]
-    turns[0] = turns[0] @ pin.utils.rotate("z", math.pi)
-    j6_M_measured = model.frames[clm.measured_frame_id].placement
-    b = turns[-1].T @ j6_M_measured.rotation
-    turns[-1] = turns[-1] @ pin.utils.rotate("z", math.atan2(b[1, 0], b[0, 0]))
-    origins = []
-    parent = UR_BASE_LINK_M_INERTIA.rotation
-    for j, turn in enumerate(turns, start=1):
-        placement = model.jointPlacements[j]
-        origins.append(
-            pin.SE3(parent.T @ placement.rotation @ turn, parent.T @ placement.translation)
-        )
-        parent = turn
-    wrist_3_M_measured = pin.SE3(
-        parent.T @ j6_M_measured.rotation, parent.T @ j6_M_measured.translation
-    )
-    return origins, wrist_3_M_measured
-
-
-def _se3_text(placement: pin.SE3) -> str:
-    xyz = " ".join(_yaml_float(v) for v in placement.translation)
-    rpy = " ".join(_yaml_float(v) for v in pin.rpy.matrixToRpy(placement.rotation))
-    return f'xyz="{xyz}" rpy="{rpy}"'
-
-
-def ur_kinematics_text(clm: ClosedLoopModel) -> tuple[str, pin.SE3]:
-    """UR's kinematics YAML of a UR-like arm (see :func:`ur_chain`) and ``wrist_3_M_measured``.
-
-    Raises:
-        InvalidValueError: not a 6-revolute serial arm with its measured frame on joint 6.
-    """
-    origins, wrist_3_M_measured = ur_chain(clm)
-    entries = []
-    for segment, origin in zip(UR_SEGMENTS, origins, strict=True):
-        rpy = pin.rpy.matrixToRpy(origin.rotation)
-        values = [*origin.translation, *rpy]
-        entries.append(
-            (segment, dict(zip(("x", "y", "z", "roll", "pitch", "yaw"), values, strict=True)))
-        )
-    body = "".join(
-        f"  {segment}:\n" + "".join(f"    {k}: {_yaml_float(v)}\n" for k, v in values.items())
-        for segment, values in entries
-    )
-    digest = hashlib.sha256(body.encode("utf-8")).digest()
-    names = ", ".join(list(clm.model.names)[1:])
-    header = [
-        "# UR kinematics parameters (ur_description's kinematics_parameters_file), written by",
-        f"# prru_pin {__version__} from the calibrated model of {clm.source}.",
-        f"# Joints 1-6: {names}; each turns about its local z, the joint angles as in that model.",
-        "# Each entry is a joint's origin in its parent link: x y z [m], roll pitch yaw [rad].",
-        "# Chain: base_link -> base_link_inertia (fixed, yaw pi) -> shoulder ... wrist_3;",
-        "# base_link is the calibrated model's root frame.",
-        f"# The measured frame {clm.measured_frame!r} in wrist_3_link (fixed; ur_description's",
-        f"# tool0 is wrist_3_link itself): {_se3_text(wrist_3_M_measured)}",
-        "# hash: prru_pin's digest of these values, not the controller's calibration checksum",
-        "# (ur_robot_driver compares the two and warns when they differ).",
-    ]
-    text = (
-        "\n".join(header)
-        + "\nkinematics:\n"
-        + body
-        + f"  hash: calib_{int.from_bytes(digest[:8], 'big')}\n"
-    )
-    return text, wrist_3_M_measured
-
-
-def ur_kinematics_fk(text: str, q: np.ndarray, wrist_3_M_measured: pin.SE3) -> pin.SE3:
-    """The measured frame in base_link at joint angles ``q`` (6,) [rad], from a UR kinematics
-    YAML's definition: ``Rz(pi) prod_i origin(x, y, z, roll, pitch, yaw)_i Rz(q_i)`` then
-    ``wrist_3_M_measured``.
-
-    Raises:
-        InvalidValueError: the text is not such a YAML (the missing key named).
-    """
-    try:
-        kin = yaml.safe_load(text)["kinematics"]
-        values = [
-            [float(kin[s][k]) for k in ("x", "y", "z", "roll", "pitch", "yaw")] for s in UR_SEGMENTS
-        ]
-    except (yaml.YAMLError, TypeError, KeyError, ValueError) as exc:
-        raise InvalidValueError(
-            "UR kinematics YAML",
-            type(exc).__name__ + f": {exc}",
-            f"kinematics: with {', '.join(UR_SEGMENTS)}, each x y z roll pitch yaw (numbers)",
-        ) from exc
-    pose = UR_BASE_LINK_M_INERTIA
-    for v, angle in zip(values, np.asarray(q, dtype=float), strict=True):
-        origin = pin.SE3(pin.rpy.rpyToMatrix(*v[3:]), np.array(v[:3]))
-        pose = pose * origin * pin.SE3(pin.utils.rotate("z", float(angle)), np.zeros(3))
-    return pose * wrist_3_M_measured
 
 
 def _ur_writer(clm: ClosedLoopModel, kind: str, path: str) -> tuple[str, Callable, str, tuple]:
@@ -780,7 +289,7 @@ def _ur_writer(clm: ClosedLoopModel, kind: str, path: str) -> tuple[str, Callabl
 
     note = (
         f"wrist_3_link -> measured frame {clm.measured_frame!r} (fixed, not in the file): "
-        f"{_se3_text(wrist_3_M_measured)}; base_link is the calibrated model's root frame"
+        f"{se3_text(wrist_3_M_measured)}; base_link is the calibrated model's root frame"
     )
     return text, reload, "a forward kinematics from the YAML's definition", (note,)
 
@@ -807,9 +316,6 @@ def _mjcf_writer(clm: ClosedLoopModel, kind: str, path: str) -> tuple[str, Calla
         return position, orientation
 
     return text, reload, "prru_pin's MJCF reader (Pinocchio's MJCF parser)", ()
-
-
-# ---------------------------------------------------------------------------------- export
 
 
 def export_model(

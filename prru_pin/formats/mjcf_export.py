@@ -34,8 +34,8 @@ solver settings are not written (the model has none).
 
 :func:`mjcf_fk_difference` reloads the text through the package's own MJCF loader
 (:func:`prru_pin.loading.load_model`, which reads a ``<mujoco>`` file with
-:func:`prru_pin.mjcf.mjcf_to_urdf`: the ``--urdf``/``--mjcf`` path of the CLI) and compares the
-measured frame's forward kinematics of both models at given actuator rows.
+:func:`prru_pin.formats.mjcf.mjcf_to_urdf`: the ``--urdf``/``--mjcf`` path of the CLI) and compares
+the measured frame's forward kinematics of both models at given actuator rows.
 """
 
 from __future__ import annotations
@@ -337,7 +337,7 @@ def mjcf_fk_difference(
     """The largest difference of the measured frame between ``clm`` and its MJCF text reloaded.
 
     The text is written to a temporary file and loaded by :func:`prru_pin.loading.load_model`
-    (its MJCF branch, :func:`prru_pin.mjcf.mjcf_to_urdf`), with the measured frame its site
+    (its MJCF branch, :func:`prru_pin.formats.mjcf.mjcf_to_urdf`), with the measured frame its site
     (:func:`mjcf_measured_site`), every joint kept, the loops closed from ``clm``'s home; forward
     kinematics is then solved on both models at each actuator row.
 

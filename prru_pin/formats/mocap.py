@@ -2,18 +2,19 @@
 
 :func:`import_c3d` reads the marker trajectories of a C3D file (`ezc3d
 <https://github.com/pyomeca/ezc3d>`_; the ``recorders`` extra) and the robot's joints from a CSV
-written on the same clock, finds where both stood still (:mod:`prru_pin.stillness`, the rule of
-:mod:`prru_pin.bags`) and writes one row per still window: the mean actuators and the mean of each
-chosen marker, columns ``x1, y1, z1 .. xk, yk, zk`` (``ReflectorsMeasurement(count=k)``: the
-markers' points on the platform are identified by the calibration, or given to it).
+written on the same clock, finds where both stood still (:mod:`prru_pin.formats.stillness`, the rule
+of :mod:`prru_pin.formats.bags`) and writes one row per still window: the mean actuators and the
+mean of each chosen marker, columns ``x1, y1, z1 .. xk, yk, zk``
+(``ReflectorsMeasurement(count=k)``: the markers' points on the platform are identified by the
+calibration, or given to it).
 
 - Markers are chosen by label (``POINT:LABELS``, then ``LABELS2`` .. for files of more than 255),
   in the order given: the first is marker 1.
 - Units from ``POINT:UNITS`` (``mm``, ``cm`` or ``m``), converted to metres.
 - Frame ``k`` of the file is at time ``(first_frame + k) / rate`` [s] (``first_frame`` 0-based
   as ezc3d gives it, ``rate`` the point rate): the joint CSV's times are on that clock. A lag
-  between the two is measured all the same (:func:`prru_pin.bags.join_streams`), refused beyond
-  ``max_offset`` and reported.
+  between the two is measured all the same (:func:`prru_pin.formats.bags.join_streams`), refused
+  beyond ``max_offset`` and reported.
 - Gaps: a marker sample that is NaN or whose residual is negative (the C3D convention for an
   invalid point) is missing. A still window never holds a missing sample: a gap splits it, the
   longer still part is kept (shortened), and a window whose parts are all shorter than
@@ -37,13 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from .bags import MAX_OFFSET, RecordingImport, join_streams
 from ..exceptions import InvalidValueError, RecordingError
 from ..measures import Measurements
 from ..model import ClosedLoopModel
 from ..outputs import PathLike
-from .reduction import close_matches, closest_first
 from ..reflectors import ReflectorsMeasurement
+from .bags import MAX_OFFSET, RecordingImport, join_streams
+from .reduction import close_matches, closest_first
 from .stillness import MIN_DURATION, STILL_JOINTS, STILL_MARKERS, in_interval
 
 #: C3D ``POINT:UNITS`` -> factor to metres.

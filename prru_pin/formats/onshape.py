@@ -13,7 +13,7 @@ github.com/Rhoban/onshape-to-robot at commit 980a3b9, version 1.8.2:
   moved 0.1 m along z (since 1.x, commit 85f2918);
 - the mate type is written only to the MJCF export, as ``<equality>`` between the frames' sites:
   ``weld`` for a fixed mate, ``connect`` for a ball, two ``connect`` (the frames, then their
-  ``_z`` frames) for a revolute one, nothing for a slider (see :mod:`prru_pin.mjcf`);
+  ``_z`` frames) for a revolute one, nothing for a slider (see :mod:`prru_pin.formats.mjcf`);
 - every joint is 0 at the assembled CAD pose, so every closure holds at the exported home (to the
   exporter's rounding: ``%g``, 6 significant digits);
 - actuators: the URDF export declares none, and the MJCF export gives every joint an actuator
