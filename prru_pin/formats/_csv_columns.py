@@ -58,6 +58,7 @@ _CONVENTIONS = {
 
 
 def joint_unit(clm: ClosedLoopModel, joint: str) -> str:
+    """The unit of an actuated joint: ``"m"`` (prismatic) or ``"rad"``."""
     return "m" if clm.joint_kind(joint) == "prismatic" else "rad"
 
 
@@ -413,6 +414,7 @@ def check_options(
     orientation: object,
     angles: object,
 ) -> None:
+    """Refuse a bad option of :func:`~prru_pin.formats.measurements.read_measurements`."""
     if isinstance(min_poses, bool) or not isinstance(min_poses, (int, np.integer)) or min_poses < 1:
         raise InvalidValueError("min_poses", min_poses, "an integer >= 1")
     if not (isinstance(quaternion_tol, (int, float)) and 0 <= quaternion_tol < 1):

@@ -24,6 +24,7 @@ MAX_LINE = 1 << 20
 
 
 def row_where(k: int, line: int) -> str:
+    """Where a data row is, for the messages: its number ``k`` and its file line."""
     return f"data row {k} (1-based, header not counted; file line {line})"
 
 

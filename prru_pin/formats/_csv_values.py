@@ -333,6 +333,7 @@ def moving_locked_joints(
 def check_count(
     m: int, kind: MeasurementKind, min_poses: int, n_parameters: int | None, source: str
 ) -> None:
+    """Refuse fewer rows (``m``) than ``min_poses`` or than ``n_parameters`` need."""
     required, why = min_poses, f"at least {min_poses} poses are required (min_poses={min_poses})"
     if n_parameters is not None:
         needed = math.ceil(n_parameters / kind.dim)

@@ -102,6 +102,7 @@ def ur_chain(clm: ClosedLoopModel) -> tuple[list[pin.SE3], pin.SE3]:
 
 
 def se3_text(placement: pin.SE3) -> str:
+    """A placement as URDF ``xyz="..." rpy="..."`` attributes [m, rad]."""
     xyz = " ".join(yaml_float(v) for v in placement.translation)
     rpy = " ".join(yaml_float(v) for v in pin.rpy.matrixToRpy(placement.rotation))
     return f'xyz="{xyz}" rpy="{rpy}"'

@@ -130,6 +130,7 @@ def overlay_yaml(
     kind: str,
     path: str,
 ) -> str:
+    """The overlay YAML of :func:`overlay_text`; errors name ``kind`` and ``path``."""
     source = _overlay_source(clm, kind, path)
     corrections = _joint_corrections(clm, nominal, kind, path)
     args = " ".join(f"{k}:={v}" for k, v in sorted(xacro_args.items()) if k != OVERLAY_ARG)

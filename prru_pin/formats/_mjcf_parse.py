@@ -34,6 +34,7 @@ _SIZES = {
 
 
 def parse_mjcf(xml: str, source: str) -> ET.Element:
+    """The root element of an MJCF text (``<mujoco>``), or a :class:`UrdfError`."""
     try:
         root = ET.fromstring(xml)
     except ET.ParseError as exc:
@@ -51,6 +52,7 @@ def equality_elements(root: ET.Element) -> list[ET.Element]:
 
 
 def attributes(el: ET.Element) -> str:
+    """An element's attributes as they are written in XML, for the messages."""
     return " ".join(f'{key}="{value}"' for key, value in el.attrib.items())
 
 
@@ -229,6 +231,7 @@ def pinocchio_model(root: ET.Element, source: str) -> pin.Model:
 
 
 def floats(el: ET.Element, key: str, default: str, count: int, source: str) -> tuple[float, ...]:
+    """The ``count`` numbers of attribute ``key`` (``default`` when absent), checked."""
     try:
         values = tuple(float(v) for v in el.get(key, default).split())
     except ValueError:

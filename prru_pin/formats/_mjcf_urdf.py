@@ -90,6 +90,7 @@ def equality_list(original: ET.Element, source: str) -> list[Equality]:
 
 
 def unmodelled_equalities(original: ET.Element) -> list[str]:
+    """The note listing the equalities that close no loop (``joint``, ``tendon``)."""
     kept = [
         f"<{el.tag} {attributes(el)}>"
         for block in original.findall("equality")

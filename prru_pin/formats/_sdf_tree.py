@@ -90,6 +90,7 @@ def forced_cuts(requested: Mapping[str, str], joints: dict, source: str) -> dict
 def root_of(
     model: ET.Element, links: dict, joints: dict, root_link: str | None, source: str
 ) -> str:
+    """The tree's root link: ``root_link``, else ``world``, else the canonical link."""
     if root_link is not None:
         if root_link not in links:
             raise UnknownNameError("link (root)", root_link, list(links))
@@ -175,6 +176,7 @@ def _rigid_clusters(root: str, edges: Sequence[Edge]) -> dict[str, int]:
 def closure_types_of(
     loops: Sequence[Joint], cuts: Mapping[str, str], source: str
 ) -> dict[str, str]:
+    """The closure type of each loop joint: from ``cuts``, else the joint's own."""
     types = {}
     for j in loops:
         choices = _CLOSURES.get(j.type)
@@ -258,6 +260,7 @@ def _universal_axis(ball: Edge, u: np.ndarray, edges, cluster) -> np.ndarray:
 
 
 def tree_notes(edges: Sequence[Edge], loop_types: Mapping[str, str], dropped) -> list[str]:
+    """The comment's notes on the tree: balls, reversed joints, loops, dropped joints."""
     notes = []
     balls = [e.joint.name for e in edges if e.joint.type == "ball" and len(e.axes) == 3]
     if balls:
@@ -273,6 +276,7 @@ def tree_notes(edges: Sequence[Edge], loop_types: Mapping[str, str], dropped) ->
 
 
 def check_actuated(actuated, edges, loops, joints, source: str) -> None:
+    """Refuse an actuated joint that is unknown, closes a loop or is not one-axis."""
     one_dof = {e.joint.name: e for e in edges if len(e.axes) == 1 and e.joint.movable}
     for name in actuated:
         if name not in joints:
