@@ -34,8 +34,8 @@ solver settings are not written (the model has none).
 
 :func:`mjcf_fk_difference` reloads the text through the package's own MJCF loader
 (:func:`prru_pin.loading.load_model`, which reads a ``<mujoco>`` file with
-:func:`prru_pin.mjcf.mjcf_to_urdf`: the ``--urdf``/``--mjcf`` path of the CLI) and compares the
-measured frame's forward kinematics of both models at given actuator rows.
+:func:`prru_pin.formats.mjcf.mjcf_to_urdf`: the ``--urdf``/``--mjcf`` path of the CLI) and compares
+the measured frame's forward kinematics of both models at given actuator rows.
 """
 
 from __future__ import annotations
@@ -50,11 +50,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
-from .exceptions import InvalidValueError, PrruError, UrdfError
-from .kinematics import solve_forward_kinematics_batch
-from .loading import load_model
-from .model import ClosedLoopModel
+from ..closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
+from ..exceptions import InvalidValueError, PrruError, UrdfError
+from ..kinematics import solve_forward_kinematics_batch
+from ..loading import load_model
+from ..model import ClosedLoopModel
 
 #: Distance [m] along the shared z axis of a hinge closure's second ``connect`` (its ``_z``
 #: sites): any length gives the same assembled set; 0.1 m, a link's length on a bench-size robot,
@@ -218,7 +218,7 @@ def mjcf_string(clm: ClosedLoopModel, *, actuator: str = "position", kp: float =
         raise InvalidValueError("actuator", actuator, f"one of {', '.join(ACTUATOR_KINDS)}")
     if not (np.isfinite(kp) and kp > 0):
         raise InvalidValueError("kp", kp, "a finite gain > 0 [N/m or N m/rad]")
-    from ._version import __version__
+    from .._version import __version__
 
     layout = _layout(clm)
     model = clm.model
@@ -337,7 +337,7 @@ def mjcf_fk_difference(
     """The largest difference of the measured frame between ``clm`` and its MJCF text reloaded.
 
     The text is written to a temporary file and loaded by :func:`prru_pin.loading.load_model`
-    (its MJCF branch, :func:`prru_pin.mjcf.mjcf_to_urdf`), with the measured frame its site
+    (its MJCF branch, :func:`prru_pin.formats.mjcf.mjcf_to_urdf`), with the measured frame its site
     (:func:`mjcf_measured_site`), every joint kept, the loops closed from ``clm``'s home; forward
     kinematics is then solved on both models at each actuator row.
 
