@@ -24,16 +24,8 @@ open re-zeroed at an assembled pose). They record today's gaps (rows that fail o
 they are not in the default table: name them, or ask for all (:func:`build_zoo`'s
 ``thirdparty``).
 
-The literature's formulas (as quoted by Kong et al. 2021, introduction) count joints by type; our
-models write every joint as one revolute or prismatic axis (an S is three intersecting
-revolutes, a U two, a C would be a revolute and a prismatic), so their terms are read from the
-model as written: ``R``, ``P`` every revolute and prismatic joint; ``SS``, ``C`` and ``S_I`` are 0
-(no joint of another type); ``E`` the actuated (encoder) joints; ``F`` the independent loops
-(one per closure of the spanning tree); ``L = 2`` arbitrarily located frames (the base, seen by
-the measuring device, and the measured frame). Yin's limbs are the subtrees of the base: it
-applies when every loop joins two limbs (no loop inside a limb), with ``N_0,i = 0`` (the
-screw-theory term is not derived here). Lin's formula is for a single loop (``F = 1``). Under this
-reading, Vischer's formula is Everett's ``4R + 2P + 6`` for a serial arm and Lin's for one loop.
+The literature's formulas, and how their terms are read from a model written with one-axis
+joints: :func:`prru_pin.identifiability.literature_counts`.
 """
 
 from __future__ import annotations
@@ -50,7 +42,14 @@ import numpy as np
 from . import calibration as cal
 from .error_model import ADMISSIBLE_MODES, build_error_model
 from .exceptions import InvalidValueError, PrruError, UnknownNameError
-from .identifiability import RANK_RTOL, formula_count, minimal_parameters, rank_study
+from .identifiability import (
+    RANK_RTOL,
+    FormulaCount,
+    formula_count,
+    literature_counts,
+    minimal_parameters,
+    rank_study,
+)
 from .kinematics import closure_jacobian, sample_workspace
 from .library import load_mechanism, mechanism, mechanism_names
 from .loading import load_model_from_string
@@ -62,8 +61,6 @@ from .sidecar import declare_sidecar_closures
 REFERENCE = "3-PRRU"
 #: Every mechanism's held-out error must be within this factor of the reference's (issue 9).
 TARGET_RATIO = 1.5
-#: Arbitrarily located frames of the literature's formulas: the base and the measured frame.
-_FRAMES = 2
 #: Prefix of the third-party rows' names; their folder in the ``prru_pin.urdf`` data package.
 THIRDPARTY_PREFIX = "thirdparty:"
 THIRDPARTY_FOLDER = "thirdparty"
@@ -180,29 +177,6 @@ def load_thirdparty(name: str) -> ClosedLoopModel:
     return load_model_from_string(
         xml, source=str(path), measured_frame=entry.measured_frame, locked=entry.locked
     )
-
-
-@dataclass(frozen=True)
-class FormulaCount:
-    """One counting formula of the literature applied to a model.
-
-    Attributes:
-        name: who proposed it (``"Lin 1989"``).
-        expression: the formula in its authors' terms.
-        terms: the formula with this model's numbers (empty when it does not apply).
-        value: its value, or None when its terms do not apply (``note`` says why).
-        note: why it does not apply, or empty.
-    """
-
-    name: str
-    expression: str
-    terms: str
-    value: int | None
-    note: str = ""
-
-    def holds(self, numeric: int) -> bool | None:
-        """Whether it predicts the numerical rank (None: it does not apply)."""
-        return None if self.value is None else self.value == numeric
 
 
 @dataclass(frozen=True)
@@ -342,76 +316,6 @@ class Zoo:
             "rows": rows,
             "warnings": list(self.warnings),
         }
-
-
-def _limb_of_joints(clm: ClosedLoopModel) -> dict[int, int]:
-    """Pinocchio joint id -> the id of its limb's root joint (a joint whose parent is the base)."""
-    parents = clm.model.parents
-    out = {}
-    for jid in range(1, clm.model.njoints):
-        root = jid
-        while parents[root] != 0:
-            root = parents[root]
-        out[jid] = root
-    return out
-
-
-def _yin(clm: ClosedLoopModel) -> FormulaCount:
-    """Yin's sum over limbs of ``4 r_i + 2 p_i + 6 - N_p,i - N_0,i`` (``N_0,i = 0``)."""
-    limb_of = _limb_of_joints(clm)
-    expression = "sum_i (4r_i+2p_i+6-Np_i-N0_i)"
-    for c in clm.closures:
-        ends = [clm.model.frames[f].parentJoint for f in (c.frame_a_id, c.frame_b_id)]
-        if 0 not in ends and limb_of[ends[0]] == limb_of[ends[1]]:
-            return FormulaCount(
-                "Yin", expression, "", None, f"loop {c.name} lies inside one limb (not a chain)"
-            )
-    passive = {int(clm.model.getJointId(n)) for n in clm.passive_joints}
-    terms: Counter[str] = Counter()  # equal limbs are written once, with their number
-    total = 0
-    for root in sorted(set(limb_of.values())):
-        joints = [j for j, r in limb_of.items() if r == root]
-        kinds = [clm.joint_kind(clm.model.names[j]) for j in joints]
-        r, p = kinds.count("revolute"), kinds.count("prismatic")
-        n_p = sum(j in passive for j in joints)
-        terms[f"(4*{r}+2*{p}+6-{n_p}-0)"] += 1
-        total += 4 * r + 2 * p + 6 - n_p
-    written = "+".join(t if k == 1 else f"{k}*{t}" for t, k in terms.items())
-    return FormulaCount("Yin", expression, written, total)
-
-
-def literature_counts(clm: ClosedLoopModel) -> tuple[FormulaCount, ...]:
-    """Lin's, Vischer's, Legnani's and Yin's counts of a model, terms read as the module doc says.
-
-    Returns:
-        The four formulas, each with its terms and value (None where its terms do not apply).
-    """
-    kinds = [clm.joint_kind(n) for n in list(clm.model.names)[1:]]
-    R, P = kinds.count("revolute"), kinds.count("prismatic")
-    E, F = len(clm.actuated_joints), len(clm.closures)
-    # SS, C, S_I: no joint of those types in a model written with one-axis joints
-    ss = c = s_i = 0
-    base = 3 * R + P + E + 6 * _FRAMES + 6 * (F - 1)
-    lin = (
-        FormulaCount(
-            "Lin 1989", "3R+P+SS+E+6+6", f"3*{R}+{P}+{ss}+{E}+6+6", 3 * R + P + ss + E + 12
-        )
-        if F == 1
-        else FormulaCount("Lin 1989", "3R+P+SS+E+6+6", "", None, f"a single loop only ({F} loops)")
-    )
-    vischer = FormulaCount(
-        "Vischer",
-        "3R+P+SS+E+6L+6(F-1)",
-        f"3*{R}+{P}+{ss}+{E}+6*{_FRAMES}+6*({F}-1)",
-        base + ss,
-    )
-    legnani = FormulaCount(
-        "Legnani 2007",
-        "3R+P+2C+SI+E+6L+6(F-1)",
-        f"3*{R}+{P}+2*{c}+{s_i}+{E}+6*{_FRAMES}+6*({F}-1)",
-        base + 2 * c + s_i,
-    )
-    return lin, vischer, legnani, _yin(clm)
 
 
 def _redundant_rows(clm: ClosedLoopModel, q: np.ndarray) -> int:

@@ -71,6 +71,7 @@ LAYERS: dict[str, float] = {
     "conventions": 0,
     "results": 0,
     "_json": 0,
+    "_linalg": 0,  # the one rank rule (numpy only)
     "_version": 0,  # the one version source (pyproject reads it without importing the package)
     "_boundary": 0,  # signal handlers and the one-line failure boundary (before heavy imports)
     "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
@@ -92,6 +93,17 @@ LAYERS: dict[str, float] = {
     "error_model": 5,
     "conventional": 5,
     "repair": 5.5,  # the nearest assemblable geometry of rounded loops (error model in, model out)
+    # the identifiability subpackage, one layer (its imports: algebra < space < clusters < loops <
+    # derivation < table, rank < report < __init__; literature on its own)
+    "identifiability._algebra": 6,
+    "identifiability._space": 6,
+    "identifiability._clusters": 6,
+    "identifiability._loops": 6,
+    "identifiability._derivation": 6,
+    "identifiability._table": 6,
+    "identifiability._rank": 6,
+    "identifiability._literature": 6,
+    "identifiability._report": 6,
     "identifiability": 6,
     # the calibration subpackage: registration < simulate, identify < validate, compensate, poses
     # < report < calibration/__init__

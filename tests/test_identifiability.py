@@ -1075,3 +1075,87 @@ def test_an_analytic_under_count_is_named_a_defect(library_models, library_ems):
     assert why is not None and why.cause is Cause.UNDER_COUNT
     assert "the analytic count is the lower one" in why.message()
     assert "platform.vx" in why.message()
+
+
+# --------------------------------------------------------------------------------------------
+# The typed report: what `prru-pin identifiability --json` prints, built by the library
+# --------------------------------------------------------------------------------------------
+#: (robot, further command-line arguments, report arguments, agree) per case: a parallel robot and
+#: a serial arm that agree, and a disagreement (the 3-RUU measured at one point: 45 analytic, 44
+#: numeric, test_cli.py) so that the explanation is compared too.
+REPORT_CASES = {
+    "3-PRRU": ("3-PRRU", (), {}, True),
+    "UR5": ("UR5", (), {}, True),
+    "3-RUU-position": (
+        "3-RUU",
+        ("--measure", "position", "--reflector", *map(str, REFLECTOR)),
+        {"measure": "position", "reflector": REFLECTOR},
+        False,
+    ),
+}
+#: The rank study's poses and seed of those cases (the report's poses=30, seed=2).
+POSES_SEED = ("--poses", "30", "--seed", "2")
+#: The keys of schema version 1 of IdentifiabilityReport.to_dict, in order.
+SCHEMA_V1_KEYS = (
+    "urdf",
+    "measure",
+    "poses",
+    "parameters_full",
+    "error_model_admissible",
+    "error_model_coupled",
+    "identifiable_formula",
+    "identifiable_analytic",
+    "identifiable_numeric",
+    "singular_value_gap_decades",
+    "null_space_angle_rad",
+    "minimal_rank",
+    "lost_directions",
+    "minimal_condition_number",
+    "minimal_condition_scaling",
+    "measured_block_size",
+    "revolute",
+    "prismatic",
+    "singular_values",
+    "blocks",
+    "removed_by_step",
+    "minimal_parameters",
+    "agree",
+    "disagreement",
+)
+
+
+@pytest.mark.parametrize(
+    ("robot", "argv", "kwargs", "agree"), list(REPORT_CASES.values()), ids=list(REPORT_CASES)
+)
+def test_report_matches_cli_payload(capsys, robot, argv, kwargs, agree):
+    """The report's JSON is, byte for byte, what the command line prints for the same robot,
+    poses and seed (the CLI's payload), and its exit status follows the report's verdict."""
+    from prru_pin._json import to_json
+    from prru_pin.cli import main
+
+    code = main(["identifiability", "--robot", robot, *argv, *POSES_SEED, "--json"])
+    printed = capsys.readouterr().out
+    rep = pp.identifiability.report(load_mechanism(robot), poses=30, seed=2, **kwargs)
+    assert to_json(rep.to_dict()) + "\n" == printed
+    assert rep.agree is agree
+    assert code == (0 if agree else 3)  # 3: the CLI's exit status of a disagreement
+
+
+def test_report_is_typed_and_versioned(clm):
+    rep = pp.identifiability.report(clm, poses=20, seed=1)
+    assert rep.schema_version == pp.identifiability.SCHEMA_VERSION == 1
+    assert tuple(rep.to_dict()) == SCHEMA_V1_KEYS
+    # the readings of the text output are typed attributes (60 = 4r + 2p + 6 on the 3-PRRU)
+    assert (rep.study.formula, rep.study.n_analytic, rep.study.numeric_rank) == (60, 60, 60)
+    assert rep.minimal.n == 60 and rep.measured_block_size == 6
+    assert rep.disagreement is None and rep.measure == "pose" and rep.poses == 20
+    blocks = pp.build_error_model(clm).blocks
+    assert [row[0] for row in rep.table.columns()] == [b.name for b in blocks]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rep.poses = 3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("poses", [0, -1, 2.5, True], ids=["zero", "negative", "float", "bool"])
+def test_report_refuses_a_bad_pose_count(clm, poses):
+    with pytest.raises(pp.InvalidValueError, match=r"poses = .* expected an integer >= 1"):
+        pp.identifiability.report(clm, poses=poses)
