@@ -1,4 +1,4 @@
-"""Linear-algebra rules shared by every tier (numpy only)."""
+"""Linear-algebra rules shared by the solvers (numpy only)."""
 
 from __future__ import annotations
 
@@ -6,17 +6,19 @@ import numpy as np
 
 
 def numeric_rank(singular_values: np.ndarray, rtol: float) -> int:
-    """Numerical rank: the singular values above ``rtol`` times the largest.
+    """The numerical rank of a matrix from its singular values.
 
-    The package's one rank rule (closure Jacobians, identification Jacobians, minimal models):
-    a singular value counts when ``s > rtol * s[0]``; an empty or zero matrix has rank 0.
+    The rule: a singular value counts when it exceeds ``rtol`` times the largest one,
+    ``s > rtol * s[0]``; no singular values, or a largest one that is not positive (a zero
+    matrix), give rank 0.
 
     Args:
-        singular_values: (k,) singular values in non-increasing order (``s[0]`` the largest).
-        rtol: relative threshold (dimensionless).
+        singular_values: (k,) the singular values in descending order (``np.linalg.svd``'s);
+            the unit of the matrix's entries.
+        rtol: the relative threshold (unitless).
 
     Returns:
-        The number of singular values above the threshold.
+        The number of singular values above the threshold, 0 to k.
     """
     s = singular_values
     return int(np.count_nonzero(s > rtol * s[0])) if s.size and s[0] > 0 else 0

@@ -71,7 +71,6 @@ LAYERS: dict[str, float] = {
     "conventions": 0,
     "results": 0,
     "_json": 0,
-    "_linalg": 0,  # the one rank rule (numpy only)
     "_version": 0,  # the one version source (pyproject reads it without importing the package)
     "_boundary": 0,  # signal handlers and the one-line failure boundary (before heavy imports)
     "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
@@ -85,6 +84,7 @@ LAYERS: dict[str, float] = {
     "sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model/kinematics)
     "sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure> (text -> text)
     "reduction": 1.5,  # a published URDF reduced to what moves the measured frame (text -> text)
+    "_linalg": 0,  # the rank rule the solvers share (numpy only)
     "model": 2,
     "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
     "kinematics": 3,

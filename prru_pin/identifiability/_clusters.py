@@ -185,7 +185,7 @@ def _link_pairs(space: Space, link: Link, Zb: np.ndarray, Za: np.ndarray) -> np.
 
 
 def link_candidates(space: Space, Q: np.ndarray, links: Sequence[Link]) -> list[Candidate]:
-    """Errors before and after each link that its motion turns into unidentifiable ones (module
+    """Errors before and after each link that its motion turns into unidentifiable ones (package
     doc: sweeps, and twists commuting with a sub-assembly's motion); those already in span(Q)
     are left out."""
     inv = np.diag(1 / space.twist_scale)

@@ -331,7 +331,7 @@ def _steps(steps: Collection[int]) -> tuple[int, ...]:
 def analytic_null_directions(
     em: ErrorModel, steps: Collection[int] = ALL_STEPS
 ) -> tuple[NullDirection, ...]:
-    """The independent unidentifiable directions of the derivation's steps (see module doc), in
+    """The independent unidentifiable directions of the derivation's steps (the package doc), in
     the order the derivation finds them."""
     found = _derivation(em).found(_steps(steps))
     return tuple(NullDirection(c.joint, c.step, c.component, v) for c, v, _ in found)
