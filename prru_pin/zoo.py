@@ -14,7 +14,8 @@ specific to a mechanism:
   ``unknowns="identifiable"``, validate against the noise-free readings of poses the fit never
   saw), averaged over several random true robots, and its ratio to the 3-PRRU's under the same
   protocol and noise (:data:`TARGET_RATIO`);
-- the other counting formulas of the literature (:func:`literature_counts`), with their terms.
+- the other counting formulas of the literature
+  (:func:`~prru_pin.identifiability.literature_counts`), with their terms.
 
 Beside the library, closed-loop descriptions published by others (:data:`THIRDPARTY`, names
 ``thirdparty:<source>/<robot>``) are rows too, loaded with their loop sidecar
@@ -559,12 +560,10 @@ __all__ = [
     "THIRDPARTY",
     "THIRDPARTY_FOLDER",
     "THIRDPARTY_PREFIX",
-    "FormulaCount",
     "ThirdParty",
     "Zoo",
     "ZooRow",
     "build_zoo",
-    "literature_counts",
     "load_thirdparty",
     "thirdparty",
     "thirdparty_names",
