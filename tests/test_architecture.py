@@ -91,6 +91,7 @@ LAYERS: dict[str, float] = {
     "formats._sdf_urdf": 1.5,  # the URDF text of the tree
     "formats.sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure>
     "formats.reduction": 1.5,  # a published URDF reduced to what moves the measured frame
+    "_linalg": 0,  # the rank rule the solvers share (numpy only)
     "model": 2,
     "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
     "kinematics": 3,
@@ -99,6 +100,17 @@ LAYERS: dict[str, float] = {
     "error_model": 5,
     "conventional": 5,
     "repair": 5.5,  # the nearest assemblable geometry of rounded loops (error model in, model out)
+    # the identifiability subpackage, one layer (its imports: algebra < space < clusters < loops <
+    # derivation < table, rank < report < __init__; literature on its own)
+    "identifiability._algebra": 6,
+    "identifiability._space": 6,
+    "identifiability._clusters": 6,
+    "identifiability._loops": 6,
+    "identifiability._derivation": 6,
+    "identifiability._table": 6,
+    "identifiability._rank": 6,
+    "identifiability._literature": 6,
+    "identifiability._report": 6,
     "identifiability": 6,
     # the calibration subpackage: registration < simulate, identify < validate, compensate, poses
     # < report < calibration/__init__
