@@ -18,20 +18,24 @@ Types: ``6d`` (rigid: the frames coincide), ``3d`` (a ball joint, Pinocchio's CO
 origins coincide) and ``revolute`` (a hinge: the origins and the z axes coincide).
 
 Types are registered by name (the ``type`` attribute of ``<loop_closure>``) with
-:func:`register_closure`; :func:`closure_class` resolves a name. Adding a type is one subclass here
-and its registration.
+:func:`register_closure`, which checks the class (``type`` a non-empty string, ``dim``,
+``anchor_components``, :meth:`LoopClosure.residual` and :meth:`LoopClosure.jacobian` defined) and
+refuses a name another class holds unless ``replace=True``; :func:`closure_class` resolves a name.
+Adding a type is one subclass and its registration; :func:`prru_pin.testing.check_closure_type`
+checks its residual and Jacobian.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, TypeVar, overload
 
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import UnknownNameError
+from ._registry import Registry
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,13 +76,26 @@ class LoopClosure(ABC):
         return self.residual(aMb), self.jacobian(aMb)
 
 
-_REGISTRY: dict[str, type[LoopClosure]] = {}
+_REGISTRY: Registry[type[LoopClosure]] = Registry(
+    "closure type", "type", LoopClosure, required=("dim", "anchor_components")
+)
+_T = TypeVar("_T", bound=type[LoopClosure])
 
 
-def register_closure(cls: type[LoopClosure]) -> type[LoopClosure]:
-    """Class decorator: make a closure type loadable by its ``type`` name."""
-    _REGISTRY[cls.type] = cls
-    return cls
+@overload
+def register_closure(cls: _T, *, replace: bool = False) -> _T: ...
+@overload
+def register_closure(cls: None = None, *, replace: bool = False) -> Callable[[_T], _T]: ...
+def register_closure(cls=None, *, replace=False):
+    """Class decorator (``@register_closure`` or ``@register_closure(replace=True)``): make a
+    closure type loadable by its ``type`` name.
+
+    Raises:
+        RegistrationError: not a :class:`LoopClosure`, a member left undefined, an empty
+            ``type``, or a ``type`` another class holds (without ``replace=True``; the message
+            names that class).
+    """
+    return _REGISTRY.decorator(cls, replace)
 
 
 def closure_types() -> tuple[str, ...]:
@@ -92,9 +109,7 @@ def closure_class(type_name: str) -> type[LoopClosure]:
     Raises:
         UnknownNameError: no such type is registered.
     """
-    if type_name not in _REGISTRY:
-        raise UnknownNameError("closure type", type_name, closure_types())
-    return _REGISTRY[type_name]
+    return _REGISTRY.lookup(type_name)
 
 
 @register_closure

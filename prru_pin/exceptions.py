@@ -250,3 +250,25 @@ class CompiledSolverWarning(PrruWarning):
             f"the compiled closure solver disagrees with Pinocchio by {deviation:.3g} (allowed "
             f"{tolerance:g}); this model's closures are solved in Python"
         )
+
+
+class RegistrationError(PrruError):
+    """An extension class a registry refuses: not of the registry's base class, abstract members
+    left (the required ones missing), a name that is no non-empty string, or a name another class
+    holds already (without ``replace=True``).
+
+    Attributes:
+        registry: what the registry holds (``"measurement kind"``, ``"closure type"``, ...).
+        name: the name the class registers under (as given, whatever its type).
+        cls: the refused class.
+        reason: what is wrong, with what is valid.
+    """
+
+    def __init__(self, registry: str, name: object, cls: type, reason: str):
+        self.registry = registry
+        self.name = name
+        self.cls = cls
+        self.reason = reason
+        super().__init__(
+            f"cannot register {cls.__module__}.{cls.__qualname__} as {registry} {name!r}: {reason}"
+        )

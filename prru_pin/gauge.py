@@ -36,13 +36,8 @@ class HeightMeasurement(PointMeasurement):
 
     name: ClassVar[str] = "height"
     columns: ClassVar[tuple[str, ...]] = ("z",)
-    column_units: ClassVar[tuple[str, ...]] = ("m",)
-    dim: ClassVar[int] = 1
     residual_units: ClassVar[tuple[str, ...]] = ("m",)
     device_components: ClassVar[tuple[int, ...]] = (2, 3, 4)
-
-    def with_reflector(self, reflector) -> HeightMeasurement:
-        return HeightMeasurement(reflector)
 
     def predict(self, dMm: pin.SE3) -> np.ndarray:
         return dMm.act(self.reflector)[2:]
@@ -52,15 +47,6 @@ class HeightMeasurement(PointMeasurement):
 
     def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
         return super().twist_jacobian(dMm, measured)[2:]
-
-    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
-        return np.full(1, 1 / noise_position)
-
-    def add_noise(self, value, rng, noise_position, noise_orientation) -> np.ndarray:
-        return value + rng.normal(0, noise_position, 1)
-
-    def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
-        return float(abs(self.predict(dMm)[0] - measured[0])), float("nan")
 
     def measured_point(self, measured: np.ndarray) -> None:
         return None  # one height is no 3-D point: the registration starts from the identity

@@ -2,43 +2,54 @@
 
 A measurement kind says what a measuring device reads from the robot's measured frame and how
 a model's prediction is compared with it. With ``device_M_measured`` (``dMm``) the predicted
-measured frame in the device's frame, every kind provides:
+measured frame in the device's frame, a kind is its math, five members it must write (the
+abstract members of :class:`MeasurementKind`):
 
-- ``columns``: the CSV columns of one measurement (``width = len(columns)`` values);
-- ``dim``: rows of its residual;
+- ``name``: its registry name (``--measure NAME``);
+- ``residual_units``: the unit of each residual row (``"m"`` or ``"rad"``; ``dim`` rows);
 - :meth:`MeasurementKind.predict`: the values the device reads for ``dMm`` (noise-free);
-- :meth:`MeasurementKind.residual`: ``r(dMm, measured)`` (dim,), zero for a perfect model, in SI
-  units (divided by the noise by the calibration, see :meth:`MeasurementKind.weights`);
-- :meth:`MeasurementKind.twist_jacobian`: ``dr / dnu`` (dim, 6) for ``dMm -> dMm exp(nu)``, ``nu`` a
-  twist of the measured frame in its own (LOCAL) frame. The device registration's Jacobian
-  follows from it (``device_M_base -> device_M_base exp(xi)`` moves ``dMm`` by
-  ``nu = Ad(oMm^-1) xi``), and so does the identification Jacobian of any error parameter;
-- ``block_components``: the components of the measured frame's own error twist the kind can see
-  (a pose: all six; a point: the three translations, which move the reflector point); a marker
-  set whose points are unknown (:attr:`MeasurementKind.points_unknown`) has the points instead,
-  3 per marker, and :meth:`MeasurementKind.points_jacobian` their derivative;
-- the helpers that registration, simulation and validation need (points for a rigid
-  registration, simulated noise, error norms).
+- :meth:`MeasurementKind.residual`: ``r(dMm, measured)`` (dim,), zero for a perfect model, in
+  SI units;
+- :meth:`MeasurementKind.twist_jacobian`: ``dr / dnu`` (dim, 6) for ``dMm -> dMm exp(nu)``,
+  ``nu`` a twist of the measured frame in its own (LOCAL) frame. The device registration's
+  Jacobian follows from it (``device_M_base -> device_M_base exp(xi)`` moves ``dMm`` by
+  ``nu = Ad(oMm^-1) xi``), and so does the identification Jacobian of any error parameter.
 
-Kinds are registered by name with :func:`register_measurement`; :func:`measurement_kind` resolves
-a name, :func:`detect_kind` the columns of a file. Adding a kind is one subclass (in its own
-module or here) plus its registration; nothing else asks which kind it holds.
+Everything else has a default that a kind overrides only where it differs:
+
+- the error model: ``weights`` (1 / noise by the residual's units), ``block_components`` (the
+  components of the measured frame's own error twist the kind sees; default all six, a point
+  three), ``device_components``, and for a marker set whose points are unknown
+  (:attr:`MeasurementKind.points_unknown`) the points, 3 per marker, with
+  :meth:`MeasurementKind.points_jacobian`;
+- the file schema: the CSV ``columns`` (default: one per residual row, named after the kind)
+  and their units, detection from a file's columns, a row check;
+- simulation: the noise of a reading by its columns' units, error norms;
+- registration: the points and frames a rigid registration and the unit diagnosis use
+  (default: none).
+
+Kinds are registered by name with :func:`register_measurement` (which checks the class and
+refuses a name another class holds unless ``replace=True``); :func:`measurement_kind` resolves a
+name, :func:`detect_kind` the columns of a file. Adding a kind is one subclass (in its own module
+or here) plus its registration; nothing else asks which kind it holds.
+:func:`prru_pin.testing.check_measurement_kind` checks a kind's shapes, units and Jacobians.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, NamedTuple, TypeVar, overload
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from ._registry import Registry
 from .conventions import POINT_LABELS, TWIST_LABELS
-from .exceptions import InvalidValueError, MeasurementError, UnknownNameError
+from .exceptions import InvalidValueError, MeasurementError
 
 #: Readings that spread this many times more than the predictions are in other units (mm: 1000).
 _SCALE_HINT = 30.0
@@ -50,11 +61,22 @@ _ORDER_HINT = 10.0
 #: Default measurement noise of a laser tracker: 10 um per axis [m], 20 urad per axis [rad].
 NOISE_POSITION = 10e-6
 NOISE_ORIENTATION = 20e-6
+#: Units of a residual row (a length, an angle; weighted by the position or orientation noise).
+RESIDUAL_UNITS = ("m", "rad")
+#: Units of a CSV column (``""``: no unit, e.g. a quaternion's components: neither scaled nor
+#: given noise by the defaults).
+COLUMN_UNITS = ("m", "rad", "")
 
 
 @dataclass(frozen=True, eq=False)
 class MeasurementKind(ABC):
     """What a measuring device reads from the measured frame; see the module doc.
+
+    Five members are required (abstract): ``name``, :attr:`residual_units`, :meth:`predict`,
+    :meth:`residual`, :meth:`twist_jacobian`. The others are optional parts with defaults, in
+    four groups: the error model (:attr:`dim` .. :attr:`noise_groups`), the file schema
+    (:attr:`columns` .. :meth:`check_row`), simulation (:meth:`add_noise` ..
+    :meth:`with_reflector`) and registration (:meth:`point` .. :meth:`diagnose`).
 
     Kinds are values: two kinds are equal when they are of the same class with equal fields
     (e.g. the same reflector point).
@@ -62,18 +84,6 @@ class MeasurementKind(ABC):
 
     #: Registry name (``--measure NAME``).
     name: ClassVar[str]
-    #: CSV columns of one measurement, in order.
-    columns: ClassVar[tuple[str, ...]]
-    #: Unit of each column: ``"m"`` (a length: scaled when a file is in other units) or ``""``.
-    column_units: ClassVar[tuple[str, ...]]
-    #: Rows of the residual of one measurement.
-    dim: ClassVar[int]
-    #: Unit of each residual row (``"m"`` or ``"rad"``).
-    residual_units: ClassVar[tuple[str, ...]]
-    #: Indices (into ``vx .. wz``) of the measured frame's error twist the measurement sees.
-    block_components: ClassVar[tuple[int, ...]]
-    #: Parameter labels of those components (``platform.<label>``).
-    block_labels: ClassVar[tuple[str, ...]]
     #: Device-registration directions (indices into ``vx .. wz``) the measurement determines.
     device_components: ClassVar[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
     #: The reading's derivative is the measured frame's local twist itself
@@ -92,51 +102,10 @@ class MeasurementKind(ABC):
     def __hash__(self) -> int:
         return hash((type(self), self._key()))
 
-    @classmethod
-    def from_columns(cls, names: set[str]) -> MeasurementKind | None:
-        """The kind a file with these columns holds, configured from them; None when they do
-        not all appear. Kinds with fixed columns need not override it."""
-        return cls() if set(cls.columns) <= names else None
-
-    @classmethod
-    def columns_text(cls) -> str:
-        """The kind's columns, for messages."""
-        return ", ".join(cls.columns)
-
-    def require_configured(self) -> None:  # noqa: B027 - a hook: most kinds need nothing
-        """Raise when the kind lacks what it needs to predict readings (default: nothing)."""
-
     @property
-    def width(self) -> int:
-        """Values per measurement (``len(columns)``)."""
-        return len(self.columns)
-
-    def with_reflector(self, reflector: ArrayLike | None) -> MeasurementKind:
-        """The same kind measuring another point of the measured frame (kinds of a point)."""
-        return self
-
-    @property
-    def points_unknown(self) -> bool:
-        """Whether the measured block holds the kind's own unknowns, the points of its markers
-        in the measured frame (3 per marker), instead of a twist of the frame (default: no)."""
-        return False
-
-    @property
-    def noise_groups(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
-        """The parts of a reading that may have a noise of their own (a marker set: each
-        marker's 3 residual rows), as ``(name, residual row indices)``; empty (the default) when
-        the reading has one noise per residual unit."""
-        return ()
-
-    def with_points_moved(self, displacements: np.ndarray) -> MeasurementKind:
-        """The kind with its marker points moved by (3 k,) [m] displacements in the measured
-        frame (kinds whose points are unknown; the others have none: returned as they are)."""
-        return self
-
-    def points_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
-        """(dim, 3 k) d residual / d (marker point displacements) for kinds whose points are
-        unknown; (dim, 0) for the others."""
-        return np.zeros((self.dim, 0))
+    @abstractmethod
+    def residual_units(self) -> tuple[str, ...]:
+        """Unit of each residual row (``"m"`` or ``"rad"``), ``dim`` of them."""
 
     @abstractmethod
     def predict(self, dMm: pin.SE3) -> np.ndarray:
@@ -150,11 +119,108 @@ class MeasurementKind(ABC):
     def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
         """(dim, 6) d residual / d nu for ``dMm -> dMm exp(nu)`` (nu LOCAL, linear first)."""
 
-    @abstractmethod
-    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
-        """(dim,) residual weights 1 / sigma [1/m, 1/rad]."""
+    # ---- the error model: weights, the measured block, the marker points of a marker set
+    @property
+    def dim(self) -> int:
+        """Rows of the residual of one measurement (``len(residual_units)``)."""
+        return len(self.residual_units)
 
-    @abstractmethod
+    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
+        """(dim,) residual weights 1 / sigma [1/m, 1/rad]: by each row's unit."""
+        sigma = {"m": noise_position, "rad": noise_orientation}
+        return np.array([1 / sigma[u] for u in self.residual_units])
+
+    @property
+    def block_components(self) -> tuple[int, ...]:
+        """Indices (into ``vx .. wz``) of the measured frame's error twist the measurement sees
+        (default: all six; fewer when the reading cannot tell some apart, e.g. a point)."""
+        return (0, 1, 2, 3, 4, 5)
+
+    @property
+    def block_labels(self) -> tuple[str, ...]:
+        """Parameter labels of :attr:`block_components` (``platform.<label>``)."""
+        return tuple(TWIST_LABELS[i] for i in self.block_components)
+
+    def block_map(self) -> np.ndarray:
+        """(len(block_components), 6) the measured frame's block entries equivalent to a local
+        twist of the frame (what the measurement sees of it)."""
+        return np.eye(6)[list(self.block_components)]
+
+    def reading_jacobian(self, dMm: pin.SE3) -> np.ndarray:
+        """(dim, 6) derivative of the reading for ``dMm -> dMm exp(nu)`` at a perfect prediction:
+        minus :meth:`twist_jacobian` there (the residual is measured minus predicted)."""
+        return -self.twist_jacobian(dMm, self.predict(dMm))
+
+    @property
+    def points_unknown(self) -> bool:
+        """Whether the measured block holds the kind's own unknowns, the points of its markers
+        in the measured frame (3 per marker), instead of a twist of the frame (default: no)."""
+        return False
+
+    def points_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
+        """(dim, 3 k) d residual / d (marker point displacements) for kinds whose points are
+        unknown; (dim, 0) for the others."""
+        return np.zeros((self.dim, 0))
+
+    def with_points_moved(self, displacements: np.ndarray) -> MeasurementKind:
+        """The kind with its marker points moved by (3 k,) [m] displacements in the measured
+        frame (kinds whose points are unknown; the others have none: returned as they are)."""
+        return self
+
+    @property
+    def noise_groups(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The parts of a reading that may have a noise of their own (a marker set: each
+        marker's 3 residual rows), as ``(name, residual row indices)``; empty (the default) when
+        the reading has one noise per residual unit."""
+        return ()
+
+    # ---- the file schema: CSV columns and units, detection from a file's columns, a row check
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """CSV columns of one measurement, in order (default: ``name``, or ``name1 .. namek``)."""
+        if self.dim == 1:
+            return (self.name,)
+        return tuple(f"{self.name}{i}" for i in range(1, self.dim + 1))
+
+    @property
+    def column_units(self) -> tuple[str, ...]:
+        """Unit of each column: ``"m"`` (a length: scaled when a file is in other units),
+        ``"rad"`` or ``""`` (default: the residual's, one column per row)."""
+        return self.residual_units
+
+    @property
+    def width(self) -> int:
+        """Values per measurement (``len(columns)``)."""
+        return len(self.columns)
+
+    @classmethod
+    def fixed_columns(cls) -> tuple[str, ...] | None:
+        """The columns of every kind of this class, or None when they depend on its
+        configuration (a number of markers); default: those of ``cls()``."""
+        return cls().columns
+
+    @classmethod
+    def from_columns(cls, names: set[str]) -> MeasurementKind | None:
+        """The kind a file with these columns holds, configured from them; None when they do
+        not all appear. Kinds with fixed columns need not override it."""
+        columns = cls.fixed_columns()
+        return cls() if columns is not None and set(columns) <= names else None
+
+    @classmethod
+    def columns_text(cls) -> str:
+        """The kind's columns, for messages."""
+        return ", ".join(cls.fixed_columns() or ())
+
+    def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
+        """A reading as read from a file, normalised, and what is wrong with it (None: fine).
+
+        Args:
+            values: (width,) the values of one row, in ``columns`` order.
+            tol: the tolerance of a unit check, for kinds that have one (quaternions).
+        """
+        return values, None
+
+    # ---- simulation: a noisy reading, error norms, the configuration a prediction needs
     def add_noise(
         self,
         value: np.ndarray,
@@ -162,22 +228,33 @@ class MeasurementKind(ABC):
         noise_position: float,
         noise_orientation: float,
     ) -> np.ndarray:
-        """(width,) a noisy reading of a noise-free ``value`` (simulation)."""
+        """(width,) a noisy reading of a noise-free ``value`` (simulation): a normal draw per
+        column, of the noise of its unit (none for a column without one)."""
+        sigma = {"m": noise_position, "rad": noise_orientation, "": 0.0}
+        return value + rng.normal(0.0, np.array([sigma[u] for u in self.column_units]))
 
-    @abstractmethod
     def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
-        """(position error [m], orientation error [rad] or NaN) of a prediction."""
+        """(position error [m], orientation error [rad] or NaN) of a prediction: the norms of
+        the residual's rows in m and in rad (NaN without such rows)."""
+        r = self.residual(dMm, measured)
+        norms = []
+        for unit in ("m", "rad"):
+            rows = [i for i, u in enumerate(self.residual_units) if u == unit]
+            norms.append(float(np.linalg.norm(r[rows])) if rows else float("nan"))
+        return norms[0], norms[1]
 
-    def reading_jacobian(self, dMm: pin.SE3) -> np.ndarray:
-        """(dim, 6) derivative of the reading for ``dMm -> dMm exp(nu)`` at a perfect prediction:
-        minus :meth:`twist_jacobian` there (the residual is measured minus predicted)."""
-        return -self.twist_jacobian(dMm, self.predict(dMm))
+    def require_configured(self) -> None:  # noqa: B027 - a hook: most kinds need nothing
+        """Raise when the kind lacks what it needs to predict readings (default: nothing)."""
 
-    def block_map(self) -> np.ndarray:
-        """(len(block_components), 6) the measured frame's block entries equivalent to a local
-        twist of the frame (what the measurement sees of it)."""
-        return np.eye(6)[list(self.block_components)]
+    def with_reflector(self, reflector: ArrayLike | None) -> MeasurementKind:
+        """The same kind measuring another point of the measured frame: its ``reflector`` field
+        replaced (``dataclasses.replace``, so validated as at construction); kinds without
+        one are returned as they are."""
+        if "reflector" not in {f.name for f in dataclasses.fields(self)}:
+            return self
+        return dataclasses.replace(self, reflector=reflector)  # type: ignore[call-arg]
 
+    # ---- registration: the points and frames a rigid registration and the unit check use
     def point(self, dMm: pin.SE3) -> np.ndarray | None:
         """(3,) the measured point of a prediction, for a rigid registration (None: no point)."""
         return None
@@ -221,23 +298,25 @@ class MeasurementKind(ABC):
             )
         return None
 
-    def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
-        """A reading as read from a file, normalised, and what is wrong with it (None: fine).
 
-        Args:
-            values: (width,) the values of one row, in ``columns`` order.
-            tol: the tolerance of a unit check, for kinds that have one (quaternions).
-        """
-        return values, None
+_REGISTRY: Registry[type[MeasurementKind]] = Registry("measurement kind", "name", MeasurementKind)
+_K = TypeVar("_K", bound=type[MeasurementKind])
 
 
-_REGISTRY: dict[str, type[MeasurementKind]] = {}
+@overload
+def register_measurement(cls: _K, *, replace: bool = False) -> _K: ...
+@overload
+def register_measurement(cls: None = None, *, replace: bool = False) -> Callable[[_K], _K]: ...
+def register_measurement(cls=None, *, replace=False):
+    """Class decorator (``@register_measurement`` or ``@register_measurement(replace=True)``):
+    make a measurement kind available by name and in file detection.
 
-
-def register_measurement(cls: type[MeasurementKind]) -> type[MeasurementKind]:
-    """Class decorator: make a measurement kind available by name and in file detection."""
-    _REGISTRY[cls.name] = cls
-    return cls
+    Raises:
+        RegistrationError: not a :class:`MeasurementKind`, a required member left undefined
+            (the message names it), an empty ``name``, or a name another class holds (without
+            ``replace=True``; the message names that class).
+    """
+    return _REGISTRY.decorator(cls, replace)
 
 
 def measurement_kinds() -> tuple[str, ...]:
@@ -255,9 +334,7 @@ def measurement_kind(
     """
     if isinstance(kind, MeasurementKind):
         return kind.with_reflector(reflector) if reflector is not None else kind
-    if kind not in _REGISTRY:
-        raise UnknownNameError("measurement kind", kind, measurement_kinds())
-    return _REGISTRY[kind]().with_reflector(reflector)
+    return _REGISTRY.lookup(kind)().with_reflector(reflector)
 
 
 def detect_kind(columns: Sequence[str], source: str) -> MeasurementKind | None:
@@ -293,9 +370,15 @@ def detect_kind(columns: Sequence[str], source: str) -> MeasurementKind | None:
     return best
 
 
-def _fixed_kinds() -> list[type[MeasurementKind]]:
+class _Fixed(NamedTuple):
+    name: str
+    columns: tuple[str, ...]
+
+
+def _fixed_kinds() -> list[_Fixed]:
     """The registered kinds whose columns do not depend on their configuration."""
-    return [k for k in _REGISTRY.values() if isinstance(k.__dict__.get("columns"), tuple)]
+    fixed = ((k.name, k.fixed_columns()) for k in _REGISTRY.values())
+    return [_Fixed(name, columns) for name, columns in fixed if columns is not None]
 
 
 def missing_columns(columns: Sequence[str]) -> tuple[str, ...]:
@@ -337,10 +420,7 @@ class PoseMeasurement(MeasurementKind):
     reads_local_twist: ClassVar[bool] = True
     columns: ClassVar[tuple[str, ...]] = ("x", "y", "z", "qx", "qy", "qz", "qw")
     column_units: ClassVar[tuple[str, ...]] = ("m", "m", "m", "", "", "", "")
-    dim: ClassVar[int] = 6
     residual_units: ClassVar[tuple[str, ...]] = ("m", "m", "m", "rad", "rad", "rad")
-    block_components: ClassVar[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
-    block_labels: ClassVar[tuple[str, ...]] = TWIST_LABELS
 
     def predict(self, dMm: pin.SE3) -> np.ndarray:
         return pin.SE3ToXYZQUAT(dMm)
@@ -356,9 +436,6 @@ class PoseMeasurement(MeasurementKind):
         # exactly the identity: the reading of a pose is the local twist itself (the generic rule
         # would go through a quaternion round trip, off by rounding)
         return np.eye(6)
-
-    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
-        return np.r_[np.full(3, 1 / noise_position), np.full(3, 1 / noise_orientation)]
 
     def add_noise(self, value, rng, noise_position, noise_orientation) -> np.ndarray:
         dMm = pin.XYZQUATToSE3(value)
@@ -443,8 +520,6 @@ class PointMeasurement(MeasurementKind):
 
     name: ClassVar[str] = "position"
     columns: ClassVar[tuple[str, ...]] = ("x", "y", "z")
-    column_units: ClassVar[tuple[str, ...]] = ("m", "m", "m")
-    dim: ClassVar[int] = 3
     residual_units: ClassVar[tuple[str, ...]] = ("m", "m", "m")
     block_components: ClassVar[tuple[int, ...]] = (0, 1, 2)
     block_labels: ClassVar[tuple[str, ...]] = POINT_LABELS
@@ -453,9 +528,6 @@ class PointMeasurement(MeasurementKind):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reflector", _reflector(self.reflector))
-
-    def with_reflector(self, reflector: ArrayLike | None) -> PointMeasurement:
-        return PointMeasurement(_reflector(reflector))
 
     def block_map(self) -> np.ndarray:
         # a twist (v, w) of the frame moves the point by v + w x p: the translation block's share
@@ -469,15 +541,6 @@ class PointMeasurement(MeasurementKind):
 
     def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
         return -dMm.rotation @ np.hstack([np.eye(3), -pin.skew(self.reflector)])
-
-    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
-        return np.full(3, 1 / noise_position)
-
-    def add_noise(self, value, rng, noise_position, noise_orientation) -> np.ndarray:
-        return value + rng.normal(0, noise_position, 3)
-
-    def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
-        return float(np.linalg.norm(dMm.act(self.reflector) - measured)), float("nan")
 
     def point(self, dMm: pin.SE3) -> np.ndarray:
         return dMm.act(self.reflector)
@@ -580,8 +643,10 @@ def _matrix(value, name: str, rows: int | None, cols: int | None, source: str) -
 
 
 __all__ = [
+    "COLUMN_UNITS",
     "NOISE_ORIENTATION",
     "NOISE_POSITION",
+    "RESIDUAL_UNITS",
     "MeasurementKind",
     "Measurements",
     "PointMeasurement",

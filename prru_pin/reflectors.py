@@ -102,21 +102,16 @@ class ReflectorsMeasurement(MeasurementKind):
     def columns_text(cls) -> str:
         return "x1, y1, z1, x2, ..., zk (k reflectors)"
 
-    # the columns and rows depend on k: properties over the base class's class constants
+    @classmethod
+    def fixed_columns(cls) -> None:
+        return None  # k columns of each coordinate: the count is read from the file
+
     @property
-    def columns(self) -> tuple[str, ...]:  # type: ignore[override]
+    def columns(self) -> tuple[str, ...]:
         return tuple(f"{c}{i}" for i in range(1, self.count + 1) for c in "xyz")
 
     @property
-    def column_units(self) -> tuple[str, ...]:  # type: ignore[override]
-        return ("m",) * (3 * self.count)
-
-    @property
-    def dim(self) -> int:  # type: ignore[override]
-        return 3 * self.count
-
-    @property
-    def residual_units(self) -> tuple[str, ...]:  # type: ignore[override]
+    def residual_units(self) -> tuple[str, ...]:
         return ("m",) * (3 * self.count)
 
     @property
@@ -131,11 +126,11 @@ class ReflectorsMeasurement(MeasurementKind):
 
     # the measured block: the frame's twist, or 3 point unknowns per marker (x, y, z each)
     @property
-    def block_components(self) -> tuple[int, ...]:  # type: ignore[override]
+    def block_components(self) -> tuple[int, ...]:
         return (0, 1, 2) * self.count if self.points_unknown else (0, 1, 2, 3, 4, 5)
 
     @property
-    def block_labels(self) -> tuple[str, ...]:  # type: ignore[override]
+    def block_labels(self) -> tuple[str, ...]:
         if not self.points_unknown:
             return TWIST_LABELS
         return tuple(f"marker{i}.{c}" for i in range(1, self.count + 1) for c in "xyz")
@@ -198,12 +193,6 @@ class ReflectorsMeasurement(MeasurementKind):
     def twist_jacobian(self, dMm: pin.SE3, measured: np.ndarray) -> np.ndarray:
         R = dMm.rotation
         return np.vstack([-R @ np.hstack([np.eye(3), -pin.skew(p)]) for p in self.points])
-
-    def weights(self, noise_position: float, noise_orientation: float) -> np.ndarray:
-        return np.full(self.dim, 1 / noise_position)
-
-    def add_noise(self, value, rng, noise_position, noise_orientation) -> np.ndarray:
-        return value + rng.normal(0, noise_position, self.dim)
 
     def errors(self, dMm: pin.SE3, measured: np.ndarray) -> tuple[float, float]:
         gaps = (measured - self.predict(dMm)).reshape(-1, 3)

@@ -73,10 +73,12 @@ LAYERS: dict[str, float] = {
     "_json": 0,
     "_version": 0,  # the one version source (pyproject reads it without importing the package)
     "_boundary": 0,  # signal handlers and the one-line failure boundary (before heavy imports)
+    "_registry": 0,  # registries of extension classes, checked when a class registers
     "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
     "stillness": 1,  # still windows of recorded streams (numpy only)
     "closures": 1,
     "measures": 1,
+    "testing": 1.2,  # conformance checks of measurement kinds and closure types (extensions)
     "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")
     "reflectors": 1.5,
     "mjcf": 1.5,  # MJCF -> URDF text with the declarations (Pinocchio's parser; no model)
@@ -116,6 +118,10 @@ LAYERS: dict[str, float] = {
     "bags": 8.2,  # ROS 2 bags to the measurement CSV (rosbags)
     "mocap": 8.2,  # C3D motion capture and a joint CSV to the measurement CSV (ezc3d)
     "studies": 8.5,  # Monte Carlo and fleet calibration on processes or Dask (above io, outputs)
+    "studies._backends": 8.5,  # the backend registry: processes, in-process, Dask
+    "studies._trials": 8.5,  # one trial, the study design (above _backends)
+    "studies._summaries": 8.5,  # trials.csv, summary.json, the plots (above _trials)
+    "studies._fleet": 8.5,  # fleet calibration (above _summaries)
     "cli": 9,
     "demo": 9,
     "zoo": 9,
