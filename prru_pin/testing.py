@@ -197,7 +197,9 @@ def measurement_kind_problems(
     rng = np.random.default_rng(seed)
     for _ in range(PLACEMENTS):
         _kind_at(kind, _placement(rng), rng, problems, tol)
-    return list(dict.fromkeys(problems))  # a problem seen at each placement once
+        if problems:  # those of the first placement that has any
+            break
+    return problems
 
 
 def check_measurement_kind(kind: MeasurementKind, *, seed: int = 0, tol: float = FD_TOL) -> None:
@@ -263,7 +265,9 @@ def closure_type_problems(
         r, J2 = c.linearize(aMb)
         if _gap(r, c.residual(aMb)) > TIGHT or _gap(J2, J) > TIGHT:
             problems.append("linearize() is not (residual(), jacobian())")
-    return list(dict.fromkeys(problems))
+        if problems:  # those of the first placement that has any
+            break
+    return problems
 
 
 def check_closure_type(

@@ -28,6 +28,7 @@ from prru_pin.closures import (
     closure_types,
     register_closure,
 )
+from prru_pin.exceptions import RegistrationError
 
 SEEDS = (0, 1, 2, 3)
 SEED_IDS = [f"seed{s}" for s in SEEDS]
@@ -140,6 +141,51 @@ def test_unknown_type_lists_the_valid_ones(name):
         closure_class(name)
     assert str(exc.value).endswith(f"valid: {valid}")
     assert exc.value.valid == closure_types()
+
+
+@dataclass(frozen=True, eq=False)
+class _OtherRigid(Closure6D):
+    """A rigid closure of another class under the shipped name (not decorated)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Dimensionless(LoopClosure):
+    """A closure type that states no ``dim`` nor ``anchor_components``."""
+
+    type: ClassVar[str] = "test_dimensionless"
+
+    def residual(self, aMb: pin.SE3) -> np.ndarray:
+        return aMb.translation.copy()
+
+    def jacobian(self, aMb: pin.SE3) -> np.ndarray:
+        return np.hstack([aMb.rotation, np.zeros((3, 3))])
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        (
+            _OtherRigid,
+            r"as closure type '6d': '6d' is prru_pin\.closures\.Closure6D already; pass ",
+        ),
+        (_Dimensionless, r"'test_dimensionless': it does not define dim, anchor_components$"),
+        (LoopClosure, r"as closure type None: its type must be a non-empty string"),
+    ],
+    ids=["duplicate", "no-dim", "no-type"],
+)
+def test_registry_refuses_a_bad_closure_class(cls, match):
+    with pytest.raises(RegistrationError, match=match):
+        register_closure(cls)
+    assert closure_class("6d") is Closure6D and "test_dimensionless" not in closure_types()
+
+
+def test_registry_replaces_a_closure_type_only_when_asked():
+    try:
+        assert register_closure(replace=True)(_OtherRigid) is _OtherRigid
+        assert closure_class("6d") is _OtherRigid
+    finally:
+        register_closure(Closure6D, replace=True)
+    assert closure_class("6d") is Closure6D
 
 
 def test_loop_closure_is_abstract():

@@ -10,14 +10,19 @@ quaternions.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import prru_pin as pp
-from prru_pin.exceptions import InvalidValueError, MeasurementError
+from prru_pin import measures
+from prru_pin.exceptions import InvalidValueError, MeasurementError, RegistrationError
 from prru_pin.gauge import HeightMeasurement
 from prru_pin.measures import (
+    MeasurementKind,
     Measurements,
     PointMeasurement,
     PoseMeasurement,
@@ -25,6 +30,7 @@ from prru_pin.measures import (
     measurement_kind,
     measurement_kinds,
     missing_columns,
+    register_measurement,
 )
 from prru_pin.reflectors import ReflectorsMeasurement
 
@@ -101,6 +107,57 @@ def test_shipped_kinds_are_registered():
 def test_unknown_kind_lists_the_valid_ones():
     with pytest.raises(pp.UnknownNameError, match=r"unknown measurement kind 'laser'; valid: pose"):
         measurement_kind("laser")
+
+
+@dataclass(frozen=True, eq=False)
+class _OtherPose(PoseMeasurement):
+    """A pose kind of another class under the shipped name (not decorated)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Unfinished(MeasurementKind):
+    """A kind that writes its name and its residual's units, not its math."""
+
+    name: ClassVar[str] = "test_unfinished"
+    residual_units: ClassVar[tuple[str, ...]] = ("m",)
+
+
+@dataclass(frozen=True, eq=False)
+class _Nameless(PoseMeasurement):
+    name: ClassVar[str] = " "
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        (
+            _OtherPose,
+            r"cannot register (tests\.)?test_measures\._OtherPose as measurement kind 'pose': "
+            r"'pose' is prru_pin\.measures\.PoseMeasurement already; pass replace=True",
+        ),
+        (_Unfinished, r"'test_unfinished': it does not define predict, residual, twist_jacobian"),
+        (_Nameless, r"as measurement kind ' ': its name must be a non-empty string"),
+        (int, r"builtins\.int as measurement kind None: not a subclass of .*MeasurementKind"),
+    ],
+    ids=["duplicate", "abstract", "empty-name", "not-a-kind"],
+)
+def test_registry_refuses_a_bad_class(cls, match):
+    before = dict(measures._REGISTRY)
+    with pytest.raises(RegistrationError, match=match):
+        register_measurement(cls)
+    assert measures._REGISTRY == before
+
+
+def test_registry_replaces_only_when_asked():
+    """``replace=True`` takes the name (the decorator form); re-registering the same class is
+    silent. The test puts the shipped class back through the same public call."""
+    assert register_measurement(PoseMeasurement) is PoseMeasurement
+    try:
+        assert register_measurement(replace=True)(_OtherPose) is _OtherPose
+        assert type(measurement_kind("pose")) is _OtherPose
+    finally:
+        register_measurement(PoseMeasurement, replace=True)
+    assert type(measurement_kind("pose")) is PoseMeasurement
 
 
 # ------------------------------------------------------------------------------------ contract

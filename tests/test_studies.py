@@ -34,6 +34,7 @@ import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin import studies
 from prru_pin.cli import main
+from prru_pin.exceptions import RegistrationError
 from prru_pin.io import write_measurements
 
 # 2 robots x (2 noise levels + 1 pose count); the pose count's noise (10 um) is neither level.
@@ -395,6 +396,54 @@ def test_seeds_and_design():
         studies.study_design(1, 0, kind="laser")
     with pytest.raises(pp.InvalidValueError, match="backend = 'mpi'"):
         studies.run_trials(specs[:1], backend="mpi")
+
+
+def test_inprocess_backend_runs_in_this_process():
+    assert studies.parallel_map(os.getpid, [()] * 3, backend="inprocess") == [os.getpid()] * 3
+    with pytest.raises(pp.InvalidValueError, match="workers = 2 is invalid; expected 1 with the"):
+        studies.parallel_map(os.getpid, [()], backend="inprocess", workers=2)
+    with pytest.raises(pp.InvalidValueError, match="expected None with the inprocess backend"):
+        studies.parallel_map(os.getpid, [()], backend="inprocess", scheduler="tcp://h:1")
+
+
+class _Reversed(studies.Backend):
+    """Runs the calls last first (in this process): the results still come back in order."""
+
+    name = "test_reversed"
+
+    def map(self, function, arguments, workers, scheduler, new_bar):
+        with new_bar() as bar:
+            done = [studies.outcome(function, args) for args in reversed(arguments)]
+            bar.update(len(done))
+        return done[::-1]
+
+
+class _OtherLocal(_Reversed):
+    name = "local"
+
+
+def test_a_registered_backend_runs_the_calls():
+    """The test removes its backend through the private registry (there is no public
+    "unregister": backends register once, at import)."""
+    assert studies.register_backend(_Reversed) is _Reversed
+    try:
+        assert "test_reversed" in studies.backends()
+        assert studies.parallel_map(pow, [(2, 3), (3, 2)], backend="test_reversed") == [8, 9]
+        spec = studies.TrialSpec(0, "own", 7, 1e-5, 2e-5, poses=20, kind="laser")
+        with pytest.raises(pp.PrruError, match=r"trial 0 \(seed 7\): unknown measurement kind"):
+            studies.run_trials([spec], backend="test_reversed")
+    finally:
+        del studies._backends._REGISTRY["test_reversed"]
+    with pytest.raises(pp.InvalidValueError, match="backend = 'test_reversed' is invalid"):
+        studies.parallel_map(pow, [(2, 3)], backend="test_reversed")
+
+
+def test_a_backend_name_is_not_taken_silently():
+    with pytest.raises(
+        RegistrationError, match=r"'local' is prru_pin\.studies\._backends\.LocalBackend already"
+    ):
+        studies.register_backend(_OtherLocal)
+    assert studies.parallel_map(os.getpid, [()], backend="local") == [os.getpid()]
 
 
 def test_failures_of_a_trial(clm):

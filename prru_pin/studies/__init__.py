@@ -61,6 +61,7 @@ from ._backends import (
     LocalBackend,
     backends,
     dask_client,
+    outcome,
     parallel_map,
     register_backend,
 )
@@ -113,6 +114,7 @@ __all__ = [
     "check_plotting",
     "dask_client",
     "fleet_csv",
+    "outcome",
     "parallel_map",
     "plot_study",
     "register_backend",

@@ -60,7 +60,7 @@ class Backend(ABC):
 
     A backend gets module-level functions (workers import them by name) and picklable argument
     tuples; it returns one :data:`Outcome` per call, in the order given, each from
-    :func:`call` (which turns a package error into its text).
+    :func:`outcome` (which turns a package error into its text).
     """
 
     #: Registry name (``backend=NAME``).
@@ -87,7 +87,7 @@ class Backend(ABC):
         scheduler: str | None,
         new_bar: NewBar,
     ) -> list[Outcome]:
-        """One :func:`call` outcome per argument tuple, in order (``len(arguments) >= 1``).
+        """One :func:`outcome` per argument tuple, in order (``len(arguments) >= 1``).
 
         Args:
             function: a module-level function.
@@ -122,7 +122,7 @@ def backends() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def call(function: Callable[..., Any], args: tuple) -> Outcome:
+def outcome(function: Callable[..., Any], args: tuple) -> Outcome:
     """``(True, function(*args))``, or ``(False, message)`` for a package error: the package's
     exceptions do not survive pickling, their text does."""
     try:
@@ -180,7 +180,7 @@ def _ignore_interrupts() -> None:
 def _in_process(function, arguments: Sequence[tuple], bar) -> list[Outcome]:
     results = []
     for args in arguments:
-        results.append(call(function, args))
+        results.append(outcome(function, args))
         bar.update()
     return results
 
@@ -223,7 +223,7 @@ def _pool(function, arguments: Sequence[tuple], workers: int, bar) -> list[Outco
     )
     try:
         with _single_threaded_children():
-            futures = [pool.submit(call, function, args) for args in arguments]
+            futures = [pool.submit(outcome, function, args) for args in arguments]
         for _ in concurrent.futures.as_completed(futures):
             bar.update()
         return [f.result() for f in futures]
@@ -322,7 +322,7 @@ class DaskBackend(Backend):
         distributed = _distributed()
         # the bar after the connection: a scheduler that is not reached prints its one line only
         with dask_client(scheduler, workers) as client, new_bar() as bar:
-            futures = client.map(call, [function] * len(arguments), list(arguments), pure=False)
+            futures = client.map(outcome, [function] * len(arguments), list(arguments), pure=False)
             try:
                 for _ in distributed.as_completed(futures, loop=client.loop):
                     bar.update()
@@ -395,8 +395,8 @@ __all__ = [
     "NewBar",
     "Outcome",
     "backends",
-    "call",
     "dask_client",
+    "outcome",
     "parallel_map",
     "register_backend",
 ]
