@@ -48,16 +48,10 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ._registry import Registry
+from ._unit_checks import quaternion_order_problem, spread_problem
 from .conventions import POINT_LABELS, TWIST_LABELS
 from .exceptions import InvalidValueError, MeasurementError
 
-#: Readings that spread this many times more than the predictions are in other units (mm: 1000).
-_SCALE_HINT = 30.0
-#: Predicted points closer together than this [m] (mean distance to their centre) cannot tell.
-_MIN_SPREAD = 1e-3
-#: A quaternion order that fits the predicted relative rotations this many times better than the
-#: declared one is the file's order.
-_ORDER_HINT = 10.0
 #: Default measurement noise of a laser tracker: 10 um per axis [m], 20 urad per axis [rad].
 NOISE_POSITION = 10e-6
 NOISE_ORIENTATION = 20e-6
@@ -252,7 +246,8 @@ class MeasurementKind(ABC):
         one are returned as they are."""
         if "reflector" not in {f.name for f in dataclasses.fields(self)}:
             return self
-        return dataclasses.replace(self, reflector=reflector)  # type: ignore[call-arg]
+        # the field is a subclass's: the changes go by name, as replace() takes them
+        return dataclasses.replace(self, **{"reflector": reflector})
 
     # ---- registration: the points and frames a rigid registration and the unit check use
     def point(self, dMm: pin.SE3) -> np.ndarray | None:
@@ -280,23 +275,7 @@ class MeasurementKind(ABC):
         points = [self.measured_point(v) for v in measured]
         if len(points) < 2 or points[0] is None:
             return None
-        pred = np.array([self.point(P) for P in oMplatform])
-        meas = np.array(points)
-        d_pred = np.linalg.norm(pred - pred.mean(axis=0), axis=1).mean()
-        d_meas = np.linalg.norm(meas - meas.mean(axis=0), axis=1).mean()
-        # poses that barely move the point (a repeated pose) say nothing about units
-        if d_pred > _MIN_SPREAD and d_meas > _SCALE_HINT * d_pred:
-            return (
-                f"the measured points spread {d_meas / d_pred:.0f} times more than the model "
-                'predicts: the positions look like millimetres; pass units="mm" (--units mm)'
-            )
-        if d_pred > _MIN_SPREAD and d_meas * _SCALE_HINT < d_pred:
-            return (
-                f"the measured points spread {d_pred / max(d_meas, 1e-300):.0f} times less than "
-                "the model predicts: the positions look like metres read in other units; read "
-                'them as metres (units="m", no --units mm)'
-            )
-        return None
+        return spread_problem(np.array([self.point(P) for P in oMplatform]), np.array(points))
 
 
 _REGISTRY: Registry[type[MeasurementKind]] = Registry("measurement kind", "name", MeasurementKind)
@@ -462,32 +441,11 @@ class PoseMeasurement(MeasurementKind):
         return pin.XYZQUATToSE3(measured)
 
     def diagnose(self, oMplatform: Sequence[pin.SE3], measured: np.ndarray) -> str | None:
-        # the rotation from one pose to another, in the first pose's own axes, is the same
-        # whatever the device frame: compare the measured ones with the predicted ones, with the
-        # quaternion read scalar-last (as declared) and scalar-first (angles alone cannot tell:
-        # a permutation of a quaternion's components keeps every relative angle)
+        # the points' spread first, then the quaternion order (relative rotations: frame-free)
         plain = super().diagnose(oMplatform, measured)
         if plain is not None or len(measured) < 3:
             return plain
-        pred = [P.rotation for P in oMplatform]
-
-        def mismatch(quats: np.ndarray) -> float:
-            R = [pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix() for q in quats]
-            gaps = [
-                np.linalg.norm(pin.log3(R[0].T @ R[k]) - pin.log3(pred[0].T @ pred[k]))
-                for k in range(1, len(R))
-            ]
-            return float(np.median(gaps))
-
-        declared = mismatch(measured[:, 3:7])
-        swapped = mismatch(np.roll(measured[:, 3:7], -1, axis=1))  # read (w, x, y, z)
-        if declared > _ORDER_HINT * max(swapped, 1e-9) and declared > 1e-3:
-            return (
-                "the measured orientations fit the model far better with the quaternion read "
-                f"scalar-first (w, x, y, z) than as declared (x, y, z, w): {swapped:.2g} rad "
-                f"against {declared:.2g} rad (median); write the columns as qx, qy, qz, qw"
-            )
-        return None
+        return quaternion_order_problem([P.rotation for P in oMplatform], measured[:, 3:7])
 
     def check_row(self, values: np.ndarray, tol: float) -> tuple[np.ndarray, str | None]:
         quat = values[3:7]

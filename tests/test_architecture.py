@@ -77,6 +77,7 @@ LAYERS: dict[str, float] = {
     "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
     "stillness": 1,  # still windows of recorded streams (numpy only)
     "closures": 1,
+    "_unit_checks": 1,  # unit mistakes of a file of readings (points' spread, quaternion order)
     "measures": 1,
     "testing": 1.2,  # conformance checks of measurement kinds and closure types (extensions)
     "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")

@@ -109,6 +109,18 @@ def test_unknown_kind_lists_the_valid_ones():
         measurement_kind("laser")
 
 
+def test_a_kind_must_write_five_members_only():
+    """The math is required (``name`` a class constant without a default, the rest abstract);
+    the file schema, simulation and registration hooks have defaults."""
+    assert MeasurementKind.__abstractmethods__ == {
+        "residual_units",
+        "predict",
+        "residual",
+        "twist_jacobian",
+    }
+    assert not hasattr(MeasurementKind, "name")
+
+
 @dataclass(frozen=True, eq=False)
 class _OtherPose(PoseMeasurement):
     """A pose kind of another class under the shipped name (not decorated)."""
