@@ -73,11 +73,14 @@ LAYERS: dict[str, float] = {
     "_json": 0,
     "_version": 0,  # the one version source (pyproject reads it without importing the package)
     "_boundary": 0,  # signal handlers and the one-line failure boundary (before heavy imports)
+    "_registry": 0,  # registries of extension classes, checked when a class registers
     "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
     "_aliases": 0,  # the old import paths of moved modules (a meta path finder; stdlib only)
     "formats.stillness": 1,  # still windows of recorded streams (numpy only)
     "closures": 1,
+    "_unit_checks": 1,  # unit mistakes of a file of readings (points' spread, quaternion order)
     "measures": 1,
+    "testing": 1.2,  # conformance checks of measurement kinds and closure types (extensions)
     "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")
     "reflectors": 1.5,
     # the formats subpackage: readers (text -> text, no model) ...
@@ -146,6 +149,10 @@ LAYERS: dict[str, float] = {
     "outputs": 8,  # all-or-nothing writing of a run's outputs (beside io, which it does not import)
     "html_report": 8,  # the self-contained HTML report of a run (the report JSON in, no model)
     "studies": 8.5,  # Monte Carlo and fleet calibration on processes or Dask (above io, outputs)
+    "studies._backends": 8.5,  # the backend registry: processes, in-process, Dask
+    "studies._trials": 8.5,  # one trial, the study design (above _backends)
+    "studies._summaries": 8.5,  # trials.csv, summary.json, the plots (above _trials)
+    "studies._fleet": 8.5,  # fleet calibration (above _summaries)
     "cli": 9,
     "demo": 9,
     "zoo": 9,
