@@ -23,8 +23,8 @@ import numpy as np
 import pinocchio as pin
 
 import prru_pin as pp
-from prru_pin import _kernel
 from prru_pin import kinematics as kin
+from prru_pin.kinematics import _kernel, _state
 
 N = 20_000
 REPEATS = 7
@@ -136,7 +136,12 @@ def main(argv: list[str] | None = None) -> None:
         ),
         (
             "  argument checks",
-            _per_call(lambda: (kin._configuration(clm, start), kin._actuators(clm, ws, target))),
+            _per_call(
+                lambda: (
+                    _state.checked_configuration(clm, start),
+                    _state.checked_actuators(clm, ws, target),
+                )
+            ),
         ),
         (
             "  pin.framesForwardKinematics (ws.data)",

@@ -84,8 +84,21 @@ LAYERS: dict[str, float] = {
     "sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model/kinematics)
     "sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure> (text -> text)
     "reduction": 1.5,  # a published URDF reduced to what moves the measured frame (text -> text)
+    "_linalg": 0,  # the rank rule the solvers share (numpy only)
     "model": 2,
-    "_kernel": 2.5,  # the compiled closure solver (numba): model arrays in, Newton out
+    # the kinematics subpackage: policy, results < compiled kernel < state, task < closure <
+    # forward < batch, inverse, velocity < sampling < kinematics/__init__
+    "kinematics._policy": 2.5,  # the one Newton policy both closure solvers read
+    "kinematics._results": 2.5,  # the solvers' typed results
+    "kinematics._kernel": 2.6,  # the compiled closure solver (numba): model arrays in, Newton out
+    "kinematics._state": 2.7,  # the per-model workspace (data, caches, compiled solver)
+    "kinematics._task": 2.7,  # inverse-kinematics task components
+    "kinematics._closure": 2.8,  # Newton matrices, assembly mode, the closure Newton solve
+    "kinematics._forward": 2.85,
+    "kinematics._batch": 2.9,
+    "kinematics._inverse": 2.9,
+    "kinematics._velocity": 2.9,
+    "kinematics._sampling": 2.95,
     "kinematics": 3,
     "loading": 4,
     "library": 4.5,  # the mechanism library: locates and loads shipped models (above loading)

@@ -16,8 +16,8 @@ import pinocchio as pin
 import pytest
 
 import prru_pin as pp
-from prru_pin import _kernel
 from prru_pin import kinematics as kin
+from prru_pin.kinematics import _batch, _closure, _kernel
 from prru_pin.library import load_mechanism, mechanism_names
 
 #: Two double-precision evaluations of the same closed-form quantity of order 1.
@@ -226,7 +226,7 @@ def test_jacobian_matches_finite_differences(mechanism):
 def _python_solve(ws, guess, target, max_iter=30):
     kernel, ws.kernel = ws.kernel, None
     try:
-        return kin._newton_closure(ws, guess, target, kin.CLOSURE_TOL, max_iter)
+        return _closure.newton_closure(ws, guess, target, kin.CLOSURE_TOL, max_iter)
     finally:
         ws.kernel = kernel
 
@@ -336,7 +336,7 @@ def test_a_rotation_near_pi_is_left_to_python():
     assert ws.kernel.linearize(guess) is None
     assert ws.kernel.newton(guess, guess[clm.actuated_idx], kin.CLOSURE_TOL, 30) is None
     theirs = _python_solve(ws, guess, guess[clm.actuated_idx], max_iter=50)
-    ours = kin._newton_closure(ws, guess, guess[clm.actuated_idx], kin.CLOSURE_TOL, 50)
+    ours = _closure.newton_closure(ws, guess, guess[clm.actuated_idx], kin.CLOSURE_TOL, 50)
     np.testing.assert_array_equal(ours[0], theirs[0])
 
 
@@ -497,7 +497,7 @@ def test_compiled_rows_leave_a_far_warm_start_to_the_path_following(clm):
     and the batch then solves the left row by continuation: its own solution from home."""
     kernel = kin.workspace(clm).kernel
     home = clm.q_home
-    reach = kin._reach(clm)  # 10 % of the 0.2 m ranges: 20 mm
+    reach = _batch._reach(clm)  # 10 % of the 0.2 m ranges: 20 mm
     np.testing.assert_allclose(reach, 0.02, rtol=1e-12)
     rows = home[clm.actuated_idx] + np.array(
         [[0.005, 0.0, 0.0], [0.035, 0.0, 0.0], [0.006, 0.001, 0.0]]

@@ -28,6 +28,7 @@ from prru_pin.kinematics import (
     IK_MAX_STEPS,
     IK_RESTARTS,
     WarmStarts,
+    _batch,
     assemble_home,
     linearize_closure,
     workspace,
@@ -1007,11 +1008,10 @@ def test_workspace_is_not_shared_by_replace_copies(clm, change):
 def test_fk_continuation_is_bounded(clm, monkeypatch):
     """A continuation longer than FK_MAX_STEPS steps is refused at once, not iterated (here the
     direct Newton is made to fail, so the continuation is needed)."""
-    import prru_pin.kinematics as kin
-    from prru_pin.kinematics import FK_MAX_STEPS
+    from prru_pin.kinematics import FK_MAX_STEPS, _forward
 
     monkeypatch.setattr(
-        kin, "_newton_closure", lambda ws, g, a, tol, it, start=None: (g, 1.0, it, 1.0, 1.0)
+        _forward, "newton_closure", lambda ws, g, a, tol, it, start=None: (g, 1.0, it, 1.0, 1.0)
     )
     with pytest.raises(pp.ConvergenceError, match=rf"more than {FK_MAX_STEPS} continuation steps"):
         pp.solve_forward_kinematics(clm, clm.q_home[clm.actuated_idx] + 0.05, max_step=1e-7)
@@ -1021,11 +1021,11 @@ def test_fk_continuation_is_bounded(clm, monkeypatch):
 
 def test_fk_from_home_falls_back_to_the_continuation(clm, monkeypatch):
     """When the direct Newton from home fails, the continuation still solves (and agrees)."""
-    import prru_pin.kinematics as kin
+    from prru_pin.kinematics import _forward
 
     target = clm.q_home[clm.actuated_idx] + np.array([0.06, -0.05, 0.04])
     direct = pp.solve_forward_kinematics(clm, target)
-    real = kin._newton_closure
+    real = _forward.newton_closure
     calls = []
 
     def failing_first(ws, guess, actuators, tol, max_iter, start=None):
@@ -1034,7 +1034,7 @@ def test_fk_from_home_falls_back_to_the_continuation(clm, monkeypatch):
             return guess, 1.0, max_iter, 1.0, 1.0
         return real(ws, guess, actuators, tol, max_iter, start)
 
-    monkeypatch.setattr(kin, "_newton_closure", failing_first)
+    monkeypatch.setattr(_forward, "newton_closure", failing_first)
     fallback = pp.solve_forward_kinematics(clm, target)
     assert len(calls) > 2  # the continuation's steps ran
     np.testing.assert_allclose(fallback.q, direct.q, rtol=0, atol=ROUND_TRIP)
@@ -1353,14 +1353,14 @@ def test_warm_starts_solve_each_row_on_the_changed_model(
     chords: list[bool] = []
     if solver == "python":
         request.getfixturevalue("python_solver")
-        real = kin._chord_from
+        real = _batch._chord_from
 
         def counting(*args):
             fk = real(*args)
             chords.append(fk is not None)
             return fk
 
-        monkeypatch.setattr(kin, "_chord_from", counting)
+        monkeypatch.setattr(_batch, "_chord_from", counting)
     elif os.environ.get(kin.COMPILED_ENV) == "0":
         pytest.skip(reason="the compiled solver is switched off (the Python solver's run)")
     else:
@@ -1401,14 +1401,13 @@ def test_warm_starts_fall_back_when_the_factors_do_not_fit(
 ):
     """Python solver: a row whose chord steps fail is solved again from its previous solution,
     as solve_forward_kinematics would (here the chord attempt is made to fail every time)."""
-    import prru_pin.kinematics as kin
 
     acts = workspace.actuators[:4]
     warm = WarmStarts()
     pp.solve_forward_kinematics_batch(clm, acts, warm=warm)
     model = _perturbed(clm, np.random.default_rng(8), 1e-4)
     calls = []
-    monkeypatch.setattr(kin, "_chord_from", lambda *args: calls.append(1))
+    monkeypatch.setattr(_batch, "_chord_from", lambda *args: calls.append(1))
     out = pp.solve_forward_kinematics_batch(model, acts, warm=warm)
     assert len(calls) == len(acts)
     for fk, a in zip(out, acts, strict=True):
@@ -1421,7 +1420,7 @@ def test_warm_starts_fall_back_when_the_factors_do_not_fit(
 # The Newton matrices: inverse of a square system, least squares otherwise
 # --------------------------------------------------------------------------------------------
 def test_newton_matrix_of_a_square_matrix_is_its_inverse():
-    from prru_pin.kinematics import _factorize
+    from prru_pin.kinematics._closure import factorize as _factorize
 
     rng = np.random.default_rng(5)
     for _ in range(20):
@@ -1440,7 +1439,7 @@ def test_newton_matrix_of_a_square_matrix_is_its_inverse():
 def test_newton_matrix_of_a_tall_matrix_is_the_pseudo_inverse(shape, rank):
     """Least squares with the rank decided at 1e-9 relative: the minimum-norm step (numpy's
     pinv with the same cut), sign 0 (no determinant), rows of rounding-level noise ignored."""
-    from prru_pin.kinematics import _factorize
+    from prru_pin.kinematics._closure import factorize as _factorize
 
     rng = np.random.default_rng(6)
     M = rng.normal(size=(shape[0], rank)) @ rng.normal(size=(rank, shape[1]))
@@ -1455,7 +1454,7 @@ def test_newton_matrix_of_a_tall_matrix_is_the_pseudo_inverse(shape, rank):
 def test_newton_matrix_of_an_exactly_singular_square_matrix_is_the_pseudo_inverse():
     """A zero pivot (here a zero column): the minimum-norm step instead of a division by zero;
     a nearly singular one keeps its LU inverse (its long steps leave the singularity)."""
-    from prru_pin.kinematics import _factorize
+    from prru_pin.kinematics._closure import factorize as _factorize
 
     rng = np.random.default_rng(7)
     M = rng.normal(size=(6, 6))
@@ -1685,14 +1684,14 @@ def test_batch_names_the_row_that_changes_assembly_mode(clm, monkeypatch):
         raise pp.AssemblyModeError(1.0, -1.0)
 
     rows = clm.q_home[clm.actuated_idx] + np.array([[0.0, 0.0, 0.0], [0.09, -0.09, 0.09]])
-    monkeypatch.setattr(kin, "solve_forward_kinematics", other_branch)
-    monkeypatch.setattr(kin, "_continuation", other_branch)
+    monkeypatch.setattr(_batch, "solve_forward_kinematics", other_branch)
+    monkeypatch.setattr(_batch, "continuation", other_branch)
     # the first pass leaves the row only when its Newton fails: make it fail (in Python)
     monkeypatch.setattr(kin.workspace(clm), "kernel", None)
-    real = kin._newton_closure
+    real = _batch.newton_closure
     monkeypatch.setattr(
-        kin,
-        "_newton_closure",
+        _batch,
+        "newton_closure",
         lambda ws, g, a, *rest: (g, 1.0, 0, 1.0, 1.0) if a[0] > 0.05 else real(ws, g, a, *rest),
     )
     with pytest.raises(pp.AssemblyModeError, match=r"^batch row 1: .* \+1 -> -1") as exc:
@@ -1740,7 +1739,9 @@ def test_relative_sign_orients_the_last_factors_by_the_start(rank):
     """The Python solver's branch test of an overconstrained system: +1 for the start itself
     and a small change of it, -1 with one direction of its range reversed, 0 when rank is lost
     (the rank its factorisation found)."""
-    from prru_pin.kinematics import _factorize, _Linearization, _relative_sign
+    from prru_pin.kinematics._closure import factorize as _factorize
+    from prru_pin.kinematics._closure import relative_sign as _relative_sign
+    from prru_pin.kinematics._state import Linearization as _Linearization
 
     rng = np.random.default_rng(22)
     U = np.linalg.qr(rng.normal(size=(30, rank)))[0]

@@ -6,7 +6,8 @@ goes"). This module compiles the whole closure solve into one call: forward kine
 tree from the model's placements, the closure residuals and their Jacobians, the Newton steps
 (LU for a square system; for an overconstrained one, the normal equations while well conditioned,
 else the truncated SVD), the first-order predictor, step clipping, backtracking and the
-assembly-mode signs, with the rules of the Python solver in :mod:`prru_pin.kinematics`.
+assembly-mode signs, with the rules of the Python solver (``kinematics._closure``) and its
+:class:`~prru_pin.kinematics.NewtonPolicy`.
 
 What it covers (else :func:`compile_closures` returns None and the Python solver runs): joints of
 one coordinate (revolute or prismatic, any axis), the closure types ``6d``, ``3d`` and
@@ -33,9 +34,12 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
-from .exceptions import InvalidValueError, PrruError
-from .model import ClosedLoopModel
+from .._linalg import numeric_rank
+from ..closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
+from ..exceptions import InvalidValueError, PrruError
+from ..model import ClosedLoopModel
+from ._policy import NewtonPolicy
+from ._results import ClosureSolve
 
 try:  # numba is a dependency; without it (a broken install) the Python solver runs
     import numba
@@ -72,6 +76,10 @@ _SMALL_ANGLE = 1e-4
 #: Closure rotations closer than this to pi [rad] are left to the Python solver (Pinocchio's
 #: log3): the compiled log3's axis from the antisymmetric part loses accuracy as 1 / sin there.
 _NEAR_PI = 1e-3
+
+
+#: :func:`prru_pin._linalg.numeric_rank` compiled: the Python solver's rank rule, not a copy.
+_numeric_rank = _jit(numeric_rank)
 
 
 def available() -> bool:
@@ -439,11 +447,7 @@ def _factorize(jac, pas, Wt, V, rtol, Jp, lu, piv, pinv):
         sign = _lu_factor(reduced, np.empty_like(reduced), np.empty(reduced.shape[0], np.int64))
         return sign, MODE_NORMAL
     U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
-    rank = 0
-    if s.size > 0 and s[0] > 0.0:
-        for i in range(s.size):
-            if s[i] > rtol * s[0]:
-                rank += 1
+    rank = _numeric_rank(s, rtol)
     pinv[:, :] = np.ascontiguousarray(Vt[:rank].T / s[:rank]) @ np.ascontiguousarray(U[:, :rank].T)
     if Wt.shape[0] == 0 or rank < Wt.shape[0]:
         return 0.0, MODE_PINV
@@ -464,11 +468,7 @@ def _own_basis(Jp, mode, rtol):
     if mode == MODE_NORMAL:
         return np.ascontiguousarray(Jp.T), np.eye(Jp.shape[1])
     U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
-    rank = 0
-    if s.size > 0 and s[0] > 0.0:
-        for i in range(s.size):
-            if s[i] > rtol * s[0]:
-                rank += 1
+    rank = _numeric_rank(s, rtol)
     return np.ascontiguousarray(U[:, :rank].T), np.ascontiguousarray(Vt[:rank].T)
 
 
@@ -528,19 +528,20 @@ def _remember(cache, slot, q, res, sres, jac):
 def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, cache):
     """Close the loops from guess with its actuated coordinates moved to target.
 
-    The rules of kinematics._newton_closure: a first-order predictor from the guess's
-    linearisation (kept when it lowers the residual below the linear estimate's), then
+    The rules of ``kinematics._closure.newton_closure``: a first-order predictor from the
+    guess's linearisation (kept when it lowers the residual below the linear estimate's), then
     Newton with fresh factors at every point, steps clipped to limits[0] (inf-norm),
-    backtracking by halving (30 times at most). The sign returned is that of the last factors
+    backtracking by halving (limits[3] times at most). The sign returned is that of the last factors
     (those of the step that reached the solution, one short step away), as in Python; for an
     overconstrained system the guess's sign (with the bases Wt, V of home) times the sign of the
     last factors relative to the guess's own (:func:`_own_basis`): a branch change is decided
     between the two ends of the solve, never against home's range, which the pose may turn.
-    limits = (largest Newton step, longest predictor step (2-norm), rank threshold). Returns
+    limits = (largest Newton step, longest predictor step (2-norm), rank threshold, most
+    halvings): the :class:`~prru_pin.kinematics.NewtonPolicy` (:func:`_limits`). Returns
     (q, log6 residual inf-norm, iterations, sign at the guess, sign at q, status). cache: see
     :func:`_recall`.
     """
-    max_step, max_pred, rtol = limits[0], limits[1], limits[2]
+    max_step, max_pred, rtol, max_halvings = limits[0], limits[1], limits[2], limits[3]
     nv, n_pas = guess.shape[0], pas.shape[0]
     res, sres, jac = np.empty(n_eq), np.empty(n_eq), np.empty((n_eq, nv))
     Jp, pinv = np.empty((n_eq, n_pas)), np.empty((n_pas, n_eq))
@@ -603,7 +604,7 @@ def _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, 
         err_new = _linearize(q_new, True, model, scratch, res, sres, jac)
         merit_new = np.max(np.abs(sres))
         halvings = 0
-        while err_new >= 0.0 and not merit_new < merit and halvings < 30:
+        while err_new >= 0.0 and not merit_new < merit and halvings < max_halvings:
             halvings += 1
             step *= 0.5
             for c in range(n_pas):
@@ -897,7 +898,7 @@ class CompiledClosure:
         pas: np.ndarray,
         basis: tuple[np.ndarray, np.ndarray],
         n_eq: int,
-        limits: tuple[float, float, float],
+        limits: np.ndarray,
     ) -> None:
         self._arrays = arrays
         self._act = np.ascontiguousarray(act, dtype=np.int64)
@@ -913,16 +914,15 @@ class CompiledClosure:
         )
         # the compiled solves' arguments after (guess or targets, ..., tol, max_iter): (arrays,
         # act, pas, Wt, V, n_eq, limits, cache)
-        limits_array = np.asarray(limits, dtype=float)
-        self._solver = (arrays, self._act, self._pas, *basis, self.n_eq, limits_array, cache)
+        self._solver = (arrays, self._act, self._pas, *basis, self.n_eq, limits, cache)
 
     def newton(
         self, guess: np.ndarray, target: np.ndarray, tol: float, max_iter: int
-    ) -> tuple[np.ndarray, float, int, float, float] | None:
-        """The closure solve of ``kinematics._newton_closure`` (same arguments and return), or
-        None for a case left to the Python solver (:data:`FALLBACK`)."""
+    ) -> ClosureSolve | None:
+        """The closure solve of ``kinematics._closure.newton_closure`` (same arguments and
+        return), or None for a case left to the Python solver (:data:`FALLBACK`)."""
         q, err, it, sign0, sign, status = _newton(guess, target, tol, max_iter, *self._solver)
-        return None if status != OK else (q, err, it, sign0, sign)
+        return None if status != OK else ClosureSolve(q, err, it, sign0, sign)
 
     def solve_rows(
         self,
@@ -1018,7 +1018,7 @@ def compile_closures(
     clm: ClosedLoopModel,
     support: np.ndarray,
     basis: tuple[np.ndarray, np.ndarray] | None,
-    limits: tuple[float, float, float],
+    policy: NewtonPolicy,
 ) -> CompiledClosure | None:
     """The compiled solver of a model's closures, or None where it does not apply (numba missing,
     no closures, a joint of more than one coordinate, a closure type it does not implement).
@@ -1029,8 +1029,8 @@ def compile_closures(
             move frame_a only, else 0.
         basis: None for a square closure system, else (W (n_eq, r), V (n_pas, r)): the reference
             bases of the overconstrained system's assembly mode.
-        limits: (largest Newton step (inf-norm) [m or rad], longest predictor step (2-norm)
-            [m or rad], relative rank threshold).
+        policy: the Newton policy the compiled solves follow (its step limits, rank threshold
+            and halvings; tolerance and iterations come with each solve).
     """
     model = clm.model
     if not available() or not clm.closures or model.nq != model.nv or model.nq != model.njoints - 1:
@@ -1070,5 +1070,14 @@ def compile_closures(
         clm.passive_idx,
         (np.ascontiguousarray(W.T), np.ascontiguousarray(V)),
         clm.n_constraints,
-        limits,
+        _limits(policy),
+    )
+
+
+def _limits(policy: NewtonPolicy) -> np.ndarray:
+    """(4,) the policy as the compiled Newton reads it: largest Newton step (inf-norm) [m or
+    rad], longest predictor step (2-norm) [m or rad], relative rank threshold, most halvings."""
+    return np.array(
+        [policy.max_step, policy.max_predictor_step, policy.rank_rtol, policy.max_halvings],
+        dtype=float,
     )
