@@ -1468,6 +1468,56 @@ def test_newton_matrix_of_an_exactly_singular_square_matrix_is_the_pseudo_invers
     np.testing.assert_allclose(inverse @ M, np.eye(6), rtol=0, atol=1e-2)  # cond ~1e13
 
 
+@pytest.mark.parametrize(
+    "singular_values,rank",
+    [
+        ([2.0, 1.0, 0.5], 3),
+        ([2.0, 1.0, 2e-9], 2),  # exactly rtol * s[0] does not count: strictly above it
+        ([2.0, 1.0, 2.1e-9], 3),
+        ([0.0, 0.0], 0),
+        ([], 0),
+    ],
+    ids=["full", "at-threshold", "above-threshold", "zero-matrix", "empty"],
+)
+def test_numeric_rank_counts_singular_values_above_rtol_of_the_largest(singular_values, rank):
+    from prru_pin._linalg import numeric_rank
+
+    assert numeric_rank(np.array(singular_values), 1e-9) == rank
+
+
+def test_newton_policy_is_what_both_solvers_read(clm):
+    """One policy: its defaults are the documented limits, CLOSURE_TOL is its tolerance, and the
+    compiled solver of a model carries its step limits, rank threshold and halvings."""
+    import prru_pin.kinematics as kin
+    from prru_pin.kinematics import _kernel
+
+    policy = kin.NEWTON_POLICY
+    assert (policy.max_iter, policy.closure_max_iter, policy.max_halvings) == (30, 50, 30)
+    assert (policy.max_step, policy.max_predictor_step, policy.rank_rtol) == (0.2, 0.5, 1e-9)
+    assert kin.CLOSURE_TOL == policy.tol == 1e-12
+    np.testing.assert_array_equal(_kernel._limits(policy), [0.2, 0.5, 1e-9, 30.0])
+    kernel = kin.workspace(clm).kernel
+    if kernel is not None:  # None under PRRU_PIN_COMPILED=0
+        np.testing.assert_array_equal(kernel._solver[6], _kernel._limits(policy))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        policy.max_step = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("max_step", 0.0, r"max_step = 0.0 is invalid; expected a finite number > 0"),
+        ("rank_rtol", math.nan, r"rank_rtol = nan is invalid"),
+        ("max_halvings", 2.5, r"max_halvings = 2.5 is invalid; expected an integer >= 1"),
+        ("max_iter", 0, r"max_iter = 0 is invalid"),
+    ],
+    ids=["zero-step", "nan-rtol", "float-count", "no-iterations"],
+)
+def test_newton_policy_refuses_bad_values(field, value, match):
+    with pytest.raises(pp.InvalidValueError, match=match):
+        pp.kinematics.NewtonPolicy(**{field: value})
+
+
 def test_conditioning_without_a_task_uses_the_whole_pose():
     """7 actuators, no <ik_task>: no default task, yet the closure and pose measures exist (the
     Panda's 6 x 7 pose Jacobian at its ready pose is well conditioned)."""

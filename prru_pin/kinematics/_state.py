@@ -81,7 +81,7 @@ class Linearization:
             for the actuated ones, which a step then leaves exactly as they are): the Newton step
             of a residual r is ``q - inverse r``, one product and one difference.
         sign: the assembly mode: sign of det(J_p), or of its restriction
-            (:func:`_assembly_sign`); 0 when singular.
+            (``_closure._assembly_sign``); 0 when singular.
         exact: the factors were evaluated at ``key`` (else they are chord factors from nearby).
         jac_pas: for an overconstrained system, (n_eq, n_pas) J_p and its numerical rank
             ``rank`` (the assembly mode relative to these factors: :func:`relative_sign`);
@@ -140,7 +140,7 @@ class Workspace:
             space of the passive closure Jacobian at ``q_reference`` (None until first needed).
         last: the linearisation at the configuration last returned by a closure solve, or None.
         home: the linearisation at the start of the last forward kinematics from home, or None.
-        kernel: the compiled closure solver (:mod:`prru_pin._kernel`), or None where it does not
+        kernel: the compiled closure solver (``kinematics._kernel``), or None where it does not
             apply, is switched off (``PRRU_PIN_COMPILED=0``) or disagreed with Pinocchio when
             built (then a :class:`~prru_pin.exceptions.CompiledSolverWarning` said so): the
             closure solves then run in Python.
