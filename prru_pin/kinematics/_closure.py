@@ -17,7 +17,7 @@ from .._linalg import numeric_rank
 from ..exceptions import ConvergenceError
 from ..model import ClosedLoopModel
 from ._policy import CLOSURE_TOL, NEWTON_POLICY
-from ._results import ClosureSolve, ForwardKinematics
+from ._results import ClosureSolve, ForwardKinematics, new_result
 from ._state import (
     Linearization,
     Workspace,
@@ -288,7 +288,7 @@ def _predict(
     trial = linearize(ws, q_pred) if length2 > NEWTON_POLICY.chord_reach**2 else None
     res, err = evaluate(ws, q_pred) if trial is None else (trial.res, trial.err)
     err_lin = inf_norm(res_lin)
-    return _Prediction(q_pred, res, err, err_lin, trial) if err < err_lin else None
+    return new_result(_Prediction, (q_pred, res, err, err_lin, trial)) if err < err_lin else None
 
 
 def newton_closure(
@@ -382,7 +382,7 @@ def newton_closure(
     sign = lin.sign
     if first.jac_pas is not None and sign0 != 0.0:  # as the compiled solver: see relative_sign
         sign = sign0 * relative_sign(first, lin)
-    return ClosureSolve(q, float(err), it + spent, sign0, sign)
+    return new_result(ClosureSolve, (q, float(err), it + spent, sign0, sign))
 
 
 def _backtrack(ws: Workspace, q: np.ndarray, step: np.ndarray, err: float) -> _Trial | None:

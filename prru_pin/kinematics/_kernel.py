@@ -39,7 +39,7 @@ from ..closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure
 from ..exceptions import InvalidValueError, PrruError
 from ..model import ClosedLoopModel
 from ._policy import NewtonPolicy
-from ._results import ClosureSolve
+from ._results import ClosureSolve, new_result
 
 try:  # numba is a dependency; without it (a broken install) the Python solver runs
     import numba
@@ -922,7 +922,7 @@ class CompiledClosure:
         """The closure solve of ``kinematics._closure.newton_closure`` (same arguments and
         return), or None for a case left to the Python solver (:data:`FALLBACK`)."""
         q, err, it, sign0, sign, status = _newton(guess, target, tol, max_iter, *self._solver)
-        return None if status != OK else ClosureSolve(q, err, it, sign0, sign)
+        return None if status != OK else new_result(ClosureSolve, (q, err, it, sign0, sign))
 
     def solve_rows(
         self,

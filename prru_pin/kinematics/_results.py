@@ -101,3 +101,9 @@ class ClosureSolve(NamedTuple):
     iterations: int
     sign_guess: float
     sign: float
+
+
+#: ``new_result(ClosureSolve, (q, err, iterations, sign_guess, sign))``: a named tuple made from a
+#: tuple at a third of its constructor's cost (~0.3 us against ~1 us, on a warm forward
+#: kinematics of ~20 us that returns one per closure solve).
+new_result = tuple.__new__
