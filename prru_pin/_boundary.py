@@ -19,7 +19,8 @@ Exit codes of ``prru-pin`` (``main`` returns them; 2, 3 and 4 are the CLI's own,
 ====  ========================================================================================
 0     success (``--help`` included)
 1     stdout was closed early (``prru-pin ... | head``)
-2     an error of the package or a bad argument: one line ``prru-pin: error: ...``
+2     an error of the package or a bad argument: one line ``prru-pin: error: ...``; no
+      command at all (``prru-pin`` alone): the list of the commands
 3     ``validate`` / ``zoo``: the data or the models disagree (the line says how)
 4     a fit that cannot be right, not written (``--force-write`` writes it)
 70    an internal error, a bug (EX_SOFTWARE): one line ``prru-pin: internal error (a bug, please
@@ -29,6 +30,10 @@ Exit codes of ``prru-pin`` (``main`` returns them; 2, 3 and 4 are the CLI's own,
 143   SIGTERM (``timeout``, a service manager, a cluster's scheduler): ``prru-pin: terminated``
       (128 + 15)
 ====  ========================================================================================
+
+Under ``--json`` (anywhere before a ``--``) a failure's line is also written on stdout as one
+JSON document, ``{"error": {"code": CODE, "type": CLASS, "message": MESSAGE}}`` (codes 2, 70, 71,
+130 and 143; :func:`json_error`), so that a program reading the JSON output reads the failure too.
 
 No traceback is printed, except under ``--debug`` (the first argument, before the subcommand)
 or the environment variable ``PRRU_PIN_DEBUG`` set to anything but empty or ``0``: then an
@@ -59,6 +64,8 @@ EXIT_INTERRUPTED = 128 + 2
 EXIT_TERMINATED = 128 + 15
 #: The global option (first argument) and the environment variable that print tracebacks.
 DEBUG_OPTION = "--debug"
+#: The option of machine-readable output: under it a failure is also a JSON document on stdout.
+JSON_OPTION = "--json"
 DEBUG_VARIABLE = "PRRU_PIN_DEBUG"
 #: Longest exception message shown in the internal-error line [characters]: a message that
 #: holds a whole array would bury the line.
@@ -218,6 +225,47 @@ def debug_option(argv: Sequence[str]) -> tuple[list[str], bool]:
     return args, debug or os.environ.get(DEBUG_VARIABLE, "") not in ("", "0")
 
 
+def json_option(argv: Sequence[str]) -> bool:
+    """Whether a command line asks for machine-readable output (``--json`` before any ``--``).
+
+    Args:
+        argv: the arguments after the program name.
+
+    Returns:
+        True when a failure is to be written as JSON on stdout too (:func:`json_error`).
+    """
+    args = list(argv)
+    end = args.index("--") if "--" in args else len(args)
+    return JSON_OPTION in args[:end]
+
+
+def json_error(code: int, kind: str, line: str) -> str:
+    """The JSON document of a failure under ``--json``, written on stdout beside its line on stderr.
+
+    Args:
+        code: the exit code (the module doc's table).
+        kind: the class name of what failed (``InvalidValueError``, ``ArgumentError`` for a bad
+            option, ``KeyboardInterrupt``, ...).
+        line: the failure's line on stderr; its ``prru-pin: `` and ``error: `` prefixes are left
+            out of the message.
+
+    Returns:
+        ``{"error": {"code": CODE, "type": KIND, "message": MESSAGE}}`` on one line.
+    """
+    import json  # here, not at the top: the entry point imports this module first thing
+
+    message = line.removeprefix("prru-pin: ").removeprefix("error: ")
+    return json.dumps({"error": {"code": code, "type": kind, "message": message}})
+
+
+def say_json(code: int, kind: str, line: str) -> None:
+    """Write :func:`json_error` on stdout; a closed stdout is no reason for a traceback."""
+    try:
+        print(json_error(code, kind, line), flush=True)
+    except (OSError, ValueError):  # stdout closed or gone (prru-pin ... | head)
+        pass
+
+
 def _one_line(text: str) -> str:
     return "; ".join(line.strip() for line in text.splitlines() if line.strip())
 
@@ -270,7 +318,9 @@ def memory_error_line(exc: MemoryError) -> str:
     )
 
 
-def run_guarded(body: Callable[[], int], *, debug: bool = False, last: bool = False) -> int:
+def run_guarded(
+    body: Callable[[], int], *, debug: bool = False, last: bool = False, json_errors: bool = False
+) -> int:
     """Run ``body`` and turn whatever ends it into an exit code and at most one line on stderr.
 
     ``body`` returns its exit code and prints its own lines for the errors it maps (the CLI's
@@ -283,6 +333,8 @@ def run_guarded(body: Callable[[], int], *, debug: bool = False, last: bool = Fa
         last: the process ends after this (the console entry point): once the work and its line
             are done, a signal ends the process at once with its line and code
             (:func:`exit_at_once_on_signals`) rather than raising into the interpreter's exit.
+        json_errors: the run was asked for ``--json``: the line of a failure is also written on
+            stdout as a JSON document (:func:`json_error`).
 
     Returns:
         The exit code: ``body``'s, or 70, 71, 130, 143.
@@ -301,6 +353,8 @@ def run_guarded(body: Callable[[], int], *, debug: bool = False, last: bool = Fa
         if debug and code in (EXIT_SOFTWARE, EXIT_MEMORY):
             _traceback(failure)
         _say(line)
+        if json_errors:
+            say_json(code, type(failure).__name__, line)
         if last:
             exit_at_once_on_signals()
     return code
@@ -361,14 +415,18 @@ __all__ = [
     "EXIT_MEMORY",
     "EXIT_SOFTWARE",
     "EXIT_TERMINATED",
+    "JSON_OPTION",
     "Terminated",
     "debug_option",
     "exit_at_once_on_signals",
     "ignore_signals_at_exit",
     "install_signal_handlers",
     "internal_error_line",
+    "json_error",
+    "json_option",
     "memory_error_line",
     "run_guarded",
+    "say_json",
     "signal_exception",
     "signals_deferred",
     "signals_raise",

@@ -116,7 +116,18 @@ LAYERS: dict[str, float] = {
     "bags": 8.2,  # ROS 2 bags to the measurement CSV (rosbags)
     "mocap": 8.2,  # C3D motion capture and a joint CSV to the measurement CSV (ezc3d)
     "studies": 8.5,  # Monte Carlo and fleet calibration on processes or Dask (above io, outputs)
-    "cli": 9,
+    "cli": 9,  # the command line: one private module per command group behind its __init__
+    "cli.__main__": 9,
+    "cli._commands": 9,
+    "cli._options": 9,
+    "cli._inputs": 9,
+    "cli._render": 9,
+    "cli._notices": 9,
+    "cli._model_cmds": 9,
+    "cli._data": 9,
+    "cli._calibrate": 9,
+    "cli._export": 9,
+    "cli._studies": 9,
     "demo": 9,
     "zoo": 9,
     "_entry": 10,  # the console entry point: handlers first, then the CLI

@@ -1207,7 +1207,7 @@ def _sigterm_writing(env: Env) -> list:
 
 def _little_memory(env: Env) -> list:
     """A machine that gives 100 MB now: the estimate refuses the fit before it starts."""
-    env.monkeypatch.setattr(cli, "_available_memory", lambda: 1e8)
+    env.monkeypatch.setattr("prru_pin.cli._calibrate.available_memory", lambda: 1e8)
     env.monkeypatch.setattr(cal, "calibrate", _must_not_run)
     env.monkeypatch.setattr(cal, "select_model", _must_not_run)
     env.notes["expected"] = ["good.csv"]
