@@ -165,7 +165,18 @@ LAYERS: dict[str, float] = {
     "studies._trials": 8.5,  # one trial, the study design (above _backends)
     "studies._summaries": 8.5,  # trials.csv, summary.json, the plots (above _trials)
     "studies._fleet": 8.5,  # fleet calibration (above _summaries)
-    "cli": 9,
+    "cli": 9,  # the command line: one private module per command group behind its __init__
+    "cli.__main__": 9,
+    "cli._commands": 9,
+    "cli._options": 9,
+    "cli._inputs": 9,
+    "cli._render": 9,
+    "cli._notices": 9,
+    "cli._model_cmds": 9,
+    "cli._data": 9,
+    "cli._calibrate": 9,
+    "cli._export": 9,
+    "cli._studies": 9,
     "demo": 9,
     "zoo": 9,
     # the old paths of the moved modules (prru_pin._aliases), at their modules' layers, while
