@@ -52,7 +52,6 @@ from ._model_cmds import (
     cmd_ik,
     cmd_info,
     cmd_zoo,
-    identifiability_payload,
 )
 from ._notices import compile_notice
 from ._options import UsageError
@@ -183,6 +182,5 @@ __all__ = [
     "cmd_zoo",
     "command_summaries",
     "compile_notice",
-    "identifiability_payload",
     "main",
 ]

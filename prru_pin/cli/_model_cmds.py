@@ -1,7 +1,7 @@
 """The model commands: ``info``, ``fk``, ``ik``, ``identifiability``, ``zoo``.
 
-``identifiability_payload`` builds the identifiability study's JSON document here, for now; the
-typed report of :mod:`prru_pin.identifiability` is to replace it (its ``to_dict()`` equals it).
+The commands only render: the identifiability study is the typed report of
+:func:`prru_pin.identifiability.report` (its ``to_dict()`` is the ``--json`` document).
 """
 
 from __future__ import annotations
@@ -14,22 +14,14 @@ import pinocchio as pin
 
 from .. import calibration as cal
 from ..conventions import POSE_COMPONENTS
-from ..error_model import build_error_model
 from ..exceptions import InvalidValueError
-from ..identifiability import (
-    Cause,
-    IdentifiabilityTable,
-    explain_disagreement,
-    identifiability_table,
-    minimal_parameters,
-    rank_study,
-)
+from ..identifiability import Cause, IdentifiabilityTable
+from ..identifiability import report as identifiability_report
 from ..kinematics import (
     closure_residual,
     conditioning,
     default_task,
     measured_pose,
-    sample_workspace,
     solve_forward_kinematics,
     solve_inverse_kinematics,
 )
@@ -223,68 +215,6 @@ def cmd_ik(args: argparse.Namespace) -> int:
 EXIT_DISAGREE = 3
 
 
-def _disagreement(clm, em, study, minimal, poses: int, seed: int) -> dict | None:
-    """Why the study disagrees with the derivation: a pose set 3 times larger over the whole
-    actuator range decides between the poses and the architecture (None when they agree)."""
-    if study.agree:
-        return None
-    richer = sample_workspace(clm, 3 * poses, seed=seed + 1)
-    why = explain_disagreement(em, study, richer.q, minimal)
-    if why is None:
-        return None
-    return {
-        "cause": why.cause.value,
-        "message": why.message(),
-        "richer_rank": why.richer_rank,
-        "richer_poses": why.richer_poses,
-        "lost_directions": list(why.lost_directions),
-    }
-
-
-def identifiability_payload(
-    clm: ClosedLoopModel,
-    measure: str | MeasurementKind,
-    poses: int,
-    seed: int,
-    reflector,
-    admissible: str = "components",
-) -> dict:
-    """The identifiability study as plain data (shared by the CLI and the demo); ``admissible``:
-    the error model of a redundant closure system (:func:`build_error_model`)."""
-    em = build_error_model(clm, measure, reflector=reflector, admissible=admissible)
-    measure = em.kind.name
-    minimal = minimal_parameters(em)
-    ws = sample_workspace(clm, poses, seed=seed)
-    st = rank_study(em, ws.q, minimal)
-    table = identifiability_table(em, minimal)
-    return {
-        "urdf": clm.source,
-        "measure": measure,
-        "poses": poses,
-        "parameters_full": st.n_full,
-        "error_model_admissible": em.admissible,
-        "error_model_coupled": em.n_coupled,
-        "identifiable_formula": st.formula,
-        "identifiable_analytic": st.n_analytic,
-        "identifiable_numeric": st.numeric_rank,
-        "singular_value_gap_decades": st.gap_decades,
-        "null_space_angle_rad": st.null_space_angle,
-        "minimal_rank": st.minimal_rank,
-        "lost_directions": list(st.lost_directions),
-        "minimal_condition_number": st.minimal_condition,
-        "minimal_condition_scaling": "columns of the stacked minimal Jacobian scaled to unit norm",
-        "measured_block_size": em.measured_block.size,
-        "revolute": st.revolute,
-        "prismatic": st.prismatic,
-        "singular_values": st.singular_values.tolist(),
-        "blocks": table.to_dict(),
-        "removed_by_step": {str(k): v for k, v in table.counts().items()},
-        "minimal_parameters": list(minimal.names),
-        "agree": st.agree,
-        "disagreement": _disagreement(clm, em, st, minimal, poses, seed),
-    }
-
-
 def cmd_identifiability(args: argparse.Namespace) -> int:
     """``prru-pin identifiability`` with its parsed options (``prru-pin identifiability --help``).
 
@@ -303,61 +233,45 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
                 "marker)",
             )
         measure, reflector = ReflectorsMeasurement(reflector, points_known=False), None
-    payload = identifiability_payload(
-        clm, measure, args.poses, args.seed, reflector, args.admissible
+    rep = identifiability_report(
+        clm,
+        measure,
+        poses=args.poses,
+        seed=args.seed,
+        reflector=reflector,
+        admissible=args.admissible,
     )
-    # the same table the payload holds, as text: kept components, then each step's removals
-    rows = [
-        (
-            b["block"],
-            b["kind"],
-            ", ".join(b["kept"]) or "-",
-            *(
-                ", ".join(
-                    r["component"] if step == 1 else f"{r['component']} ({r['by']})"
-                    for r in b["removed"]
-                    if r["step"] == step
-                )
-                or "-"
-                for step in (1, 2, 3, 4)
-            ),
-        )
-        for b in payload["blocks"]
-    ]
-    header = IdentifiabilityTable.HEADER
-    sv = payload["singular_values"]
-    k = payload["identifiable_numeric"]
-    d = payload
+    st = rep.study
+    sv, k = st.singular_values, st.numeric_rank
     text = "\n".join(
         [
-            table(rows, header),
+            table(rep.table.columns(), IdentifiabilityTable.HEADER),
             "",
-            f"measure: {payload['measure']}, {payload['poses']} workspace poses",
-            f"parameters (complete model): {payload['parameters_full']}",
-            f"identifiable: formula 4r+2p+{d['measured_block_size']} = "
-            f"{d['identifiable_formula']} (r = {d['revolute']}, p = {d['prismatic']}), analytic "
-            f"{d['identifiable_analytic']}, numeric rank {k}",
+            f"measure: {rep.measure}, {rep.poses} workspace poses",
+            f"parameters (complete model): {st.n_full}",
+            f"identifiable: formula 4r+2p+{rep.measured_block_size} = {st.formula} "
+            f"(r = {st.revolute}, p = {st.prismatic}), analytic {st.n_analytic}, "
+            f"numeric rank {k}",
             f"singular values around the rank: s{k} = {sv[k - 1]:.3e}, s{k + 1} = "
-            f"{sv[k] if k < len(sv) else 0.0:.3e} (gap {d['singular_value_gap_decades']:.2f} "
-            "decades)",
+            f"{sv[k] if k < len(sv) else 0.0:.3e} (gap {st.gap_decades:.2f} decades)",
             "largest principal angle analytic vs numerical null space: "
-            f"{d['null_space_angle_rad']:.2e} rad",
-            f"minimal model: rank {d['minimal_rank']} of {len(d['minimal_parameters'])}, "
-            f"condition number {d['minimal_condition_number']:.3e} (unit-norm columns)",
+            f"{st.null_space_angle:.2e} rad",
+            f"minimal model: rank {st.minimal_rank} of {rep.minimal.n}, "
+            f"condition number {st.minimal_condition:.3e} (unit-norm columns)",
         ]
     )
-    why = payload["disagreement"]
+    why = rep.disagreement
     if why is None:
         text += "\nthe derivation and the numerical rank agree"
     else:
         label = {
-            Cause.POSES.value: "unseen by these poses",
-            Cause.ARCHITECTURE.value: "lost by the mechanism",
-            Cause.UNDER_COUNT.value: "identified, though called unidentifiable",
-        }[why["cause"]]
-        text += "\n" + "\n".join(f"  {label}: {d}" for d in why["lost_directions"])
-        print(f"prru-pin: warning: {why['message']}", file=sys.stderr)
-    emit(args, payload, text)
+            Cause.POSES: "unseen by these poses",
+            Cause.ARCHITECTURE: "lost by the mechanism",
+            Cause.UNDER_COUNT: "identified, though called unidentifiable",
+        }[why.cause]
+        text += "\n" + "\n".join(f"  {label}: {d}" for d in why.lost_directions)
+        print(f"prru-pin: warning: {why.message()}", file=sys.stderr)
+    emit(args, rep.to_dict(), text)
     return 0 if why is None else EXIT_DISAGREE
 
 
