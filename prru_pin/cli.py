@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike
 from . import calibration as cal
 from . import studies
 from ._json import to_json
-from .conventional import build_conventional_model
+from .calibration.conventional import build_conventional_model
 from .conventions import POSE_COMPONENTS
 from .error_model import ADMISSIBLE_MODES, build_error_model
 from .exceptions import InvalidValueError, OutputExistsError, PrruError, PrruWarning

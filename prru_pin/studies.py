@@ -67,7 +67,7 @@ from typing import Any, TypeAlias
 import numpy as np
 
 from . import calibration as cal
-from .conventional import build_conventional_model
+from .calibration.conventional import build_conventional_model
 from .exceptions import InvalidValueError, PrruError
 from .io import urdf_string
 from .kinematics import sample_workspace

@@ -90,15 +90,23 @@ LAYERS: dict[str, float] = {
     "loading": 4,
     "library": 4.5,  # the mechanism library: locates and loads shipped models (above loading)
     "error_model": 5,
-    "conventional": 5,
     "repair": 5.5,  # the nearest assemblable geometry of rounded loops (error model in, model out)
     "identifiability": 6,
     # the calibration subpackage: registration < simulate, identify < validate, compensate, poses
     # < report < calibration/__init__
+    "calibration._lsq": 7.0,  # the one least-squares layer (scipy): both models' fits, one table
+    "calibration.conventional._model": 7.0,  # the ideal-joint PRRU limbs (the paper's baseline)
+    "calibration.conventional._ik": 7.0,
+    "calibration.conventional._fit": 7.0,
+    "calibration.conventional": 7.0,
     "calibration.registration": 7.0,
     "calibration.prior": 7.05,
     "calibration.diagnostics": 7.05,
     "calibration.simulate": 7.1,
+    "calibration._problem": 7.05,  # the CMC unknowns, residual and analytic Jacobian
+    "calibration._blockwise": 7.05,  # what the solver is given: rows, or the reduced n + 1
+    "calibration._robust": 7.05,  # direct solve, or IRLS for a blockwise robust fit
+    "calibration._rounds": 7.08,  # ML / MAP fit, refitted at the estimated noise
     "calibration.identify": 7.1,
     "calibration.validate": 7.2,
     "calibration.accuracy": 7.2,

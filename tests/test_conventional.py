@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import prru_pin as pp
-from prru_pin.conventional import (
+from prru_pin.calibration.conventional import (
     LIMB_PARAMETERS,
     build_conventional_model,
     conventional_constraints,

@@ -17,7 +17,7 @@ import pytest
 
 from prru_pin import calibration as cal
 from prru_pin import kinematics as kin
-from prru_pin.calibration import identify
+from prru_pin.calibration import _blockwise, identify
 
 #: Poses of the comparison and the patched block size: 5 blocks.
 POSES, BLOCK = 300, 64
@@ -83,7 +83,7 @@ def test_factor_has_the_normal_equations(clm, sim, small_blocks, weighted):
 )
 def test_reflection_takes_a_column_to_its_norm(c):
     c = np.array(c)
-    H = identify._reflect_to_first(c)
+    H = _blockwise.reflect_to_first(c)
     expected = np.zeros(len(c))
     expected[0] = np.linalg.norm(c)
     np.testing.assert_allclose(H @ c, expected, atol=1e-14 * np.linalg.norm(c))

@@ -14,7 +14,6 @@ import numpy as np
 import pinocchio as pin
 
 from .._json import to_json
-from ..conventional import ConventionalResult
 from ..exceptions import InvalidValueError
 from ..identifiability import STEP_DESCRIPTIONS
 from ..kinematics import solve_forward_kinematics_batch
@@ -22,6 +21,7 @@ from ..measures import MeasurementKind, Measurements
 from ..model import ClosedLoopModel
 from ..results import FitSummary
 from .accuracy import AccuracyPrediction
+from .conventional import ConventionalResult
 from .diagnostics import MARKER_ALPHA
 from .identify import CalibrationResult
 from .iso9283 import REPEAT_TOLERANCE, pose_characteristics, repeated_poses
