@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..exceptions import ConvergenceError, InvalidValueError
-from ..identifiability import check_identifiable
+from ..identifiability import check_identifiable, unit_columns
 from ._blockwise import Objective
 from ._lsq import Solution
 from ._problem import CalibrationProblem, offset_indices
@@ -43,6 +43,55 @@ def effective_unknowns(objective: Objective, x: np.ndarray) -> float:
         return float(J.shape[1])
     F = J.T @ J
     return float(np.trace(np.linalg.solve(F + objective.prior.T @ objective.prior, F)))
+
+
+class Statistics(NamedTuple):
+    """The statistics of a fit at its solution (:func:`statistics`): the covariance (k, k) and
+    standard deviations (k,) of the unknowns [m, rad], the condition number and observability
+    index of the weighted Jacobian, and the training rms per unit [m], [rad]."""
+
+    covariance: np.ndarray
+    std: np.ndarray
+    condition_number: float
+    observability_index: float
+    rms_position: float
+    rms_orientation: float
+
+
+def statistics(objective: Objective, x: np.ndarray, n_effective: float) -> Statistics:
+    """Standard deviations, conditioning and training rms at the solution.
+
+    The covariance is the posterior ``(J^T J / s2 + P^T P)^-1`` (``P`` the prior rows of a MAP
+    fit), ``s2`` the reduced chi-square of the data rows with ``n_effective`` unknowns: the data
+    rows at the noise their residuals show, the prior at its own (given) std.
+    """
+    problem = objective.problem
+    J, r = objective.gram_factor(x), problem.residual(x)
+    kind = problem.em.kind
+    dof = max(len(r) - n_effective, 1.0)
+    s2 = float(r @ r) / dof  # reduced chi-square: 1 when the noise model is right
+    data = problem.gram_factor(x) / math.sqrt(s2) if s2 > 0 else problem.gram_factor(x)
+    stacked = data if objective.prior is None else np.vstack([data, objective.prior])
+    _, sv_cov, Vt = np.linalg.svd(stacked, full_matrices=False)
+    cov = (Vt.T / sv_cov**2) @ Vt
+    sv = np.linalg.svd(J, compute_uv=False)
+    # the reported condition number: unit-norm columns, rounding-level ones zero (one rule)
+    svs = np.linalg.svd(unit_columns(J), compute_uv=False)
+    rows = r.reshape(-1, kind.dim) / problem.weights
+    units = np.array(kind.residual_units)
+
+    def rms(unit: str) -> float:
+        cols = rows[:, units == unit]
+        return float(np.sqrt(np.mean(cols**2))) if cols.size else float("nan")
+
+    return Statistics(
+        covariance=cov,
+        std=np.sqrt(np.diag(cov)),
+        condition_number=float(svs[0] / svs[-1]),
+        observability_index=float(np.exp(np.mean(np.log(sv))) / math.sqrt(len(r))),
+        rms_position=rms("m"),
+        rms_orientation=rms("rad"),
+    )
 
 
 class Fit(NamedTuple):
@@ -256,8 +305,10 @@ __all__ = [
     "NOISE_RTOL",
     "Fit",
     "Rounds",
+    "Statistics",
     "effective_unknowns",
     "fit_rounds",
     "given_marker_noise",
     "next_noise",
+    "statistics",
 ]

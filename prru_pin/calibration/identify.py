@@ -21,18 +21,25 @@ variances at :data:`prru_pin.calibration.diagnostics.MARKER_ALPHA`), the pooled 
 the decision is taken again each round from the fit's residuals (never from the nominal model's,
 whose errors are not noise). A robust loss's scale is the MAD of the residuals (a given noise
 only weighs the units). Solvers are registered by name (:data:`SOLVERS`): ``"lm"`` (MINPACK
-Levenberg-Marquardt) and ``"trf"`` (SciPy's trust-region reflective), both through
-``scipy.optimize.least_squares``.
+Levenberg-Marquardt) and ``"trf"`` (SciPy's trust-region reflective), both through the one
+least-squares layer that the conventional fit uses too (:mod:`prru_pin.calibration._lsq`; each
+model's tolerances from one table, :data:`prru_pin.calibration._lsq.TOLERANCES`).
 
 Memory: up to one block of poses (:data:`prru_pin.kinematics.BLOCK_ROWS`, 4,096) the solver
 is given the weighted Jacobian itself. A larger fit never holds it: the rows are solved and
 differentiated a block at a time and the Jacobian is reduced to the triangular factor of
 ``[J | r]`` by one QR update per block (:meth:`CalibrationProblem.factor`); the solver is given
-the same least-squares problem in ``n + 1`` rows (:class:`Objective`), and the ranks,
+the same least-squares problem in ``n + 1`` rows
+(:class:`~prru_pin.calibration._blockwise.Objective`), and the ranks,
 conditioning, weak directions and covariances, functions of ``J^T J`` alone, are taken from the
 factor. A robust loss is then fitted by iteratively reweighted least squares (the weights
 ``rho'`` fixed per round). What grows with the rows is a few arrays per row: the residuals, the
 configurations and the measured frames (about 0.5 kB a pose), not rows times unknowns.
+
+The pieces, each in a private module behind this one: :mod:`._problem` (the unknowns,
+:class:`CalibrationProblem`), :mod:`._blockwise` (what the solver is given), :mod:`._robust`
+(the direct solve or IRLS), :mod:`._rounds` (ML or MAP, the noise rounds, the statistics) and
+:mod:`._lsq` (the least-squares layer).
 """
 
 from __future__ import annotations
@@ -55,13 +62,11 @@ from ..identifiability import (
     STEP_COMMUTING,
     STEP_OFFSET,
     identifiable_columns,
-    unit_columns,
 )
 from ..kinematics import WarmStarts
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, PoseMeasurement
 from ..model import ClosedLoopModel
 from ..results import FitSummary
-from ._blockwise import Objective
 from ._lsq import LOSSES, SOLVERS, choose_solver
 from ._problem import (
     LEVELS,
@@ -79,6 +84,7 @@ from ._rounds import (
     fit_rounds,
     given_marker_noise,
     next_noise,
+    statistics,
 )
 from .conventional import ConventionalResult, build_conventional_model, identify_conventional
 from .diagnostics import (
@@ -240,51 +246,6 @@ _UNKNOWN_SETS = ("minimal", "identifiable")
 def min_poses(n_unknowns: int, rows_per_pose: int) -> int:
     """Fewest poses whose rows can reach the unknowns' count."""
     return math.ceil(n_unknowns / rows_per_pose)
-
-
-class _Statistics(NamedTuple):
-    covariance: np.ndarray
-    std: np.ndarray
-    condition_number: float
-    observability_index: float
-    rms_position: float
-    rms_orientation: float
-
-
-def _statistics(objective: Objective, x: np.ndarray, n_effective: float) -> _Statistics:
-    """Standard deviations, conditioning and training rms at the solution.
-
-    The covariance is the posterior ``(J^T J / s2 + P^T P)^-1`` (``P`` the prior rows of a MAP
-    fit), ``s2`` the reduced chi-square of the data rows with ``n_effective`` unknowns: the data
-    rows at the noise their residuals show, the prior at its own (given) std.
-    """
-    problem = objective.problem
-    J, r = objective.gram_factor(x), problem.residual(x)
-    kind = problem.em.kind
-    dof = max(len(r) - n_effective, 1.0)
-    s2 = float(r @ r) / dof  # reduced chi-square: 1 when the noise model is right
-    data = problem.gram_factor(x) / math.sqrt(s2) if s2 > 0 else problem.gram_factor(x)
-    stacked = data if objective.prior is None else np.vstack([data, objective.prior])
-    _, sv_cov, Vt = np.linalg.svd(stacked, full_matrices=False)
-    cov = (Vt.T / sv_cov**2) @ Vt
-    sv = np.linalg.svd(J, compute_uv=False)
-    # the reported condition number: unit-norm columns, rounding-level ones zero (one rule)
-    svs = np.linalg.svd(unit_columns(J), compute_uv=False)
-    rows = r.reshape(-1, kind.dim) / problem.weights
-    units = np.array(kind.residual_units)
-
-    def rms(unit: str) -> float:
-        cols = rows[:, units == unit]
-        return float(np.sqrt(np.mean(cols**2))) if cols.size else float("nan")
-
-    return _Statistics(
-        covariance=cov,
-        std=np.sqrt(np.diag(cov)),
-        condition_number=float(svs[0] / svs[-1]),
-        observability_index=float(np.exp(np.mean(np.log(sv))) / math.sqrt(len(r))),
-        rms_position=rms("m"),
-        rms_orientation=rms("rad"),
-    )
 
 
 def calibrate(
@@ -514,7 +475,7 @@ def _result(
     """The result of a fit, with its statistics and diagnostics."""
     cp, kind = problem.unknowns, problem.em.kind
     n_eff = effective_unknowns(objective, x)
-    stats = _statistics(objective, x, n_eff)
+    stats = statistics(objective, x, n_eff)
     ev = problem.evaluate(x)
     units = kind.residual_units
     found = outliers(ev.residual, kind.dim, units)
