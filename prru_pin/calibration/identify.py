@@ -552,7 +552,8 @@ def calibrate_conventional(
     """Calibrate the conventional (IK-based, ideal-joint) model from pose measurements.
 
     The registration starts from the same rigid registration as :func:`calibrate` and is refined
-    with the conventional parameters (:func:`prru_pin.conventional.identify_conventional`).
+    with the conventional parameters
+    (:func:`prru_pin.calibration.conventional.identify_conventional`).
 
     Raises:
         InvalidValueError: a robot that is not a PRRU design (it has no conventional model),

@@ -506,8 +506,9 @@ def identify_conventional(
     Weighting (none) and the redundancies the subset resolves: see the module doc.
 
     The Jacobian is a central finite difference (step 1e-6 m / rad; the closed-form IK and
-    constraints are cheap, vectorised over the poses); the solver is
-    ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default). ``std`` comes from the
+    constraints are cheap, vectorised over the poses); the solver is the calibration's
+    least-squares layer (:func:`prru_pin.calibration._lsq.least_squares`, Levenberg-Marquardt by
+    default, the ``"conventional"`` tolerances of its one table). ``std`` comes from the
     covariance ``s2 inv(J^T J)`` at the solution (see :class:`ConventionalResult`).
 
     Args:
@@ -518,7 +519,7 @@ def identify_conventional(
         device_M_base_initial: first guess of the registration (``base`` in the device frame).
         max_nfev: limit of residual evaluations of the solver.
         rank_tol: relative threshold of the rank decision (see above).
-        method: ``"lm"`` or ``"trf"`` (``scipy.optimize.least_squares``).
+        method: ``"lm"`` or ``"trf"`` (:data:`prru_pin.calibration._lsq.SOLVERS`).
         constraint_residuals: include the limb-plane constraint rows (default); False fits the
             actuator residual alone.
 
