@@ -35,6 +35,7 @@ ALIASES: dict[str, str] = {
     "bags": "formats.bags",
     "mocap": "formats.mocap",
     "stillness": "formats.stillness",
+    "conventional": "calibration.conventional",
 }
 _PACKAGE = __name__.rpartition(".")[0]
 

@@ -16,7 +16,7 @@ import numpy as np
 from .. import calibration as cal
 from .. import studies
 from .._json import to_json
-from ..conventional import build_conventional_model
+from ..calibration.conventional import build_conventional_model
 from ..exceptions import InvalidValueError
 from ..io import urdf_string
 from ..kinematics import (

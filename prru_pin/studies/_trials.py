@@ -12,7 +12,7 @@ from typing import Any, TypeAlias
 import numpy as np
 
 from .. import calibration as cal
-from ..conventional import build_conventional_model
+from ..calibration.conventional import build_conventional_model
 from ..exceptions import InvalidValueError, PrruError
 from ..kinematics import sample_workspace
 from ..loading import load_model_from_string
