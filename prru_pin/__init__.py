@@ -21,7 +21,6 @@ _install_aliases()  # the old import paths of the moved modules (io, sdf, export
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (type checkers: True)
 
 if TYPE_CHECKING:  # the names as type checkers see them; at run time they load on first use
-    from .bags import RecordingImport, import_bag, write_recording_csv
     from .calibration import (
         CalibrationProblem,
         CalibrationReport,
@@ -64,7 +63,14 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
         UnreachablePoseError,
         UrdfError,
     )
-    from .export import EXPORT_KINDS, ExportCheck, apply_record, export_model, model_record
+    from .formats.bags import RecordingImport, import_bag, write_recording_csv
+    from .formats.export import EXPORT_KINDS, ExportCheck, apply_record, export_model, model_record
+    from .formats.measurements import read_measurements, write_measurements
+    from .formats.mjcf_export import mjcf_string
+    from .formats.mocap import import_c3d
+    from .formats.onshape import declare_onshape_closures
+    from .formats.sdf import sdf_to_urdf
+    from .formats.urdf import write_urdf
     from .gauge import HeightMeasurement
     from .html_report import report_html
     from .identifiability import (
@@ -75,7 +81,6 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
         minimal_parameters,
         rank_study,
     )
-    from .io import read_measurements, write_measurements, write_urdf
     from .kinematics import (
         Conditioning,
         ForwardKinematics,
@@ -102,14 +107,10 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
         measurement_kind,
         register_measurement,
     )
-    from .mjcf_export import mjcf_string
-    from .mocap import import_c3d
     from .model import ClosedLoopModel, locate_example_robot, locate_urdf
-    from .onshape import declare_onshape_closures
     from .reflectors import ReflectorsMeasurement, poses_from_reflectors
     from .repair import GeometryRepair, repair_geometry
     from .results import FitSummary
-    from .sdf import sdf_to_urdf
 
 #: The module of every public name (keep in step with the imports above and ``__all__``).
 _EXPORTS: dict[str, tuple[str, ...]] = {

@@ -25,9 +25,10 @@ from . import calibration as cal
 from .calibration.report import run_record
 from .error_model import build_error_model, stacked_jacobian
 from .exceptions import OutputExistsError
+from .formats.measurements import write_json, write_measurements
+from .formats.urdf import write_urdf
 from .html_report import check_html_dependencies, report_html
 from .identifiability import minimal_parameters
-from .io import write_json, write_measurements, write_urdf
 from .kinematics import (
     WorkspaceSamples,
     pose_components,

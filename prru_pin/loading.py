@@ -3,9 +3,10 @@
 The model is described by :mod:`prru_pin.model` (parsing, declarations) and its home closed by
 :mod:`prru_pin.kinematics`; this module joins the two, which is why it sits above both. Loops in
 other conventions become ``<loop_closure>`` declarations on the way: onshape-to-robot's
-``closing_`` frames (:mod:`prru_pin.onshape`) and the loop joints of an SDF (:mod:`prru_pin.sdf`,
-which also writes the SDF as URDF). A published description is then reduced to what moves the
-measured frame (:mod:`prru_pin.reduction`) before Pinocchio builds the tree.
+``closing_`` frames (:mod:`prru_pin.formats.onshape`) and the loop joints of an SDF
+(:mod:`prru_pin.formats.sdf`, which also writes the SDF as URDF). A published description is then
+reduced to what moves the measured frame (:mod:`prru_pin.formats.reduction`) before Pinocchio builds
+the tree.
 
 Files as exporters write them (:func:`load_model`):
 
@@ -58,12 +59,16 @@ from .exceptions import (
     UnknownNameError,
     UrdfError,
 )
+from .formats.mjcf import is_mjcf, mjcf_to_urdf
+from .formats.onshape import declare_onshape_closures
+from .formats.reduction import closest_first, reduce_description
+from .formats.sdf import sdf_to_urdf
+from .formats.sidecar import declare_sidecar_closures, sidecar_beside
 from .kinematics import (
     assemble_home,
     linearize_closure,
     solve_forward_kinematics,
 )
-from .mjcf import is_mjcf, mjcf_to_urdf
 from .model import (
     CAUTION_INCONSISTENT,
     CAUTION_SINGULAR,
@@ -71,10 +76,6 @@ from .model import (
     build_model,
     locate_urdf,
 )
-from .onshape import declare_onshape_closures
-from .reduction import closest_first, reduce_description
-from .sdf import sdf_to_urdf
-from .sidecar import declare_sidecar_closures, sidecar_beside
 
 #: Range [rad] a revolute joint gets when its file gives no ``lower`` / ``upper``, about its start
 #: value (``start``, else 0): one turn, the range of an unlimited hinge read as one coordinate.
@@ -122,7 +123,7 @@ def _read_source(
     urdf: str | Path | None, xacro_args: dict[str, str] | None, sdf_args: dict | None
 ) -> tuple[str, str]:
     """Return (source description, URDF xml text); expands xacro, writes an SDF as URDF
-    (:func:`prru_pin.sdf.sdf_to_urdf` with ``sdf_args``)."""
+    (:func:`prru_pin.formats.sdf.sdf_to_urdf` with ``sdf_args``)."""
     path = locate_urdf() if urdf is None else Path(urdf)
     if not path.is_file():
         raise UrdfError(str(path), "no such file")
@@ -317,13 +318,12 @@ def load_model(
 ) -> ClosedLoopModel:
     """Load a closed-loop robot from a URDF, xacro, SDF or MJCF file.
 
-    The description is loaded as published (:mod:`prru_pin.reduction`): ``continuous`` joints
-    become revolute (-2 pi .. 2 pi rad), ``floating`` and ``planar`` ones are held at their file
-    pose, and every joint that cannot move the measured frame (a gripper, a head, the other arm)
-    is held at its ``hold`` value, else 0 within its limits, else mid-limits, its transmission
+    The description is loaded as published (:mod:`prru_pin.formats.reduction`): ``continuous``
+    joints become revolute (-2 pi .. 2 pi rad), ``floating`` and ``planar`` ones are held at their
+    file pose, and every joint that cannot move the measured frame (a gripper, a head, the other
+    arm) is held at its ``hold`` value, else 0 within its limits, else mid-limits, its transmission
     ignored; the model lists them (:attr:`ClosedLoopModel.held_joints`, ``.notes``). Files as
-    exporters write them (missing limits, start, rounded loops, singular closures): see the
-    module.
+    exporters write them (missing limits, start, rounded loops, singular closures): see the module.
 
     Args:
         urdf: path of a ``.urdf``, ``.xacro`` or ``.sdf`` file; None loads the shipped 3-PRRU
@@ -332,16 +332,16 @@ def load_model(
             ``platform``.
         xacro_args: xacro arguments (``{"params": "/path/to.yaml"}``) when ``urdf`` is a xacro.
         closures: closure type by name for loops the file does not type (onshape-to-robot's
-            ``closing_<name>`` pairs: ``{"knee": "3d"}``).
-            For an SDF: ``{joint: type}`` for joints cut to close loops
-            (:func:`prru_pin.sdf.sdf_to_urdf`'s ``closure_types``).
+            ``closing_<name>`` pairs: ``{"knee": "3d"}``). For an SDF: ``{joint: type}`` for
+            joints cut to close loops (:func:`prru_pin.formats.sdf.sdf_to_urdf`'s
+            ``closure_types``).
         mjcf: the MJCF exported beside an onshape-to-robot URDF (its ``<equality>`` elements
             type the loops).
-        locked: joint names or ``fnmatch`` patterns of joints held (every format; an SDF's are
-            fixed at its file pose by :func:`prru_pin.sdf.sdf_to_urdf`, whatever ``hold`` says).
+        locked: joint names or ``fnmatch`` patterns of joints held (every format; an SDF's at
+            its file pose by :func:`prru_pin.formats.sdf.sdf_to_urdf`, whatever ``hold`` says).
         actuated, root_link, ik_task: SDF only (an SDF has no transmissions): the actuated
             joints in actuator order, the tree's root, the ``<ik_task>`` components; see
-            :func:`prru_pin.sdf.sdf_to_urdf`.
+            :func:`prru_pin.formats.sdf.sdf_to_urdf`.
         hold: ``{joint: value [m or rad]}`` at which held joints are fixed (other names are the
             measurement reader's: the values of joints the model keeps; it refuses unknown ones).
         prune: hold every joint that cannot move the measured frame (False: keep every
@@ -350,9 +350,10 @@ def load_model(
         start: ``{joint: value [m or rad]}`` of movable joints: where the loops are closed from
             (the other joints start at 0); the actuated values are held.
         loops: a sidecar YAML declaring the loops and motors of a URDF or xacro
-            (:mod:`prru_pin.sidecar`, the schema of the Gepetto parallel-robot descriptions);
-            None: the one found beside the file by name (:func:`prru_pin.sidecar.sidecar_beside`),
-            if any, for a file that declares no ``<loop_closure>`` itself.
+            (:mod:`prru_pin.formats.sidecar`, the schema of the Gepetto parallel-robot
+            descriptions); None: the one found beside the file by name
+            (:func:`prru_pin.formats.sidecar.sidecar_beside`), if any, for a file that declares no
+            ``<loop_closure>`` itself.
 
     Returns:
         The closed-loop model, with its home configuration assembled (or at the least-squares

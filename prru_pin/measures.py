@@ -522,7 +522,7 @@ class Measurements:
             at (their column of ``actuators`` holds it on every row).
         notes: what the reader of the source noted, one line each (columns it did not use, held
             joints, dropped duplicate markers, readings set to a limit; see
-            :func:`prru_pin.io.read_measurements`).
+            :func:`prru_pin.formats.measurements.read_measurements`).
 
     Raises:
         MeasurementError: arrays of inconsistent shapes, no rows, or non-finite values.

@@ -13,8 +13,8 @@ The Pinocchio model holds the kinematic tree (one joint per movable URDF joint; 
 merged into frames). Its configuration ``q`` has one coordinate per joint, in Pinocchio's order.
 
 A published description (continuous, floating, planar and mimic joints, grippers, a second arm)
-is first reduced to what moves the measured frame by :mod:`prru_pin.reduction` (one layer down,
-text to text); the model lists what that held (``held_joints``, ``notes``).
+is first reduced to what moves the measured frame by :mod:`prru_pin.formats.reduction` (one layer
+down, text to text); the model lists what that held (``held_joints``, ``notes``).
 
 This module only describes: it parses and validates, and it never solves. Assembling the home
 configuration needs the kinematics, so :func:`prru_pin.loading.load_model` (one layer up) builds
@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from .closures import LoopClosure, closure_class, closure_types
 from .conventions import POSE_COMPONENTS
 from .exceptions import ActuatorLimitError, InvalidValueError, UnknownNameError, UrdfError
-from .reduction import close_matches, reduction_record
+from .formats.reduction import close_matches, reduction_record
 
 #: Pinocchio joint models with one coordinate that prru_pin handles, by their shortname prefix.
 _SUPPORTED_JOINTS = {"JointModelR": "revolute", "JointModelP": "prismatic"}
@@ -53,7 +53,7 @@ _LIMIT_ATTRIBUTES = ("lower", "upper", "effort", "velocity")
 #: Largest ``|x|``, ``|y|`` or ``|z|`` [m] of an ``<origin xyz>``: no robot has a joint or a body
 #: 100 m from the frame it is given in, so more is a file in other units (millimetres, most
 #: likely) or a corrupt number (1e300: the loops cannot be closed at home). The bound of a measured
-#: coordinate too (:data:`prru_pin.io.PLAUSIBLE_RANGE`).
+#: coordinate too (:data:`prru_pin.formats.measurements.PLAUSIBLE_RANGE`).
 MAX_ORIGIN = 100.0
 #: Kinds of :attr:`ClosedLoopModel.cautions` (the first words of each line).
 CAUTION_INCONSISTENT = "inconsistent loops"
@@ -126,7 +126,7 @@ class ClosedLoopModel:
             by ``<ik_task components="z rx ry"/>`` (empty: none declared).
         held_joints: ``(joint, value [m or rad], reason)`` of each joint of the published file
             that the model holds fixed (locked, a mobile base, or one that does not move the
-            measured frame: :mod:`prru_pin.reduction`), in file order.
+            measured frame: :mod:`prru_pin.formats.reduction`), in file order.
         notes: one line per change from the published file (joints held, continuous joints made
             revolute, transmissions ignored, closures dropped, limits defaulted).
         cautions: one line per defect found when the model was loaded (loops inconsistent at
@@ -272,14 +272,14 @@ def build_model(
 
     The home is not assembled here (that needs the kinematics): use
     :func:`prru_pin.loading.load_model_from_string`, which reduces a published description
-    (:func:`prru_pin.reduction.reduce_description`: continuous, floating, planar and mimic joints,
-    joints that do not move the measured frame), calls this and closes the loops. The held joints
-    and notes are read from the text's reduction annotations. A ``measured_frame`` given
+    (:func:`prru_pin.formats.reduction.reduce_description`: continuous, floating, planar and mimic
+    joints, joints that do not move the measured frame), calls this and closes the loops. The held
+    joints and notes are read from the text's reduction annotations. A ``measured_frame`` given
     overrides the file's ``<measured_frame>`` (noted), except the link of a calibrated file's
     declared ``<link>_calibrated`` (its measured frame moved off the link,
-    :func:`prru_pin.io.urdf_string`): that one is used, with a note. An ``<ik_task>`` that names
-    one component per actuator of the published file is not used when held joints leave another
-    count (noted).
+    :func:`prru_pin.formats.urdf.urdf_string`): that one is used, with a note. An ``<ik_task>`` that
+    names one component per actuator of the published file is not used when held joints leave
+    another count (noted).
 
     Raises:
         UrdfError: malformed XML, duplicate link or joint names, joints that make no tree (a
@@ -489,8 +489,8 @@ def _check_actuator_limits(root: ET.Element, actuated: list[str], source: str) -
             )
 
 
-#: Suffix of the link :func:`prru_pin.io.urdf_string` adds for a measured frame moved off its link
-#: (on the fixed joint ``<link>_calibrated_joint``).
+#: Suffix of the link :func:`prru_pin.formats.urdf.urdf_string` adds for a measured frame moved off
+#: its link (on the fixed joint ``<link>_calibrated_joint``).
 CALIBRATED_SUFFIX = "_calibrated"
 
 

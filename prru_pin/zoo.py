@@ -19,11 +19,10 @@ specific to a mechanism:
 
 Beside the library, closed-loop descriptions published by others (:data:`THIRDPARTY`, names
 ``thirdparty:<source>/<robot>``) are rows too, loaded with their loop sidecar
-(:mod:`prru_pin.sidecar`) from the package's ``urdf/thirdparty`` folder, whose README gives for
-each source its URL, commit, licence and what was changed (actuator limits; two legs exported
-open re-zeroed at an assembled pose). They record today's gaps (rows that fail or disagree), so
-they are not in the default table: name them, or ask for all (:func:`build_zoo`'s
-``thirdparty``).
+(:mod:`prru_pin.formats.sidecar`) from the package's ``urdf/thirdparty`` folder, whose README gives
+for each source its URL, commit, licence and what was changed (actuator limits; two legs exported
+open re-zeroed at an assembled pose). They record today's gaps (rows that fail or disagree), so they
+are not in the default table: name them, or ask for all (:func:`build_zoo`'s ``thirdparty``).
 
 The literature's formulas, and how their terms are read from a model written with one-axis
 joints: :func:`prru_pin.identifiability.literature_counts`.
@@ -43,6 +42,7 @@ import numpy as np
 from . import calibration as cal
 from .error_model import ADMISSIBLE_MODES, build_error_model
 from .exceptions import InvalidValueError, PrruError, UnknownNameError
+from .formats.sidecar import declare_sidecar_closures
 from .identifiability import (
     RANK_RTOL,
     FormulaCount,
@@ -56,7 +56,6 @@ from .library import load_mechanism, mechanism, mechanism_names
 from .loading import load_model_from_string
 from .measures import NOISE_ORIENTATION, NOISE_POSITION
 from .model import ClosedLoopModel
-from .sidecar import declare_sidecar_closures
 
 #: The reference mechanism of the accuracy target.
 REFERENCE = "3-PRRU"
@@ -164,7 +163,8 @@ def thirdparty(name: str) -> ThirdParty:
 
 def load_thirdparty(name: str) -> ClosedLoopModel:
     """Load a third-party description as the zoo does: the URDF with its sidecar's loops and
-    motors (:func:`prru_pin.sidecar.declare_sidecar_closures`), its measured frame and locks.
+    motors (:func:`prru_pin.formats.sidecar.declare_sidecar_closures`), its measured frame and
+    locks.
 
     Raises:
         UnknownNameError: no such entry.

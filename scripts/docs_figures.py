@@ -12,9 +12,12 @@ Run from the repository root (each figure set alone, or all of them):
     .venv/bin/python scripts/docs_figures.py benchmark    # make benchmark's printout (~1 min)
     .venv/bin/python scripts/docs_figures.py fk-profile   # where the FK time goes (~10 s)
     .venv/bin/python scripts/docs_figures.py scaling      # time and memory against rows (minutes)
+    .venv/bin/python scripts/docs_figures.py layers       # the tier contract as a table (instant)
     .venv/bin/python scripts/docs_figures.py all
 
-Every command runs with ``OPENBLAS_NUM_THREADS=1``, as ``make benchmark`` does.
+Every command runs with ``OPENBLAS_NUM_THREADS=1``, as ``make benchmark`` does. ``layers`` runs no
+command: it renders ``[tool.prru_pin.layers]`` of pyproject.toml (the tier contract the architecture
+test enforces), and ``tests/test_docs.py`` checks the rendered file is current.
 """
 
 from __future__ import annotations
@@ -26,6 +29,11 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser as a package
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 GENERATED = ROOT / "docs" / "_generated"
@@ -57,6 +65,37 @@ def _demo_text(stdout: str) -> str:
     return stdout.split("\noutputs: ")[0].rstrip() + "\n"
 
 
+def layers_table(pyproject: Path = ROOT / "pyproject.toml") -> str:
+    """The tier contract as a Markdown table: one row per layer, modules grouped by subpackage.
+
+    Args:
+        pyproject: the file holding ``[tool.prru_pin.layers]``.
+
+    Returns:
+        The table, one line per layer, lowest first.
+    """
+    layers = tomllib.loads(pyproject.read_text())["tool"]["prru_pin"]["layers"]
+    by_layer: dict[float, list[str]] = {}
+    for module, layer in layers.items():
+        by_layer.setdefault(float(layer), []).append(module)
+    lines = ["| layer | modules |", "|---|---|"]
+    for layer in sorted(by_layer):
+        groups: dict[str, list[str]] = {}
+        for module in by_layer[layer]:
+            package, _, name = module.rpartition(".")
+            if any(other.startswith(f"{module}.") for other in layers):
+                package, name = module, "__init__"  # a subpackage's own __init__
+            groups.setdefault(package, []).append(name)
+        cells = [
+            ", ".join(f"`{n}`" for n in names)
+            if not package
+            else f"`{package.replace('.', '/')}/`: " + ", ".join(f"`{n}`" for n in names)
+            for package, names in groups.items()
+        ]
+        lines.append(f"| {layer:g} | {'; '.join(cells)} |")
+    return "\n".join(lines) + "\n"
+
+
 def regenerate(name: str) -> Path:
     """Run one figure set's command and write its file under ``docs/_generated/``.
 
@@ -66,6 +105,11 @@ def regenerate(name: str) -> Path:
     Returns:
         The path written.
     """
+    if name == "layers":
+        path = GENERATED / "layers.md"
+        header = "<!-- written by scripts/docs_figures.py layers from pyproject.toml -->"
+        path.write_text(f"{header}\n{layers_table()}")
+        return path
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         command, file_name = _commands(work)[name]
@@ -91,7 +135,7 @@ def regenerate(name: str) -> Path:
 def main(argv: list[str] | None = None) -> None:
     """Regenerate the figure sets named on the command line."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    names = [*_commands(Path()), "all"]
+    names = [*_commands(Path()), "layers", "all"]
     parser.add_argument("names", nargs="+", choices=names, help="figure sets to regenerate")
     args = parser.parse_args(argv)
     chosen = [n for n in names[:-1] if n in args.names or "all" in args.names]

@@ -10,7 +10,7 @@ Each check is a plain function over parsed sources that returns a list of violat
 naming the file and line); the tests assert that list is empty, and the ``test_selfcheck_*`` tests
 feed each checker a tiny synthetic source to prove it can fail.
 
-Choices made here (keep the README's layer table in step with ``LAYERS``):
+Choices made here (the layers are the tier contract in pyproject.toml, ``[tool.prru_pin.layers]``):
 
 * Module names are dotted and relative to ``prru_pin`` (``"kinematics"``,
   ``"calibration.identify"``; a subpackage's ``__init__`` has the subpackage's own name,
@@ -56,6 +56,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import itertools
+import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -63,145 +64,18 @@ from pathlib import Path
 
 import pytest
 
-# Layer of each module (dotted, relative to prru_pin). Lower layers may never import higher ones;
-# modules on one layer may import each other as long as that creates no cycle. Entries without a
-# file are planned modules. The README documents this same table.
+if sys.version_info >= (3, 11):
+    import tomllib as _tomllib
+else:  # Python 3.10: the same parser, as a package (pytest depends on it there)
+    import tomli as _tomllib
+
+PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
+
+#: Layer of each module (dotted, relative to prru_pin), read from the one tier contract,
+#: ``[tool.prru_pin.layers]`` in pyproject.toml (the documentation's layer table renders it).
 LAYERS: dict[str, float] = {
-    "exceptions": 0,
-    "conventions": 0,
-    "results": 0,
-    "_json": 0,
-    "_version": 0,  # the one version source (pyproject reads it without importing the package)
-    "_boundary": 0,  # signal handlers and the one-line failure boundary (before heavy imports)
-    "_registry": 0,  # registries of extension classes, checked when a class registers
-    "provenance": 0,  # what ran: command line, versions, input hashes, date (stdlib only)
-    "_aliases": 0,  # the old import paths of moved modules (a meta path finder; stdlib only)
-    "formats.stillness": 1,  # still windows of recorded streams (numpy only)
-    "closures": 1,
-    "_unit_checks": 1,  # unit mistakes of a file of readings (points' spread, quaternion order)
-    "measures": 1,
-    "testing": 1.2,  # conformance checks of measurement kinds and closure types (extensions)
-    "gauge": 1.5,  # one measurement kind in its own module (README, "Extending")
-    "reflectors": 1.5,
-    # the formats subpackage: readers (text -> text, no model) ...
-    "formats.mjcf": 1.5,  # MJCF -> URDF text with the declarations (Pinocchio's parser; no model)
-    "formats._mjcf_parse": 1.5,  # the MJCF prepared for Pinocchio's parser (classes, sites, world)
-    "formats._mjcf_urdf": 1.5,  # the URDF text of the parsed tree, equalities as loop closures
-    "formats.onshape": 1.5,  # onshape-to-robot's closing_ frames as <loop_closure> (text -> text)
-    "formats.sdf": 1.5,  # SDF text -> URDF text with the declarations (closure types, no model)
-    "formats._sdf_parse": 1.5,  # SDF elements as joints, links, axes and poses
-    "formats._sdf_tree": 1.5,  # the spanning tree, the cut joints and the loops' closure types
-    "formats._sdf_urdf": 1.5,  # the URDF text of the tree
-    "formats.sidecar": 1.5,  # loop sidecar YAML (Gepetto's robot.yaml) as <loop_closure>
-    "formats.reduction": 1.5,  # a published URDF reduced to what moves the measured frame
-    "_linalg": 0,  # the rank rule the solvers share (numpy only)
-    "model": 2,
-    # the kinematics subpackage: policy, results < compiled kernel < state, task < closure <
-    # forward < batch, inverse, velocity < sampling < kinematics/__init__
-    "kinematics._policy": 2.5,  # the one Newton policy both closure solvers read
-    "kinematics._results": 2.5,  # the solvers' typed results
-    "kinematics._kernel": 2.6,  # the compiled closure solver (numba): model arrays in, Newton out
-    "kinematics._state": 2.7,  # the per-model workspace (data, caches, compiled solver)
-    "kinematics._task": 2.7,  # inverse-kinematics task components
-    "kinematics._closure": 2.8,  # Newton matrices, assembly mode, the closure Newton solve
-    "kinematics._forward": 2.85,
-    "kinematics._batch": 2.9,
-    "kinematics._inverse": 2.9,
-    "kinematics._velocity": 2.9,
-    "kinematics._sampling": 2.95,
-    "kinematics": 3,
-    "loading": 4,
-    "library": 4.5,  # the mechanism library: locates and loads shipped models (above loading)
-    "error_model": 5,
-    "repair": 5.5,  # the nearest assemblable geometry of rounded loops (error model in, model out)
-    # the identifiability subpackage, one layer (its imports: algebra < space < clusters < loops <
-    # derivation < table, rank < report < __init__; literature on its own)
-    "identifiability._algebra": 6,
-    "identifiability._space": 6,
-    "identifiability._clusters": 6,
-    "identifiability._loops": 6,
-    "identifiability._derivation": 6,
-    "identifiability._table": 6,
-    "identifiability._rank": 6,
-    "identifiability._literature": 6,
-    "identifiability._report": 6,
-    "identifiability": 6,
-    # the calibration subpackage: registration < simulate, identify < validate, compensate, poses
-    # < report < calibration/__init__
-    "calibration._lsq": 7.0,  # the one least-squares layer (scipy): both models' fits, one table
-    "calibration.conventional._model": 7.0,  # the ideal-joint PRRU limbs (the paper's baseline)
-    "calibration.conventional._ik": 7.0,
-    "calibration.conventional._fit": 7.0,
-    "calibration.conventional": 7.0,
-    "calibration.registration": 7.0,
-    "calibration.prior": 7.05,
-    "calibration.diagnostics": 7.05,
-    "calibration.simulate": 7.1,
-    "calibration._problem": 7.05,  # the CMC unknowns, residual and analytic Jacobian
-    "calibration._blockwise": 7.05,  # what the solver is given: rows, or the reduced n + 1
-    "calibration._robust": 7.05,  # direct solve, or IRLS for a blockwise robust fit
-    "calibration._rounds": 7.08,  # ML / MAP fit, refitted at the estimated noise
-    "calibration.identify": 7.1,
-    "calibration.validate": 7.2,
-    "calibration.accuracy": 7.2,
-    "calibration.compensate": 7.2,
-    "calibration.poses": 7.2,
-    "calibration.iso9283": 7.2,  # ISO 9283 pose accuracy and repeatability (positions in, no model)
-    "calibration.selection": 7.25,  # nested models scored by cross-validation (above identify)
-    "calibration.report": 7.3,
-    "calibration": 7.4,
-    # ... the measurement CSV and the writers and recorders (formats/__init__ is lazy: it names
-    # every member for type checkers, so it sits at their top)
-    "formats._files": 8,  # atomic text and JSON writing, the shortest float text that reads back
-    "formats._csv_stream": 8,  # the CSV file as a bounded stream of rows
-    "formats._csv_columns": 8,  # the header: actuator, kind and orientation columns
-    "formats._csv_values": 8,  # the rows: numbers, ranges, limits, marker sets
-    "formats.measurements": 8,  # the measurement CSV read and written
-    "formats.urdf": 8,  # URDF text of a nominal or calibrated model
-    "formats.mjcf_export": 8,  # MJCF text of a closed-loop model, loops as <equality>
-    "formats._export_record": 8.1,  # a calibrated model as a JSON record and back
-    "formats._export_xacro": 8.1,  # the xacro calibration overlay YAML
-    "formats._export_ur": 8.1,  # UR's kinematics YAML and its forward kinematics
-    "formats.export": 8.2,  # calibrated model to urdf, xacro overlay, UR kinematics YAML, MJCF
-    "formats.bags": 8.2,  # ROS 2 bags to the measurement CSV (rosbags)
-    "formats.mocap": 8.2,  # C3D motion capture and a joint CSV to the measurement CSV (ezc3d)
-    "formats": 8.3,
-    "outputs": 8,  # all-or-nothing writing of a run's outputs (beside io, which it does not import)
-    "html_report": 8,  # the self-contained HTML report of a run (the report JSON in, no model)
-    "studies": 8.5,  # Monte Carlo and fleet calibration on processes or Dask (above io, outputs)
-    "studies._backends": 8.5,  # the backend registry: processes, in-process, Dask
-    "studies._trials": 8.5,  # one trial, the study design (above _backends)
-    "studies._summaries": 8.5,  # trials.csv, summary.json, the plots (above _trials)
-    "studies._fleet": 8.5,  # fleet calibration (above _summaries)
-    "cli": 9,  # the command line: one private module per command group behind its __init__
-    "cli.__main__": 9,
-    "cli._commands": 9,
-    "cli._options": 9,
-    "cli._inputs": 9,
-    "cli._render": 9,
-    "cli._notices": 9,
-    "cli._model_cmds": 9,
-    "cli._data": 9,
-    "cli._calibrate": 9,
-    "cli._export": 9,
-    "cli._studies": 9,
-    "demo": 9,
-    "zoo": 9,
-    # the old paths of the moved modules (prru_pin._aliases), at their modules' layers, while
-    # modules outside formats/ still import them (scripts/_rewrite_imports.py rewrites them)
-    "stillness": 1,
-    "mjcf": 1.5,
-    "onshape": 1.5,
-    "sdf": 1.5,
-    "sidecar": 1.5,
-    "reduction": 1.5,
-    "io": 8,
-    "mjcf_export": 8,
-    "export": 8.2,
-    "bags": 8.2,
-    "mocap": 8.2,
-    "_entry": 10,  # the console entry point: handlers first, then the CLI
-    "__main__": 10,  # python -m prru_pin: the entry point
+    name: float(layer)
+    for name, layer in _tomllib.loads(PYPROJECT.read_text())["tool"]["prru_pin"]["layers"].items()
 }
 ROOT = "__init__"  # the package's own __init__ (exempt: it re-exports everything)
 MIN_EXISTING = 10  # LAYERS entries that must exist, so the layer tests cannot pass vacuously
@@ -473,7 +347,7 @@ def check_layers_table(modules: Iterable[str], layers: Mapping[str, float]) -> l
     """Every module is in LAYERS, and enough of LAYERS exists for the checks to mean something."""
     names = set(modules) - {ROOT}
     out = [
-        f"prru_pin.{name} is not in LAYERS: add it to LAYERS and to the README's layer table"
+        f"prru_pin.{name} is not in LAYERS: add it to [tool.prru_pin.layers] in pyproject.toml"
         for name in sorted(names - set(layers))
     ]
     existing = names & set(layers)
@@ -1052,3 +926,14 @@ def test_selfcheck_shadowing_fails(tmp_path):
     assert "pkg/loose/ holds .py files but no __init__.py" in problems[1]
     (pkg / "calibration" / "__init__.py").write_text("x = 1\n")
     assert load_package(pkg).modules["calibration"].is_package  # the folder wins, as in Python
+
+
+def test_every_subpackage_is_packaged():
+    """pyproject's explicit package list names every subpackage of the tree (a wheel without one
+    would import in a checkout and fail once installed)."""
+    listed = set(_tomllib.loads(PYPROJECT.read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(("prru_pin", *init.parent.relative_to(PACKAGE_DIR).parts)).rstrip(".")
+        for init in PACKAGE_DIR.rglob("__init__.py")
+    }
+    assert found <= listed, sorted(found - listed)

@@ -32,7 +32,7 @@ import prru_pin.outputs as outputs
 from prru_pin import _boundary as boundary
 from prru_pin import calibration as cal
 from prru_pin._boundary import Terminated
-from prru_pin.io import write_measurements
+from prru_pin.formats.measurements import write_measurements
 
 # the console script pip writes for `prru-pin = "prru_pin._entry:main"`, spelled out
 ENTRY = "import sys; from prru_pin._entry import main; sys.exit(main())"

@@ -25,7 +25,7 @@ import yourdfpy
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.cli import EXIT_IMPLAUSIBLE_FIT, MAX_NOISE_ESTIMATE, main
-from prru_pin.io import read_measurements, write_measurements
+from prru_pin.formats.measurements import read_measurements, write_measurements
 
 # Closure residual of a converged forward kinematics (the solver's own tolerance, CLOSURE_TOL).
 CLOSURE_TOL = 1e-12

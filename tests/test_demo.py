@@ -24,7 +24,7 @@ from prru_pin.demo import (
     run_demo,
 )
 from prru_pin.exceptions import OutputExistsError
-from prru_pin.io import read_measurements
+from prru_pin.formats.measurements import read_measurements
 
 SMALL = {"n_train": 30, "n_test": 20, "pool": 60}
 SEED = 1

@@ -203,28 +203,18 @@ def test_the_pages_hold_the_guide(site):
     assert "HeightMeasurement" in (site / "extending.html").read_text(encoding="utf-8")
 
 
-def _layer_table_modules() -> set[str]:
-    text = (ROOT / "docs" / "architecture.md").read_text()
-    section = text.split("## Layout")[0]
-    return set(re.findall(r"`([a-z_][a-z0-9_]*)/?`", section))
+def test_the_layer_table_is_the_contract():
+    """docs/_generated/layers.md is the rendering of pyproject's [tool.prru_pin.layers] as it is."""
+    import importlib.util
 
-
-def _layered_modules() -> list[str]:
-    from test_architecture import LAYERS  # the layer table the architecture test enforces
-
-    package = Path(prru_pin.__file__).parent
-
-    def exists(module: str) -> bool:
-        path = package / module.replace(".", "/")
-        return path.with_suffix(".py").exists() or (path / "__init__.py").exists()
-
-    return sorted(m for m in LAYERS if exists(m))
-
-
-@pytest.mark.parametrize("module", _layered_modules(), ids=str)
-def test_architecture_page_lists_every_layered_module(module):
-    """The architecture page's layer table and the one tests/test_architecture.py enforces agree."""
-    assert module.split(".")[-1] in _layer_table_modules()
+    spec = importlib.util.spec_from_file_location(
+        "docs_figures", ROOT / "scripts" / "docs_figures.py"
+    )
+    assert spec and spec.loader
+    figures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(figures)
+    written = (ROOT / "docs" / "_generated" / "layers.md").read_text()
+    assert written.split("\n", 1)[1] == figures.layers_table()
 
 
 #: The demo's tables as the docs quote them (``scripts/docs_figures.py demo``).

@@ -515,7 +515,7 @@ def prru_hinge():
     test data), whose blocks hold rotations but not all six components."""
     from pathlib import Path
 
-    from prru_pin.onshape import declare_onshape_closures
+    from prru_pin.formats.onshape import declare_onshape_closures
 
     path = Path(__file__).parent / "data" / "onshape" / "prru_hinge.urdf"
     return pp.load_model_from_string(

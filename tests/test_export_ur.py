@@ -1,4 +1,4 @@
-"""Tests of :mod:`prru_pin.export`'s UR kinematics YAML: a UR5 / UR10 of example-robot-data
+"""Tests of :mod:`prru_pin.formats.export`'s UR kinematics YAML: a UR5 / UR10 of example-robot-data
 calibrated from simulated data, exported, and checked by a forward kinematics written here from
 the YAML's definition alone (ur_description: every joint turns about its local z)."""
 
@@ -15,8 +15,8 @@ import yaml
 
 import prru_pin as pp
 from prru_pin import calibration as cal
-from prru_pin import export
 from prru_pin.exceptions import ExportCheckError
+from prru_pin.formats import export
 
 #: The issue's figure; 17-digit numbers leave ~1e-15 (measured 5e-16 m, 1.2e-15 rad on the UR5).
 TOL = 1e-12

@@ -19,8 +19,8 @@ import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.cli import main
 from prru_pin.error_model import build_error_model
+from prru_pin.formats.measurements import read_measurements, write_measurements
 from prru_pin.gauge import HeightMeasurement
-from prru_pin.io import read_measurements, write_measurements
 
 REFLECTOR = (0.12, 0.05, 0.03)
 N_POSES, N_TRAIN = 200, 150

@@ -34,7 +34,7 @@ import prru_pin.cli as cli
 import prru_pin.outputs as outputs
 from prru_pin import calibration as cal
 from prru_pin import loading
-from prru_pin.io import write_measurements
+from prru_pin.formats.measurements import write_measurements
 
 E = "prru-pin: error: "  # every error line starts so
 SHIPPED = pp.locate_urdf().read_text()

@@ -26,6 +26,7 @@ from prru_pin import calibration as cal
 from prru_pin._json import to_json
 from prru_pin.calibration.report import check_html_supported, run_record
 from prru_pin.exceptions import InvalidValueError
+from prru_pin.formats.measurements import write_measurements
 from prru_pin.html_report import (
     REQUIRED_KEYS,
     check_html_dependencies,
@@ -33,7 +34,6 @@ from prru_pin.html_report import (
     fmt_si,
     report_html,
 )
-from prru_pin.io import write_measurements
 from prru_pin.provenance import provenance
 
 html5lib = pytest.importorskip("html5lib", reason="html5lib (the [test] extra) is not installed")

@@ -707,7 +707,7 @@ def test_an_origin_at_the_bound_is_accepted(urdf_text):
 
 def test_the_origin_bound_is_the_measurement_bound():
     """One rule for what cannot be a robot: the CSV reader's plausible range."""
-    from prru_pin.io import PLAUSIBLE_RANGE
+    from prru_pin.formats.measurements import PLAUSIBLE_RANGE
     from prru_pin.model import MAX_ORIGIN
 
     assert MAX_ORIGIN == PLAUSIBLE_RANGE

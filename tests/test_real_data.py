@@ -22,8 +22,8 @@ import pytest
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.exceptions import IdentifiabilityError, InvalidValueError, MeasurementError
+from prru_pin.formats.reduction import REASON_PRUNED
 from prru_pin.measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements
-from prru_pin.reduction import REASON_PRUNED
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import real_robots

@@ -12,7 +12,7 @@ import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.cli import _noise_text
 from prru_pin.exceptions import InvalidValueError, MeasurementError
-from prru_pin.io import read_measurements, write_measurements
+from prru_pin.formats.measurements import read_measurements, write_measurements
 from prru_pin.measures import Measurements, detect_kind
 from prru_pin.reflectors import ReflectorsMeasurement, pose_noise, poses_from_reflectors
 

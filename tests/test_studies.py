@@ -35,7 +35,7 @@ from prru_pin import calibration as cal
 from prru_pin import studies
 from prru_pin.cli import main
 from prru_pin.exceptions import RegistrationError
-from prru_pin.io import write_measurements
+from prru_pin.formats.measurements import write_measurements
 
 # 2 robots x (2 noise levels + 1 pose count); the pose count's noise (10 um) is neither level.
 STUDY = (

@@ -1,9 +1,9 @@
 """Closed-loop descriptions published by others (``urdf/thirdparty``, ``zoo.THIRDPARTY``).
 
-Each is loaded as the zoo loads it (its sidecar YAML declared by :mod:`prru_pin.sidecar`), its home
-closed, and given a zoo row: identifiability counts (analytic and numeric) and a simulated
-calibration, compared with the 3-PRRU under the same protocol. The counts of joints, loops and
-rows are read from the files by hand (``urdf/thirdparty/gepetto/README.md`` lists the locks).
+Each is loaded as the zoo loads it (its sidecar YAML declared by :mod:`prru_pin.formats.sidecar`),
+its home closed, and given a zoo row: identifiability counts (analytic and numeric) and a simulated
+calibration, compared with the 3-PRRU under the same protocol. The counts of joints, loops and rows
+are read from the files by hand (``urdf/thirdparty/gepetto/README.md`` lists the locks).
 
 Where a figure misses today because of a defect being fixed elsewhere, the test skips with the
 defect's name and the figures, only when it fails (:data:`DEFECTS`).
@@ -20,9 +20,9 @@ import pytest
 
 from prru_pin.closures import closure_class
 from prru_pin.exceptions import ConvergenceError, UnknownNameError
+from prru_pin.formats.sidecar import declare_sidecar_closures, read_sidecar
 from prru_pin.kinematics import closure_residual
 from prru_pin.loading import load_model_from_string
-from prru_pin.sidecar import declare_sidecar_closures, read_sidecar
 from prru_pin.zoo import (
     REFERENCE,
     TARGET_RATIO,

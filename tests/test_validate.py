@@ -15,7 +15,8 @@ import pytest
 import prru_pin as pp
 from prru_pin import calibration as cal
 from prru_pin.cli import _error_table, main
-from prru_pin.io import urdf_string, write_measurements
+from prru_pin.formats.measurements import write_measurements
+from prru_pin.formats.urdf import urdf_string
 from prru_pin.reflectors import ReflectorsMeasurement
 
 # Three markers on the 3-PRRU platform [m] (off one line: they fix the whole frame).

@@ -18,7 +18,7 @@ from .. import studies
 from .._json import to_json
 from ..calibration.conventional import build_conventional_model
 from ..exceptions import InvalidValueError
-from ..io import urdf_string
+from ..formats.urdf import urdf_string
 from ..kinematics import (
     sample_workspace,
 )
@@ -282,7 +282,7 @@ def _run_payload(args, clm, meas, fitted) -> dict:
     """The calibrate report JSON: the fit's report, what the HTML report reads, the calibrated
     model's placements and how to load its robot again (``prru-pin export``), provenance."""
     from ..calibration.report import run_record
-    from ..export import model_record
+    from ..formats.export import model_record
 
     result, report, accuracy, selection = fitted
     payload = {**report.to_dict(), "urdf_out": str(args.out)}

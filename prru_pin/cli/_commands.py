@@ -277,7 +277,7 @@ def _add_record_commands(sub, parents) -> None:
 
 def _add_recorder_commands(sub, parents) -> None:
     """``import-bag``, ``import-c3d``."""
-    from ..stillness import STILL_MARKERS, STILL_ORIENTATION, STILL_POSITION
+    from ..formats.stillness import STILL_MARKERS, STILL_ORIENTATION, STILL_POSITION
 
     common, force, still = parents["common"], parents["force"], still_options()
     p = sub.add_parser(

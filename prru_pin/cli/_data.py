@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 from .. import calibration as cal
 from .._json import to_json
 from ..exceptions import InvalidValueError
-from ..io import measurements_csv
+from ..formats.measurements import measurements_csv
 from ..measures import (
     measurement_kind,
 )
@@ -219,7 +219,7 @@ def cmd_import_bag(args: argparse.Namespace) -> int:
     Returns:
         The exit code.
     """
-    from ..bags import import_bag, write_recording_csv
+    from ..formats.bags import import_bag, write_recording_csv
 
     check_outputs([args.out], force=args.force, inputs=[args.bag])
     imported = import_bag(
@@ -245,8 +245,8 @@ def cmd_import_c3d(args: argparse.Namespace) -> int:
     Returns:
         The exit code.
     """
-    from ..bags import write_recording_csv
-    from ..mocap import import_c3d
+    from ..formats.bags import write_recording_csv
+    from ..formats.mocap import import_c3d
 
     check_outputs([args.out], force=args.force, inputs=[args.c3d, args.joints])
     imported = import_c3d(

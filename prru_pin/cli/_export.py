@@ -92,7 +92,7 @@ def load_record(args, clm: ClosedLoopModel, file: str) -> dict[str, object]:
 def export_all(args, clm: ClosedLoopModel, calibrated: ClosedLoopModel) -> list:
     """``--export KIND=PATH``: each written, reloaded and compared with the calibrated model;
     on a failure the ones written before it are removed."""
-    from ..export import export_model
+    from ..formats.export import export_model
 
     checks: list = []
     try:
@@ -111,7 +111,7 @@ def _export_models(args, nominal: ClosedLoopModel, calibrated: ClosedLoopModel, 
     """The calibrated and nominal models an export writes and the xacro arguments they were
     loaded with. The xacro overlay of the shipped 3-PRRU loaded from its generated URDF (the
     default robot) is the overlay of its xacro: the calibration is carried over by placement."""
-    from ..export import apply_record, model_record
+    from ..formats.export import apply_record, model_record
 
     xacro = {"params": str(Path(args.params).resolve())} if args.params else None
     shipped = Path(locate_urdf("prru.urdf")).resolve()
@@ -192,7 +192,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     Returns:
         The exit code.
     """
-    from ..export import apply_record, export_model
+    from ..formats.export import apply_record, export_model
 
     doc = _read_report(args.report, ("calibrated_model", "robot_load"), "calibrate --report")
     check_outputs([args.out], force=args.force, inputs=[args.report])

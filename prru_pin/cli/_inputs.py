@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InvalidValueError, PrruWarning
-from ..io import PLAUSIBLE_RANGE, read_measurements
+from ..formats.measurements import PLAUSIBLE_RANGE, read_measurements
 from ..loading import load_model
 from ..measures import (
     MeasurementKind,

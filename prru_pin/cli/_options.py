@@ -14,7 +14,7 @@ from typing import NoReturn
 from .. import calibration as cal
 from ..conventions import POSE_COMPONENTS
 from ..error_model import ADMISSIBLE_MODES
-from ..io import ORIENTATIONS
+from ..formats.measurements import ORIENTATIONS
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, measurement_kinds
 from ._inputs import MAX_COORDINATE, MAX_POSES, MAX_STD_ANGLE, MAX_STD_LENGTH
 from ._render import one_line
@@ -349,14 +349,14 @@ def add_admissible(p) -> None:
 
 
 def export_kinds() -> tuple[str, ...]:
-    from ..export import EXPORT_KINDS
+    from ..formats.export import EXPORT_KINDS
 
     return EXPORT_KINDS
 
 
 def export_value(text: str) -> tuple[str, str]:
-    """An argparse type: ``KIND=PATH`` with a kind of :data:`prru_pin.export.EXPORT_KINDS`."""
-    from ..export import EXPORT_KINDS
+    """An argparse type: ``KIND=PATH``, a kind of :data:`prru_pin.formats.export.EXPORT_KINDS`."""
+    from ..formats.export import EXPORT_KINDS
 
     kind, sep, path = text.partition("=")
     if not (sep and path) or kind not in EXPORT_KINDS:
@@ -502,8 +502,8 @@ def add_run_records(p) -> None:
 
 def still_options() -> argparse.ArgumentParser:
     """The stillness rule's options and ``--out`` of the importers."""
-    from ..bags import MAX_OFFSET
-    from ..stillness import MIN_DURATION, STILL_JOINTS
+    from ..formats.bags import MAX_OFFSET
+    from ..formats.stillness import MIN_DURATION, STILL_JOINTS
 
     still = argparse.ArgumentParser(add_help=False)
     still.add_argument(

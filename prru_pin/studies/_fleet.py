@@ -12,7 +12,7 @@ from typing import Any
 
 from .. import calibration as cal
 from ..exceptions import InvalidValueError, PrruError
-from ..io import urdf_string
+from ..formats.urdf import urdf_string
 from ..kinematics import sample_workspace
 from ..measures import Measurements
 from ._backends import parallel_map
@@ -71,7 +71,8 @@ def calibrate_robot(source: ModelSource, name: str, meas: Measurements) -> dict[
         "converged": int(report.fit.converged),
         "warnings": len(warnings),
     }
-    from ..export import model_record  # the report's calibrated model, as calibrate writes it
+    # the report's calibrated model, as calibrate writes it
+    from ..formats.export import model_record
 
     report_dict = {
         **report.to_dict(),
