@@ -2,14 +2,17 @@
 noise check (reduced chi-square and the noise it suggests) and the warning lines of a fit.
 
 Residuals here are synthetic normalised residuals (divided by the given noise): seeded standard
-normal draws, scaled or shifted to plant a known noise or known outliers.
+normal draws, scaled or shifted to plant a known noise or known outliers; the studentized test
+also on seeded linear fits and on 17 simulated 3-PRRU poses.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+from prru_pin import calibration as cal
 from prru_pin.calibration.diagnostics import (
     CHI2_FACTOR,
     MARKER_ALPHA,
@@ -18,11 +21,15 @@ from prru_pin.calibration.diagnostics import (
     Outlier,
     check_noise,
     estimate_noise,
+    leverage,
     marker_noise,
     outliers,
     robust_scale,
+    studentized,
     warnings_of,
 )
+from prru_pin.exceptions import InvalidValueError
+from prru_pin.measures import NOISE_POSITION, Measurements
 
 POINT_UNITS = ("m", "m", "m")
 POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
@@ -99,6 +106,89 @@ def test_robust_scale_is_per_unit():
 
 def test_robust_scale_of_zero_residuals_is_one():
     np.testing.assert_array_equal(robust_scale(np.zeros(30), 3, POINT_UNITS), np.ones(3))
+
+
+# --------------------------------------------------------------------------- studentized
+
+
+def _linear_fit(seed: int, shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The (60,) normalised residual and (60, 28) weighted Jacobian of a seeded linear least
+    squares fit of 20 readings of 3 rows: readings 1-10 see 25 unknowns (leverage 0.83 on
+    average: residuals far below the noise, as few poses with many unknowns give), readings
+    11-20 another 3 (leverage 0.1). ``shift``: noise stds added to row 58's first component (a
+    low-leverage row) before the fit."""
+    rng = np.random.default_rng(seed)
+    J = np.zeros((60, 28))
+    J[:30, :25] = rng.normal(size=(30, 25))
+    J[30:, 25:] = rng.normal(size=(30, 3))
+    e = rng.normal(size=60)
+    e[57] += shift
+    x = np.linalg.lstsq(J, e, rcond=None)[0]
+    return e - J @ x, J
+
+
+#: Seeds of :func:`_linear_fit`'s draws.
+LINEAR_SEEDS = range(11, 23)
+
+
+def test_leverage_is_the_hat_matrix_diagonal():
+    _, J = _linear_fit(seed=11)
+    hat = J @ np.linalg.solve(J.T @ J, J.T)
+    # blocks of whole readings (3 rows), as the fit hands them: the same diagonal
+    h = leverage((J[i : i + 12] for i in range(0, 60, 12)), J.T @ J)
+    np.testing.assert_allclose(h, np.diag(hat), atol=1e-12)  # rounding of two solves
+    assert h.sum() == pytest.approx(28.0, rel=1e-9)  # the trace: the unknowns
+
+
+def test_studentized_residuals_of_clean_fits_have_no_outlier():
+    raw = studentized_found = 0
+    for seed in LINEAR_SEEDS:
+        r, J = _linear_fit(seed)
+        raw += len(outliers(r, 3, POINT_UNITS)) > 0
+        studentized_found += len(outliers(r, 3, POINT_UNITS, leverage([J], J.T @ J))) > 0
+    # taken as they are, the high-leverage residuals pull the median down: ordinary rows at
+    # 2.3-3.2 noise stds are flagged in 5 of the 12 draws (measured), the defect studentizing
+    # fixes
+    assert raw >= 3
+    assert studentized_found == 0
+
+
+@pytest.mark.parametrize("seed", list(LINEAR_SEEDS), ids=[f"seed{s}" for s in LINEAR_SEEDS])
+def test_studentized_residuals_flag_a_ten_std_error(seed):
+    r, J = _linear_fit(seed, shift=10.0)
+    (found,) = outliers(r, 3, POINT_UNITS, leverage([J], J.T @ J))
+    assert found.row == 20  # reading 20 (1-based) holds row 58
+    # in noise stds: the 10-std error plus a standard normal draw (4 stds of slack each side)
+    assert 6.0 < found.normalised < 14.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2], ids=["seed0", "seed1", "seed2"])
+def test_a_clean_17_pose_calibration_flags_no_row_and_a_ten_std_error_is_flagged(clm, seed):
+    """The 3-PRRU from 17 simulated pose readings (102 rows, about 33 effective unknowns: a
+    leverage of 0.3 on average), the noise estimated from the data: no row of the clean set is
+    an outlier, and a 10-std error on one coordinate of reading 9 is, and only it."""
+    sim = cal.simulate(clm, 17, seed=seed)
+    assert cal.calibrate(clm, sim.measurements).outliers == ()
+    values = sim.measurements.values.copy()
+    # 10 stds along the reading's own x axis: the residual's first component (a log6 in the
+    # measured frame), whatever the pose's orientation
+    reading = pin.XYZQUATToSE3(values[8]) * pin.exp6(np.r_[10 * NOISE_POSITION, np.zeros(5)])
+    values[8] = pin.SE3ToXYZQUAT(reading)
+    kind = sim.measurements.kind
+    bad = cal.calibrate(clm, Measurements(sim.measurements.actuators, values, kind))
+    assert [o.row for o in bad.outliers] == [9]
+    # in stds of the fit's noise: the error less the part the fit absorbs, studentized, over a
+    # noise the least-squares fit's pull by the error raises by a third (measured 6.0-6.9 on
+    # these seeds, noise 1.32-1.36e-5 m for 1e-5 simulated)
+    assert 5.0 < bad.outliers[0].normalised < 14.0
+
+
+def test_studentized_divides_by_the_root_of_one_minus_the_leverage():
+    r = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_allclose(studentized(r, np.array([0.0, 0.75, 1.0])), [1.0, 4.0, np.nan])
+    np.testing.assert_array_equal(studentized(r, None), r)
+    with pytest.raises(InvalidValueError, match=r"leverages = 'shape \(2,\)'.*\(3,\)"):
+        studentized(r, np.zeros(2))
 
 
 # --------------------------------------------------------------------------- noise check

@@ -7,7 +7,12 @@ normal variable:
   :data:`OUTLIER_THRESHOLD` (5: a chance of 6e-7 per component for Gaussian noise, so about one
   false alarm in 3,000 fits of 100 poses) times the robust scale of the residuals of its unit
   (1.4826 times their median absolute value: 1 when the noise is as given, and insensitive to
-  the outliers themselves; with a wrong noise every row would otherwise be an outlier);
+  the outliers themselves; with a wrong noise every row would otherwise be an outlier). The
+  components are **studentized** first (:func:`leverage`): a fitted residual component has the
+  variance ``sigma^2 (1 - h)``, ``h`` its diagonal entry of the linearised fit's hat matrix, so it
+  is divided by ``sqrt(1 - h)``. Without it, on few poses the rows the unknowns nearly fit (a
+  marker's point, the registration: ``h`` near 1) have residuals far below the noise, they pull
+  the median down, and ordinary rows at 1-3 noise stds were flagged;
 - the **reduced chi-square** of the other rows, ``sum(r^2) / (rows - unknowns)``, is 1 when the
   noise is as given; outside [1/4, 4] (the noise off by more than a factor 2) a fit at a given
   noise warns and names the estimate.
@@ -31,10 +36,13 @@ the pooled estimate stands. With the MAD (a robust loss) each estimate counts
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+
+from ..exceptions import InvalidValueError
 
 #: A normalised residual component beyond this many noise stds marks its row as an outlier.
 OUTLIER_THRESHOLD = 5.0
@@ -47,6 +55,8 @@ _MAD_TO_STD = 1.4826
 MARKER_ALPHA = 1e-3
 #: Asymptotic efficiency of the MAD as a std estimate at the normal: its degrees of freedom.
 MAD_EFFICIENCY = 0.37
+#: ``1 - h`` at or below this: the unknowns fit the row exactly (its residual is rounding).
+_EXACT_FIT = 1e-9
 
 
 @dataclass(frozen=True)
@@ -156,26 +166,82 @@ def marker_noise(
     )
 
 
+def leverage(jacobian_blocks: Iterable[np.ndarray], information: np.ndarray) -> np.ndarray:
+    """The diagonal of the hat matrix of a linearised least-squares fit, one block of rows at a
+    time: ``h_i = J_i (J^T J + P^T P)^-1 J_i^T`` for each residual row ``i``.
+
+    Args:
+        jacobian_blocks: the (rows_b, k) noise-weighted Jacobian rows of the data, in row order
+            (blocks of whole measurements).
+        information: (k, k) ``J^T J`` of the data rows plus ``P^T P`` of a MAP fit's prior rows.
+
+    Returns:
+        (rows,) the leverages, each in [0, 1] (their sum: the effective number of unknowns).
+    """
+    inverse = np.linalg.pinv(information, hermitian=True)  # a singular one: the minimum norm fit
+    parts = [np.einsum("ij,jk,ik->i", J, inverse, J) for J in jacobian_blocks]
+    return np.clip(np.concatenate(parts) if parts else np.zeros(0), 0.0, 1.0)
+
+
+def studentized(residual: np.ndarray, leverages: np.ndarray | None) -> np.ndarray:
+    """(rows,) ``residual / sqrt(1 - h)`` (:func:`leverage`); a row the unknowns fit exactly
+    (``1 - h`` at rounding level) carries no test of the data and is NaN; None: unchanged.
+
+    Raises:
+        InvalidValueError: ``leverages`` not one per residual row.
+    """
+    if leverages is None:
+        return residual
+    if leverages.shape != residual.shape:
+        raise InvalidValueError(
+            "leverages", f"shape {leverages.shape}", f"one per residual row, {residual.shape}"
+        )
+    free = 1.0 - leverages
+    exact = free <= _EXACT_FIT
+    return np.where(exact, np.nan, residual / np.sqrt(np.where(exact, 1.0, free)))
+
+
 def robust_scale(residual: np.ndarray, dim: int, units: tuple[str, ...]) -> np.ndarray:
-    """(dim,) per row component, the robust std of the normalised residuals of its unit."""
+    """(dim,) per row component, the robust std of the normalised residuals of its unit (NaN
+    components, rows fitted exactly: left out)."""
     rows = np.abs(residual.reshape(-1, dim))
     unit_arr = np.array(units)
     scale = np.ones(dim)
     for u in dict.fromkeys(units):
-        cols = unit_arr == u
-        mad = float(np.median(rows[:, cols]))
-        scale[cols] = _MAD_TO_STD * mad if mad > 0 else 1.0
+        cols = rows[:, unit_arr == u]
+        cols = cols[~np.isnan(cols)]
+        mad = float(np.median(cols)) if cols.size else 0.0
+        scale[unit_arr == u] = _MAD_TO_STD * mad if mad > 0 else 1.0
     return scale
 
 
-def outliers(residual: np.ndarray, dim: int, units: tuple[str, ...]) -> tuple[Outlier, ...]:
-    """The outlying rows of a normalised residual (m * dim,), in row order (see the module doc).
+def outliers(
+    residual: np.ndarray,
+    dim: int,
+    units: tuple[str, ...],
+    leverages: np.ndarray | None = None,
+) -> tuple[Outlier, ...]:
+    """The outlying rows of a normalised residual, in row order (see the module doc).
 
-    ``Outlier.normalised`` is in stds of the given noise.
+    Args:
+        residual: (m * dim,) residuals divided by the noise.
+        dim: rows per measurement.
+        units: (dim,) unit of each row (``"m"`` or ``"rad"``).
+        leverages: (m * dim,) each row's diagonal entry of the fit's hat matrix
+            (:func:`leverage`): the components are studentized, and those the unknowns fit
+            exactly are left out; None: taken as they are.
+
+    Returns:
+        The outliers; ``Outlier.normalised`` is the (studentized) residual in stds of the noise
+        the residuals were divided by.
+
+    Raises:
+        InvalidValueError: ``leverages`` not one per residual row.
     """
-    rows = np.abs(residual.reshape(-1, dim))
-    scaled = (rows / robust_scale(residual, dim, units)).max(axis=1)
-    worst = rows.max(axis=1)
+    student = studentized(residual, leverages)
+    rows = np.abs(student.reshape(-1, dim))
+    scaled = np.nan_to_num(rows / robust_scale(student, dim, units)).max(axis=1)
+    worst = np.nan_to_num(rows).max(axis=1)
     return tuple(
         Outlier(int(k) + 1, float(worst[k])) for k in np.flatnonzero(scaled > OUTLIER_THRESHOLD)
     )
@@ -330,8 +396,10 @@ __all__ = [
     "Outlier",
     "check_noise",
     "estimate_noise",
+    "leverage",
     "marker_noise",
     "outliers",
     "robust_scale",
+    "studentized",
     "warnings_of",
 ]

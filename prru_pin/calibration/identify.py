@@ -86,6 +86,7 @@ from .diagnostics import (
     Outlier,
     check_noise,
     estimate_noise,
+    leverage,
     marker_noise,
     outliers,
     warnings_of,
@@ -1396,7 +1397,13 @@ def _result(
     stats = _statistics(objective, x, n_eff)
     ev = problem.evaluate(x)
     units = kind.residual_units
-    found = outliers(ev.residual, kind.dim, units)
+    # the outlier test studentizes the residuals with each row's leverage (:mod:`.diagnostics`)
+    spans = row_blocks(problem.measurements.n)  # one block: the Jacobian the fit cached
+    blocks = (
+        [problem.jacobian(x)] if len(spans) == 1 else (problem._jacobian_rows(ev, b) for b in spans)
+    )
+    G = objective.gram_factor(x)
+    found = outliers(ev.residual, kind.dim, units, leverage(blocks, G.T @ G))
     noise = {"m": problem.noise_position, "rad": problem.noise_orientation}
     scales = problem.scales
     check = check_noise(ev.residual, kind.dim, units, noise, n_eff, found, scale=scales)
