@@ -10,9 +10,12 @@ normal variable:
   the outliers themselves; with a wrong noise every row would otherwise be an outlier). The
   components are **studentized** first (:func:`leverage`): a fitted residual component has the
   variance ``sigma^2 (1 - h)``, ``h`` its diagonal entry of the linearised fit's hat matrix, so it
-  is divided by ``sqrt(1 - h)``. Without it, on few poses the rows the unknowns nearly fit (a
-  marker's point, the registration: ``h`` near 1) have residuals far below the noise, they pull
-  the median down, and ordinary rows at 1-3 noise stds were flagged;
+  is divided by ``sqrt(1 - h)`` (per component of each reading's block of rows; a component the
+  unknowns fit exactly, ``1 - h`` at rounding level, carries no test and is left out of the
+  median too). Without it, on few poses the rows the unknowns nearly fit (``h`` near 1) have
+  residuals far below the noise, they pull the median down, and ordinary rows at 2-3 noise stds
+  were flagged. A reading's components are tested one by one: a gross error shared by several
+  components (a position error along no axis of the reading's frame) is found by its largest;
 - the **reduced chi-square** of the other rows, ``sum(r^2) / (rows - unknowns)``, is 1 when the
   noise is as given; outside [1/4, 4] (the noise off by more than a factor 2) a fit at a given
   noise warns and names the estimate.

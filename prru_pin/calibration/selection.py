@@ -37,9 +37,24 @@ prior (:func:`prru_pin.calibration.diagnostics.outliers`) are left out of every 
 model loses more from the poses it is not given, so with few poses a small K favours the smaller
 models (at 17 poses, 5 folds train on 13-14). :data:`FOLDS` = 10 trains on 90 % of them, the
 choice of leave-one-pose-out on the three published data sets (measured: the same candidate on
-each of their 12 splits), at a third of its cost for 30 poses. Averaging several seeded fold
-assignments (repeated K-fold: 5 of 5 folds) was measured too: it changed two choices of those 12,
-both for the worse, so one assignment (``seed``) is used.
+each of their 12 splits), at a third of its cost for 30 poses.
+
+**Rules measured against this one** (each candidate's all-data fit held out, and its per-pose
+cross-validated mean squares, on the 12 published splits of ``scripts/real_robots.py``; kept
+aside: random halves of the same sets with seeds 1-3, and the 10 noisy UR5 poses of
+``tests/test_selection.py`` with seeds 2-8, whose truth is known). Strictly no worse than both
+baselines, this rule: 10 of the 12 splits (12 within 2 paired SE), 6 of the 9 halves (TIAGo's
+three keep the registration, 0.3-2.8 SE above the offsets), 5 of the 7 simulations (by at most
+8 %). Leave-one-pose-out keeps the same candidates everywhere; 10 or 5 folds averaged over 5
+seeded assignments change 1 and 2 choices, for the worse; the lowest score alone and "keep the
+offsets unless another candidate beats them by one standard error" do as well or a little
+better on the real splits (10 of 12, 7 of 9). The rule the other way round (the largest
+candidate within one paired standard error of the best: ties to the larger model, which a
+fold's smaller training set penalises) passes 11 of 12 and 8 of 9, but on the simulations it
+keeps priors 1-3 times wider than the given one and is worse than the registration or the
+offsets on 4 of 7 (by up to 119 %): it gives up what the rule is for, so it is not used. No
+candidate passes the TIAGo even split strictly: the best, the offsets level, is 0.1 % above
+the baseline's offsets fit (4.461 against 4.456 mm; the markers weighted each by its own noise).
 
 **The rule.** The candidate kept is the smallest whose held-out mean square exceeds the best
 candidate's by at most one standard error of that excess (the "one standard error" rule,
