@@ -39,23 +39,6 @@ models (at 17 poses, 5 folds train on 13-14). :data:`FOLDS` = 10 trains on 90 % 
 choice of leave-one-pose-out on the three published data sets (measured: the same candidate on
 each of their 12 splits), at a third of its cost for 30 poses.
 
-**Rules measured against this one** (each candidate's all-data fit held out, and its per-pose
-cross-validated mean squares, on the 12 published splits of ``scripts/real_robots.py``; kept
-aside: random halves of the same sets with seeds 1-3, and the 10 noisy UR5 poses of
-``tests/test_selection.py`` with seeds 2-8, whose truth is known). Strictly no worse than both
-baselines, this rule: 10 of the 12 splits (12 within 2 paired SE), 6 of the 9 halves (TIAGo's
-three keep the registration, 0.3-2.8 SE above the offsets), 5 of the 7 simulations (by at most
-8 %). Leave-one-pose-out keeps the same candidates everywhere; 10 or 5 folds averaged over 5
-seeded assignments change 1 and 2 choices, for the worse; the lowest score alone and "keep the
-offsets unless another candidate beats them by one standard error" do as well or a little
-better on the real splits (10 of 12, 7 of 9). The rule the other way round (the largest
-candidate within one paired standard error of the best: ties to the larger model, which a
-fold's smaller training set penalises) passes 11 of 12 and 8 of 9, but on the simulations it
-keeps priors 1-3 times wider than the given one and is worse than the registration or the
-offsets on 4 of 7 (by up to 119 %): it gives up what the rule is for, so it is not used. No
-candidate passes the TIAGo even split strictly: the best, the offsets level, is 0.1 % above
-the baseline's offsets fit (4.461 against 4.456 mm; the markers weighted each by its own noise).
-
 **The rule.** The candidate kept is the smallest whose held-out mean square exceeds the best
 candidate's by at most one standard error of that excess (the "one standard error" rule,
 paired: both are scored on the same held-out poses, so the standard error is that of the
@@ -64,6 +47,24 @@ a larger model, or a weaker prior, must earn its freedom by more than the noise 
 comparison. A candidate is kept only when its score is below every smaller one's, so the kept
 candidate is never worse in cross-validation than a smaller one. A candidate that cannot be
 fitted (too few poses for its unknowns, on all the data or in a fold) is not one.
+
+**Rules measured against this one** (each candidate's all-data fit held out, and its per-pose
+cross-validated mean squares, on the 12 published splits of ``scripts/real_robots.py``; kept
+aside: random halves of the same sets with seeds 1-3, and the 10 noisy UR5 poses of
+``tests/test_selection.py`` with seeds 2-8, whose truth is known). Strictly no worse than both
+smaller baselines, this rule: 10 of the 12 splits (12 within 2 paired SE), 6 of the 9 halves
+(TIAGo's three keep the registration, 0.3-2.8 SE above the offsets), 5 of the 7 simulations (the
+other two by at most 8 %). Leave-one-pose-out keeps the same candidates everywhere; 10 or 5
+folds averaged over 5 seeded assignments change 1 and 2 of the 12 choices, for the worse; the
+lowest score alone, and "keep the offsets unless another candidate beats them by one standard
+error", do as well or a little better on the real data (10 of 12, 7 of 9) and worse on the
+simulations (5 and 4 of 7, up to 29 % worse). The rule the other way round (the largest
+candidate within one paired standard error of the best: ties to the larger model, which a
+fold's smaller training set penalises) passes 11 of 12 and 8 of 9, but on the simulations it
+keeps priors 1-3 times wider than the given one and is worse than the registration or the
+offsets on 4 of 7 (by up to 119 %): it gives up what the rule is for, so it is not used. No
+candidate passes the TIAGo even split strictly: the best, the offsets level, is 0.1 % above
+the baseline's offsets fit (4.461 against 4.456 mm; the markers weighted each by its own noise).
 
 **Many poses.** Beyond :data:`SELECTION_POSES` poses (2,000: 12,000 residuals of a pose kind)
 the candidates are fitted and scored on a seeded subsample of that many poses (``seed``, the
