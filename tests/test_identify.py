@@ -3,9 +3,9 @@
 A calibration of more than one block of rows (:func:`prru_pin.kinematics.row_blocks`) never
 holds its (rows, unknowns) Jacobian: it is reduced to a triangular factor one block at a time
 and the solver sees the same least-squares problem in ``n + 1`` rows; a robust loss is then
-fitted by IRLS. The blocks are made small here (``BLOCK_ROWS`` patched) so that a few hundred
-seeded poses take that path, and the fit is compared with the one-block (dense) fit of the same
-data.
+fitted by IRLS. The blocks are made small here (``kinematics._batch.BLOCK_ROWS`` patched) so
+that a few hundred seeded poses take that path, and the fit is compared with the one-block
+(dense) fit of the same data.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def sim(clm):
 
 @pytest.fixture()
 def small_blocks(monkeypatch):
-    monkeypatch.setattr(kin, "BLOCK_ROWS", BLOCK)
+    monkeypatch.setattr(kin._batch, "BLOCK_ROWS", BLOCK)
 
 
 def _problem(clm, meas) -> cal.CalibrationProblem:
@@ -40,7 +40,7 @@ def _problem(clm, meas) -> cal.CalibrationProblem:
 
 
 def test_row_blocks_cover_the_rows_once(monkeypatch):
-    monkeypatch.setattr(kin, "BLOCK_ROWS", 4)
+    monkeypatch.setattr(kin._batch, "BLOCK_ROWS", 4)
     assert kin.row_blocks(10) == [slice(0, 4), slice(4, 8), slice(8, 10)]
     assert kin.row_blocks(4) == [slice(0, 4)]
     assert kin.row_blocks(0) == []
@@ -102,7 +102,7 @@ def test_reflection_takes_a_column_to_its_norm(c):
 )
 def test_blockwise_fit_agrees_with_the_dense_fit(clm, sim, monkeypatch, loss, x_tol, std_rtol):
     dense = cal.calibrate(clm, sim.measurements, loss=loss)
-    monkeypatch.setattr(kin, "BLOCK_ROWS", BLOCK)
+    monkeypatch.setattr(kin._batch, "BLOCK_ROWS", BLOCK)
     blockwise = cal.calibrate(clm, sim.measurements, loss=loss)
     # the rigid registration's Gauss-Newton steps from blockwise QR factors: the same frame to
     # rounding (1e-10 of its 2 m offset and of a radian)

@@ -63,7 +63,7 @@ from ..identifiability import (
     STEP_OFFSET,
     identifiable_columns,
 )
-from ..kinematics import WarmStarts
+from ..kinematics import WarmStarts, row_blocks
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, Measurements, PoseMeasurement
 from ..model import ClosedLoopModel
 from ..results import FitSummary
