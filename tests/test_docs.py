@@ -263,3 +263,12 @@ def test_the_quoted_demo_unknowns_are_this_code_s(demo_text):
     quoted = re.search(pattern, DEMO_FIGURES.read_text())
     fresh = re.search(pattern, demo_text)
     assert quoted and fresh and quoted.groups() == fresh.groups()
+
+
+@pytest.mark.parametrize(
+    "page", [*PAGES, ROOT / "README.md", ROOT / "CONTRIBUTING.md"], ids=lambda p: p.name
+)
+def test_named_source_files_exist(page):
+    """Every ``prru_pin/...py`` path a page names is a file of the tree (modules move: issue 19)."""
+    named = set(re.findall(r"prru_pin/[a-z_/]+\.py", page.read_text()))
+    assert sorted(p for p in named if not (ROOT / p).is_file()) == []

@@ -9,7 +9,9 @@
 - :mod:`.compensate`: commanding targets through a model's inverse kinematics;
 - :mod:`.poses`: D-optimal pose selection;
 - :mod:`.iso9283`: ISO 9283 pose accuracy and repeatability of measured against predicted poses;
-- :mod:`.report`: typed reports with one JSON schema, and the blocks the HTML report reads.
+- :mod:`.report`: typed reports with one JSON schema, and the blocks the HTML report reads;
+- :mod:`.conventional`: the ideal-joint limb model of the 3-PRRU, its inverse kinematics and fit
+  (the paper's baseline).
 """
 
 from .accuracy import AccuracyPrediction, AccuracySummary, pose_jacobian, predict_accuracy
