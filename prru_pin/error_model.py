@@ -23,14 +23,16 @@ Error parameters (see README, "Error model"):
 
 An overconstrained (redundant) closure system, whose equations are dependent (planar mechanisms,
 parallelograms, spherical mechanisms), assembles only for errors that keep the equations
-consistent. Two ways of keeping them (:func:`build_error_model`, ``admissible``: the default
-``"components"``, ``"subspace"``, and ``"auto"``, which takes the subspace only where
-:func:`missed_directions`, a cheap upper bound, says the components miss directions the
-measurement sees and the subspace built then sees more than them: the spherical and ball-loop
-mechanisms; the cheap test triggers on the Deltas too. Auto is not the default yet: on the
-shipped Delta the subspace's exact lines are decided at the edge of rounding, 0 coupled
-parameters with the compiled solver and 4 (the parallelograms' equal-length pairs, it seems:
-analytic = numeric 24) with the Python solver and two BLAS threads):
+consistent. Two ways of keeping them (:func:`build_error_model`, ``admissible``:
+``"components"``, ``"subspace"``, and the default ``"auto"``, :data:`DEFAULT_ADMISSIBLE`, which
+takes the subspace only where :func:`missed_directions`, a cheap upper bound, says the
+components miss directions the measurement sees, every decision of the subspace has a clear gap
+in singular values (:data:`_MIN_GAP`; else a :class:`~prru_pin.exceptions.PrruWarning` with the
+figures, and the components) and the subspace built then sees more than them: the spherical
+mechanisms; the cheap test triggers on the Deltas too, whose subspaces add nothing or are not
+decided with a clear gap (Gepetto's robot_delta), as is the ball-loop five-bar's. Its counts are
+the same with the compiled and the Python solver and with 1 or 2 BLAS threads on every
+mechanism measured (README of ``tests/data/spherical``, the library, the Gepetto rows)):
 
 - ``"components"``: a component of a placement error is kept when it moves the
   closure residual only within the range of the passive closure Jacobian at generic assembled
@@ -362,12 +364,17 @@ class ErrorModel:
         return assemble_home(dataclasses.replace(self.clm, model=model), self.clm.q_home)
 
 
+#: The ``admissible`` default of every function that builds the error model of a redundant closure
+#: system (:func:`build_error_model`); a square closure system never reads it.
+DEFAULT_ADMISSIBLE = "auto"
+
+
 def build_error_model(
     clm: ClosedLoopModel,
     measure: str | MeasurementKind = "pose",
     *,
     reflector: ArrayLike | None = None,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> ErrorModel:
     """The complete error model of a model: every joint placement, closure anchor, measured frame.
 
@@ -381,12 +388,11 @@ def build_error_model(
             exactly admissible subspace, coupled parameters included (:func:`_admissible_unit`,
             module doc); ``"auto"`` the subspace only when the cheap test
             :func:`missed_directions` finds directions the components miss and the measurement
-            sees, and the subspace then sees more than they (identification Jacobian with the
-            device registration, :data:`RANK_RTOL`); else the components. ``"components"`` is the
-            default: the subspace's exact lines are decided at the edge of rounding on some
-            mechanisms (the Delta: 0 coupled parameters with the compiled solver, 4 with the
-            Python solver and two BLAS threads), so neither it nor auto is yet reproducible
-            across solvers and BLAS builds. A square closure
+            sees, every subspace decision has a clear gap (else a warning, and the components),
+            and the subspace then sees more than they (identification Jacobian with the device
+            registration, :data:`RANK_RTOL`); else the components. ``"auto"`` is the default
+            (:data:`DEFAULT_ADMISSIBLE`): its choice and counts do not depend on the solver
+            (compiled or Python) or the BLAS threads on any mechanism measured. A square closure
             system ignores it. Each model is built once per nominal model and measured block
             (cached): the subspace costs seconds.
 
@@ -428,11 +434,20 @@ def _redundant_model(em: ErrorModel, admissible: str) -> ErrorModel:
     qs, exact_qs = _generic_poses(clm), _generic_poses(clm, _EXACT_POSES, seed=1)
     every = [*qs, *exact_qs[1:]]
     components = None
+    gaps: list[str] = []  # the decisions without a clear gap (_null_basis)
     if admissible != "subspace":
         components = ErrorModel(clm, kind, _blocks(clm, kind, admissible_components(em, qs)))
-        if admissible == "components" or not missed_directions(components, every):
+        if admissible == "components" or (not _missed(components, every, gaps) and not gaps):
             return components
-    basis, single = _admissible_unit(em, qs, exact_qs)
+    if components is not None and gaps:  # auto: what rounding may decide is not a default
+        _warn_gaps(gaps, f"auto keeps the {components.n} components admissible alone")
+        return components
+    basis, single = _admissible_unit(em, qs, exact_qs, gaps)
+    if gaps:
+        if components is not None:
+            _warn_gaps(gaps, f"auto keeps the {components.n} components admissible alone")
+            return components
+        _warn_gaps(gaps, "the subspace is built anyway, as asked")
     subspace = dataclasses.replace(
         _verified(_parametrized(em, basis, single), qs), admissible="subspace"
     )
@@ -440,6 +455,19 @@ def _redundant_model(em: ErrorModel, admissible: str) -> ErrorModel:
     if components is not None and _seen(subspace, every) <= _seen(components, every):
         return components
     return subspace
+
+
+def _warn_gaps(gaps: list[str], outcome: str) -> None:
+    """The loud warning of a subspace decision without a clear gap (:data:`_MIN_GAP`)."""
+    warnings.warn(
+        "error model: the admissible subspace is not decided with a clear gap in singular "
+        f"values (a ratio below {_MIN_GAP:.0e}: " + "; ".join(dict.fromkeys(gaps)) + "), so its "
+        f"count may change with the solver or the BLAS build; {outcome}. "
+        "admissible='subspace' forces the subspace, admissible='components' asks for the "
+        "components",
+        PrruWarning,
+        stacklevel=4,  # the caller of build_error_model
+    )
 
 
 def _seen(em: ErrorModel, qs: Sequence[np.ndarray]) -> int:
@@ -473,8 +501,24 @@ def missed_directions(
             seeded generic poses of the subspace (3 + 9).
 
     Returns:
-        The number of missed directions (>= 0).
+        The number of missed directions (>= 0); a :class:`PrruWarning` when a decision of it has
+        no clear gap in singular values (:data:`_MIN_GAP`).
     """
+    gaps: list[str] = []
+    missed = _missed(components, configurations, gaps)
+    if gaps:
+        warnings.warn(
+            "missed_directions: no clear gap in singular values (" + "; ".join(gaps) + ")",
+            PrruWarning,
+            stacklevel=2,
+        )
+    return missed
+
+
+def _missed(
+    components: ErrorModel, configurations: Sequence[np.ndarray] | None, gaps: list[str]
+) -> int:
+    """:func:`missed_directions`, its decisions without a clear gap added to ``gaps``."""
     clm, kind = components.clm, components.kind
     em = ErrorModel(clm, kind, _blocks(clm, kind, None))
     size = _size(clm)
@@ -494,13 +538,17 @@ def missed_directions(
         full = em.block(b.name)
         kept[[full.start + full.components.index(c) for c in b.components]] = True
     loop = np.flatnonzero(moved > 0.0)
-    Z = _null_basis(np.vstack(first)[:, loop], _ADMISSIBLE_TOL)
+    Z = _null_basis(
+        np.vstack(first)[:, loop], _ADMISSIBLE_TOL, gaps, "first-order admissible errors"
+    )
     seeds = Z.T[:, kept[loop]]
     if seeds.shape[1] and Z.shape[1] > seeds.shape[1]:
         # an exact line z and a component c admissible alone have B(z, c) = 0 (module doc); at
         # home alone: the generic poses removed no more on the mechanisms measured (README zoo)
         forms = _bilinear_rows(em, every[:1], (loop, col, rows, Z), seeds)
-        Z = Z @ _null_basis(forms.reshape(-1, Z.shape[1]), _SECOND_ORDER_TOL)
+        Z = Z @ _null_basis(
+            forms.reshape(-1, Z.shape[1]), _SECOND_ORDER_TOL, gaps, "second-order restriction"
+        )
     A1 = np.zeros((em.n, Z.shape[1]))
     A1[loop] = Z
     A1 = np.hstack([A1, np.eye(em.n)[:, moved == 0.0]]) * col[:, None]  # unit scale to m, rad
@@ -712,14 +760,32 @@ def _projected(G_q: np.ndarray, G_p: np.ndarray, pas: np.ndarray, rows: np.ndarr
     return G_p - U @ (U.T @ G_p)
 
 
-def _null_basis(A: np.ndarray, tol: float) -> np.ndarray:
-    """Orthonormal basis (columns) of the null space of A (singular values <= tol max(1, s0))."""
+def _null_basis(
+    A: np.ndarray, tol: float, gaps: list[str] | None = None, decision: str = ""
+) -> np.ndarray:
+    """Orthonormal basis (columns) of the null space of A (singular values <= tol max(1, s0)).
+
+    ``gaps`` collects, for a cut that decides a count of the admissible subspace (``decision``
+    names it), a line when the singular values on either side of the cut are closer than
+    :data:`_MIN_GAP`: rounding may then move one across, so the caller says so, never silently.
+    """
     if A.shape[0] == 0:
         return np.eye(A.shape[1])
     # Vt is square either way; the full U of a tall stack (thousands of rows) is never needed
     _, sv, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < A.shape[1])
-    rank = int(np.sum(sv > tol * max(1.0, sv[0] if sv.size else 0.0)))
+    cut = tol * max(1.0, sv[0] if sv.size else 0.0)
+    rank = int(np.sum(sv > cut))
+    if gaps is not None and 0 < rank < sv.size and sv[rank - 1] < _MIN_GAP * sv[rank]:
+        gaps.append(
+            f"{decision}: last kept {sv[rank - 1]:.2e}, first dropped {sv[rank]:.2e}, cut {cut:.1e}"
+        )
     return Vt[rank:].T
+
+
+#: The smallest ratio of the singular values on either side of a cut of the admissible
+#: subspace's decisions that counts as a clear gap: measured gaps are 1e5 - 1e12 (first order:
+#: 5e-2 against 1e-14; second order: 9e-4 against 6e-9, spherical 3-RRR).
+_MIN_GAP = 1e3
 
 
 #: The step [unit scale] of the symmetric differences that estimate the second-order closure
@@ -733,7 +799,7 @@ _SECOND_ORDER_TOL = 1e-6
 
 
 def _admissible_unit(
-    em: ErrorModel, qs: Sequence[np.ndarray], exact_qs: Sequence[np.ndarray]
+    em: ErrorModel, qs: Sequence[np.ndarray], exact_qs: Sequence[np.ndarray], gaps: list[str]
 ) -> tuple[np.ndarray, np.ndarray]:
     """The exactly admissible subspace of a redundant closure system, unit scale.
 
@@ -746,7 +812,7 @@ def _admissible_unit(
 
     Returns:
         (em.n, d) orthonormal basis [unit scale: lengths / the size] and (em.n,) bool: the
-        components admissible alone.
+        components admissible alone; ``gaps`` gets the decisions without a clear gap.
     """
     clm = em.clm
     size = _size(clm)
@@ -760,7 +826,9 @@ def _admissible_unit(
         moved = np.maximum(moved, np.abs(G_p).max(axis=0))
         first.append(_projected(G_q, G_p, pas, rows))
     loop = np.flatnonzero(moved > 0.0)
-    Z = _null_basis(np.vstack(first)[:, loop], _ADMISSIBLE_TOL)
+    Z = _null_basis(
+        np.vstack(first)[:, loop], _ADMISSIBLE_TOL, gaps, "first-order admissible errors"
+    )
     single = moved == 0.0  # in no loop: always free
     inside = np.linalg.norm(Z @ Z.T - np.eye(len(loop)), axis=0) <= _ADMISSIBLE_TOL
     for k in np.flatnonzero(inside):
@@ -772,7 +840,9 @@ def _admissible_unit(
         forms = _second_order_forms(em, qs, loop, col, rows, Z)
         seeds = Z.T[:, single[loop]]
         every = [*qs, *exact_qs[1:]]
-        exact = Z @ _isotropic(forms, _Exact(em, every, loop, col, rows, Z, len(every)), seeds)
+        exact = Z @ _isotropic(
+            forms, _Exact(em, every, loop, col, rows, Z, len(every)), seeds, gaps
+        )
     kept = np.zeros((em.n, exact.shape[1]))
     kept[loop] = exact
     eye = np.eye(em.n)
@@ -808,9 +878,10 @@ def _bilinear_rows(
     perturbed model (``U`` the range of its passive closure Jacobian).
     """
     loop, col, rows, Z = scaled
-    clm, t, pas = em.clm, _SECOND_ORDER_STEP, em.clm.passive_idx
+    clm, pas = em.clm, em.clm.passive_idx
     forms = np.zeros((len(qs), clm.n_constraints, directions.shape[1], Z.shape[1]))
-    for i, z in enumerate(directions.T):
+
+    def difference(z: np.ndarray, t: float) -> np.ndarray:
         sides = []
         for sign in (1.0, -1.0):
             params = np.zeros(em.n)
@@ -823,7 +894,14 @@ def _bilinear_rows(
                 G_p = chain_exp(em, params, G_local)[:, loop] * col[loop]
                 side.append(_projected(G_q, G_p, pas, rows) @ Z)
             sides.append(np.array(side))
-        forms[:, :, i, :] = (sides[0] - sides[1]) / (2 * t)
+        return (sides[0] - sides[1]) / (2 * t)
+
+    t = _SECOND_ORDER_STEP
+    for i, z in enumerate(directions.T):
+        # Richardson: the symmetric difference's O(t^2) error (~1e-8, the level of the forms'
+        # small true values on some mechanisms: a gap of 2e2 only) cancels, leaving O(t^4) and
+        # rounding / t (~1e-11)
+        forms[:, :, i, :] = (4.0 * difference(z, 0.5 * t) - difference(z, t)) / 3.0
     return forms
 
 
@@ -832,7 +910,7 @@ def _bilinear_rows(
 _ZERO_TOL = 1e-7
 
 
-def _isotropic(forms: np.ndarray, exact: _Exact, seeds: np.ndarray) -> np.ndarray:
+def _isotropic(forms: np.ndarray, exact: _Exact, seeds: np.ndarray, gaps: list[str]) -> np.ndarray:
     """(d, r) orthonormal basis of the largest subspace of exactly admissible straight lines,
     found on the vector quadratic form ``Q(z) = forms[:, i, j] z_i z_j`` of their second-order
     residual.
@@ -841,14 +919,21 @@ def _isotropic(forms: np.ndarray, exact: _Exact, seeds: np.ndarray) -> np.ndarra
     Gauss-Newton on the plane ``c . z = 1``, c drawn off the ones found so far (seeded), then
     made exact on the closures themselves by :class:`_Exact`) restricts the search to
     ``{w : B(z, w) = 0}``, which still holds T; when Q vanishes on the whole remaining
-    subspace, it is T; the exact lines found span it (each one checked, none assumed). The
+    subspace, it is T; the exact lines found span it (each one checked, none assumed). Exact
+    lines off T exist (a spherical 3-RRR: a first line restricting 35 directions to 30 or to 33,
+    depending on the start): of up to :data:`_ZERO_ATTEMPTS` lines, each step takes the one
+    that keeps the most directions, so that rounding, which decides where a start lands, does
+    not decide the count (before: 35 or 39 parameters by solver and BLAS threads). The
     ``seeds`` (d, k), the single components admissible alone, are the first lines: what is found
     then combines with them.
     """
     found = seeds
     if seeds.shape[1]:  # the restrictions of every seed at once
         S = _null_basis(
-            np.vstack([np.einsum("rab,a->rb", forms, z) for z in seeds.T]), _SECOND_ORDER_TOL
+            np.vstack([np.einsum("rab,a->rb", forms, z) for z in seeds.T]),
+            _SECOND_ORDER_TOL,
+            gaps,
+            "second-order restriction",
         )
     else:
         S = np.eye(forms.shape[1])
@@ -856,23 +941,34 @@ def _isotropic(forms: np.ndarray, exact: _Exact, seeds: np.ndarray) -> np.ndarra
     while found.shape[1] < S.shape[1]:
         B = S.T[None] @ forms @ S[None]
         known = np.linalg.qr(S.T @ found)[0] if found.shape[1] else np.zeros((S.shape[1], 0))
-        z = None
+        best: tuple[np.ndarray, np.ndarray] | None = None
         for _ in range(_ZERO_ATTEMPTS):
             c = rng.standard_normal(S.shape[1])
             c -= known @ (known.T @ c)
             z = _quadric_zero(B, c / np.linalg.norm(c))
             z = None if z is None else exact(S, z)
-            if z is not None:
+            if z is None:
+                continue
+            # the exact lines need not form one subspace (a line off T restricts the search
+            # below T): of the lines found, the one that keeps the most directions is taken, so
+            # that which line a start reaches (rounding decides it) does not decide the count
+            restricted = _null_basis(
+                np.einsum("rab,a->rb", B, z), _SECOND_ORDER_TOL, gaps, "second-order restriction"
+            )
+            if best is None or restricted.shape[1] > best[1].shape[1]:
+                best = (z, restricted)
+            if restricted.shape[1] == S.shape[1]:  # keeps every direction: none does better
                 break
-        if z is None:  # no further exact line: the ones found span T
+        if best is None:  # no further exact line: the ones found span T
             break
-        found = np.column_stack([found, S @ z])
-        S = S @ _null_basis(np.einsum("rab,a->rb", B, z), _SECOND_ORDER_TOL)
+        found = np.column_stack([found, S @ best[0]])
+        S = S @ best[1]
     return np.linalg.qr(found)[0] if found.shape[1] else found
 
 
-#: Random planes tried for each further exactly admissible line before the search stops.
-_ZERO_ATTEMPTS = 3
+#: Random planes tried for each further exactly admissible line (the one keeping the most
+#: directions is taken; a line keeping all ends the attempts) before the search stops.
+_ZERO_ATTEMPTS = 5
 #: Gauss-Newton steps that make a line exact (measured: 7 from a second-order zero).
 _EXACT_ITERATIONS = 20
 #: Steps before the Gauss-Newton's progress is judged.

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from . import calibration as cal
-from .error_model import ADMISSIBLE_MODES, build_error_model
+from .error_model import ADMISSIBLE_MODES, DEFAULT_ADMISSIBLE, build_error_model
 from .exceptions import InvalidValueError, PrruError, UnknownNameError
 from .identifiability import RANK_RTOL, formula_count, minimal_parameters, rank_study
 from .kinematics import closure_jacobian, sample_workspace
@@ -463,7 +463,7 @@ def zoo_row(
     test_poses: int = 50,
     trials: int = 5,
     seed: int = 0,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> ZooRow:
     """The zoo's figures of one mechanism of the library (see the module doc).
 
@@ -548,7 +548,7 @@ def build_zoo(
     trials: int = 5,
     seed: int = 0,
     thirdparty: bool = False,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> Zoo:
     """The zoo table of some (default: all) mechanisms of the library.
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +18,8 @@ import pytest
 import prru_pin as pp
 import prru_pin.error_model as error_model
 from prru_pin.error_model import RANK_RTOL, Placement, missed_directions, unit_columns
-from prru_pin.exceptions import InvalidValueError, UnknownNameError
-from prru_pin.kinematics import CLOSURE_TOL, COMPILED_ENV, assemble_home, workspace
+from prru_pin.exceptions import InvalidValueError, PrruWarning, UnknownNameError
+from prru_pin.kinematics import CLOSURE_TOL, assemble_home, workspace
 from prru_pin.measures import PointMeasurement, PoseMeasurement
 from prru_pin.reflectors import ReflectorsMeasurement
 
@@ -650,16 +649,6 @@ def test_marker_points_jacobian_matches_finite_differences(em_markers, workspace
 
 
 # ------------------------------------------------------------- admissible errors as a subspace
-#: The subspace's exact lines are decided at the edge of rounding (issue 16's note): with the
-#: Python solver (``PRRU_PIN_COMPILED=0``, ``make test-python-solver``) the spherical 3-RRR with
-#: 6-D closures gets 35 parameters and 22 identifiable, against 39 and 24 with the compiled one
-#: (measured), and the shipped Delta 4 coupled parameters with two BLAS threads, none with one.
-#: Its counts are asserted with the compiled solver; a known gap, not a tolerance.
-SUBSPACE_COUNTS = pytest.mark.skipif(
-    os.environ.get(COMPILED_ENV) == "0",
-    reason="the admissible subspace's counts are not reproducible with the Python solver "
-    "(spherical 3-RRR 6-D: 22 identifiable against 24 compiled)",
-)
 SPHERICAL = Path(__file__).parent / "data" / "spherical"
 
 
@@ -772,7 +761,6 @@ def _rotations_about_the_centre(clm, samples, step=1e-6):
     return np.column_stack(cols)
 
 
-@SUBSPACE_COUNTS
 @pytest.mark.parametrize(
     ("urdf", "components", "fd"),
     [
@@ -866,13 +854,13 @@ def _closed_errors(clm, poses, pairs, rng, step=1e-5):
 #: Mechanisms whose default model misses exactly admissible errors (the subspace keeps straight
 #: lines of the twists only), with the figures measured; the test skips only if it fails.
 _MISSED = {
-    "fivebar_ball.urdf": "the ball-loop five-bar's subspace (8 parameters, one coupled "
-    "combination left out by its check) sees fewer directions than the closed errors, both with "
-    "the device's 6 columns"
+    "fivebar_ball.urdf": "the ball-loop five-bar's subspace (27 parameters, 21 coupled, 17 "
+    "identifiable, the same with either solver and 1 or 2 BLAS threads) sees fewer directions "
+    "than the closed errors (measured 19 against 18, both with the device's 6 columns): its "
+    "admissible set is not straight lines of twists, it seems"
 }
 
 
-@SUBSPACE_COUNTS
 @pytest.mark.parametrize(
     "urdf",
     ["spherical_3rrr_hinge.urdf", "coaxial_rings.urdf", "fivebar_ball.urdf"],
@@ -987,29 +975,77 @@ def test_calibration_with_the_subspace_reaches_the_noise():
 
 
 # ------------------------------------------------------------- the automatic choice of the model
-@SUBSPACE_COUNTS
 @pytest.mark.parametrize(
-    ("source", "expected"),
+    ("source", "expected", "missing"),
     [
-        (SPHERICAL / "spherical_3rrr_hinge.urdf", "subspace"),
-        (SPHERICAL / "coaxial_rings.urdf", "subspace"),
-        (SPHERICAL / "fivebar_ball.urdf", "subspace"),
-        ("3-RRR", "components"),
-        ("5-bar", "components"),
-        ("5-bar-hinge", "components"),
+        (SPHERICAL / "spherical_3rrr_hinge.urdf", "subspace", True),
+        (SPHERICAL / "coaxial_rings.urdf", "subspace", True),
+        (SPHERICAL / "fivebar_ball.urdf", "subspace", True),
+        ("3-RRR", "components", False),
+        ("5-bar", "components", False),
+        ("5-bar-hinge", "components", False),
     ],
     ids=["spherical-hinge", "coaxial-rings", "fivebar-ball", "3-RRR", "5-bar", "5-bar-hinge"],
 )
-def test_auto_takes_the_subspace_only_where_the_components_miss(source, expected):
+def test_auto_takes_the_subspace_only_where_the_components_miss(source, expected, missing):
     """The cheap test says the components miss seen directions exactly where the subspace adds
-    identifiable ones (measured: spherical 9 -> 24, coaxial rings 8 -> 16, ball five-bar 6 -> 8),
-    and nothing on the planar mechanisms, whose subspace adds nothing (24, 16, 16 both ways)."""
+    identifiable ones (measured: spherical 9 -> 24, coaxial rings 8 -> 16, ball five-bar 6 ->
+    17), and nothing on the planar mechanisms, whose subspace adds nothing (24, 16, 16 both
+    ways)."""
     clm = pp.load_model(source) if isinstance(source, Path) else pp.load_mechanism(source)
     missed = missed_directions(pp.build_error_model(clm, admissible="components"))
-    assert (missed > 0) == (expected == "subspace"), missed
+    assert (missed > 0) == missing, missed
     em = pp.build_error_model(clm, admissible="auto")
     assert em.admissible == expected
     assert em.n_coupled > 0 if expected == "subspace" else em.coupling is None
+
+
+def test_auto_is_the_default_and_square_systems_never_enter_it(monkeypatch):
+    """The default model of a redundant system is auto's; a square closure system (the 3-PRRU)
+    never reaches the admissibility code, whatever the mode."""
+    assert error_model.DEFAULT_ADMISSIBLE == "auto"
+    clm = pp.load_mechanism("5-bar")
+    assert pp.build_error_model(clm) is not None
+    assert pp.build_error_model(clm).n == pp.build_error_model(clm, admissible="auto").n
+
+    def refuse(*args):
+        raise AssertionError("a square closure system entered the admissibility code")
+
+    monkeypatch.setattr(error_model, "_redundant_model", refuse)
+    prru = pp.load_mechanism("3-PRRU")
+    for mode in ("auto", "components", "subspace"):
+        assert pp.build_error_model(prru, admissible=mode).coupling is None
+
+
+def test_auto_keeps_the_components_when_a_gap_is_not_clear(monkeypatch):
+    """A subspace decision without a clear gap is never a silent default: auto then keeps the
+    components, with a warning that gives the figures and the two explicit modes (every cut
+    made unclear here by an impossible minimum gap)."""
+    monkeypatch.setattr(error_model, "_MIN_GAP", 1e300)
+    clm = pp.load_model(SPHERICAL / "coaxial_rings.urdf")
+    with pytest.warns(PrruWarning, match=r"not decided with a clear gap.*last kept.*auto keeps"):
+        em = pp.build_error_model(clm, admissible="auto")
+    assert (em.admissible, em.n) == ("components", 12)
+
+
+@pytest.mark.parametrize(
+    ("singular_values", "unclear"),
+    [([1.0, 1e-3, 1e-12], False), ([1.0, 2e-6, 5e-7], True), ([1.0, 5e-6, 2e-9], False)],
+    ids=["clear-gap", "close-across-the-cut", "just-clear-near-the-cut"],
+)
+def test_a_cut_without_a_clear_gap_is_reported(singular_values, unclear):
+    """A null-space cut of the subspace whose singular values on either side are closer than
+    the minimum gap (1e3) is reported with its figures; a clear one is not."""
+    rng = np.random.default_rng(2)
+    U, _ = np.linalg.qr(rng.standard_normal((5, 3)))
+    V, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    A = U @ np.diag(singular_values) @ V.T
+    gaps: list[str] = []
+    null = error_model._null_basis(A, 1e-6, gaps, "the test's cut")
+    assert null.shape == (3, 1)  # the cut itself is not moved: one singular value below 1e-6
+    assert bool(gaps) == unclear, gaps
+    if unclear:
+        assert gaps[0].startswith("the test's cut: last kept")
 
 
 def test_the_subspace_is_built_once_per_model(monkeypatch):
