@@ -29,10 +29,12 @@ takes the subspace only where :func:`missed_directions`, a cheap upper bound, sa
 components miss directions the measurement sees, every decision of the subspace has a clear gap
 in singular values (:data:`_MIN_GAP`; else a :class:`~prru_pin.exceptions.PrruWarning` with the
 figures, and the components) and the subspace built then sees more than them: the spherical
-mechanisms; the cheap test triggers on the Deltas too, whose subspaces add nothing or are not
-decided with a clear gap (Gepetto's robot_delta), as is the ball-loop five-bar's. Its counts are
-the same with the compiled and the Python solver and with 1 or 2 BLAS threads on every
-mechanism measured (README of ``tests/data/spherical``, the library, the Gepetto rows)):
+and ball-loop mechanisms and Gepetto's robot_delta (59 parameters, 11 coupled); the cheap test
+triggers on the library's Delta too, whose subspace adds nothing. Auto's choice and counts are
+the same with the compiled and the Python solver and with 1 or 2 BLAS threads on every mechanism
+measured (README of ``tests/data/spherical``: its files, the library, the Gepetto rows); a
+forced ``"subspace"`` on the library's Delta is not (2 BLAS threads: 1 coupled parameter
+compiled, 30 with the Python solver, which warns of a cut without a clear gap)):
 
 - ``"components"``: a component of a placement error is kept when it moves the
   closure residual only within the range of the passive closure Jacobian at generic assembled
