@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from . import calibration as cal
-from .error_model import ADMISSIBLE_MODES, build_error_model
+from .error_model import ADMISSIBLE_MODES, DEFAULT_ADMISSIBLE, build_error_model
 from .exceptions import InvalidValueError, PrruError, UnknownNameError
 from .formats.sidecar import declare_sidecar_closures
 from .identifiability import (
@@ -368,7 +368,7 @@ def zoo_row(
     test_poses: int = 50,
     trials: int = 5,
     seed: int = 0,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> ZooRow:
     """The zoo's figures of one mechanism of the library (see the module doc).
 
@@ -453,7 +453,7 @@ def build_zoo(
     trials: int = 5,
     seed: int = 0,
     thirdparty: bool = False,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> Zoo:
     """The zoo table of some (default: all) mechanisms of the library.
 
