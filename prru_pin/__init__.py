@@ -37,6 +37,7 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
     from .closures import Closure3D, Closure6D, ClosureRevolute, LoopClosure, register_closure
     from .error_model import (
         ADMISSIBLE_MODES,
+        DEFAULT_ADMISSIBLE,
         ErrorModel,
         admissible_components,
         build_error_model,
@@ -59,6 +60,7 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
         PrruError,
         PrruWarning,
         RecordingError,
+        RegistrationError,
         UnknownNameError,
         UnreachablePoseError,
         UrdfError,
@@ -74,6 +76,7 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
     from .gauge import HeightMeasurement
     from .html_report import report_html
     from .identifiability import (
+        IdentifiabilityReport,
         MinimalParameters,
         RankStudy,
         analytic_null_directions,
@@ -114,12 +117,12 @@ if TYPE_CHECKING:  # the names as type checkers see them; at run time they load 
 
 #: The module of every public name (keep in step with the imports above and ``__all__``).
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "bags": (
+    "formats.bags": (
         "RecordingImport",
         "import_bag",
         "write_recording_csv",
     ),
-    "export": (
+    "formats.export": (
         "EXPORT_KINDS",
         "ExportCheck",
         "apply_record",
@@ -127,8 +130,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "model_record",
     ),
     "html_report": ("report_html",),
-    "mjcf_export": ("mjcf_string",),
-    "mocap": ("import_c3d",),
+    "formats.mjcf_export": ("mjcf_string",),
+    "formats.mocap": ("import_c3d",),
     "calibration": (
         "CalibrationProblem",
         "CalibrationReport",
@@ -142,6 +145,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "closures": ("Closure3D", "Closure6D", "ClosureRevolute", "LoopClosure", "register_closure"),
     "error_model": (
         "ADMISSIBLE_MODES",
+        "DEFAULT_ADMISSIBLE",
         "ErrorModel",
         "admissible_components",
         "build_error_model",
@@ -164,12 +168,14 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "PrruError",
         "PrruWarning",
         "RecordingError",
+        "RegistrationError",
         "UnknownNameError",
         "UnreachablePoseError",
         "UrdfError",
     ),
     "gauge": ("HeightMeasurement",),
     "identifiability": (
+        "IdentifiabilityReport",
         "MinimalParameters",
         "RankStudy",
         "analytic_null_directions",
@@ -177,7 +183,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "minimal_parameters",
         "rank_study",
     ),
-    "io": ("read_measurements", "write_measurements", "write_urdf"),
+    "formats.measurements": ("read_measurements", "write_measurements"),
+    "formats.urdf": ("write_urdf",),
     "kinematics": (
         "Conditioning",
         "ForwardKinematics",
@@ -205,16 +212,17 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "register_measurement",
     ),
     "model": ("ClosedLoopModel", "locate_example_robot", "locate_urdf"),
-    "onshape": ("declare_onshape_closures",),
+    "formats.onshape": ("declare_onshape_closures",),
     "reflectors": ("ReflectorsMeasurement", "poses_from_reflectors"),
     "repair": ("GeometryRepair", "repair_geometry"),
     "results": ("FitSummary",),
-    "sdf": ("sdf_to_urdf",),
+    "formats.sdf": ("sdf_to_urdf",),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     "ADMISSIBLE_MODES",
+    "DEFAULT_ADMISSIBLE",
     "EXPORT_KINDS",
     "ActuatorLimitError",
     "AssemblyModeError",
@@ -236,6 +244,7 @@ __all__ = [
     "GeometryRepair",
     "HeightMeasurement",
     "IdentifiabilityError",
+    "IdentifiabilityReport",
     "InvalidValueError",
     "InverseKinematics",
     "LoopClosure",
@@ -253,6 +262,7 @@ __all__ = [
     "RecordingError",
     "RecordingImport",
     "ReflectorsMeasurement",
+    "RegistrationError",
     "UnknownNameError",
     "UnreachablePoseError",
     "UrdfError",

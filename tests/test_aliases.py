@@ -192,10 +192,16 @@ def test_rewrite_a_copy_of_the_tree(tmp_path):
     tree = tmp_path / "repo"
     for folder in ("prru_pin", "scripts"):
         shutil.copytree(ROOT / folder, tree / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    # the tree itself imports the new paths (it was rewritten): a module of old ones to rewrite
+    (tree / "prru_pin" / "old_paths.py").write_text(
+        '"""Uses :func:`prru_pin.io.read_measurements`."""\n\n'
+        "from .io import read_measurements\nfrom .sdf import sdf_to_urdf\n"
+        "import prru_pin.conventional\n"
+    )
     run = [sys.executable, str(tree / "scripts" / "_rewrite_imports.py"), "--root", str(tree)]
     done = subprocess.run([*run, "--no-ruff"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert "rewritten: " in done.stdout  # the package does still import old paths
+    assert done.stdout.count("rewritten: ") == 1 and "old_paths.py" in done.stdout
     again = subprocess.run([*run, "--check"], capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stdout
     pattern = rewrite.dotted_pattern(ALIASES)

@@ -354,7 +354,9 @@ def test_importing_the_entry_point_imports_nothing_heavy():
         [sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True
     )
     loaded = proc.stdout.strip().split(",")
-    assert loaded == ["prru_pin", "prru_pin._boundary", "prru_pin._entry", "prru_pin._version"]
+    # the old-path finder (_aliases) is standard library only, like the boundary
+    expected = ["prru_pin", "prru_pin._aliases", "prru_pin._boundary", "prru_pin._entry"]
+    assert loaded == [*expected, "prru_pin._version"]
 
 
 _HOOK = """

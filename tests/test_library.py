@@ -246,8 +246,8 @@ def test_every_shipped_file_is_package_data():
         (line,) = [ln for ln in text.splitlines() if ln.startswith(f'"{package}" = [')]
         return re.findall(r'"([^"]+)"', line.split("=", 1)[1])
 
-    (packages,) = [ln for ln in text.splitlines() if ln.startswith("packages = [")]
-    assert '"prru_pin.urdf.mechanisms"' in packages
+    packages = re.search(r"^packages = \[(.*?)\]", text, flags=re.M | re.S)
+    assert packages and '"prru_pin.urdf.mechanisms"' in packages.group(1)
     files = {m.file for m in MECHANISMS if not m.serial} | {"mechanisms/macros.xacro"}
     for f in sorted(files):
         folder, name = f.rsplit("/", 1) if "/" in f else ("", f)

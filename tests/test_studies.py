@@ -295,6 +295,8 @@ def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+#: How long a test server's thread may take to record a contact the client already made [s].
+CONTACT_RECORD_SECONDS = 10.0
 NO_ANSWER = r"none answered: the connection was refused, or what listens does not speak Dask"
 
 
@@ -328,7 +330,13 @@ def test_a_scheduler_that_does_not_answer_fails_within_the_timeout(server, reaso
         elapsed = time.perf_counter() - t0
         assert re.fullmatch(expected, str(info.value)), str(info.value)
         assert elapsed < studies.CONNECT_SECONDS + NO_ANSWER_MARGIN, elapsed
-        assert contacts  # the server was reached: the wait was its (missing) answer
+        # the server was reached: the wait was its (missing) answer. The server's thread records
+        # the contact itself, and may do so after the client gave up on a loaded machine: wait
+        # for its record (not for the client)
+        deadline = time.monotonic() + CONTACT_RECORD_SECONDS
+        while not contacts and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert contacts
         # the HTTP server's own request threads (ThreadingHTTPServer) may still be ending: the
         # client's threads are the ones that must be gone
         left = [t.name for t in threading.enumerate() if t not in threads]

@@ -55,7 +55,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..error_model import build_error_model
+from ..error_model import DEFAULT_ADMISSIBLE, build_error_model
 from ..exceptions import IdentifiabilityError, InvalidValueError, MeasurementError
 from ..identifiability import (
     ALL_STEPS,
@@ -264,7 +264,7 @@ def calibrate(
     unknowns: str = "minimal",
     level: str = "full",
     marker_noise: str | Mapping[str, float] = "auto",
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> CalibrationResult:
     """Identify the minimal CMC parameters and the device registration from measurements.
 

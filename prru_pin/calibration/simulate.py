@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..error_model import ErrorModel, build_error_model
+from ..error_model import DEFAULT_ADMISSIBLE, ErrorModel, build_error_model
 from ..kinematics import sample_workspace, solve_forward_kinematics_batch
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, MeasurementKind, Measurements
 from ..model import ClosedLoopModel
@@ -77,7 +77,7 @@ def simulate(
     params_true: ArrayLike | None = None,
     actuators: ArrayLike | None = None,
     truth: ClosedLoopModel | None = None,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> Simulation:
     """Simulate measurements of a true robot = nominal + random errors on every placement.
 

@@ -29,7 +29,7 @@ STARTED = (
 
 
 def _finished(seconds: float) -> str:
-    return f"prru-pin: note: the closure solver compiled in {seconds:.1f} s"
+    return f"prru-pin: note: the closure solver compiled in {seconds:.2g} s"
 
 
 def _is_terminal(stream: TextIO) -> bool:

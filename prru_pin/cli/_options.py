@@ -13,7 +13,7 @@ from typing import NoReturn
 
 from .. import calibration as cal
 from ..conventions import POSE_COMPONENTS
-from ..error_model import ADMISSIBLE_MODES
+from ..error_model import ADMISSIBLE_MODES, DEFAULT_ADMISSIBLE
 from ..formats.measurements import ORIENTATIONS
 from ..measures import NOISE_ORIENTATION, NOISE_POSITION, measurement_kinds
 from ._inputs import MAX_COORDINATE, MAX_POSES, MAX_STD_ANGLE, MAX_STD_LENGTH
@@ -340,11 +340,11 @@ def add_admissible(p) -> None:
     p.add_argument(
         "--admissible",
         choices=ADMISSIBLE_MODES,
-        default="components",
+        default=DEFAULT_ADMISSIBLE,
         help="errors of an overconstrained closure system: the single components that keep it "
-        "assemblable (default), the exactly admissible subspace (coupled parameters), or auto: "
-        "the subspace where a cheap test finds directions the components miss; subspace and "
-        "auto are not reproducible across solvers and BLAS builds on every mechanism yet",
+        "assemblable, the exactly admissible subspace (coupled parameters), or auto (default): "
+        "the subspace where a cheap test finds directions the components miss, the components "
+        "otherwise; a subspace decision without a clear gap warns and keeps the components",
     )
 
 

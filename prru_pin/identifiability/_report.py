@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from numpy.typing import ArrayLike
 
-from ..error_model import build_error_model
+from ..error_model import DEFAULT_ADMISSIBLE, build_error_model
 from ..exceptions import InvalidValueError
 from ..kinematics import sample_workspace
 from ..measures import MeasurementKind
@@ -118,7 +118,7 @@ def report(
     poses: int = DEFAULT_POSES,
     seed: int = DEFAULT_SEED,
     reflector: ArrayLike | None = None,
-    admissible: str = "components",
+    admissible: str = DEFAULT_ADMISSIBLE,
 ) -> IdentifiabilityReport:
     """The identifiability study of a model: derivation, per-joint table and rank study.
 
