@@ -20,13 +20,13 @@ demo: $(VENV)/.installed-demo
 	$(BIN)/prru-pin demo --out demo_out --force
 
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto
 
 # the solver-level tests again with the compiled closure solver switched off: the Python solver
 # and error-model Jacobians (the reference, and the fallback for what the compiled one does not
 # cover) stay tested
 test-python-solver: $(VENV)/.installed-test
-	PRRU_PIN_COMPILED=0 $(BIN)/python -m pytest -q tests/test_kinematics.py tests/test_sdf.py \
+	PRRU_PIN_COMPILED=0 $(BIN)/python -m pytest -n auto -q tests/test_kinematics.py tests/test_sdf.py \
 		tests/test_library.py tests/test_onshape.py tests/test_mjcf.py tests/test_model.py \
 		tests/test_error_model.py
 
