@@ -17,7 +17,7 @@ import pytest
 
 import prru_pin as pp
 import prru_pin.error_model as error_model
-from prru_pin.error_model import RANK_RTOL, Placement, missed_directions, unit_columns
+from prru_pin.error_model import RANK_RTOL, Placement, _subspace, missed_directions, unit_columns
 from prru_pin.exceptions import InvalidValueError, PrruWarning, UnknownNameError
 from prru_pin.kinematics import CLOSURE_TOL, assemble_home, workspace
 from prru_pin.measures import PointMeasurement, PoseMeasurement
@@ -1021,7 +1021,7 @@ def test_auto_keeps_the_components_when_a_gap_is_not_clear(monkeypatch):
     """A subspace decision without a clear gap is never a silent default: auto then keeps the
     components, with a warning that gives the figures and the two explicit modes (every cut
     made unclear here by an impossible minimum gap)."""
-    monkeypatch.setattr(error_model, "_MIN_GAP", 1e300)
+    monkeypatch.setattr(_subspace, "_MIN_GAP", 1e300)
     clm = pp.load_model(SPHERICAL / "coaxial_rings.urdf")
     with pytest.warns(PrruWarning, match=r"not decided with a clear gap.*last kept.*auto keeps"):
         em = pp.build_error_model(clm, admissible="auto")
@@ -1041,7 +1041,7 @@ def test_a_cut_without_a_clear_gap_is_reported(singular_values, unclear):
     V, _ = np.linalg.qr(rng.standard_normal((3, 3)))
     A = U @ np.diag(singular_values) @ V.T
     gaps: list[str] = []
-    null = error_model._null_basis(A, 1e-6, gaps, "the test's cut")
+    null = error_model.null_basis(A, 1e-6, gaps, "the test's cut")
     assert null.shape == (3, 1)  # the cut itself is not moved: one singular value below 1e-6
     assert bool(gaps) == unclear, gaps
     if unclear:
@@ -1051,13 +1051,13 @@ def test_a_cut_without_a_clear_gap_is_reported(singular_values, unclear):
 def test_the_subspace_is_built_once_per_model(monkeypatch):
     """One nominal model builds its subspace once: auto, an explicit subspace, and the same
     with another pose-kind instance reuse it; another model (loaded again) builds its own."""
-    real, calls = error_model._admissible_unit, []
+    real, calls = error_model.admissible_unit, []
 
     def counted(*args):
         calls.append(1)
         return real(*args)
 
-    monkeypatch.setattr(error_model, "_admissible_unit", counted)
+    monkeypatch.setattr(error_model, "admissible_unit", counted)
     clm = pp.load_model(SPHERICAL / "coaxial_rings.urdf")
     first = pp.build_error_model(clm, admissible="auto")
     again = [

@@ -422,11 +422,12 @@ def test_local_twist_jacobian_matches_pinocchio_regressors(mechanism):
     two residuals with the same zeros, equal to the closure tolerance at a solution. Where the
     closure system is overconstrained the compiled one declines (None) and Python computes."""
     from prru_pin import error_model
+    from prru_pin.error_model import _jacobian
 
     em = pp.build_error_model(mechanism)
     Q = pp.sample_workspace(mechanism, 4, seed=17, half_range=0.05).q
     ours = kin.workspace(mechanism).kernel.local_twist_jacobians(Q, em.n_local, em.closure_columns)
-    theirs = np.vstack([error_model._local_twist_jacobian(em, mechanism, q) for q in Q])
+    theirs = np.vstack([_jacobian._local_twist_jacobian(em, mechanism, q) for q in Q])
     if mechanism.n_constraints != len(mechanism.passive_idx):
         assert ours is None
         np.testing.assert_array_equal(
