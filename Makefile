@@ -19,14 +19,16 @@ $(VENV)/.installed-%: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.installed-demo
 	$(BIN)/prru-pin demo --out demo_out --force
 
+# both cores (pytest-xdist), one BLAS thread per worker: two workers with two OpenBLAS threads
+# each took 20 min here (1228 s), one thread each 6 min (373 s), both on a busy 2-core machine
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -n auto
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -n auto
 
 # the solver-level tests again with the compiled closure solver switched off: the Python solver
 # and error-model Jacobians (the reference, and the fallback for what the compiled one does not
 # cover) stay tested
 test-python-solver: $(VENV)/.installed-test
-	PRRU_PIN_COMPILED=0 $(BIN)/python -m pytest -n auto -q tests/test_kinematics.py tests/test_sdf.py \
+	OPENBLAS_NUM_THREADS=1 PRRU_PIN_COMPILED=0 $(BIN)/python -m pytest -n auto -q tests/test_kinematics.py tests/test_sdf.py \
 		tests/test_library.py tests/test_onshape.py tests/test_mjcf.py tests/test_model.py \
 		tests/test_error_model.py
 

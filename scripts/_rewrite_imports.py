@@ -186,10 +186,20 @@ def code_strings(text: str) -> list[tuple[int, int]]:
     starts = [0]
     for line in text.splitlines(keepends=True):
         starts.append(starts[-1] + len(line))
-    spans = []
+    # Python 3.12 tokenizes an f-string as FSTRING_START .. FSTRING_END (PEP 701), not as one
+    # STRING: the span runs from its start token to its end token, as one literal
+    fstring_start = getattr(tokenize, "FSTRING_START", None)
+    fstring_end = getattr(tokenize, "FSTRING_END", None)
+    spans, opened = [], []
     for tok in tokenize.generate_tokens(io.StringIO(text).readline):
-        if tok.type == tokenize.STRING and tok.start[0] not in docs:
-            (r0, c0), (r1, c1) = tok.start, tok.end
+        (r0, c0), (r1, c1) = tok.start, tok.end
+        if tok.type == fstring_start:
+            opened.append(starts[r0 - 1] + c0)
+        elif tok.type == fstring_end and opened:
+            begin = opened.pop()
+            if not opened:  # an f-string nested in another one is inside the outer span
+                spans.append((begin, starts[r1 - 1] + c1))
+        elif tok.type == tokenize.STRING and tok.start[0] not in docs and not opened:
             spans.append((starts[r0 - 1] + c0, starts[r1 - 1] + c1))
     return spans
 

@@ -19,8 +19,7 @@ transmissions
   ``ur_description``'s fixed ``base_link -> base_link_inertia``), then the fixed
   ``wrist_3_M_measured`` that the file's comments and :attr:`ExportCheck.notes` state;
 - ``"mjcf"``: an MJCF of the closed-loop robot (:mod:`prru_pin.formats.mjcf_export`), reloaded
-through
-  its MJCF reader.
+  through its MJCF reader.
 
 Every writer compares the forward kinematics of the measured frame of the reloaded file with the
 calibrated model over a seeded sample of assembled poses (:func:`prru_pin.kinematics.
