@@ -3,8 +3,7 @@
 Kinds (:data:`EXPORT_KINDS`):
 
 - ``"urdf"``: the calibrated URDF (:func:`prru_pin.formats.urdf.urdf_string`: closures and
-transmissions
-  kept), reloaded with :func:`prru_pin.loading.load_model`;
+  transmissions kept), reloaded with :func:`prru_pin.loading.load_model`;
 - ``"xacro-yaml"``: for a robot loaded from a xacro that reads a calibration overlay (the shipped
   ``prru.urdf.xacro`` does, through ``urdf/calibration.xacro``), a YAML file of per-joint placement
   corrections ``nominal_M_calibrated`` that the same xacro composes onto each joint origin
