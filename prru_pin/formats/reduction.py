@@ -578,6 +578,19 @@ def transmission_element(joint: str) -> ET.Element:
     return trans
 
 
+def urdf_document(
+    root: ET.Element, tail: Sequence[ET.Element], header: str, notes: Sequence[str]
+) -> str:
+    """The URDF text of a converter's tree: a comment (``header``, then one line per note) first,
+    the declarations ``tail`` after the tree, indented as the converters write them."""
+    lines = [header, *(f"- {note}" for note in notes)]
+    comment = "\n  ".join(lines).replace("--", "- -")  # "--" may not appear in a comment
+    root.insert(0, ET.Comment(" " + comment + " "))
+    root.extend(tail)
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
 __all__ = [
     "BASE_TYPES",
     "CONTINUOUS_RANGE",
@@ -595,4 +608,5 @@ __all__ = [
     "restore_published",
     "template_origin",
     "transmission_element",
+    "urdf_document",
 ]
