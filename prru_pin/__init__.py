@@ -11,9 +11,8 @@ import X``, ``prru_pin.X`` and ``prru_pin.kinematics`` work as with eager import
 
 from __future__ import annotations
 
-import importlib
-
 from ._aliases import install as _install_aliases
+from ._lazy import lazy_attributes
 from ._version import __version__ as __version__  # the one version source
 
 _install_aliases()  # the old import paths of the moved modules (io, sdf, export, ...) kept
@@ -320,21 +319,4 @@ __all__ = [
 ]
 
 if not TYPE_CHECKING:  # hidden from type checkers: they would accept any attribute of the package
-
-    def __getattr__(name: str) -> object:
-        """A public name, or a submodule, imported on first use (then kept in the package)."""
-        module = _MODULE_OF.get(name)
-        if module is not None:
-            value = getattr(importlib.import_module(f".{module}", __name__), name)
-            globals()[name] = value
-            return value
-        if not name.startswith("__"):  # ``prru_pin.kinematics`` without importing it first
-            try:
-                return importlib.import_module(f".{name}", __name__)
-            except ModuleNotFoundError as exc:
-                if exc.name != f"{__name__}.{name}":  # a dependency of the submodule: its error
-                    raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-    def __dir__() -> list[str]:
-        return sorted({*globals(), *__all__})
+    __getattr__, __dir__ = lazy_attributes(__name__, _MODULE_OF, __all__, globals())

@@ -354,9 +354,10 @@ def test_importing_the_entry_point_imports_nothing_heavy():
         [sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True
     )
     loaded = proc.stdout.strip().split(",")
-    # the old-path finder (_aliases) is standard library only, like the boundary
+    # the old-path finder (_aliases) and the lazy names (_lazy) are standard library only, like
+    # the boundary
     expected = ["prru_pin", "prru_pin._aliases", "prru_pin._boundary", "prru_pin._entry"]
-    assert loaded == [*expected, "prru_pin._version"]
+    assert loaded == [*expected, "prru_pin._lazy", "prru_pin._version"]
 
 
 _HOOK = """

@@ -21,7 +21,7 @@ dependencies (rosbags, ezc3d).
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_attributes
 
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (type checkers: True)
 
@@ -84,21 +84,4 @@ __all__ = [
 ]
 
 if not TYPE_CHECKING:  # hidden from type checkers: they would accept any attribute of the package
-
-    def __getattr__(name: str) -> object:
-        """A public name, or a submodule, imported on first use (then kept in the package)."""
-        module = _MODULE_OF.get(name)
-        if module is not None:
-            value = getattr(importlib.import_module(f".{module}", __name__), name)
-            globals()[name] = value
-            return value
-        if not name.startswith("__"):  # ``prru_pin.formats.sdf`` without importing it first
-            try:
-                return importlib.import_module(f".{name}", __name__)
-            except ModuleNotFoundError as exc:
-                if exc.name != f"{__name__}.{name}":  # a dependency of the submodule: its error
-                    raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-    def __dir__() -> list[str]:
-        return sorted({*globals(), *__all__})
+    __getattr__, __dir__ = lazy_attributes(__name__, _MODULE_OF, __all__, globals())
