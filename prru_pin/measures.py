@@ -240,11 +240,17 @@ class MeasurementKind(ABC):
     def require_configured(self) -> None:  # noqa: B027 - a hook: most kinds need nothing
         """Raise when the kind lacks what it needs to predict readings (default: nothing)."""
 
+    @property
+    def takes_reflector(self) -> bool:
+        """Whether the kind measures points of the measured frame that :meth:`with_reflector`
+        sets (a ``reflector`` field; a pose measures none)."""
+        return "reflector" in {f.name for f in dataclasses.fields(self)}
+
     def with_reflector(self, reflector: ArrayLike | None) -> MeasurementKind:
         """The same kind measuring another point of the measured frame: its ``reflector`` field
         replaced (``dataclasses.replace``, so validated as at construction); kinds without
         one are returned as they are."""
-        if "reflector" not in {f.name for f in dataclasses.fields(self)}:
+        if not self.takes_reflector:
             return self
         # the field is a subclass's: the changes go by name, as replace() takes them
         return dataclasses.replace(self, **{"reflector": reflector})

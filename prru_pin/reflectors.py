@@ -149,6 +149,10 @@ class ReflectorsMeasurement(MeasurementKind):
         # a twist (v, w) of the frame moves marker i by v + w x p_i
         return np.vstack([np.hstack([np.eye(3), -pin.skew(p)]) for p in self.points])
 
+    @property
+    def takes_reflector(self) -> bool:
+        return True  # its points are the reflectors (one --reflector per marker)
+
     def with_reflector(self, reflector: ArrayLike | None) -> ReflectorsMeasurement:
         pts = self._matching(reflector)
         return ReflectorsMeasurement(pts)

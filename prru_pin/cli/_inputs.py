@@ -4,7 +4,6 @@ shape a published file) and a measurement file, the loaders' notes and warnings 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import warnings
@@ -194,17 +193,10 @@ def read_file(path: str, clm: ClosedLoopModel, args=None) -> Measurements:
     return meas
 
 
-def _takes_point(kind: MeasurementKind) -> bool:
-    """Whether a kind measures points of the measured frame (a ``reflector(s)`` dataclass field)."""
-    return dataclasses.is_dataclass(kind) and any(
-        f.name in ("reflector", "reflectors") for f in dataclasses.fields(kind)
-    )
-
-
 def check_reflector(args, kind: MeasurementKind) -> None:
     """Refuse ``--reflector`` with a kind that measures no point (a pose): it would do nothing."""
-    if args.reflector and not _takes_point(kind):
-        points = [k for k in measurement_kinds() if _takes_point(measurement_kind(k))]
+    if args.reflector and not kind.takes_reflector:
+        points = [k for k in measurement_kinds() if measurement_kind(k).takes_reflector]
         raise InvalidValueError(
             "--reflector",
             args.reflector,
