@@ -104,7 +104,7 @@ OUT = envs.OUT
 PEER_TIMEOUT = 600
 #: toolbox-parallel-robots: why it is not run here.
 TOOLBOX_WHY = (
-    "needs pin<4 and pinocchio.casadi, which no PyPI wheel ships; README quotes "
+    "needs pin<4 and pinocchio.casadi, which no PyPI wheel ships; docs/benchmarks.md quotes "
     "issue 8's figures (not rerun here)"
 )
 

@@ -8,6 +8,7 @@ without it the tests skip, saying so.
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import re
 import shutil
@@ -87,7 +88,6 @@ def test_the_guide_has_its_python_blocks():
 
 
 def test_quoted_source_is_the_package_source():
-    import importlib
     import inspect
 
     quoted = [block for page in PAGES for block in quoted_blocks(page.read_text())]
@@ -203,16 +203,23 @@ def test_the_pages_hold_the_guide(site):
     assert "HeightMeasurement" in (site / "extending.html").read_text(encoding="utf-8")
 
 
-def test_the_layer_table_is_the_contract():
-    """docs/_generated/layers.md is the rendering of pyproject's [tool.prru_pin.layers] as it is."""
-    import importlib.util
+def _script(name: str):
+    """A script of ``scripts/`` imported as a module (scripts are not part of the package)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
 
-    spec = importlib.util.spec_from_file_location(
-        "docs_figures", ROOT / "scripts" / "docs_figures.py"
-    )
-    assert spec and spec.loader
-    figures = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(figures)
+
+@pytest.fixture(scope="module")
+def figures():
+    """``scripts/docs_figures.py``."""
+    return _script("docs_figures")
+
+
+def test_the_layer_table_is_the_contract(figures):
+    """docs/_generated/layers.md is the rendering of pyproject's [tool.prru_pin.layers] as it is."""
     written = (ROOT / "docs" / "_generated" / "layers.md").read_text()
     assert written.split("\n", 1)[1] == figures.layers_table()
 
@@ -272,3 +279,472 @@ def test_named_source_files_exist(page):
     """Every ``prru_pin/...py`` path a page names is a file of the tree (modules move: issue 19)."""
     named = set(re.findall(r"prru_pin/[a-z_/]+\.py", page.read_text()))
     assert sorted(p for p in named if not (ROOT / p).is_file()) == []
+
+
+# ------------------------------------------------------------------ every quoted figure generated
+GENERATED = ROOT / "docs" / "_generated"
+#: Figures of a fit, recomputed on this machine, agree with the quoted ones to 2 % plus 2 units
+#: of their last printed digit: a rerun on another machine or BLAS moves the last digit at most
+#: (the fits stop at 1e-10 relative; the demo's tables, measured, move less), while a stale row
+#: differs by 10 % or more.
+FIT_RTOL = 0.02
+
+
+def _close(quoted: str, fresh: str) -> bool:
+    """Two printed figures agree within FIT_RTOL and two units of the quoted last digit."""
+    if quoted == fresh:
+        return True
+    try:
+        a, b = float(quoted), float(fresh)
+    except ValueError:
+        return False
+    digits = len(quoted.split(".")[1]) if "." in quoted else 0
+    return bool(np.isclose(a, b, rtol=FIT_RTOL, atol=2 * 10.0**-digits))
+
+
+def _same_figures(quoted: str, fresh: str) -> bool:
+    """Two cells hold the same words and signs, and numbers that agree (:func:`_close`)."""
+    number = r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?"
+    words = [re.sub(number, "#", cell) for cell in (quoted, fresh)]
+    pairs = zip(re.findall(number, quoted), re.findall(number, fresh), strict=False)
+    counts = len(re.findall(number, quoted)) == len(re.findall(number, fresh))
+    return words[0] == words[1] and counts and all(_close(a, b) for a, b in pairs)
+
+
+def _body(path: Path) -> str:
+    """A generated file without its first line (the command that wrote it, and the date)."""
+    return path.read_text().split("\n", 1)[1]
+
+
+def _text_tables(text: str) -> list[tuple[list[str], dict[str, list[str]]]]:
+    """The fixed-width tables of a printout (a header, a line of dashes, rows up to a blank
+    line), each as (header cells, first cell -> the row's cells); cells are split at 2+ spaces."""
+    lines, tables = text.splitlines(), []
+    for k, line in enumerate(lines[1:], start=1):
+        if not line.startswith("---"):
+            continue
+        header, rows = re.split(r"\s{2,}", lines[k - 1].strip()), {}
+        for row in lines[k + 1 :]:
+            if not row.strip():
+                break
+            cells = re.split(r"\s{2,}", row.strip())
+            rows[cells[0]] = cells
+        tables.append((header, rows))
+    return tables
+
+
+#: The zoo's columns of fitted figures (compared within FIT_RTOL); every other cell is a count
+#: (the analytic and numerical ranks, the formulas) or a name, and is compared exactly.
+ZOO_FITTED = ("held-out [um]", "x 3-PRRU", "nominal [mm]")
+
+
+def _assert_zoo_rows_agree(quoted_text: str, fresh_text: str) -> None:
+    """Every row of the fresh zoo printout is the quoted one: counts and the literature's formula
+    cells equal, the fitted figures within FIT_RTOL (the ``(!)`` marks equal)."""
+    quoted, fresh = _text_tables(quoted_text), _text_tables(fresh_text)
+    assert quoted_text.splitlines()[0] == fresh_text.splitlines()[0]  # the protocol line
+    for (header, quoted_rows), (fresh_header, fresh_rows) in zip(quoted, fresh, strict=True):
+        assert header == fresh_header
+        for name, cells in fresh_rows.items():
+            assert name in quoted_rows, name
+            for column, a, b in zip(header, quoted_rows[name], cells, strict=True):
+                if column in ZOO_FITTED:
+                    assert _same_figures(a, b), (name, column, a, b)
+                else:
+                    assert a == b, (name, column, a, b)
+
+
+@pytest.fixture(scope="module")
+def zoo_quoted() -> str:
+    return _body(GENERATED / "zoo.txt")
+
+
+def test_the_zoo_s_reference_row_is_this_code_s(zoo_quoted):
+    """The fast check of the mechanism page's zoo: the 3-PRRU's row recomputed (the reference,
+    which every zoo computes first: every ratio is to it), and its formulas' row."""
+    from prru_pin.zoo import build_zoo, zoo_text
+
+    _assert_zoo_rows_agree(zoo_quoted, zoo_text(build_zoo(("3-PRRU",)), warnings=False))
+
+
+@pytest.mark.slow
+def test_the_whole_zoo_is_this_code_s(zoo_quoted):
+    from prru_pin.zoo import build_zoo, zoo_text
+
+    fresh = zoo_text(build_zoo(), warnings=False)
+    _assert_zoo_rows_agree(zoo_quoted, fresh)
+    assert _text_tables(fresh)[0][1].keys() == _text_tables(zoo_quoted)[0][1].keys()
+
+
+@pytest.mark.slow
+def test_the_zoo_s_thirdparty_rows_are_this_code_s(figures):
+    from prru_pin.zoo import build_zoo, zoo_text
+
+    quoted = _body(GENERATED / "zoo_thirdparty.txt")
+    fresh = zoo_text(build_zoo(figures.THIRDPARTY_ROBOTS), warnings=False)
+    _assert_zoo_rows_agree(quoted, fresh)
+    assert _text_tables(fresh)[0][1].keys() == _text_tables(quoted)[0][1].keys()
+
+
+def _sections(text: str) -> list[tuple[str, str]]:
+    """(command line, printout) of each ``$ command`` section of a generated file."""
+    parts = re.split(r"^\$ (.*)\n", text, flags=re.M)[1:]
+    return list(zip(parts[::2], parts[1::2], strict=True))
+
+
+def _cli_printout(args: list[str], capsys) -> tuple[int, str]:
+    """(exit status, stdout) of ``prru-pin ARGS`` run in this process."""
+    from prru_pin.cli import main
+
+    capsys.readouterr()
+    status = main(args)
+    return status, capsys.readouterr().out
+
+
+#: Figures of an identifiability printout that are rounding, not results: a singular value after
+#: the rank below ROUNDING (1e-14 on one machine, 3e-14 on another; the largest seen 3e-11, on a
+#: subspace model), the gap it makes and the principal angle (1e-11 rad). They are checked
+#: against bounds, not the quoted value: the rank is decided with a gap of more than
+#: MIN_GAP_DECADES, the null spaces agree within MAX_ANGLE. A singular value after the rank above
+#: ROUNDING is a result (a weakly seen direction) and is compared within FIT_RTOL.
+ROUNDING = 1e-9
+MIN_GAP_DECADES = 6.0
+MAX_ANGLE = 1e-8
+
+
+def _assert_singular_values_agree(a: str, b: str) -> None:
+    """``singular values around the rank: sK = .., sK+1 = .. (gap .. decades)`` lines."""
+    pattern = r"s(\d+) = (\S+), s(\d+) = (\S+) \(gap (\S+) decades\)"
+    quoted, fresh = re.search(pattern, a), re.search(pattern, b)
+    assert quoted and fresh and quoted[1] == fresh[1] and quoted[3] == fresh[3], (a, b)
+    assert _close(quoted[2], fresh[2]), (a, b)
+    if max(float(quoted[4]), float(fresh[4])) < ROUNDING:
+        assert min(float(quoted[5]), float(fresh[5])) > MIN_GAP_DECADES, (a, b)
+    else:
+        assert _close(quoted[4], fresh[4]) and _close(quoted[5], fresh[5]), (a, b)
+
+
+def _assert_identifiability_agrees(quoted: str, fresh: str) -> None:
+    """Tables, counts and verdicts equal; the singular value at the rank and the condition
+    number within FIT_RTOL; the rounding figures within their bounds (ROUNDING)."""
+    a_lines, b_lines = quoted.rstrip("\n").splitlines(), fresh.rstrip("\n").splitlines()
+    assert len(a_lines) == len(b_lines)
+    for a, b in zip(a_lines, b_lines, strict=True):
+        if a.startswith("singular values around the rank"):
+            _assert_singular_values_agree(a, b)
+        elif a.startswith("largest principal angle") and "inf rad" not in a:
+            angles = [float(re.search(r"space: (\S+) rad", line)[1]) for line in (a, b)]
+            assert max(angles) < MAX_ANGLE, (a, b)
+        elif a.startswith("  lost by"):
+            # a lost direction is known up to its sign (the SVD's, which LAPACK builds choose)
+            assert _same_figures(*(re.sub(r"[-+](\d)", r"\1", line) for line in (a, b))), (a, b)
+        elif a.startswith("minimal model:"):
+            assert _same_figures(a, b), (a, b)
+        else:
+            assert a == b
+
+
+@pytest.mark.parametrize("name", ["identifiability", "error-models"])
+def test_the_theory_page_s_printouts_are_this_code_s(name, figures, capsys, monkeypatch):
+    """docs/_generated/identifiability.txt and error_models.txt: each ``prru-pin
+    identifiability`` run again (from the repository root, as the generator runs it)."""
+    monkeypatch.chdir(ROOT)  # the commands name files relative to it
+    figure_set = figures.figure_sets()[name]
+    sections = _sections(_body(GENERATED / figure_set.file_name))
+    assert [line.split("   ")[0] for line, _ in sections] == [
+        figures.shown(r) for r in figure_set.runs
+    ]
+    for run, (line, quoted) in zip(figure_set.runs, sections, strict=True):
+        status, fresh = _cli_printout(list(run.args[2:]), capsys)
+        assert status in run.exit_codes and (f"# exit {status}" in line) == (status != 0)
+        _assert_identifiability_agrees(quoted, figures.excerpt(fresh, run.keep))
+
+
+def _same_lines(quoted: str, fresh: str) -> None:
+    """Two printouts line by line: the same words, the numbers within FIT_RTOL (spaces
+    normalised: a column's width follows its widest figure)."""
+    a_lines, b_lines = (
+        [" ".join(line.split()) for line in text.strip("\n").splitlines()]
+        for text in (quoted, fresh)
+    )
+    assert len(a_lines) == len(b_lines), (len(a_lines), len(b_lines))
+    for a, b in zip(a_lines, b_lines, strict=True):
+        assert _same_figures(a, b), (a, b)
+
+
+@pytest.fixture(scope="module")
+def real_robots():
+    """``scripts/real_robots.py``."""
+    return _script("real_robots")
+
+
+def test_the_real_data_row_of_the_ur10_is_this_code_s(real_robots, tmp_path):
+    """The fast check of the real-data table: the UR10's even split (its smallest set, 23 poses)
+    calibrated again, its row the quoted one (kept candidate and verdict equal, figures close)."""
+    data = next(d for d in real_robots.SETS if d.csv.parent.name == "ur10")
+    row = real_robots.evaluate(data, tmp_path, "even")
+    fresh = "| " + " | ".join(real_robots._cells(row)) + " |"
+    quoted = _body(GENERATED / "real_robots.md")
+    (line,) = [q for q in quoted.splitlines() if q.startswith(f"| {data.name} | even |")]
+    _same_lines(line, fresh)
+
+
+@pytest.mark.slow
+def test_the_whole_real_data_printout_is_this_code_s(figures, real_robots, capsys):
+    """``scripts/real_robots.py --split all --markdown`` run again: every line of the quoted
+    printout (the table, the notes, the predicted accuracy) has the same words and close
+    figures."""
+    (run,) = figures.figure_sets()["real-robots"].runs
+    capsys.readouterr()
+    real_robots.main(list(run.args[1:]))
+    fresh = figures.markdown_with_text(capsys.readouterr().out)
+    _same_lines(_body(GENERATED / "real_robots.md"), fresh)
+
+
+# ------------------------------------------- figures quoted in sentences, against the printouts
+def _zoo_table(file_name: str, index: int = 0) -> dict[str, dict[str, str]]:
+    """Table ``index`` of a generated zoo printout: robot -> column -> cell."""
+    header, rows = _text_tables(_body(GENERATED / file_name))[index]
+    return {name: dict(zip(header, cells, strict=True)) for name, cells in rows.items()}
+
+
+def _page(name: str) -> str:
+    """A page's text with its line breaks as spaces (a quoted figure may wrap)."""
+    return " ".join((ROOT / "docs" / name).read_text().split())
+
+
+def test_the_library_s_closure_ranks_are_the_zoo_s():
+    """Mechanism library: "(rows and rank: 3-PRRU 12/12, ...)" is the zoo's rows and rows minus
+    redundant rows."""
+    zoo = _zoo_table("zoo.txt")
+    quoted = re.search(r"\(rows and rank: (.*?)\)", _page("mechanisms.md"))
+    assert quoted
+    pairs = dict(re.findall(r"([\w-]+) (\d+/\d+)", quoted[1]))
+    closed = {n: r for n, r in zoo.items() if r["closures"] != "-"}
+    assert pairs.keys() == closed.keys()
+    for name, row in closed.items():
+        assert pairs[name] == f"{row['rows']}/{int(row['rows']) - int(row['redundant'])}", name
+
+
+def test_the_zoo_s_reading_quotes_the_zoo():
+    """The figures the mechanism page's reading of the zoo quotes are the zoo's."""
+    zoo, text = _zoo_table("zoo.txt"), _page("mechanisms.md")
+    formulas = _zoo_table("zoo.txt", 1)
+    # "4r + 2p + 6 holds ... over-counts ... (3-PRS 60 vs 42, 6-UPS 138 vs 66, ...)"
+    quoted = re.findall(r"([\w-]+) (\d+) vs (\d+)", text)
+    assert len(quoted) == 4
+    for name, formula, analytic in quoted:
+        assert (zoo[name]["4r+2p+6"], zoo[name]["analytic"]) == (formula, analytic), name
+    # "from the numeric rank too (3-PRS-ball 42, 6-UPS-ball 93, 5-bar 29)": Vischer's count
+    quoted = re.search(r"from the numeric rank too \((.*?)\)", text)
+    assert quoted
+    for name, value in re.findall(r"([\w-]+) (\d+)", quoted[1]):
+        assert formulas[name]["Vischer"].split(" = ")[1] == f"{value} fails", name
+    # "(worst: Panda 1.33, 3-RUU 1.27, 6-UPS-ball 1.20)": the three largest ratios
+    quoted = re.search(r"\(worst: (.*?)\)", text)
+    assert quoted
+    ratios = {n: r["x 3-PRRU"] for n, r in zoo.items()}
+    worst = sorted(ratios, key=lambda n: -float(ratios[n]))[:3]
+    assert re.findall(r"([\w-]+) (\d\.\d\d)", quoted[1]) == [(n, ratios[n]) for n in worst]
+    # "every formula counts 138 where 66 are identifiable" (the 6-UPS)
+    quoted = re.search(r"every formula counts (\d+) where (\d+) are identifiable", text)
+    assert quoted and quoted.groups() == (zoo["6-UPS"]["4r+2p+6"], zoo["6-UPS"]["analytic"])
+
+
+def test_the_thirdparty_reading_quotes_its_rows():
+    zoo, text = _zoo_table("zoo_thirdparty.txt"), _page("mechanisms.md")
+    met = [  # the reference (3-PRRU) row included
+        name
+        for name, row in zoo.items()
+        if not any("(!)" in cell or cell == "?" for cell in row.values())
+    ]
+    numbers = {"One": 1, "Two": 2, "Three": 3, "Four": 4, "Five": 5, "Six": 6}
+    quoted = re.search(r"(\w+) rows meet every target", text)
+    assert quoted and numbers[quoted[1]] == len(met), met
+    iso3d = zoo["thirdparty:gepetto/5bar_linkage_iso3d"]
+    quoted = re.search(r"\(`iso3d`\) is an under-count \(analytic (\d+), numeric (\d+)", text)
+    assert quoted and quoted.groups() == (iso3d["analytic"], iso3d["numeric"])
+    quoted = re.search(
+        r"`5bar_linkage_iso3d` .*?: analytic (\d+), numeric (\d+)", _page("theory.md")
+    )
+    assert quoted and quoted.groups() == (iso3d["analytic"], iso3d["numeric"])
+
+
+def _identifiability(index: int) -> str:
+    """The printout of the ``index``-th command of docs/_generated/identifiability.txt."""
+    return _sections(_body(GENERATED / "identifiability.txt"))[index][1]
+
+
+def test_the_theory_page_s_counts_are_the_printouts():
+    text, zoo = _page("theory.md"), _zoo_table("zoo.txt")
+    pose, position, _, ruu = (_identifiability(k) for k in range(4))
+
+    def figure(pattern: str, printout: str) -> tuple[str, ...]:
+        found = re.search(pattern, printout)
+        assert found, pattern
+        return found.groups()
+
+    # "108 for the 3-PRRU (90 + 12 + 6), 105 for position"
+    quoted = figure(r"(\d+) for the 3-PRRU \(90 \+ 12 \+ 6\), (\d+) for position", text)
+    params = r"parameters \(complete model\): (\d+)"
+    assert quoted == figure(params, pose) + figure(params, position)
+    # "the zoo's table ...: 3-PRS 42, 6-UPS 66, 3-RUU 48, Delta 21, ... against 4r+2p+6 = 60, .."
+    names, counts = figure(
+        r"Mechanism library\": (.*?), \.\.\. against 4r\+2p\+6 = ([\d, ]+)\)", text
+    )
+    analytic = re.findall(r"([\w-]+) (\d+)", names)
+    assert [(n, zoo[n]["analytic"]) for n, _ in analytic] == analytic
+    assert [zoo[n]["4r+2p+6"] for n, _ in analytic] == counts.split(", ")
+    # "the 3-RUU measured at one point (...: analytic 45, numeric 44, ..."
+    quoted = figure(r"0\.03`: analytic (\d+), numeric (\d+),", text)
+    assert quoted == figure(r"analytic (\d+), numeric rank (\d+)", ruu)
+    # "identifies 57 = 4r + 2p + 3 ... the rank is 57 with a gap of 8 decades"
+    quoted = figure(r"identifies (\d+) = 4r \+ 2p \+ 3", text)
+    assert quoted == figure(r"formula 4r\+2p\+3 = (\d+)", position)
+    rank, gap = figure(r"the rank is (\d+) with a gap of (\d+) decades", text)
+    fresh_rank, fresh_gap = figure(r"numeric rank (\d+)\n.*\(gap (\S+) decades\)", position)
+    # the gap is rounding (the singular value after the rank): the page rounds it to decades
+    assert rank == fresh_rank and abs(float(gap) - float(fresh_gap)) < 1, (gap, fresh_gap)
+
+
+def test_every_generated_file_is_included_by_a_page():
+    """No generated file is orphaned and none is pasted instead of included."""
+    included = {
+        name
+        for page in PAGES
+        for name in re.findall(
+            r"^```\{(?:literal)?include\} _generated/(\S+)", page.read_text(), re.M
+        )
+    }
+    assert sorted(p.name for p in GENERATED.iterdir()) == sorted(included)
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.stem)
+def test_no_page_holds_a_pasted_printout(page):
+    """A console session (a ``$ command`` line in a code block) is a figure pasted by hand: the
+    pages include docs/_generated/ instead."""
+    blocks = re.findall(r"^```[^\n{]*\n(.*?)^```", page.read_text(), flags=re.S | re.M)
+    assert [b for b in blocks if re.search(r"^\$ ", b, flags=re.M)] == []
+
+
+@pytest.mark.slow
+def test_the_simulated_real_data_table_is_this_code_s(capsys):
+    """``scripts/real_data.py`` run again: the real-data page's table of simulated cases."""
+    capsys.readouterr()
+    _script("real_data").main()
+    _same_lines(_body(GENERATED / "real_data.txt"), capsys.readouterr().out)
+
+
+def _error_model_counts() -> dict[tuple[str, str], tuple[str, str, str]]:
+    """(urdf stem, admissible mode) -> (parameters, analytic, numeric) of error_models.txt."""
+    out = {}
+    for line, printout in _sections(_body(GENERATED / "error_models.txt")):
+        found = re.search(r"spherical/(\w+)\.urdf .*--admissible (\w+)", line)
+        counts = re.search(r"model\): (\d+)\n.*analytic (\d+), numeric rank (\d+)", printout)
+        assert found and counts, line
+        out[found[1], found[2]] = counts.groups()
+    return out
+
+
+def test_the_theory_page_s_error_model_counts_are_the_printouts():
+    counts, text = _error_model_counts(), _page("theory.md")
+    hinge, hinge_auto = (
+        counts["spherical_3rrr_hinge", "components"],
+        counts["spherical_3rrr_hinge", "auto"],
+    )
+    # "the component model of the spherical 3-RRR ... keeps 13 parameters, 9 identifiable, while
+    # its exactly assemblable errors have rank 24"
+    quoted = re.search(r"keeps (\d+) parameters, (\d+) identifiable, .*? have rank (\d+)", text)
+    assert quoted and quoted.groups() == (hinge[0], hinge[2], hinge_auto[2])
+    for label, urdf in (
+        ("the spherical 3-RRR", "spherical_3rrr_hinge"),
+        ("the coaxial-rings mechanism", "coaxial_rings"),
+        ("the ball-loop five-bar", "fivebar_ball"),
+    ):  # "the spherical 3-RRR 9 -> 24": the analytic counts of the two modes
+        quoted = re.search(rf"{label} (\d+) -> (\d+)", text)
+        fresh = counts[urdf, "components"][1], counts[urdf, "auto"][1]
+        assert quoted and quoted.groups() == fresh, label
+    # "... where the numerical rank over the whole range reads 16"
+    quoted = re.search(r"numerical rank over the whole range reads (\d+)", text)
+    assert quoted and quoted[1] == counts["fivebar_ball", "auto"][2]
+
+
+def _real_rows() -> dict[tuple[str, str], list[str]]:
+    """(data set, split) -> the cells of the real-data table (docs/_generated/real_robots.md)."""
+    rows = {}
+    for line in _body(GENERATED / "real_robots.md").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("| ") and cells[1] in ("even", "odd", "blocks", "random"):
+            rows[cells[0], cells[1]] = cells
+    return rows
+
+
+def test_the_real_data_page_s_reading_quotes_the_table():
+    rows, text = _real_rows(), _page("real-data.md")
+    tiago = "TIAGo arm, Qualisys, 4 markers"
+    # "keeps the registration, 3.810 mm against 3.573 for the offsets (6.6 % worse, 0.8 paired
+    # standard errors), and on the even split full, 4.587 against 4.456 (2.9 %, 0.2 SE)"
+    pattern = (
+        r"keeps the (\w+), (\S+) mm against (\S+) for the offsets \((\S+) % worse, (\S+) paired "
+        r"standard errors\), and on the even split (\w+), (\S+) against (\S+) \((\S+) %, (\S+) SE\)"
+    )
+    quoted = re.search(pattern, text)
+    assert quoted
+    for k, split in ((1, "odd"), (6, "even")):
+        kept, default, offsets, percent, se = quoted.groups()[k - 1 : k + 4]
+        row = rows[tiago, split]
+        assert (row[7].split(" ")[0], row[6], row[4]) == (kept, default, offsets), split
+        assert f"{100 * (float(default) / float(offsets) - 1):.1f}" == percent, split
+        assert re.search(rf"\+{se} SE vs \(b\)", row[8]), split
+    # "registration and offsets differ by 0.06-0.46 mm ... on its four splits"
+    quoted = re.search(r"registration and offsets differ by (\S+)-(\S+) mm", text)
+    gaps = [abs(float(r[3]) - float(r[4])) for (name, _), r in rows.items() if name == tiago]
+    assert quoted and (quoted[1], quoted[2]) == (f"{min(gaps):.2f}", f"{max(gaps):.2f}")
+    # "the default beats both baselines on every split, by A to B standard errors, ..."
+    quoted = re.search(r"by (\d+) to (\d+) standard errors against the registration", text)
+    sigmas = [
+        -float(s)
+        for (name, _), r in rows.items()
+        if not name.startswith("TIAGo")
+        for s in re.findall(r"([-+]\S+) SE vs \(a\)", r[8])
+    ]
+    assert quoted and (int(quoted[1]), int(quoted[2])) == (
+        int(min(sigmas)),
+        int(np.ceil(max(sigmas))),
+    )
+    # "(against the offsets the UR10's by 4.7 to 9.4, TALOS's by 0.9 to 5.7)"
+    quoted = re.search(r"the UR10's by (\S+) to (\S+), TALOS's by (\S+) to (\S+)\)", text)
+    assert quoted
+    for k, prefix in ((1, "UR10"), (3, "TALOS")):
+        sigmas = [
+            -float(s)
+            for (name, _), r in rows.items()
+            if name.startswith(prefix)
+            for s in re.findall(r"([-+]\S+) SE vs \(b\)", r[8])
+        ]
+        assert (quoted[k], quoted[k + 1]) == (f"{min(sigmas):.1f}", f"{max(sigmas):.1f}")
+
+
+def test_the_real_data_page_s_accuracy_figures_are_the_printout_s():
+    """ "Measured over predicted on the even split ...: TIAGo 1.61 +- 0.24, ...": the ratios of
+    the printout's last table (its first four rows are the even split's)."""
+    text = _page("real-data.md")
+    table = _body(GENERATED / "real_robots.md").split("measured/predicted\n", 1)[1]
+    ratios = re.findall(r"(\d+\.\d\d \+- \d+\.\d\d)\n", table)
+    quoted = re.search(r"Measured over predicted on the even split .*?: (.*?); on the core", text)
+    assert quoted
+    assert re.findall(r"\d+\.\d\d \+- \d+\.\d\d", quoted[1]) == ratios[:4]
+    # "on the core of the residuals (1.4826 times their median absolute deviation) 0.81 to 1.51":
+    # robust over predicted, the even split's rows
+    rows = [line.split() for line in table.splitlines()[:4]]
+    robust = [float(r[-4]) / float(r[-9]) for r in rows]  # robust over predicted
+    quoted = re.search(r"median absolute deviation\) (\S+) to (\S+);", text)
+    assert quoted and (quoted[1], quoted[2]) == (f"{min(robust):.2f}", f"{max(robust):.2f}")
+    # "on the other splits 0.86 to 1.43": the other twelve rows of the real sets
+    others = [float(r.split(" ")[0]) for r in ratios[4:16]]
+    quoted = re.search(r"on the other splits (\S+) to (\S+)\.", text)
+    assert quoted and (quoted[1], quoted[2]) == (f"{min(others):.2f}", f"{max(others):.2f}")
+    # "On the simulated 3-PRRU (100 poses) the ratio is 0.97 (position) and 0.87 (orientation)"
+    quoted = re.search(r"the ratio is (\S+) \(position\) and (\S+) \(orientation\)", text)
+    noisy = [r.split(" ")[0] for r in ratios[-2:]]
+    assert quoted and list(quoted.groups()) == noisy
