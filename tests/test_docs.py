@@ -748,3 +748,12 @@ def test_the_real_data_page_s_accuracy_figures_are_the_printout_s():
     quoted = re.search(r"the ratio is (\S+) \(position\) and (\S+) \(orientation\)", text)
     noisy = [r.split(" ")[0] for r in ratios[-2:]]
     assert quoted and list(quoted.groups()) == noisy
+
+
+def test_the_theory_page_s_reflector_figure_is_the_real_data_table_s():
+    """ "a reflector guessed 62 mm off on the UR5's wrist axis: 4.6 um held out with the default"
+    is the real-data page's table's row (scripts/real_data.py), rounded."""
+    quoted = re.search(r"62 mm off on the UR5's wrist axis: (\S+) um held out", _page("theory.md"))
+    (row,) = [r for r in _body(GENERATED / "real_data.txt").splitlines() if "62 mm off" in r]
+    fresh = re.search(r"  (\S+) um;", row)
+    assert quoted and fresh and quoted[1] == f"{float(fresh[1]):.1f}"
