@@ -38,63 +38,32 @@ from __future__ import annotations
 
 import ctypes
 import importlib
-import math
 import multiprocessing as mp
 import os
 import signal
-import warnings
-import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import NoReturn
 
-import numpy as np
-
-from .exceptions import (
-    AssemblyModeError,
-    ConvergenceError,
-    InvalidValueError,
-    PrruWarning,
-    UnknownNameError,
-    UrdfError,
+# the file read and the xacro evaluated here (its bounds are this module's constants); the limits
+# written into the text and the home closed are private siblings
+from ._loading_home import (
+    ROUNDING_LEVEL,
+    SINGULAR_RTOL,
+    assembled_model,
+    start_configuration,
+    with_singularity_caution,
 )
+from ._loading_limits import DEFAULT_PRISMATIC_HALF_RANGE, DEFAULT_REVOLUTE_HALF_RANGE, with_limits
+from .exceptions import InvalidValueError, UrdfError
 from .formats.mjcf import is_mjcf, mjcf_to_urdf
 from .formats.onshape import declare_onshape_closures
-from .formats.reduction import closest_first, reduce_description
+from .formats.reduction import reduce_description
 from .formats.sdf import sdf_to_urdf
 from .formats.sidecar import declare_sidecar_closures, sidecar_beside
-from .kinematics import (
-    assemble_home,
-    linearize_closure,
-    solve_forward_kinematics,
-)
-from .model import (
-    CAUTION_INCONSISTENT,
-    CAUTION_SINGULAR,
-    ClosedLoopModel,
-    build_model,
-    locate_urdf,
-)
+from .model import ClosedLoopModel, build_model, locate_urdf
 
-#: Range [rad] a revolute joint gets when its file gives no ``lower`` / ``upper``, about its start
-#: value (``start``, else 0): one turn, the range of an unlimited hinge read as one coordinate.
-DEFAULT_REVOLUTE_HALF_RANGE = math.pi
-#: The same for a prismatic joint [m]: 0.1 m either way, the stroke of a bench-size actuator (the
-#: file says nothing; ``limits`` gives the real one).
-DEFAULT_PRISMATIC_HALF_RANGE = 0.1
-#: Least-squares closure residual [m or rad] of an overconstrained system that rounded numbers
-#: explain (6 significant digits of a 1 m robot leave ~1e-6; kinematics' assembly hint uses the
-#: same bound); such a model loads with a warning, a larger one is refused.
-ROUNDING_LEVEL = 1e-4
-#: The passive closure Jacobian is singular when sigma_min / sigma_max is below this: a joint
-#: that the closures do not determine leaves rounding (~1e-16, measured 5e-17 on a finger and a
-#: free spin), a well-posed mechanism away from its singularities 1e-3 or more; 1e-10 is far from
-#: both.
-SINGULAR_RTOL = 1e-10
-#: A passive joint is named in a singular direction when its weight in the null space is above
-#: this (a free spin has weight 1, rounding leaves 1e-15).
-_NULL_WEIGHT = 1e-6
 #: Address space [bytes] a xacro's evaluation may add to the process it runs in (a forked child):
 #: a robot description is at most a few MB of text, its DOM some times that; a 4 GB string
 #: built by one expression fails at once instead of taking the machine's memory for 40 s.
@@ -105,14 +74,6 @@ XACRO_SECONDS = 30.0
 #: Longest URDF text [characters] a xacro may expand to: 64 Mi, ten times the largest published
 #: descriptions (meshes are files, not text); more is an expression that builds a huge value.
 XACRO_MAX_CHARS = 64 * 2**20
-#: Generic poses (besides home) the singularity check runs forward kinematics at, in a quarter of
-#: the actuator range about home, seeded (a structural singularity shows at any pose).
-_SINGULARITY_POSES = 2
-#: Gauss-Newton iterations of the least-squares home of inconsistent loops (it converges in a few:
-#: the residual is at rounding level, so Gauss-Newton is nearly Newton).
-_LEAST_SQUARES_ITERATIONS = 30
-#: Least-squares stationarity: |J_p^T r| below this fraction of |J_p| |r| (as kinematics' hint).
-_STATIONARY_RTOL = 1e-6
 
 
 def _is_sdf(urdf: str | Path | None) -> bool:
@@ -435,227 +396,12 @@ def load_model_from_string(
     xml = reduce_description(
         xml, source=source, measured_frame=measured_frame, locked=locked, hold=hold, prune=prune
     )
-    xml, limit_notes = _with_limits(xml, dict(limits or {}), dict(start or {}), source)
+    xml, limit_notes = with_limits(xml, dict(limits or {}), dict(start or {}), source)
     clm = build_model(xml, source=source, measured_frame=measured_frame)
     if limit_notes:
         clm = replace(clm, notes=(*clm.notes, *limit_notes))
-    clm = _assembled(clm, _start_configuration(clm, dict(start or {})))
-    return _with_singularity_caution(clm)
-
-
-def _parse_keeping_comments(xml: str) -> ET.Element:
-    """The root element, comments kept (an export writes the published file's comments)."""
-    parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
-    parser.feed(xml)
-    return parser.close()
-
-
-def _with_limits(
-    xml: str, limits: dict[str, tuple[float, float]], start: dict[str, float], source: str
-) -> tuple[str, tuple[str, ...]]:
-    """The text with the given limits written and missing bounds defaulted (see
-    :func:`load_model`), and the notes saying so; ``xml`` itself when nothing changes."""
-    try:
-        root = _parse_keeping_comments(xml)
-    except ET.ParseError:
-        return xml, ()  # the model says what is wrong
-    joints = {
-        str(j.get("name")): j
-        for j in root.findall("joint")
-        if j.get("type") in ("revolute", "prismatic")
-    }
-    for name, value in limits.items():
-        if name not in joints:
-            raise UnknownNameError("joint (limits)", name, closest_first(name, sorted(joints)))
-        try:
-            lower, upper = (float(v) for v in value)
-        except (TypeError, ValueError):  # not two numbers
-            lower, upper = math.nan, math.nan
-        if not (math.isfinite(lower) and math.isfinite(upper) and lower < upper):
-            raise InvalidValueError(
-                f"limits of {name}", value, "finite (lower, upper), lower < upper"
-            )
-    defaulted = []
-    for name, joint in joints.items():
-        limit = joint.find("limit")
-        if name in limits:
-            bounds = limits[name]
-        elif limit is None or limit.get("lower") is None or limit.get("upper") is None:
-            bounds = _default_bounds(joint, limit, start.get(name, 0.0), source)
-            defaulted.append(f"{name} [{bounds[0]:.6g}, {bounds[1]:.6g}]")
-        else:
-            continue
-        if limit is None:
-            limit = ET.SubElement(joint, "limit")
-        limit.set("lower", repr(float(bounds[0])))
-        limit.set("upper", repr(float(bounds[1])))
-        limit.attrib.setdefault("effort", "0")  # urdfdom requires both on a movable joint
-        limit.attrib.setdefault("velocity", "0")
-    if not (defaulted or limits):
-        return xml, ()
-    notes = []
-    if limits:
-        notes.append("limits given (limits=, --limit): " + ", ".join(sorted(limits)))
-    # an actuator's range is the workspace (FK refuses all motion at [0, 0]): a warning; a
-    # passive joint's range is never used by the solvers: a note
-    driven = {str(j.get("name")) for t in root.iter("transmission") for j in t.iter("joint")}
-    for passive in (False, True):
-        some = [d for d in defaulted if (driven and d.split(" [")[0] not in driven) == passive]
-        if not some:
-            continue
-        notes.append(
-            f"{'passive ' if passive else ''}joints without lower/upper limits (URDF reads 0 0: "
-            f"no motion) given their start +- {DEFAULT_REVOLUTE_HALF_RANGE:.4g} rad (revolute) "
-            f"or +- {DEFAULT_PRISMATIC_HALF_RANGE:g} m (prismatic): {', '.join(some)}; "
-            "give the real ones with --limit JOINT=LO,HI (limits=)"
-        )
-        if not passive:
-            warnings.warn(f"{source}: {notes[-1]}", PrruWarning, stacklevel=3)
-    return ET.tostring(root, encoding="unicode"), tuple(notes)
-
-
-def _default_bounds(
-    joint: ET.Element, limit: ET.Element | None, center: float, source: str
-) -> tuple[float, float]:
-    """(lower, upper) of a joint whose file gives at most one bound (see :func:`load_model`)."""
-    half = (
-        DEFAULT_PRISMATIC_HALF_RANGE
-        if joint.get("type") == "prismatic"
-        else DEFAULT_REVOLUTE_HALF_RANGE
-    )
-    given = {}
-    for key in ("lower", "upper"):
-        text = None if limit is None else limit.get(key)
-        if text is not None:
-            try:
-                given[key] = float(text)
-            except ValueError:
-                raise UrdfError(
-                    source, f"joint {joint.get('name')!r} <limit>: {key}={text!r} is not a number"
-                ) from None
-    if "lower" in given:
-        return given["lower"], given["lower"] + 2.0 * half
-    if "upper" in given:
-        return given["upper"] - 2.0 * half, given["upper"]
-    return center - half, center + half
-
-
-def _start_configuration(clm: ClosedLoopModel, start: dict[str, float]) -> np.ndarray | None:
-    """(nq,) [m or rad] the configuration ``start`` gives (0 elsewhere); None when empty."""
-    if not start:
-        return None
-    movable = list(clm.model.names)[1:]
-    q = np.array(clm.q_home, dtype=float)
-    lower, upper = clm.model.lowerPositionLimit, clm.model.upperPositionLimit
-    for name, value in start.items():
-        if name not in movable:
-            raise UnknownNameError("joint (start)", name, closest_first(name, movable))
-        idx = int(clm.model.idx_qs[clm.model.getJointId(name)])
-        v = float(value)
-        if not (math.isfinite(v) and lower[idx] <= v <= upper[idx]):
-            raise InvalidValueError(
-                f"start {name}",
-                value,
-                f"a value within its limits [{lower[idx]:.6g}, {upper[idx]:.6g}]",
-            )
-        q[idx] = v
-    return q
-
-
-def _assembled(clm: ClosedLoopModel, q_start: np.ndarray | None) -> ClosedLoopModel:
-    """The model with its home closed from ``q_start`` (None: the file's zero); loops
-    inconsistent at rounding level give a warning and their least-squares home instead."""
-    try:
-        return assemble_home(clm, q_start)
-    except ConvergenceError:
-        if clm.n_constraints <= len(clm.passive_idx):
-            raise  # a square system that does not close: no rounding explains it
-        q, res = _least_squares_home(clm, clm.q_home if q_start is None else q_start)
-        if res is None or not np.max(np.abs(res)) <= ROUNDING_LEVEL:
-            raise
-    worst, worst_res = max(
-        (
-            (c, float(np.max(np.abs(res[rows]))))
-            for rows, c in zip(clm.constraint_rows, clm.closures, strict=True)
-        ),
-        key=lambda cr: cr[1],
-    )
-    caution = (
-        f"{CAUTION_INCONSISTENT}: the overconstrained loops do not close exactly, least-squares "
-        f"residual {np.max(np.abs(res)):.1e} (worst: {worst.name}, {worst.frame_a} and "
-        f"{worst.frame_b}, {worst_res:.1e}), at rounding level (<= {ROUNDING_LEVEL:g} m or rad: "
-        "numbers rounded by an exporter?); the solvers refuse such a model: repair its geometry "
-        "(prru_pin.repair.repair_geometry(clm).model, or --repair-geometry)"
-    )
-    warnings.warn(f"{clm.source}: {caution}", PrruWarning, stacklevel=3)
-    return replace(clm, q_home=q, cautions=(*clm.cautions, caution))
-
-
-def _least_squares_home(
-    clm: ClosedLoopModel, q0: np.ndarray
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Gauss-Newton on the passive joints from ``q0`` (actuators held): (q, residual) at the
-    least-squares stationary point, residual None when the iteration stops elsewhere."""
-    q = np.array(q0, dtype=float)
-    pas = clm.passive_idx
-    for _ in range(_LEAST_SQUARES_ITERATIONS):
-        res, jac = linearize_closure(clm, q)
-        jac_p = jac[:, pas]
-        if np.linalg.norm(jac_p.T @ res) <= _STATIONARY_RTOL * np.linalg.norm(
-            jac_p, 2
-        ) * np.linalg.norm(res):
-            return q, res
-        step = np.linalg.lstsq(jac_p, res, rcond=None)[0]
-        if not np.all(np.isfinite(step)):
-            break
-        q[pas] -= step
-    return q, None
-
-
-def _singularity_poses(clm: ClosedLoopModel) -> Iterator[tuple[str, np.ndarray]]:
-    """Home, then (for a model whose loops close) a few seeded generic assembled poses."""
-    yield "home", clm.q_home
-    if any(c.startswith(CAUTION_INCONSISTENT) for c in clm.cautions):
-        return  # no forward kinematics closes its loops
-    rng = np.random.default_rng(0)
-    home = clm.q_home[clm.actuated_idx]
-    lim = clm.actuator_limits
-    half = 0.25 * (lim[:, 1] - lim[:, 0])
-    for k in range(_SINGULARITY_POSES):
-        a = np.clip(home + rng.uniform(-half, half), lim[:, 0], lim[:, 1])
-        try:
-            q = solve_forward_kinematics(clm, a).q
-        except (ConvergenceError, AssemblyModeError):
-            continue  # out of reach or another assembly mode: the other poses decide
-        yield f"generic pose {k + 1} (actuators {np.round(a, 4).tolist()})", q
-
-
-def _with_singularity_caution(clm: ClosedLoopModel) -> ClosedLoopModel:
-    """The model, with a warning and a caution when its passive closure Jacobian is singular
-    at home or at a generic pose (see :func:`load_model`)."""
-    if not clm.closures or not len(clm.passive_idx):
-        return clm
-    pas = clm.passive_idx
-    for where, q in _singularity_poses(clm):
-        jac_p = linearize_closure(clm, q)[1][:, pas]
-        _, sv, vt = np.linalg.svd(jac_p)
-        ratio = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
-        if ratio >= SINGULAR_RTOL:
-            continue
-        null = vt[sv < SINGULAR_RTOL * sv[0]]
-        weight = np.linalg.norm(null, axis=0)
-        order = np.argsort(-weight)
-        names = [clm.passive_joints[i] for i in order if weight[i] > _NULL_WEIGHT]
-        caution = (
-            f"{CAUTION_SINGULAR}: at {where} the passive closure Jacobian is singular "
-            f"(sigma_min/sigma_max {ratio:.1e} < {SINGULAR_RTOL:g}, {len(null)} direction(s)): "
-            f"passive joints {', '.join(names)} move without moving the closures (an "
-            "underactuated mechanism, or a passive joint that spins freely: check the "
-            "<transmission>s and the joint axes)"
-        )
-        warnings.warn(f"{clm.source}: {caution}", PrruWarning, stacklevel=3)
-        return replace(clm, cautions=(*clm.cautions, caution))
-    return clm
+    clm = assembled_model(clm, start_configuration(clm, dict(start or {})))
+    return with_singularity_caution(clm)
 
 
 __all__ = [
