@@ -14,6 +14,13 @@ specific to a mechanism:
   ``unknowns="identifiable"``, validate against the noise-free readings of poses the fit never
   saw), averaged over several random true robots, and its ratio to the 3-PRRU's under the same
   protocol and noise (:data:`TARGET_RATIO`);
+- the true robots' errors (:func:`error_draw`): every admissible component ~N(0, s) with
+  s = 1 mrad for a rotation and 1 mm per metre of the mechanism's size for a translation
+  (:func:`mechanism_size`; 1 mm at :data:`REFERENCE_SIZE` and above: 1 mm / 1 mrad are a 1 m
+  robot's errors, and a 6 cm part made 1 mm off is another design); a true robot that does not
+  assemble over the workspace (the nominal's workspace samples) is drawn again with another seed
+  (:data:`REDRAW_SEED_STRIDE`), up to :data:`MAX_REDRAWS` times, and the row says so
+  (:attr:`ZooRow.redraws`, :attr:`Zoo.warnings`);
 - the other counting formulas of the literature
   (:func:`~prru_pin.identifiability.literature_counts`), with their terms.
 
@@ -30,19 +37,32 @@ joints: :func:`prru_pin.identifiability.literature_counts`.
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from . import calibration as cal
+from ._thirdparty import (
+    THIRDPARTY,
+    THIRDPARTY_FOLDER,
+    THIRDPARTY_PREFIX,
+    ThirdParty,
+    load_thirdparty,
+    thirdparty,
+    thirdparty_names,
+)
 from .error_model import ADMISSIBLE_MODES, DEFAULT_ADMISSIBLE, build_error_model
-from .exceptions import InvalidValueError, PrruError, UnknownNameError
-from .formats.sidecar import declare_sidecar_closures
+from .exceptions import (
+    AssemblyModeError,
+    ConvergenceError,
+    InvalidValueError,
+    PrruError,
+    UnknownNameError,
+)
 from .identifiability import (
     RANK_RTOL,
     FormulaCount,
@@ -53,7 +73,6 @@ from .identifiability import (
 )
 from .kinematics import closure_jacobian, sample_workspace
 from .library import load_mechanism, mechanism, mechanism_names
-from .loading import load_model_from_string
 from .measures import NOISE_ORIENTATION, NOISE_POSITION
 from .model import ClosedLoopModel
 
@@ -61,123 +80,33 @@ from .model import ClosedLoopModel
 REFERENCE = "3-PRRU"
 #: Every mechanism's held-out error must be within this factor of the reference's (issue 9).
 TARGET_RATIO = 1.5
-#: Prefix of the third-party rows' names; their folder in the ``prru_pin.urdf`` data package.
-THIRDPARTY_PREFIX = "thirdparty:"
-THIRDPARTY_FOLDER = "thirdparty"
+#: [m] The size (:func:`mechanism_size`) whose true robots draw translation errors of
+#: :data:`prru_pin.calibration.ERROR_POSITION` (1 mm); a smaller mechanism draws them in
+#: proportion to its size (the library's: 0.35 m to 0.76 m, UR10 1.02 m; Gepetto's robot_delta
+#: 0.108 m: 0.108 mm).
+REFERENCE_SIZE = 1.0
+#: Times a true robot that does not assemble over the workspace is drawn again (another seed).
+MAX_REDRAWS = 6
+#: Redraw r of trial seed s uses the seed s + r * REDRAW_SEED_STRIDE (no other trial's seed).
+REDRAW_SEED_STRIDE = 100_000
 
 
-@dataclass(frozen=True)
-class ThirdParty:
-    """A closed-loop description published by others, as the zoo loads it.
-
-    Attributes:
-        name: ``thirdparty:<source>/<robot>``; look-ups ignore case.
-        description: one line for people.
-        folder: ``<source>/<robot>``, in the package's ``urdf/thirdparty`` folder.
-        measured_frame: the measured link (the files declare none).
-        locked: joints held (``load_model``'s ``locked``): the idle spins the published loops
-            leave (two coaxial revolutes, a rod's spin between two balls).
-        urdf: the URDF file of the folder; sidecar: its loop sidecar (Gepetto's YAML).
-    """
-
-    name: str
-    description: str
-    folder: str
-    measured_frame: str
-    locked: tuple[str, ...] = ()
-    urdf: str = "robot.urdf"
-    sidecar: str = "robot.yaml"
-
-    @property
-    def path(self) -> Path:
-        """The URDF file."""
-        files = importlib.resources.files("prru_pin.urdf").joinpath(THIRDPARTY_FOLDER)
-        return Path(str(files)) / self.folder / self.urdf
+def mechanism_size(clm: ClosedLoopModel) -> float:
+    """[m] The mechanism's characteristic length: the largest distance between two joint origins
+    at home (the size the error model's unit scale uses, at least 1 mm)."""
+    data = clm.model.createData()
+    pin.forwardKinematics(clm.model, data, clm.q_home)
+    origins = np.array([M.translation for M in data.oMi])
+    return max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
 
 
-def _gepetto(robot: str, description: str, measured: str, *locked: str, **kw: str) -> ThirdParty:
-    name = f"{THIRDPARTY_PREFIX}gepetto/{robot}"
-    return ThirdParty(name, description, f"gepetto/{robot}", measured, tuple(locked), **kw)
-
-
-#: The third-party rows (Gepetto/example-parallel-robots; ``urdf/thirdparty/gepetto/README.md``).
-THIRDPARTY: tuple[ThirdParty, ...] = (
-    _gepetto(
-        "5bar_linkage",
-        "planar five-bar, its hinge a 6d loop between two coaxial spins (one held)",
-        "effector",
-        "closedloop1_B",
-    ),
-    _gepetto(
-        "5bar_linkage_iso3d",
-        "spatial five-bar closed by a ball (3d) loop",
-        "effector",
-    ),
-    _gepetto(
-        "5bar_linkage_iso6d",
-        "spatial five-bar, S = 3 revolutes, closed by a 6d loop",
-        "effector",
-    ),
-    _gepetto(
-        "robot_delta",
-        "planar Delta-like 2-DOF with a parallelogram, 3 hinge loops (spins held)",
-        "eff",
-        "closedloop*_B",
-    ),
-    _gepetto(
-        "talos_like",
-        "TALOS-like leg, ankle driven by an S-S rod (6d loop; one ball revolute held), "
-        "passive joints re-zeroed at an assembled pose",
-        "foot",
-        "ankle_rod_2_rev2",
-        urdf="robot_assembled.urdf",
-    ),
-    _gepetto(
-        "cassie_like",
-        "Cassie-like leg, knee and ankle driven by S-S rods (6d loops; a ball revolute of each "
-        "held), passive joints re-zeroed at an assembled pose",
-        "foot",
-        "foot_2_half_planta_rode_2_rev2",
-        "tigh_half_hachil_rode_2_rev2",
-        urdf="robot_assembled.urdf",
-    ),
-)
-
-
-def thirdparty_names() -> tuple[str, ...]:
-    """Names of the third-party rows, in the zoo's order."""
-    return tuple(t.name for t in THIRDPARTY)
-
-
-def thirdparty(name: str) -> ThirdParty:
-    """The third-party entry of a name (case ignored).
-
-    Raises:
-        UnknownNameError: no such entry (the message lists the names).
-    """
-    for t in THIRDPARTY:
-        if t.name.lower() == name.lower():
-            return t
-    raise UnknownNameError("third-party description", name, thirdparty_names())
-
-
-def load_thirdparty(name: str) -> ClosedLoopModel:
-    """Load a third-party description as the zoo does: the URDF with its sidecar's loops and
-    motors (:func:`prru_pin.formats.sidecar.declare_sidecar_closures`), its measured frame and
-    locks.
-
-    Raises:
-        UnknownNameError: no such entry.
-        UrdfError, ConvergenceError: the description does not load or its home does not close.
-    """
-    entry = thirdparty(name)
-    path = entry.path
-    xml = declare_sidecar_closures(
-        path.read_text(encoding="utf-8"), path.with_name(entry.sidecar), source=str(path)
-    )
-    return load_model_from_string(
-        xml, source=str(path), measured_frame=entry.measured_frame, locked=entry.locked
-    )
+def error_draw(clm: ClosedLoopModel) -> tuple[float, float]:
+    """The std of the zoo's true-robot errors: ``(position [m], orientation [rad])``,
+    :data:`prru_pin.calibration.ERROR_POSITION` (1 mm) times ``min(1, size / REFERENCE_SIZE)``
+    (size: :func:`mechanism_size`), and :data:`prru_pin.calibration.ERROR_ORIENTATION` (1 mrad:
+    an angle is already relative to the size)."""
+    scale = min(1.0, mechanism_size(clm) / REFERENCE_SIZE)
+    return cal.ERROR_POSITION * scale, cal.ERROR_ORIENTATION
 
 
 @dataclass(frozen=True)
@@ -202,6 +131,9 @@ class ZooRow:
         nominal_position: [m] the nominal model's held-out mean position error (device frame
             fitted by rigid registration), mean over trials.
         trials: random true robots calibrated.
+        error_position, error_orientation: [m], [rad] the std of the true robots' errors
+            (:func:`error_draw`); redraws: (trials,) how many times each trial's true robot was
+            drawn again (another seed) before one assembled over the workspace.
         error_model: how the error model keeps a redundant closure system's errors,
             ``"components"`` or ``"subspace"`` (:attr:`prru_pin.error_model.ErrorModel.admissible`);
             coupled: its coupled parameters (0 but for a subspace that has some).
@@ -229,6 +161,9 @@ class ZooRow:
     held_out_trials: tuple[float, ...] = ()
     nominal_position: float = math.nan
     trials: int = 0
+    error_position: float = math.nan
+    error_orientation: float = math.nan
+    redraws: tuple[int, ...] = ()
     error_model: str = ""
     coupled: int = -1
     error: str | None = None
@@ -283,6 +218,8 @@ class Zoo:
             if r.error is not None:
                 out.append(f"{r.name}: failed: {r.error}")
                 continue
+            if any(r.redraws):
+                out.append(_redraw_warning(r))
             if r.gap:
                 out.append(
                     f"{r.name}: the analytic count ({r.analytic}) differs from the numerical rank "
@@ -336,6 +273,51 @@ class _Accuracy:
     position: float
     orientation: float
     nominal: float
+    redraws: tuple[int, ...]
+
+
+def _true_robot(
+    clm: ClosedLoopModel, n_poses: int, seed: int, admissible: str
+) -> tuple[cal.Simulation, int]:
+    """``simulate`` at the zoo's draw (:func:`error_draw`), drawn again with another seed while
+    the true robot does not assemble over the workspace (its home or a row's forward kinematics
+    does not close, or closes on another assembly mode): (the simulation, the redraws).
+
+    Raises:
+        PrruError: none assembled in :data:`MAX_REDRAWS` redraws (the seeds tried, the last
+            failure's message).
+    """
+    position, orientation = error_draw(clm)
+    redraws = 0
+    while True:
+        try:
+            sim = cal.simulate(
+                clm,
+                n_poses,
+                seed=seed + redraws * REDRAW_SEED_STRIDE,
+                admissible=admissible,
+                error_position=position,
+                error_orientation=orientation,
+            )
+        except (ConvergenceError, AssemblyModeError) as exc:
+            if redraws == MAX_REDRAWS:
+                raise PrruError(
+                    f"no true robot drawn at {position * 1e3:.3g} mm / {orientation * 1e3:.3g} "
+                    f"mrad assembles over the workspace (seeds {seed} + k * "
+                    f"{REDRAW_SEED_STRIDE}, k = 0..{MAX_REDRAWS}): {exc}"
+                ) from exc
+            redraws += 1
+            continue
+        return sim, redraws
+
+
+def _redraw_warning(row: ZooRow) -> str:
+    trials = [k for k, r in enumerate(row.redraws) if r]
+    return (
+        f"{row.name}: the true robots of trials {trials} drawn at {row.error_position * 1e3:.3g} "
+        f"mm / {row.error_orientation * 1e3:.3g} mrad did not assemble over the workspace: drawn "
+        f"again {[row.redraws[k] for k in trials]} times (seeds + k * {REDRAW_SEED_STRIDE})"
+    )
 
 
 def _calibration(
@@ -343,10 +325,11 @@ def _calibration(
 ) -> _Accuracy:
     """Simulate -> calibrate -> validate on held-out noise-free readings, ``trials`` times, in
     the error model ``admissible`` names."""
-    pos, ori, nom = [], [], []
+    pos, ori, nom, redrawn = [], [], [], []
     unknowns = held = -1
     for k in range(trials):
-        sim = cal.simulate(clm, poses + test_poses, seed=seed + k, admissible=admissible)
+        sim, redraws = _true_robot(clm, poses + test_poses, seed + k, admissible)
+        redrawn.append(redraws)
         train = sim.measurements.subset(slice(0, poses))
         truth = sim.truth_measurements.subset(slice(poses, poses + test_poses))
         result = cal.calibrate(clm, train, unknowns="identifiable", admissible=admissible)
@@ -357,7 +340,13 @@ def _calibration(
         if k == 0:
             unknowns, held = result.unknowns.n, len(result.unknowns.held)
     return _Accuracy(
-        unknowns, held, tuple(pos), float(np.mean(pos)), float(np.mean(ori)), float(np.mean(nom))
+        unknowns,
+        held,
+        tuple(pos),
+        float(np.mean(pos)),
+        float(np.mean(ori)),
+        float(np.mean(nom)),
+        tuple(redrawn),
     )
 
 
@@ -416,6 +405,7 @@ def zoo_row(
         fig["analytic"] = minimal.n
         study = rank_study(em, ws.q, minimal)
         fig.update(numeric=study.numeric_rank, gap_decades=study.gap_decades)
+        fig.update(zip(("error_position", "error_orientation"), error_draw(clm), strict=True))
         acc = _calibration(clm, poses, test_poses, trials, seed, admissible)
         fig.update(
             unknowns=acc.unknowns,
@@ -425,6 +415,7 @@ def zoo_row(
             held_out_trials=acc.positions,
             nominal_position=acc.nominal,
             trials=trials,
+            redraws=acc.redraws,
         )
     except PrruError as exc:
         fig["error"] = " ".join(str(exc).split())
@@ -540,7 +531,9 @@ def zoo_text(zoo: Zoo, *, warnings: bool = True) -> str:
         f"measure: pose; rank study over {zoo.poses} workspace poses; calibration: {zoo.poses} "
         f"training poses, {zoo.test_poses} held-out, {zoo.trials} true robots (seeds "
         f"{zoo.seed}..{zoo.seed + zoo.trials - 1}), noise {zoo.noise_position * 1e6:g} um / "
-        f"{zoo.noise_orientation * 1e6:g} urad, unknowns='identifiable'",
+        f"{zoo.noise_orientation * 1e6:g} urad, unknowns='identifiable'; true robots' errors "
+        f"{cal.ERROR_ORIENTATION * 1e3:g} mrad, {cal.ERROR_POSITION * 1e3:g} mm per "
+        f"{REFERENCE_SIZE:g} m of the mechanism's size (at most {cal.ERROR_POSITION * 1e3:g} mm)",
         "",
         counts,
         "",
@@ -555,7 +548,10 @@ def zoo_text(zoo: Zoo, *, warnings: bool = True) -> str:
 
 
 __all__ = [
+    "MAX_REDRAWS",
+    "REDRAW_SEED_STRIDE",
     "REFERENCE",
+    "REFERENCE_SIZE",
     "TARGET_RATIO",
     "THIRDPARTY",
     "THIRDPARTY_FOLDER",
@@ -564,7 +560,9 @@ __all__ = [
     "Zoo",
     "ZooRow",
     "build_zoo",
+    "error_draw",
     "load_thirdparty",
+    "mechanism_size",
     "thirdparty",
     "thirdparty_names",
     "zoo_row",

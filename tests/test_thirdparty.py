@@ -29,6 +29,7 @@ from prru_pin.zoo import (
     Zoo,
     build_zoo,
     load_thirdparty,
+    mechanism_size,
     thirdparty,
     thirdparty_names,
     zoo_row,
@@ -57,9 +58,6 @@ DEFECTS = {
     # are seen by the Jacobian (|J v| / |J| = 0.11, 0.12 at 30 poses, measured)
     G + "5bar_linkage_iso3d": "the derivation's sweeps across the ball loop's passive joint "
     "(analytic count below the rank)",
-    # a 6 cm Delta with spherical parallelograms: the zoo's true robots (1 mm / 1 mrad on every
-    # admissible component, the size of a 1 m robot's errors) do not assemble (residual 1.2e-3)
-    G + "robot_delta": "true robots drawn at 1 mm / 1 mrad do not assemble on this 6 cm Delta",
 }
 #: The published files exported from the open assembly (README, change 2).
 OPEN_EXPORTS = (G + "talos_like", G + "cassie_like")
@@ -287,6 +285,18 @@ def test_row_reaches_the_noise_floor_like_the_reference(zoo, name):
     ok = ratio <= TARGET_RATIO and row.nominal_position > 20 * row.held_out_position
     _skip_if_known(name, ok, figures)
     assert ok, figures
+
+
+def test_the_small_delta_draws_errors_to_its_size(zoo):
+    """robot_delta's joint origins span 10.8 cm at home (measured 0.1076 m; its rods are 4 and
+    6 cm): its true robots draw 1 mm per metre of it, 0.108 mm. At 1 mm / 1 mrad, a 1 m robot's
+    errors, the zoo's first true robot did not close its home (residual 1.9e-4, session 8).
+    Redrawn trials are warned of."""
+    row = _row(zoo, G + "robot_delta")
+    assert 0.10 < mechanism_size(load_thirdparty(row.name)) < 0.11
+    assert 0.10e-3 < row.error_position < 0.11e-3 and row.error_orientation == 1e-3
+    redrawn = [w for w in zoo.warnings if w.startswith(row.name) and "drawn again" in w]
+    assert len(redrawn) == (1 if any(row.redraws) else 0)
 
 
 def test_the_table_names_the_rows(zoo):

@@ -28,13 +28,18 @@ import prru_pin as pp
 from prru_pin.cli import main
 from prru_pin.library import load_mechanism, mechanism_names
 from prru_pin.zoo import (
+    MAX_REDRAWS,
+    REDRAW_SEED_STRIDE,
     REFERENCE,
+    REFERENCE_SIZE,
     TARGET_RATIO,
     FormulaCount,
     Zoo,
     ZooRow,
     build_zoo,
+    error_draw,
     literature_counts,
+    mechanism_size,
     zoo_row,
     zoo_text,
 )
@@ -164,6 +169,80 @@ def test_row_reaches_the_noise_floor_like_the_reference(rows, name):
     assert ratio <= TARGET_RATIO, f"{row.held_out_position * 1e6:.2f} um, {ratio:.2f}x"
     # and calibration did something: the nominal model is off by far more than the noise
     assert row.nominal_position > 20 * row.held_out_position
+
+
+# ---------------------------------------------------------------------------- the true robots
+#: A two-link arm with known joint origins [m]: the universe at 0, joint a at (0, 0, 0.1),
+#: joint b 0.2 further along x: the largest distance between two of them is |(0.2, 0, 0.1)|.
+ARM = """<robot name="arm">
+  <link name="base"/><link name="l1"/><link name="l2"/>
+  <joint name="a" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+  <joint name="b" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.2 0 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+</robot>"""
+
+
+def test_the_draw_scales_with_the_size_below_a_metre():
+    arm = pp.load_model_from_string(ARM, measured_frame="l2")
+    size = math.hypot(0.2, 0.1)  # from the origins written above
+    assert mechanism_size(arm) == pytest.approx(size, rel=1e-12)  # 1e-12: rounding of FK
+    position, orientation = error_draw(arm)
+    assert position == pytest.approx(1e-3 * size, rel=1e-12)  # 1 mm per metre
+    assert orientation == 1e-3  # an angle is not scaled: exactly the default
+
+
+def test_a_robot_of_a_metre_or_more_draws_the_defaults():
+    """UR10: 0.612 + 0.572 m of arm stretched at home, over REFERENCE_SIZE: 1 mm / 1 mrad."""
+    ur10 = load_mechanism("UR10")
+    assert mechanism_size(ur10) > REFERENCE_SIZE
+    assert error_draw(ur10) == (pp.calibration.ERROR_POSITION, pp.calibration.ERROR_ORIENTATION)
+
+
+def _failing_first_draws(monkeypatch, fails: int):
+    """cal.simulate raising the closure solver's error on the first ``fails`` draws of trial 1
+    (seed 1: its seeds are 1 + k * REDRAW_SEED_STRIDE)."""
+    import prru_pin.zoo as zoo_module
+
+    simulate, seeds = zoo_module.cal.simulate, []
+
+    def failing(clm, n, *, seed, **kw):
+        seeds.append(seed)
+        if seed % REDRAW_SEED_STRIDE == 1 and seed // REDRAW_SEED_STRIDE < fails:
+            raise pp.ConvergenceError("forward kinematics (loop closure)", 1e-3, 100, 1e-12)
+        return simulate(clm, n, seed=seed, **kw)
+
+    monkeypatch.setattr(zoo_module.cal, "simulate", failing)
+    return seeds
+
+
+def test_a_true_robot_that_does_not_assemble_is_drawn_again_loudly(monkeypatch):
+    seeds = _failing_first_draws(monkeypatch, 2)
+    row = zoo_row("UR5", poses=40, test_poses=10, trials=2)
+    assert row.error is None, row.error
+    assert row.redraws == (0, 2)
+    assert seeds == [0, 1, 1 + REDRAW_SEED_STRIDE, 1 + 2 * REDRAW_SEED_STRIDE]
+    ref = ZooRow(REFERENCE, "ref", analytic=60, numeric=60, held_out_position=row.held_out_position)
+    warning = Zoo((ref, row), 40, 10, 2, 0, 1e-5, 2e-5).warnings[0]
+    assert re.fullmatch(
+        r"UR5: the true robots of trials \[1\] drawn at 0\.716 mm / 1 mrad did not assemble over "
+        r"the workspace: drawn again \[2\] times \(seeds \+ k \* 100000\)",
+        warning,
+    ), warning
+
+
+def test_a_row_whose_true_robots_never_assemble_fails_with_the_seeds(monkeypatch):
+    _failing_first_draws(monkeypatch, MAX_REDRAWS + 1)
+    row = zoo_row("UR5", poses=40, test_poses=10, trials=2)
+    assert row.numeric == 30  # the counts before the calibration are kept
+    assert row.error is not None
+    assert re.match(
+        r"no true robot drawn at 0\.716 mm / 1 mrad assembles over the workspace \(seeds 1 \+ k "
+        r"\* 100000, k = 0\.\.6\): forward kinematics \(loop closure\) did not converge",
+        row.error,
+    ), row.error
 
 
 # ---------------------------------------------------------------------------- the formulas
