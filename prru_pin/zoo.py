@@ -46,15 +46,6 @@ import numpy as np
 import pinocchio as pin
 
 from . import calibration as cal
-from ._thirdparty import (
-    THIRDPARTY,
-    THIRDPARTY_FOLDER,
-    THIRDPARTY_PREFIX,
-    ThirdParty,
-    load_thirdparty,
-    thirdparty,
-    thirdparty_names,
-)
 from .error_model import ADMISSIBLE_MODES, DEFAULT_ADMISSIBLE, build_error_model
 from .exceptions import (
     AssemblyModeError,
@@ -75,6 +66,15 @@ from .kinematics import closure_jacobian, sample_workspace
 from .library import load_mechanism, mechanism, mechanism_names
 from .measures import NOISE_ORIENTATION, NOISE_POSITION
 from .model import ClosedLoopModel
+from .thirdparty import (
+    THIRDPARTY,
+    THIRDPARTY_FOLDER,
+    THIRDPARTY_PREFIX,
+    ThirdParty,
+    load_thirdparty,
+    thirdparty,
+    thirdparty_names,
+)
 
 #: The reference mechanism of the accuracy target.
 REFERENCE = "3-PRRU"

@@ -1,8 +1,8 @@
 """The closed-loop descriptions published by others that the zoo has rows for
 (:data:`THIRDPARTY`, names ``thirdparty:<source>/<robot>``), and their loading: the URDF with
 its loop sidecar (:mod:`prru_pin.formats.sidecar`) from the package's ``urdf/thirdparty`` folder,
-whose README gives for each source its URL, commit, licence and what was changed. Public through
-:mod:`prru_pin.zoo`."""
+whose README gives for each source its URL, commit, licence and what was changed.
+:mod:`prru_pin.zoo` imports these names too (their home before this module)."""
 
 from __future__ import annotations
 
