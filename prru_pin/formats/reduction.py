@@ -26,11 +26,15 @@ recorded on the XML itself (``prru_*`` attributes and renamed elements, ignored 
 so the reduced text is self-describing: :func:`reduction_record` reads back what was held, a
 reduced text reduces to itself, and :func:`restore_published` undoes the changes for an export
 (the user's published file with calibrated origins).
+
+The URDF elements the converters share (:func:`parse_urdf`, :func:`joint_origin`,
+:func:`transmission_element`, :func:`urdf_document`) are built in :mod:`._urdf_xml`, the name
+suggestions of messages (:func:`close_matches`, :func:`closest_first`) in :mod:`._suggestions`;
+both are exported here.
 """
 
 from __future__ import annotations
 
-import difflib
 import fnmatch
 import math
 import re
@@ -41,6 +45,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidValueError, UnknownNameError, UrdfError
+from ._suggestions import close_matches, closest_first
+from ._urdf_xml import joint_origin, parse_urdf, transmission_element, urdf_document
 
 #: Limits [rad] given to a kept ``continuous`` joint (a revolute without limits in URDF).
 CONTINUOUS_RANGE = (-2.0 * math.pi, 2.0 * math.pi)
@@ -303,21 +309,6 @@ def _prolog(xml: str) -> str:
     return ""
 
 
-def close_matches(name: str, names: Sequence[str]) -> list[str]:
-    """The (at most 3) ``names`` closest to ``name``, closest first (ties in ``names`` order):
-    a typo's likely meaning."""
-    score = {n: difflib.SequenceMatcher(None, name, n).ratio() for n in names}
-    close = [n for n in names if score[n] >= 0.6]  # difflib.get_close_matches's cutoff
-    return sorted(close, key=lambda n: -score[n])[:3]  # a stable sort keeps the ties' order
-
-
-def closest_first(name: str, names: Sequence[str]) -> list[str]:
-    """``names`` with :func:`close_matches` first (shown even when a long list of valid names
-    is cut short), the others in their order."""
-    close = close_matches(name, names)
-    return [*close, *(n for n in names if n not in close)]
-
-
 def _held_by_request(
     joints: dict[str, ET.Element],
     movable: list[str],
@@ -460,25 +451,6 @@ def _motion(joint: ET.Element, value: float, jtype: str, source: str = "<string>
     return pin.SE3(pin.AngleAxis(value, axis).matrix(), np.zeros(3))
 
 
-def joint_origin(joint: ET.Element, source: str, origin: ET.Element | None = None) -> pin.SE3:
-    """``parent_M_child`` of a URDF joint's ``<origin>`` (identity when absent), or of the
-    ``origin`` element given for it (a published origin kept beside a held joint).
-
-    Raises:
-        UrdfError: an ``<origin>`` whose ``xyz`` or ``rpy`` is not 3 numbers.
-    """
-    origin = joint.find("origin") if origin is None else origin
-    attrs = {} if origin is None else origin.attrib
-    try:
-        xyz = np.array([float(v) for v in attrs.get("xyz", "0 0 0").split()])
-        rpy = np.array([float(v) for v in attrs.get("rpy", "0 0 0").split()])
-    except ValueError as exc:
-        raise UrdfError(source, f"joint {joint.get('name')!r}: bad <origin> {attrs}") from exc
-    if xyz.shape != (3,) or rpy.shape != (3,):
-        raise UrdfError(source, f"joint {joint.get('name')!r}: bad <origin> {attrs}")
-    return pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
-
-
 def _apply(
     root: ET.Element, joints: dict[str, ET.Element], held: dict[str, tuple[float, str]], source: str
 ) -> None:
@@ -549,46 +521,6 @@ def _add_serial_transmissions(root: ET.Element, joints: dict[str, ET.Element]) -
             trans = ET.SubElement(root, "transmission", {"name": f"{name}_transmission"})
             trans.set(_ADDED, "1")
             ET.SubElement(trans, "joint", {"name": name})
-
-
-def parse_urdf(urdf_text: str, source: str) -> ET.Element:
-    """The root ``<robot>`` element of URDF text.
-
-    Raises:
-        UrdfError: the text is not well-formed XML, or its root is not ``<robot>``.
-    """
-    try:
-        root = ET.fromstring(urdf_text)
-    except ET.ParseError as exc:
-        raise UrdfError(source, f"not well-formed XML: {exc}") from None
-    if root.tag != "robot":
-        raise UrdfError(source, f"root element is <{root.tag}>; a URDF's is <robot>")
-    return root
-
-
-def transmission_element(joint: str) -> ET.Element:
-    """A standard ``<transmission>`` declaring ``joint`` actuated (a simple transmission, one
-    motor, reduction 1), as the converters write them."""
-    trans = ET.Element("transmission", name=f"{joint}_transmission")
-    ET.SubElement(trans, "type").text = "transmission_interface/SimpleTransmission"
-    element = ET.SubElement(trans, "joint", name=joint)
-    ET.SubElement(element, "hardwareInterface").text = "hardware_interface/PositionJointInterface"
-    actuator = ET.SubElement(trans, "actuator", name=f"{joint}_motor")
-    ET.SubElement(actuator, "mechanicalReduction").text = "1"
-    return trans
-
-
-def urdf_document(
-    root: ET.Element, tail: Sequence[ET.Element], header: str, notes: Sequence[str]
-) -> str:
-    """The URDF text of a converter's tree: a comment (``header``, then one line per note) first,
-    the declarations ``tail`` after the tree, indented as the converters write them."""
-    lines = [header, *(f"- {note}" for note in notes)]
-    comment = "\n  ".join(lines).replace("--", "- -")  # "--" may not appear in a comment
-    root.insert(0, ET.Comment(" " + comment + " "))
-    root.extend(tail)
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 __all__ = [
