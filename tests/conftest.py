@@ -1,17 +1,58 @@
-"""Shared fixtures: the default model and a workspace sample are built once per session."""
+"""Shared fixtures: the default model, a workspace sample, the library's mechanisms and their
+pose error models, and one run of the demo are built once per session (per xdist worker)."""
 
 from __future__ import annotations
+
+import contextlib
+import io
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 import pytest
 
 import prru_pin as pp
+from prru_pin.library import load_mechanism
+
+_V = TypeVar("_V")
+
+
+class Lazy(dict[str, _V]):
+    """A mapping that builds a missing entry on first use (``build(key)``) and keeps it."""
+
+    def __init__(self, build: Callable[[str], _V]) -> None:
+        super().__init__()
+        self._build = build
+
+    def __missing__(self, key: str) -> _V:
+        value = self[key] = self._build(key)
+        return value
 
 
 @pytest.fixture(scope="session")
 def clm() -> pp.ClosedLoopModel:
     """The shipped 3-PRRU (read-only: tests never mutate it)."""
     return pp.load_model()
+
+
+#: The library's mechanisms by name, each loaded once per process on first use (read-only:
+#: tests never mutate them), by test modules at collection (``conftest.LIBRARY_MODELS``) and by
+#: tests (the ``library`` fixture). Shared so that what the library caches per model instance is
+#: computed once: a redundant closure system's error model (the Delta's: ~6 s per kind).
+LIBRARY_MODELS: dict[str, pp.ClosedLoopModel] = Lazy(load_mechanism)
+
+
+@pytest.fixture(scope="session")
+def library() -> dict[str, pp.ClosedLoopModel]:
+    """The library's mechanisms by name (:data:`LIBRARY_MODELS`)."""
+    return LIBRARY_MODELS
+
+
+@pytest.fixture(scope="session")
+def library_ems(library: dict[str, pp.ClosedLoopModel]) -> dict[str, pp.ErrorModel]:
+    """Pose error models of the library's mechanisms by name, each built on first use."""
+    return Lazy(lambda name: pp.build_error_model(library[name]))
 
 
 @pytest.fixture(scope="session")
@@ -23,6 +64,28 @@ def workspace(clm) -> pp.WorkspaceSamples:
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+class DemoRun(NamedTuple):
+    """One ``prru-pin demo --trials 0`` at the default sizes: exit code, printout, its folder."""
+
+    rc: int
+    out: str
+    err: str
+    folder: Path
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory) -> DemoRun:
+    """``prru-pin demo --out <tmp> --trials 0`` through the CLI, once (~10 s): the docs' quoted
+    tables and the CLI smoke test read the same run."""
+    from prru_pin.cli import main
+
+    folder = tmp_path_factory.mktemp("demo") / "demo"
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["demo", "--out", str(folder), "--trials", "0"])
+    return DemoRun(rc, out.getvalue(), err.getvalue(), folder)
 
 
 #: The suite's markers, registered here (pyproject.toml's pytest table is not this file's).
@@ -57,10 +120,20 @@ SLOW_MODULES = frozenset(
 )
 #: Slow tests of the other modules, 1 s or more there (all of a test's parameters together), or
 #: 0.5 s in a second, quieter run of the fast set (`--durations=0`: some had a module fixture that
-#: deselecting the slow ones had moved to them): module -> test function names.
+#: deselecting the slow ones had moved to them), or 0.3 s of CPU (process and children) in a
+#: third run (2026-12-22, the library's mechanisms shared: the CPU seconds do not grow with the
+#: machine's load as wall times do): module -> test function names, or ``name[id]`` for one
+#: parametrisation (the Delta's: its error model alone costs ~6 s of CPU, once per process).
 SLOW_TESTS: dict[str, frozenset[str]] = {
+    "test_aliases.py": frozenset(
+        {
+            "test_fresh_interpreter[export]",
+            "test_rewrite_a_copy_of_the_tree",
+        }
+    ),
     "test_conventional.py": frozenset(
         {
+            "test_actuator_only_fit_cannot_see_the_limb_planes",
             "test_general_errors_leave_a_floor",
             "test_pose_formats_agree",
             "test_self_identification",
@@ -68,8 +141,15 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
             "test_standard_deviations_scale_with_the_residual",
         }
     ),
+    "test_diagnostics.py": frozenset(
+        {
+            "test_a_clean_17_pose_calibration_flags_no_row_and_a_ten_std_error_is_flagged",
+            "test_marker_noise_of_equal_markers_keeps_the_pooled_one",
+        }
+    ),
     "test_error_model.py": frozenset(
         {
+            "test_admissibility_has_a_finite_check",
             "test_auto_takes_the_subspace_only_where_the_components_miss",
             "test_calibration_with_the_subspace_reaches_the_noise",
             "test_coupled_jacobian_matches_finite_differences",
@@ -81,6 +161,11 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
             "test_the_auto_model_sees_every_closed_error",
             "test_the_subspace_finds_the_rotations_about_the_centre",
             "test_the_subspace_is_built_once_per_model",
+        }
+    ),
+    "test_export.py": frozenset(
+        {
+            "test_the_overlay_of_a_robot_with_its_own_params_needs_its_xacro_args",
         }
     ),
     "test_hazards.py": frozenset(
@@ -112,6 +197,8 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
             "test_rank_study_pose",
             "test_rank_study_position_full_range",
             "test_rank_study_position_small_box_is_ill_conditioned_not_deficient",
+            "test_report_matches_cli_payload[3-PRRU]",
+            "test_report_matches_cli_payload[3-RUU-position]",
             "test_spherical_cluster_is_derived",
             "test_step1_removes_the_components_commuting_with_the_joint",
             "test_step2_removes_one_parameter_per_passive_joint",
@@ -131,12 +218,15 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
     "test_kernel.py": frozenset(
         {
             "test_every_closed_mechanism_gets_the_compiled_solver",
+            "test_local_twist_jacobian_matches_pinocchio_regressors[Delta]",
+            "test_perturbed_models_solve_as_in_python[Delta]",
             "test_residual_matches_pinocchio",
         }
     ),
     "test_kinematics.py": frozenset(
         {
             "test_batch_rows_in_any_order_are_the_rows_solved_alone",
+            "test_ik_fk_round_trip_over_workspace",
             "test_serial_arm_ik_from_home_reaches_every_reachable_target",
             "test_tree_fk_matches_product_of_exponentials",
         }
@@ -150,6 +240,22 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
         {
             "test_a_killed_loader_leaves_no_xacro_evaluation_running",
             "test_a_xacro_that_does_not_end_is_stopped_by_the_time_bound",
+        }
+    ),
+    "test_mjcf.py": frozenset(
+        {
+            "test_sixbar_calibrates_and_exports",
+        }
+    ),
+    "test_mjcf_export.py": frozenset(
+        {
+            "test_mujoco_equalities_hold_at_the_models_configurations[Delta-calibrated]",
+            "test_reload_reproduces_the_forward_kinematics[Delta-calibrated]",
+        }
+    ),
+    "test_markers.py": frozenset(
+        {
+            "test_every_listed_parametrisation_is_collected",
         }
     ),
     "test_mocap.py": frozenset(
@@ -206,6 +312,7 @@ SLOW_TESTS: dict[str, frozenset[str]] = {
             "test_many_poses_at_the_tracker_noise_keep_the_full_model",
             "test_many_poses_choose_on_a_seeded_subsample_and_fit_all",
             "test_placement_errors_wider_than_the_prior_choose_a_wider_prior",
+            "test_selection_report_is_plain_data",
         }
     ),
 }
@@ -232,9 +339,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Mark tests by module and name, so the test files need no decorators for it."""
     for item in items:
         module = item.path.name
-        # a parametrised test's function name, without its [ids]
+        # a parametrised test's function name, without its [ids] (item.name has them)
         name = getattr(item, "originalname", item.name)
-        if module in SLOW_MODULES or name in SLOW_TESTS.get(module, ()):
+        slow = SLOW_TESTS.get(module, frozenset())
+        if module in SLOW_MODULES or name in slow or item.name in slow:
             item.add_marker(pytest.mark.slow)
         if BROWSER_FIXTURES.get(module) in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.browser)

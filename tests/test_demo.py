@@ -215,15 +215,13 @@ def test_format_report_with_monte_carlo(demo):
     assert math.isclose(payload["monte_carlo"]["cmc_seconds_median"], 1.0)
 
 
-def test_cli_demo_smoke(capsys, tmp_path):
-    """``prru-pin demo --trials 0`` with the default sizes (~10 s)."""
-    out = tmp_path / "demo"
-    rc = main(["demo", "--out", str(out), "--trials", "0"])
-    captured = capsys.readouterr()
-    assert rc == 0, captured.err
+def test_cli_demo_smoke(capsys, demo_run):
+    """``prru-pin demo --trials 0`` with the default sizes (~10 s, the session's run)."""
+    out = demo_run.folder
+    assert demo_run.rc == 0, demo_run.err
     for name in MODELS:
-        assert f"| {name} " in captured.out
-    assert "Held-out poses (100)" in captured.out
+        assert f"| {name} " in demo_run.out
+    assert "Held-out poses (100)" in demo_run.out
     assert (out / "report.json").is_file()
     report = json.loads((out / "report.json").read_text())
     rows = _rows(report)

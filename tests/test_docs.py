@@ -236,12 +236,11 @@ def _table_rows(text: str, title: str) -> dict[str, list[float]]:
 
 
 @pytest.fixture(scope="module")
-def demo_text(tmp_path_factory) -> str:
-    """The demo's printout at its default sizes, without the Monte Carlo part (~10 s)."""
-    from prru_pin.demo import run_demo
-
-    _, text = run_demo(out=tmp_path_factory.mktemp("demo"), trials=0, progress=False)
-    return text
+def demo_text(demo_run) -> str:
+    """The demo's printout at its default sizes, without the Monte Carlo part (the session's
+    ``prru-pin demo --trials 0``)."""
+    assert demo_run.rc == 0, demo_run.err
+    return demo_run.out
 
 
 @pytest.mark.parametrize(

@@ -540,16 +540,16 @@ def test_hinge_closure_jacobian_matches_finite_differences(prru_hinge, perturbed
 
 # ------------------------------------------------------------- overconstrained closure systems
 @pytest.mark.parametrize("name", ["5-bar", "3-RRR"], ids=["5-bar", "3-RRR"])
-def test_planar_mechanisms_keep_the_in_plane_errors(name):
+def test_planar_mechanisms_keep_the_in_plane_errors(library, name):
     """Planar loops with 6-D closures: every placement in a loop keeps exactly the in-plane
     translations and the rotation about the normal (z here); the measured frame keeps all six."""
-    em = pp.build_error_model(pp.load_mechanism(name))
+    em = pp.build_error_model(library[name])
     for b in em.blocks[:-1]:
         assert b.labels == ("vx", "vy", "wz"), b
     assert em.measured_block.size == 6
 
 
-def test_admissibility_has_a_finite_check():
+def test_admissibility_has_a_finite_check(library):
     """The Delta's parallelograms: a rod 1 mm longer (limb1_n2 moved along its y) is no error of
     the model: it breaks the loops (at second order; it passes the first-order test), so it is not
     kept; every random error of the prior's size on what is kept assembles."""
@@ -557,7 +557,7 @@ def test_admissibility_has_a_finite_check():
 
     from prru_pin.kinematics import assemble_home
 
-    delta = pp.load_mechanism("Delta")
+    delta = library["Delta"]
     em = pp.build_error_model(delta)
     assert em.block("limb1_n2").size == 0
     model = pin.Model(delta.model)

@@ -730,14 +730,8 @@ LIBRARY = [n for n in mechanism_names() if n in POSE_COUNTS]
 
 
 @pytest.fixture(scope="module")
-def library_models() -> dict[str, pp.ClosedLoopModel]:
-    return {name: load_mechanism(name) for name in LIBRARY}
-
-
-@pytest.fixture(scope="module")
-def library_ems(library_models) -> dict[str, pp.ErrorModel]:
-    """Pose error models, shared: each one's derivation is computed once."""
-    return {name: pp.build_error_model(clm) for name, clm in library_models.items()}
+def library_models(library) -> dict[str, pp.ClosedLoopModel]:
+    return {name: library[name] for name in LIBRARY}
 
 
 def _poses(clm: pp.ClosedLoopModel, n: int, seed: int) -> np.ndarray:

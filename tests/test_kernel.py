@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import conftest
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -31,15 +32,15 @@ FD_TOL = 1e-7
 
 
 def _closed_mechanisms() -> list[str]:
-    return [n for n in mechanism_names() if load_mechanism(n).closures]
+    return [n for n in mechanism_names() if conftest.LIBRARY_MODELS[n].closures]
 
 
 CLOSED = _closed_mechanisms()
 
 
 @pytest.fixture(scope="module", params=CLOSED, ids=CLOSED)
-def mechanism(request) -> pp.ClosedLoopModel:
-    return load_mechanism(request.param)
+def mechanism(request, library) -> pp.ClosedLoopModel:
+    return library[request.param]
 
 
 def _jlog3_matrix(w: np.ndarray, theta: float) -> np.ndarray:
@@ -442,11 +443,11 @@ def test_local_twist_jacobian_matches_pinocchio_regressors(mechanism):
 
 
 @pytest.mark.parametrize("name", ["3-PRRU", "3-PRS-ball", "Delta"], ids=str)
-def test_perturbed_models_solve_as_in_python(name):
+def test_perturbed_models_solve_as_in_python(library, name):
     """The models a calibration builds (every placement off by ~1 mm / 1 mrad, a new compiled
     model each, its home re-assembled): the compiled solutions from home are the Python
     solver's, on the same assembly mode."""
-    nominal = load_mechanism(name)
+    nominal = library[name]
     em = pp.build_error_model(nominal)
     rng = np.random.default_rng(18)
     targets = pp.sample_workspace(nominal, 3, seed=19, half_range=0.05).actuators

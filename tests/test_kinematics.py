@@ -1580,9 +1580,11 @@ def _widened(clm: pp.ClosedLoopModel, factor: float) -> pp.ClosedLoopModel:
 
 
 def _closed_library() -> list[str]:
-    from prru_pin.library import load_mechanism, mechanism_names
+    from conftest import LIBRARY_MODELS
 
-    return [n for n in mechanism_names() if load_mechanism(n).closures]
+    from prru_pin.library import mechanism_names
+
+    return [n for n in mechanism_names() if LIBRARY_MODELS[n].closures]
 
 
 def _sdf(name: str, measured: str, **kwargs):

@@ -18,7 +18,6 @@ import pytest
 import prru_pin as pp
 from prru_pin.library import (
     MECHANISMS,
-    load_mechanism,
     mechanism,
     mechanism_names,
     mechanism_path,
@@ -51,8 +50,8 @@ SERIAL = {m.name for m in MECHANISMS if m.serial}
 
 
 @pytest.fixture(scope="module")
-def models() -> dict[str, pp.ClosedLoopModel]:
-    return {name: load_mechanism(name) for name in mechanism_names()}
+def models(library) -> dict[str, pp.ClosedLoopModel]:
+    return {name: library[name] for name in mechanism_names()}
 
 
 def _samples(clm: pp.ClosedLoopModel, n: int, seed: int) -> np.ndarray:

@@ -16,6 +16,7 @@ from typing import ClassVar
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import Lazy
 
 import prru_pin as pp
 from prru_pin.closures import LoopClosure
@@ -76,19 +77,21 @@ def _calibrated(nominal: pp.ClosedLoopModel, seed: int) -> pp.ClosedLoopModel:
 
 
 @pytest.fixture(scope="module")
-def models(clm) -> dict[str, pp.ClosedLoopModel]:
+def models(clm, library) -> dict[str, pp.ClosedLoopModel]:
     """The shipped 3-PRRU (6-D closures), calibrated-like copies of it, of a ball-closure 3-PRS
     and of a hinge-closure five-bar, the Delta (unaligned axes), a four-bar closed to the
-    ground, and the UR5 (inertias, no closure)."""
-    return {
-        "3-PRRU": clm,
-        "3-PRRU-calibrated": _calibrated(clm, 1),
-        "3-PRS-ball-calibrated": _calibrated(load_mechanism("3-PRS-ball"), 2),
-        "5-bar-hinge-calibrated": _calibrated(load_mechanism("5-bar-hinge"), 3),
-        "Delta-calibrated": _calibrated(load_mechanism("Delta"), 4),
-        "fourbar-ground-calibrated": _calibrated(load_model_from_string(FOURBAR), 5),
-        "UR5": load_mechanism("UR5"),
+    ground, and the UR5 (inertias, no closure). Each built on first use: the Delta's error model
+    costs seconds, and `make test-fast` runs none of its tests."""
+    builders = {
+        "3-PRRU": lambda: clm,
+        "3-PRRU-calibrated": lambda: _calibrated(clm, 1),
+        "3-PRS-ball-calibrated": lambda: _calibrated(library["3-PRS-ball"], 2),
+        "5-bar-hinge-calibrated": lambda: _calibrated(library["5-bar-hinge"], 3),
+        "Delta-calibrated": lambda: _calibrated(library["Delta"], 4),
+        "fourbar-ground-calibrated": lambda: _calibrated(load_model_from_string(FOURBAR), 5),
+        "UR5": lambda: library["UR5"],
     }
+    return Lazy(lambda name: builders[name]())
 
 
 NAMES = [
