@@ -96,8 +96,9 @@ MARKERS = {
 }
 #: Measured on 2026-12-22: every test's time from `pytest -v -p no:randomly` with time stamps, on
 #: the shared 2-core machine while others ran (several times slower than a quiet one). Test
-#: modules whose every test is slow: most of their tests run a calibration or the command line,
-#: or read a module fixture that costs seconds (a demo run, studies, zoo rows, a docs build).
+#: modules whose every test but their FAST_TESTS is slow: most of their tests run a calibration or
+#: the command line, or read a module fixture that costs seconds (a demo run, studies, zoo rows, a
+#: docs build).
 SLOW_MODULES = frozenset(
     {
         "test_accuracy.py",
@@ -118,6 +119,97 @@ SLOW_MODULES = frozenset(
         "test_zoo.py",
     }
 )
+#: Tests of the slow modules kept in the fast set: no fixture that calibrates, runs the demo or a
+#: zoo row, each under 0.1 s of CPU (2026-12-22), so every module but four keeps some
+#: (test_accuracy, test_demo, test_gauge, test_real_data: each test there reads a calibration or
+#: the demo).
+FAST_TESTS: dict[str, frozenset[str]] = {
+    "test_bags.py": frozenset(
+        {
+            "test_not_a_bag",
+        }
+    ),
+    "test_benchmark.py": frozenset(
+        {
+            "test_peer_environment_status_is_read_from_its_stamp_or_its_failure",
+            "test_row_statistics_and_ratio",
+            "test_target_file_round_trips_arrays_and_refuses_another_format",
+            "test_targets_pass_at_their_limit_and_fail_beyond_with_the_factor",
+        }
+    ),
+    "test_boundary.py": frozenset(
+        {
+            "test_an_unknown_name_is_an_attribute_error",
+            "test_debug_prints_the_traceback_above_the_line",
+            "test_every_public_name_resolves",
+            "test_system_exit_and_other_base_exceptions_pass_through",
+            "test_the_lazy_table_the_type_checking_imports_and_all_agree",
+            "test_write_outputs_restores_the_callers_handlers",
+        }
+    ),
+    "test_calibration.py": frozenset(
+        {
+            "test_calibrate_conventional_says_it_is_the_prru_limb_model_first",
+            "test_register_points_recovers_a_known_transform",
+        }
+    ),
+    "test_cli.py": frozenset(
+        {
+            "test_argparse_rejects_non_number",
+            "test_calibrate_help_states_the_defaults",
+            "test_demo_refuses_model_options_it_would_ignore",
+            "test_info_of_a_serial_arm_has_no_closure_lines",
+            "test_params_with_a_plain_urdf_is_refused",
+            "test_untyped_closing_pair_is_one_line",
+        }
+    ),
+    "test_docs.py": frozenset(
+        {
+            "test_named_source_files_exist",
+            "test_quoted_source_is_the_package_source",
+            "test_the_guide_has_its_python_blocks",
+            "test_the_layer_table_is_the_contract",
+        }
+    ),
+    "test_examples.py": frozenset(
+        {
+            "test_every_example_is_tested",
+            "test_forward_kinematics",
+        }
+    ),
+    "test_html_report.py": frozenset(
+        {
+            "test_missing_plotly_names_the_extra",
+        }
+    ),
+    "test_identify.py": frozenset(
+        {
+            "test_reflection_takes_a_column_to_its_norm",
+            "test_row_blocks_cover_the_rows_once",
+        }
+    ),
+    "test_studies.py": frozenset(
+        {
+            "test_a_backend_name_is_not_taken_silently",
+            "test_inprocess_backend_runs_in_this_process",
+            "test_missing_distributed_names_the_extra",
+            "test_seeds_and_design",
+            "test_the_cross_process_comparison_can_fail",
+        }
+    ),
+    "test_thirdparty.py": frozenset(
+        {
+            "test_unknown_names_list_the_third_party_rows",
+        }
+    ),
+    "test_zoo.py": frozenset(
+        {
+            "test_gap_is_marked_in_the_table",
+            "test_the_admissible_mode_is_checked",
+            "test_unknown_robot_is_refused",
+        }
+    ),
+}
 #: Slow tests of the other modules, 1 s or more there (all of a test's parameters together), or
 #: 0.5 s in a second, quieter run of the fast set (`--durations=0`: some had a module fixture that
 #: deselecting the slow ones had moved to them), or 0.3 s of CPU (process and children) in a
@@ -342,7 +434,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         # a parametrised test's function name, without its [ids] (item.name has them)
         name = getattr(item, "originalname", item.name)
         slow = SLOW_TESTS.get(module, frozenset())
-        if module in SLOW_MODULES or name in slow or item.name in slow:
+        whole = module in SLOW_MODULES and name not in FAST_TESTS.get(module, ())
+        if whole or name in slow or item.name in slow:
             item.add_marker(pytest.mark.slow)
         if BROWSER_FIXTURES.get(module) in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.browser)

@@ -16,7 +16,11 @@ import conftest
 import pytest
 
 TESTS = Path(__file__).resolve().parent
-LISTS = {"slow": conftest.SLOW_TESTS, "cluster": conftest.CLUSTER_TESTS}
+LISTS = {
+    "slow": conftest.SLOW_TESTS,
+    "cluster": conftest.CLUSTER_TESTS,
+    "fast": conftest.FAST_TESTS,
+}
 
 
 def _functions(path: Path) -> set[str]:
@@ -74,6 +78,10 @@ def test_every_slow_module_exists():
     assert sorted(m for m in conftest.SLOW_MODULES if not (TESTS / m).is_file()) == []
 
 
+def test_fast_tests_are_of_slow_modules():
+    assert sorted(set(conftest.FAST_TESTS) - conftest.SLOW_MODULES) == []
+
+
 def test_the_check_finds_a_missing_name():
     lists = {"test_markers.py": frozenset({"test_every_slow_module_exists", "test_gone"})}
     assert _missing(lists) == ["test_markers.py::test_gone"]
@@ -121,6 +129,7 @@ class _Item:
         ("test_markers.py", "test_markers_are_registered", (), "id", []),
         ("test_kernel.py", "test_perturbed_models_solve_as_in_python", (), "Delta", ["slow"]),
         ("test_kernel.py", "test_perturbed_models_solve_as_in_python", (), "3-PRRU", []),
+        ("test_cli.py", "test_argparse_rejects_non_number", (), "id", []),
     ],
     ids=[
         "slow-module",
@@ -132,6 +141,7 @@ class _Item:
         "this-file",
         "slow-parametrisation",
         "other-parametrisation",
+        "fast-test-of-a-slow-module",
     ],
 )
 def test_the_hook_marks_by_module_and_name(pytestconfig, module, name, fixtures, param, expected):
