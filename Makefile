@@ -64,8 +64,8 @@ clean:
 	rm -rf $(VENV) .venv-placo .venv-mujoco bench_out demo_out .pytest_cache .ruff_cache .mypy_cache *.egg-info
 
 # the inner loop: everything but the slow and the browser tests (markers: tests/conftest.py), on
-# two workers with one BLAS thread each: each worker pays ~9 s of CPU to start and collect, so
-# more than two do not pay for ~21 s of tests (43 s of CPU in all, measured)
+# two workers with one BLAS thread each: 42 s of CPU in all, 29 s in one process (each worker pays
+# ~7 s to start and collect), so two nearly halve the wall time and more would not pay (measured)
 .PHONY: test-fast docs
 test-fast: $(VENV)/.installed-test
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 -m "not slow and not browser"
