@@ -777,6 +777,31 @@ def test_analytic_directions_are_exactly_null_everywhere(library_models, library
     assert N.shape[1] == em.n - minimal.n == np.linalg.matrix_rank(N)
 
 
+#: Gepetto's spatial five-bars (``zoo.THIRDPARTY``): a ball loop, and the ball as three revolutes
+#: closed by a 6-D loop. Both hold their out-of-plane joint ``freeortho`` at zero at every pose.
+SPATIAL_FIVEBARS = ["thirdparty:gepetto/5bar_linkage_iso3d", "thirdparty:gepetto/5bar_linkage_iso6d"]
+
+
+@pytest.mark.parametrize("name", SPATIAL_FIVEBARS, ids=["ball-loop", "three-revolutes"])
+def test_a_joint_held_by_the_loops_is_swept_only_where_it_is(name):
+    """At zero, the errors before and after ``freeortho`` coincide, and a sweep across it decided
+    at generic values only does not hold (before: two such directions on the ball loop, seen by
+    the Jacobian, analytic 22 against a rank of 24, the FD count of tests/test_thirdparty.py).
+    The joint held at one value passes every twist across it instead; every analytic direction
+    is null at 40 poses of another seed, and the count is the rank."""
+    from prru_pin.zoo import load_thirdparty
+
+    clm = load_thirdparty(name)
+    em = pp.build_error_model(clm)
+    minimal = pp.minimal_parameters(em)
+    Q = _poses(clm, 40, seed=11)
+    J = pp.stacked_jacobian(em, Q)
+    N = minimal.null_space / np.linalg.norm(minimal.null_space, axis=0)
+    assert np.abs(J @ N).max() <= MAX_NULL_RESIDUAL * np.abs(J).max()
+    assert pp.rank_study(em, Q, minimal).numeric_rank == minimal.n == 24
+    assert np.abs(Q[:, clm.model.idx_qs[clm.model.getJointId("freeortho")]]).max() < 1e-12
+
+
 def test_step3_directions_are_not_trivially_null(library_models):
     """The test above can fail: a rotation about the S centre of a 6-UPS leg is absorbed, the same
     rotation about a point 1 cm away is seen by the poses."""

@@ -52,11 +52,6 @@ COUNTS = {
 }
 #: Rows a defect fixed elsewhere keeps from their figures today (the test skips only if it fails).
 DEFECTS = {
-    # a square closure system (3 ball rows, 3 passive joints): every error assembles, the
-    # admissible option does not apply; the derivation's two "sweep across freeortho" directions
-    # are seen by the Jacobian (|J v| / |J| = 0.11, 0.12 at 30 poses, measured)
-    G + "5bar_linkage_iso3d": "the derivation's sweeps across the ball loop's passive joint "
-    "(analytic count below the rank)",
     # a 6 cm Delta with spherical parallelograms: the zoo's true robots (1 mm / 1 mrad on every
     # admissible component, the size of a 1 m robot's errors) do not assemble (residual 1.2e-3)
     G + "robot_delta": "true robots drawn at 1 mm / 1 mrad do not assemble on this 6 cm Delta",
@@ -233,7 +228,8 @@ FD_POSES = 15
 @pytest.mark.parametrize("name", sorted(FD_RANK), ids=sorted(FD_RANK))
 def test_fd_rank_is_the_numeric_rank(zoo, name):
     """An independent rank (another parametrisation, Pinocchio and numpy only) equals the zoo's
-    numerical rank; the analytic count must equal it too (the ball loop's does not today)."""
+    numerical rank, and so does the analytic count (the ball loop holds iso3d's out-of-plane
+    joint at zero, where a sweep across it does not hold: it used to count 22)."""
     rank, sv, noise = _fd_rank(name, FD_POSES)
     assert rank == FD_RANK[name]
     assert sv[rank - 1] > 100 * noise and sv[rank] < noise  # no threshold artefact

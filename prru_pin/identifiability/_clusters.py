@@ -205,14 +205,30 @@ def link_candidates(space: Space, Q: np.ndarray, links: Sequence[Link]) -> list[
     return out
 
 
-def joint_links(space: Space) -> list[Link]:
+def joint_links(space: Space, configurations: np.ndarray) -> list[Link]:
     """Every joint over its coordinate (absolute values: any home), from its frame before its
-    motion to its frame after it."""
+    motion to its frame after it, and at the values it takes at assembled configurations.
+
+    A sweep's membership holds at every value but isolated ones, where the errors before and
+    after the joint become dependent; a loop can hold a passive joint at such a value at every
+    pose (a ball-closed spatial five-bar keeps its out-of-plane joint at zero, where the errors
+    before and after it coincide), and the sweep must hold there too.
+
+    Args:
+        space: the model's error space.
+        configurations: (m, nq) assembled configurations (home, generic poses).
+    """
     em = space.em
     model = em.clm.model
+    datas = []
+    for q in configurations:
+        data = model.createData()
+        pin.forwardKinematics(model, data, q)
+        datas.append(data)
     out = []
     for j in range(1, model.njoints):
         i = space.block_of[Placement.JOINT, j]
-        Fs = tuple(pin.exp6(t * screw(em, j)) for t in _SWEEP_VALUES)
-        out.append(Link(space.matrix(i), space.body(j), Fs, model.names[j], (i,)))
+        Fs = [pin.exp6(t * screw(em, j)) for t in _SWEEP_VALUES]
+        Fs += [(d.oMi[model.parents[j]] * model.jointPlacements[j]).actInv(d.oMi[j]) for d in datas]
+        out.append(Link(space.matrix(i), space.body(j), tuple(Fs), model.names[j], (i,)))
     return out

@@ -15,7 +15,13 @@ from ..error_model import ErrorModel, Placement
 from ..exceptions import IdentifiabilityError, InvalidValueError
 from ._algebra import ALGEBRA_TOL, null, orth
 from ._clusters import cluster_candidates, joint_links, link_candidates, passive_clusters
-from ._loops import Motions, assembly_candidates, generic_poses, subtree_candidates
+from ._loops import (
+    Motions,
+    assembly_candidates,
+    generic_poses,
+    locked_candidates,
+    subtree_candidates,
+)
 from ._space import (
     STEP_CLUSTER,
     STEP_COMMUTING,
@@ -155,12 +161,12 @@ def _all_candidates(space: Space) -> list[Candidate]:
     can be found, those of the subgroups the loops leave sub-assemblies and subtrees; then
     absorbed clusters and sweeps until a round adds nothing independent."""
     cands = _joint_candidates(space)
-    links = joint_links(space)
     poses = generic_poses(space.em)
+    links = joint_links(space, np.vstack([space.em.clm.q_home, poses]))
     if len(poses):  # without them no subgroup motion is decided (home's velocities are not enough)
         motions = Motions(space, poses)
         loop_cands, loop_links = assembly_candidates(space, motions)
-        cands += loop_cands + subtree_candidates(space, motions)
+        cands += loop_cands + subtree_candidates(space, motions) + locked_candidates(space, motions)
         links += loop_links
     pending = []
     for cl in passive_clusters(space):

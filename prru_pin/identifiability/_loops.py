@@ -204,6 +204,41 @@ def assembly_candidates(space: Space, motions: Motions) -> tuple[list[Candidate]
     return cands, links
 
 
+def locked_candidates(space: Space, motions: Motions) -> list[Candidate]:
+    """Joints the loops hold at one value (the out-of-plane joint of a ball-closed spatial
+    five-bar): such a joint passes every twist from before it to after it, as a sub-assembly its
+    loops keep rigid does (:func:`assembly_candidates`, which starts at two joints)."""
+    em, home = space.em, space.home
+    model = em.clm.model
+    D = space.twist_scale
+    out = []
+    for j in range(1, model.njoints):
+        F0 = home.oMpre[j].actInv(home.oMi[j])
+        moves = [
+            D * pin.log6(
+                (d.oMi[model.parents[j]] * model.jointPlacements[j]).actInv(d.oMi[j]) * F0.inverse()
+            ).vector
+            for d in motions.pose_data
+        ]
+        if not moves or np.abs(moves).max() > ALGEBRA_TOL:
+            continue  # it moves (or no pose decides): its sweeps hold at generic values
+        i = space.block_of[Placement.JOINT, j]
+        before, after = space.matrix(i), space.body(j) @ F0.inverse().action
+        label = f"{model.names[j]} (its loops hold it at {_coordinate(em, j, F0)})"
+        for d, x in enumerate(np.eye(6) / D):
+            v = before @ x - after @ x
+            out.append(Candidate(model.names[j], STEP_CLUSTER, f"{label} ({d + 1})", v, (i,)))
+    return out
+
+
+def _coordinate(em: ErrorModel, j: int, F0: pin.SE3) -> str:
+    """A joint's value at a displacement, for labels: [rad] or [m] along its screw."""
+    s = screw(em, j)
+    value = float(s @ pin.log6(F0).vector)
+    value = 0.0 if abs(value) < ALGEBRA_TOL else value  # rounding of a joint held at zero
+    return f"{value:.4g} {'rad' if s[3:].any() else 'm'}"
+
+
 def _boundary(space: Space, subtree: set[int]) -> list[int]:
     """The frames through which a subtree of joints meets the rest: its closure frames whose
     partner is outside it, and the measured frame when it is in it (frame ids)."""
