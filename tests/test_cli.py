@@ -1309,19 +1309,45 @@ def test_bad_load_options_are_one_line_exit_2(capsys, tmp_path, argv, match):
     assert err.strip().splitlines()[-1].startswith("prru-pin: error: ") or "usage:" in err
 
 
-def test_identifiability_names_an_under_count_as_a_defect(capsys):
-    """A derivation whose count is below the numerical rank (the Gepetto spatial five-bar with a
-    ball loop, shipped as a third-party zoo row) is reported as an under-count, never as a
-    direction "lost by the mechanism"; exit 3."""
+def test_identifiability_names_an_under_count_as_a_defect(capsys, monkeypatch):
+    """A derivation whose count is below the numerical rank is reported as an under-count, never
+    as a direction "lost by the mechanism"; exit 3. No mechanism of the library or the test data
+    under-counts (the Gepetto ball-loop five-bar did, below): here the 5-bar's derivation is made
+    to call its measured frame's vx unidentifiable."""
+    from prru_pin.identifiability import MinimalParameters
+
+    def wrong(em, *args, **kwargs):
+        true = pp.minimal_parameters(em, *args, **kwargs)
+        extra = np.eye(em.n)[em.index("platform.vx")]
+        keep = [i for i in true.indices if i != em.index("platform.vx")]
+        return MinimalParameters(
+            indices=np.array(keep),
+            names=tuple(em.names[i] for i in keep),
+            units=tuple(em.units[i] for i in keep),
+            removed=true.removed,
+            null_space=np.column_stack([true.null_space, extra]),
+            null_directions=true.null_directions,
+        )
+
+    monkeypatch.setattr("prru_pin.identifiability._report.minimal_parameters", wrong)
+    code, out, err = run(capsys, "identifiability", "--robot", "5-bar")
+    assert code == 3
+    assert "the analytic count is the lower one" in err
+    assert "identified, though called unidentifiable:" in out
+    assert "lost by the mechanism" not in out
+
+
+def test_identifiability_of_the_ball_loop_five_bar_agrees(capsys):
+    """The Gepetto spatial five-bar with a ball loop (a third-party zoo row) under-counted, 22
+    against a rank of 24: its loop holds a joint where a sweep across it does not hold."""
     from prru_pin.zoo import thirdparty
 
     path = thirdparty("thirdparty:gepetto/5bar_linkage_iso3d").path
     argv = ("identifiability", "--urdf", str(path), "--measured-frame", "effector")
     code, out, err = run(capsys, *argv)
-    assert code == 3
-    assert "the analytic count is the lower one" in err
-    assert "identified, though called unidentifiable:" in out
-    assert "lost by the mechanism" not in out
+    assert code == 0, err
+    assert "the analytic count is the lower one" not in err
+    assert "identified, though called unidentifiable" not in out
 
 
 @pytest.mark.parametrize(

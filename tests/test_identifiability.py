@@ -779,7 +779,7 @@ def test_analytic_directions_are_exactly_null_everywhere(library_models, library
 
 #: Gepetto's spatial five-bars (``zoo.THIRDPARTY``): a ball loop, and the ball as three revolutes
 #: closed by a 6-D loop. Both hold their out-of-plane joint ``freeortho`` at zero at every pose.
-SPATIAL_FIVEBARS = ["thirdparty:gepetto/5bar_linkage_iso3d", "thirdparty:gepetto/5bar_linkage_iso6d"]
+SPATIAL_FIVEBARS = [f"thirdparty:gepetto/5bar_linkage_{v}" for v in ("iso3d", "iso6d")]
 
 
 @pytest.mark.parametrize("name", SPATIAL_FIVEBARS, ids=["ball-loop", "three-revolutes"])

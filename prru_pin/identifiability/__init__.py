@@ -24,7 +24,10 @@ Step 3, what passive joint clusters and the loops absorb beyond that:
 - sweeps: an error before a joint and one after it that add up, for every value of its
   coordinate, to unidentifiable ones: rotations about the U centre before a P and about the S
   centre after it give the translations perpendicular to the leg (a U-P-S leg is a line between
-  two points with a length);
+  two points with a length). Decided at generic values and at the values the joint takes at home
+  and at generic poses: a loop may hold a joint at a value where the errors before and after it
+  become dependent (a ball-closed spatial five-bar keeps its out-of-plane joint at zero);
+- joints the loops hold at one value: such a joint passes every twist from before it to after it;
 - subgroups left by the loops: a sub-assembly (the bodies between a start body and an end body,
   with the side branches that close on them: a parallelogram's second rod) whose end moves
   relative to its start in a subgroup ``H`` smaller than its joints generate passes the twists

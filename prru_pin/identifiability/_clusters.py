@@ -11,7 +11,7 @@ import pinocchio as pin
 
 from ..error_model import ErrorModel, Placement
 from ._algebra import generated, null, orth, subgroup_name
-from ._space import STEP_CLUSTER, Candidate, Space, screw
+from ._space import STEP_CLUSTER, Candidate, Space, joint_displacement, screw
 
 #: Joint values [rad or m] at which a sweep is decided. Its membership conditions are minors of
 #: twist matrices, trigonometric polynomials of degree <= 6 in a revolute's angle (polynomials of
@@ -229,6 +229,6 @@ def joint_links(space: Space, configurations: np.ndarray) -> list[Link]:
     for j in range(1, model.njoints):
         i = space.block_of[Placement.JOINT, j]
         Fs = [pin.exp6(t * screw(em, j)) for t in _SWEEP_VALUES]
-        Fs += [(d.oMi[model.parents[j]] * model.jointPlacements[j]).actInv(d.oMi[j]) for d in datas]
+        Fs += [joint_displacement(model, d, j) for d in datas]
         out.append(Link(space.matrix(i), space.body(j), tuple(Fs), model.names[j], (i,)))
     return out

@@ -14,7 +14,7 @@ from ..exceptions import PrruError
 from ..kinematics import closure_jacobian, solve_forward_kinematics
 from ._algebra import ALGEBRA_TOL, centralizer, generated, null, subgroup_name
 from ._clusters import MAX_CLUSTER, Link
-from ._space import STEP_CLUSTER, Candidate, Space, screw
+from ._space import STEP_CLUSTER, Candidate, Space, joint_displacement, screw
 
 #: Generic assembled poses at which a sub-assembly's motion is tested against a subgroup
 #: (besides home's velocities): enough for the logarithms to span a subgroup of up to 4
@@ -215,13 +215,11 @@ def locked_candidates(space: Space, motions: Motions) -> list[Candidate]:
     for j in range(1, model.njoints):
         F0 = home.oMpre[j].actInv(home.oMi[j])
         moves = [
-            D * pin.log6(
-                (d.oMi[model.parents[j]] * model.jointPlacements[j]).actInv(d.oMi[j]) * F0.inverse()
-            ).vector
+            D * pin.log6(joint_displacement(model, d, j) * F0.inverse()).vector
             for d in motions.pose_data
         ]
-        if not moves or np.abs(moves).max() > ALGEBRA_TOL:
-            continue  # it moves (or no pose decides): its sweeps hold at generic values
+        if np.abs(moves).max() > ALGEBRA_TOL:
+            continue  # it moves: its sweeps hold at generic values
         i = space.block_of[Placement.JOINT, j]
         before, after = space.matrix(i), space.body(j) @ F0.inverse().action
         label = f"{model.names[j]} (its loops hold it at {_coordinate(em, j, F0)})"

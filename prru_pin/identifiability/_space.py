@@ -68,6 +68,12 @@ def screw(em: ErrorModel, jid: int) -> np.ndarray:
     return np.r_[z, axis] if em.clm.joint_kind(name) == "revolute" else np.r_[axis, z]
 
 
+def joint_displacement(model: pin.Model, data: pin.Data, jid: int) -> pin.SE3:
+    """Joint jid's displacement at a configuration (``data`` after forward kinematics): its frame
+    after its motion seen from its frame before it."""
+    return (data.oMi[model.parents[jid]] * model.jointPlacements[jid]).actInv(data.oMi[jid])
+
+
 # --------------------------------------------------------------------------- twists -> parameters
 class Space:
     """Twists of the blocks' frames -> parameter vectors.
