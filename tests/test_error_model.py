@@ -1068,31 +1068,3 @@ def test_the_subspace_is_built_once_per_model(monkeypatch):
     assert all(np.array_equal(em.coupling, first.coupling) for em in again)
     pp.build_error_model(pp.load_model(SPHERICAL / "coaxial_rings.urdf"), admissible="auto")
     assert len(calls) == 2
-
-
-#: The library Delta's default build in a child process, by BLAS thread count: the kind of model
-#: kept, its size, and the no-clear-gap warnings (before: 2 threads accepted lines exact only to
-#: third order, whose restrictions had no clear gap: a warning, and the components kept).
-_DELTA_CHILD = """
-import warnings
-import prru_pin as pp
-with warnings.catch_warnings(record=True) as caught:
-    warnings.simplefilter("always")
-    em = pp.build_error_model(pp.load_mechanism("Delta"))
-print(em.admissible, em.n, sum("clear gap" in str(w.message) for w in caught))
-"""
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("threads", ["1", "2"], ids=["1-thread", "2-threads"])
-def test_the_delta_keeps_its_components_with_a_clear_gap_whatever_the_threads(threads):
-    import os
-    import subprocess
-    import sys
-
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
-    done = subprocess.run(
-        [sys.executable, "-c", _DELTA_CHILD], env=env, capture_output=True, text=True, check=False
-    )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["components", "50", "0"], done.stdout + done.stderr

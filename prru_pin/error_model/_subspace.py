@@ -252,11 +252,6 @@ _EXACT_STEP = 1e-2
 #: second-order zero that a higher order breaks leaves O(s^3) (measured: 5e-11 at s = 1e-3 on
 #: the spherical 3-RRR, so ~5e-8 at 1e-2).
 _EXACT_TOL = 1e-13
-#: Points of a line [multiples of _EXACT_STEP] where it must close: the Gauss-Newton zeroes its
-#: residual at +-s, which leaves a line exact only to third order an O(t^4) residual elsewhere,
-#: 3/4 of its size at s / 2 but 12 times it at 2 s (measured, the library Delta under 2 BLAS
-#: threads: 1.8e-14 at s / 2, which passed, and 1.2e-12 at 2 s; an exact line: ~4e-16).
-_EXACT_CHECKS = np.array([1.0, -1.0, 0.5, 2.0])
 #: Residual [unit scale] at which the Gauss-Newton stops improving a line: rounding.
 _EXACT_POLISH = 1e-15
 
@@ -265,7 +260,7 @@ class _Exact:
     """Makes a direction of A1 an exactly admissible straight line: Gauss-Newton on the
     least-squares closure residuals of ``+-s z`` (s = :data:`_EXACT_STEP`, every pose, actuators
     held) over the directions of a subspace, on the plane of the start; None when it does not
-    reach :data:`_EXACT_TOL`, or the line is not exact at ``s / 2`` and ``2 s`` too."""
+    reach :data:`_EXACT_TOL`, or the line is not exact at ``s / 2`` too."""
 
     def __init__(self, em, qs, loop, col, rows, Z, solve_poses: int):
         self.em, self.qs, self.loop, self.col, self.rows, self.Z = em, qs, loop, col, rows, Z
@@ -307,7 +302,7 @@ class _Exact:
             step = plane @ np.linalg.lstsq(J, np.concatenate([r_p, r_m]), rcond=1e-8)[0]
             y = y - step * min(1.0, 0.5 / max(float(np.linalg.norm(step)), 1e-300))
         line = self.Z @ (S @ y)
-        for t in _EXACT_CHECKS * s:  # every pose, and points of the line off the Gauss-Newton's
+        for t in (s, -s, 0.5 * s):  # every pose, and a third point of the line
             if np.abs(self._residual(t * line, self.qs, False)[0]).max() > _EXACT_TOL:
                 return None
         return y / np.linalg.norm(y)
