@@ -4,9 +4,6 @@ Each is loaded as the zoo loads it (its sidecar YAML declared by :mod:`prru_pin.
 its home closed, and given a zoo row: identifiability counts (analytic and numeric) and a simulated
 calibration, compared with the 3-PRRU under the same protocol. The counts of joints, loops and rows
 are read from the files by hand (``urdf/thirdparty/gepetto/README.md`` lists the locks).
-
-Where a figure misses today because of a defect being fixed elsewhere, the test skips with the
-defect's name and the figures, only when it fails (:data:`DEFECTS`).
 """
 
 from __future__ import annotations
@@ -50,14 +47,6 @@ COUNTS = {
     G + "robot_delta": (2, 9, {"6d": 3}, 50, 18, 9),
     G + "talos_like": (6, 6, {"6d": 1}, 54, 6, 0),
     G + "cassie_like": (5, 12, {"6d": 2}, 74, 12, 0),
-}
-#: Rows a defect fixed elsewhere keeps from their figures today (the test skips only if it fails).
-DEFECTS = {
-    # a square closure system (3 ball rows, 3 passive joints): every error assembles, the
-    # admissible option does not apply; the derivation's two "sweep across freeortho" directions
-    # are seen by the Jacobian (|J v| / |J| = 0.11, 0.12 at 30 poses, measured)
-    G + "5bar_linkage_iso3d": "the derivation's sweeps across the ball loop's passive joint "
-    "(analytic count below the rank)",
 }
 #: The published files exported from the open assembly (README, change 2).
 OPEN_EXPORTS = (G + "talos_like", G + "cassie_like")
@@ -231,25 +220,19 @@ FD_POSES = 15
 @pytest.mark.parametrize("name", sorted(FD_RANK), ids=sorted(FD_RANK))
 def test_fd_rank_is_the_numeric_rank(zoo, name):
     """An independent rank (another parametrisation, Pinocchio and numpy only) equals the zoo's
-    numerical rank; the analytic count must equal it too (the ball loop's does not today)."""
+    numerical rank, and so does the analytic count (the ball loop holds iso3d's out-of-plane
+    joint at zero, where a sweep across it does not hold: it used to count 22)."""
     rank, sv, noise = _fd_rank(name, FD_POSES)
     assert rank == FD_RANK[name]
     assert sv[rank - 1] > 100 * noise and sv[rank] < noise  # no threshold artefact
     row = _row(zoo, name)
     assert row.numeric == rank
-    _skip_if_known(name, row.analytic == rank, f"analytic {row.analytic}, FD rank {rank}")
     assert row.analytic == rank
-
-
-def _skip_if_known(name: str, ok: bool, figures: str) -> None:
-    if not ok and name in DEFECTS:
-        pytest.skip(reason=f"{DEFECTS[name]}: {figures}")
 
 
 @pytest.mark.parametrize("name", NAMES, ids=NAMES)
 def test_row_is_computed(zoo, name):
     row = _row(zoo, name)
-    _skip_if_known(name, row.error is None, str(row.error))
     assert row.error is None, row.error
     assert row.trials == len(row.held_out_trials) == TRIALS
 
@@ -258,7 +241,6 @@ def test_row_is_computed(zoo, name):
 def test_row_counts(zoo, name):
     row = _row(zoo, name)
     counts = (row.formula, row.closure_rows, row.redundant_rows)
-    _skip_if_known(name, counts == COUNTS[name][3:], f"{counts}, error {row.error}")
     assert counts == COUNTS[name][3:]
 
 
@@ -270,7 +252,6 @@ def test_row_analytic_count_is_never_below_the_numeric_rank(zoo, name):
     row = _row(zoo, name)
     figures = f"analytic {row.analytic}, numeric {row.numeric}, error {row.error}"
     ok = row.numeric > 0 and row.analytic >= row.numeric
-    _skip_if_known(name, ok, figures)
     assert ok, figures
     if row.gap:  # reported: as a gap, or with the failure that stopped the row after its counts
         said = "failed" if row.error else "differs from the numerical rank"
@@ -283,7 +264,6 @@ def test_row_reaches_the_noise_floor_like_the_reference(zoo, name):
     ratio = zoo.ratio(row)
     figures = f"{row.held_out_position * 1e6:.2f} um, {ratio:.2f}x the {REFERENCE}'s"
     ok = ratio <= TARGET_RATIO and row.nominal_position > 20 * row.held_out_position
-    _skip_if_known(name, ok, figures)
     assert ok, figures
 
 

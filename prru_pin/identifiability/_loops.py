@@ -14,7 +14,7 @@ from ..exceptions import PrruError
 from ..kinematics import closure_jacobian, solve_forward_kinematics
 from ._algebra import ALGEBRA_TOL, centralizer, generated, null, subgroup_name
 from ._clusters import MAX_CLUSTER, Link
-from ._space import STEP_CLUSTER, Candidate, Space, screw
+from ._space import STEP_CLUSTER, Candidate, Space, joint_displacement, screw
 
 #: Generic assembled poses at which a sub-assembly's motion is tested against a subgroup
 #: (besides home's velocities): enough for the logarithms to span a subgroup of up to 4
@@ -202,6 +202,39 @@ def assembly_candidates(space: Space, motions: Motions) -> tuple[list[Candidate]
             if Fs:
                 links.append(link)
     return cands, links
+
+
+def locked_candidates(space: Space, motions: Motions) -> list[Candidate]:
+    """Joints the loops hold at one value (the out-of-plane joint of a ball-closed spatial
+    five-bar): such a joint passes every twist from before it to after it, as a sub-assembly its
+    loops keep rigid does (:func:`assembly_candidates`, which starts at two joints)."""
+    em, home = space.em, space.home
+    model = em.clm.model
+    D = space.twist_scale
+    out = []
+    for j in range(1, model.njoints):
+        F0 = home.oMpre[j].actInv(home.oMi[j])
+        moves = [
+            D * pin.log6(joint_displacement(model, d, j) * F0.inverse()).vector
+            for d in motions.pose_data
+        ]
+        if np.abs(moves).max() > ALGEBRA_TOL:
+            continue  # it moves: its sweeps hold at generic values
+        i = space.block_of[Placement.JOINT, j]
+        before, after = space.matrix(i), space.body(j) @ F0.inverse().action
+        label = f"{model.names[j]} (its loops hold it at {_coordinate(em, j, F0)})"
+        for d, x in enumerate(np.eye(6) / D):
+            v = before @ x - after @ x
+            out.append(Candidate(model.names[j], STEP_CLUSTER, f"{label} ({d + 1})", v, (i,)))
+    return out
+
+
+def _coordinate(em: ErrorModel, j: int, F0: pin.SE3) -> str:
+    """A joint's value at a displacement, for labels: [rad] or [m] along its screw."""
+    s = screw(em, j)
+    value = float(s @ pin.log6(F0).vector)
+    value = 0.0 if abs(value) < ALGEBRA_TOL else value  # rounding of a joint held at zero
+    return f"{value:.4g} {'rad' if s[3:].any() else 'm'}"
 
 
 def _boundary(space: Space, subtree: set[int]) -> list[int]:
