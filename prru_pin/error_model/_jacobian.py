@@ -13,11 +13,14 @@ from scipy.linalg.lapack import dgesv
 from ..exceptions import InvalidValueError
 from ..kinematics import (
     CLOSURE_TOL,
-    LOCAL,
+    ClosureState,
     ForwardKinematics,
-    linearize_closure,
+    KinematicState,
+    closure_state,
+    compiled_local_twist_jacobians,
+    kinematic_state,
+    measured_pose,
     solve_forward_kinematics,
-    workspace,
 )
 from ..model import ClosedLoopModel
 from ._blocks import ErrorModel
@@ -106,7 +109,7 @@ def local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) ->
     Returns:
         (6, em.n_local) d(local twist of the measured frame) / d(local twist of each block's
         placement), 6 columns per block in block order; the same arguments as
-        :func:`twist_jacobian`. Leaves ``workspace(clm).data``'s frames at q.
+        :func:`twist_jacobian`.
     """
     return stacked_local_twist_jacobian(em, clm, np.asarray(q, dtype=float)[None, :])
 
@@ -120,38 +123,43 @@ def stacked_local_twist_jacobian(
     A square closure system takes the compiled solver's Jacobian (one call for all rows; it
     differentiates the closures' Newton residual, which vanishes where theirs does: at an
     assembled q the two agree to the closure tolerance, tested); anything else, and any row it
-    leaves (a singular closure Jacobian), Pinocchio's regressors row by row. Leaves
-    ``workspace(clm).data``'s frames at the last row.
+    leaves (a singular closure Jacobian), Pinocchio's regressors row by row.
     """
-    ws = workspace(clm)
     Q = np.atleast_2d(configurations)
-    if ws.kernel is not None and len(Q):
-        stacked = ws.kernel.local_twist_jacobians(Q, em.n_local, em.closure_columns)
-        if stacked is not None:
-            pin.framesForwardKinematics(clm.model, ws.data, Q[-1])
-            return stacked
-    return np.vstack([_local_twist_jacobian(em, clm, q) for q in Q])
+    stacked = compiled_local_twist_jacobians(clm, Q, em.n_local, em.closure_columns)
+    if stacked is not None:
+        return stacked
+    return np.vstack([_local_twist_jacobian(em, clm, kinematic_state(clm, q)) for q in Q])
 
 
-def _local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
-    """:func:`local_twist_jacobian` from Pinocchio's kinematic regressors."""
-    model, data = clm.model, workspace(clm).data
-    if clm.closures:
-        G_q, G_p = closure_jacobians(em, clm, q)  # leaves data at q
-    else:  # a serial or tree robot: the regressor needs the placements only
-        pin.framesForwardKinematics(model, data, q)
-    fid = clm.measured_frame_id
+def _local_twist_and_pose(
+    em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray
+) -> tuple[np.ndarray, pin.SE3]:
+    """:func:`local_twist_jacobian` at q and the measured frame's placement ``oMmeasured``
+    there."""
+    q = np.asarray(q, dtype=float)
+    stacked = compiled_local_twist_jacobians(clm, q[None, :], em.n_local, em.closure_columns)
+    if stacked is not None:
+        return stacked, measured_pose(clm, q)
+    state = kinematic_state(clm, q)
+    return _local_twist_jacobian(em, clm, state), state.oMmeasured
+
+
+def _local_twist_jacobian(
+    em: ErrorModel, clm: ClosedLoopModel, state: KinematicState
+) -> np.ndarray:
+    """:func:`local_twist_jacobian` from Pinocchio's kinematic regressors (``state``: at q)."""
     Y_p = np.zeros((6, em.n_local))
     # joint blocks come first, one per joint in joint order: the regressor's columns as they are
-    Y_p[:, : 6 * (model.njoints - 1)] = pin.computeFrameKinematicRegressor(model, data, fid, LOCAL)
+    Y_p[:, : 6 * (clm.model.njoints - 1)] = state.measured_regressor
     Y_p[:, em.n_local - 6 :] = np.eye(6)  # the measured frame's own twist: the last block
-    pas = clm.passive_idx
-    if not len(pas):
+    Jm_pas = state.measured_passive_jacobian
+    if not Jm_pas.shape[1]:
         return Y_p
     # implicit function theorem: G_q[:, pas] dq_pas = -G_p dp, so the measured frame moves by
     # Jm_pas G_pas^-1 (-G_p) dp: its 6 rows solved first (6 right-hand sides, not n_local)
-    Jm = pin.getFrameJacobian(model, data, fid, LOCAL)
-    return Y_p - _passive_rows(G_q[:, pas], Jm[:, pas]) @ G_p
+    G_pas = state.closure.jacobian[:, clm.passive_idx]
+    return Y_p - _passive_rows(G_pas, Jm_pas) @ _parameter_jacobian(em, clm, state.closure)
 
 
 def closure_jacobians(
@@ -160,29 +168,29 @@ def closure_jacobians(
     """(n_eq, nv) closure Jacobian ``G_q`` and (n_eq, em.n_local) parameter Jacobian ``G_p`` at
     q, with respect to the blocks' local twists.
 
-    Leaves ws.data with joint Jacobians and frames at q. Each closure's rows differentiate its
-    residual for right perturbations: the joint placements through the kinematic regressors of
-    frame_b and frame_a (``xi = v_b - Ad(bMa) v_a``), frame_b's block directly and frame_a's block
-    as ``-Ad(bMa)`` of it.
+    Each closure's rows differentiate its residual for right perturbations: the joint
+    placements through the kinematic regressors of frame_b and frame_a
+    (``xi = v_b - Ad(bMa) v_a``), frame_b's block directly and frame_a's block as ``-Ad(bMa)``
+    of it.
     """
-    _, G_q = linearize_closure(clm, q)  # G_q has no rows on a closure-free model
-    model, data = clm.model, workspace(clm).data
-    n_joint = 6 * (model.njoints - 1)
+    state = closure_state(clm, q)  # no rows on a closure-free model
+    return state.jacobian, _parameter_jacobian(em, clm, state)
+
+
+def _parameter_jacobian(em: ErrorModel, clm: ClosedLoopModel, state: ClosureState) -> np.ndarray:
+    """``G_p`` of :func:`closure_jacobians` from the closure system at q."""
+    n_joint = 6 * (clm.model.njoints - 1)
     G_p = np.zeros((clm.n_constraints, em.n_local))
-    oMf = data.oMf
-    for rows, c, (b_start, a_start) in zip(
-        clm.constraint_rows, clm.closures, em.closure_columns, strict=True
+    for rows, c, frames, (b_start, a_start) in zip(
+        clm.constraint_rows, clm.closures, state.frames, em.closure_columns, strict=True
     ):
-        aMb = oMf[c.frame_a_id].actInv(oMf[c.frame_b_id])
-        Ra = pin.computeFrameKinematicRegressor(model, data, c.frame_a_id, LOCAL)
-        Rb = pin.computeFrameKinematicRegressor(model, data, c.frame_b_id, LOCAL)
-        D = c.jacobian(aMb)
-        bMa_action = aMb.inverse().action
-        G_p[rows, :n_joint] = D @ (Rb - bMa_action @ Ra)
+        D = c.jacobian(frames.aMb)
+        bMa_action = frames.aMb.inverse().action
+        G_p[rows, :n_joint] = D @ (frames.regressor_b - bMa_action @ frames.regressor_a)
         G_p[rows, b_start : b_start + 6] = D
         if a_start is not None:
             G_p[rows, a_start : a_start + 6] = -D @ bMa_action
-    return G_q, G_p
+    return G_p
 
 
 def _passive_rows(G_pas: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -219,11 +227,11 @@ def identification_jacobian(
         point: d(reflector point in ``base``)/d(params) [m per m or rad] (a marker set: each
         marker's, the unknown points' columns included).
     """
-    J = twist_jacobian(em, clm, q, params)
     if em.kind.reads_local_twist:  # a pose: the reading's derivative is the twist's, exactly
-        return J
-    kind, oMm = em.measure(params), pin.SE3(workspace(clm).measured)
-    J = kind.reading_jacobian(oMm) @ J
+        return twist_jacobian(em, clm, q, params)
+    local, oMm = _local_twist_and_pose(em, clm, q)
+    kind = em.measure(params)
+    J = kind.reading_jacobian(oMm) @ chain_exp(em, params, local)
     if kind.points_unknown:  # the reading moves with the points: minus the residual's derivative
         J -= em.points_jacobian(kind, oMm, kind.predict(oMm))
     return J

@@ -25,10 +25,14 @@ One idea per private module, re-exported here:
 
 - ``_policy``: :class:`NewtonPolicy`, the tolerances and limits both closure solvers read;
 - ``_results``: the typed results (:class:`ForwardKinematics`, :class:`InverseKinematics`,
-  :class:`Conditioning`, :class:`WorkspaceSamples`);
+  :class:`Conditioning`, :class:`WorkspaceSamples`, :class:`KinematicState`,
+  :class:`ClosureState`, :class:`ClosureFrames`);
 - ``_state``: the per-model :class:`Workspace` (Pinocchio data, cached linearisations, the
-  compiled solver) and :func:`workspace`;
-- ``_kernel``: the compiled (numba) closure solver;
+  compiled solver) and :func:`workspace`, for the solvers only;
+- ``_kernel``: the compiled (numba) closure solver, its model arrays a named tuple
+  (``KernelModel``);
+- ``_frames``: a configuration's frames as values for the tiers above
+  (:func:`kinematic_state`, :func:`closure_state`, :func:`compiled_local_twist_jacobians`);
 - ``_closure``: the closure residual and Jacobian, the Newton matrices, the assembly mode, the
   Newton solve of the passive joints, :func:`solve_closure`;
 - ``_forward``: :func:`solve_forward_kinematics` (direct Newton, else continuation),
@@ -50,9 +54,18 @@ from ._batch import (
 )
 from ._closure import closure_jacobian, closure_residual, linearize_closure, solve_closure
 from ._forward import FK_MAX_STEPS, assemble_home, measured_pose, solve_forward_kinematics
+from ._frames import closure_state, compiled_local_twist_jacobians, kinematic_state
 from ._inverse import IK_MAX_STEPS, IK_RESTARTS, solve_inverse_kinematics
 from ._policy import CLOSURE_TOL, NEWTON_POLICY, NewtonPolicy
-from ._results import Conditioning, ForwardKinematics, InverseKinematics, WorkspaceSamples
+from ._results import (
+    ClosureFrames,
+    ClosureState,
+    Conditioning,
+    ForwardKinematics,
+    InverseKinematics,
+    KinematicState,
+    WorkspaceSamples,
+)
 from ._sampling import sample_workspace
 from ._state import COMPILED_ENV, LOCAL, Workspace, workspace
 from ._task import DEFAULT_TASK, default_task, pose_components
@@ -69,9 +82,12 @@ __all__ = [
     "LOCAL",
     "NEWTON_POLICY",
     "POSE_COMPONENTS",
+    "ClosureFrames",
+    "ClosureState",
     "Conditioning",
     "ForwardKinematics",
     "InverseKinematics",
+    "KinematicState",
     "NewtonPolicy",
     "WarmStarts",
     "Workspace",
@@ -79,8 +95,11 @@ __all__ = [
     "assemble_home",
     "closure_jacobian",
     "closure_residual",
+    "closure_state",
+    "compiled_local_twist_jacobians",
     "conditioning",
     "default_task",
+    "kinematic_state",
     "linearize_closure",
     "measured_pose",
     "platform_jacobian",

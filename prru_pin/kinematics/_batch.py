@@ -257,12 +257,14 @@ def _compiled_rows(
         guesses = np.array(previous.q)
     else:
         guesses = np.repeat(clm.q_home[None, :], 0 if chain else len(rows), axis=0)
-    Q, errs, its, solved, oR, op = kernel.solve_rows(
+    sol = kernel.solve_rows(
         rows, guesses, clm.q_home, _reach(clm), CLOSURE_TOL, NEWTON_POLICY.max_iter
     )
     out: list[ForwardKinematics | None] = [
-        ForwardKinematics(Q[k], pin.SE3(oR[k], op[k]), float(errs[k]), int(its[k]))
-        if solved[k]
+        ForwardKinematics(
+            sol.q[k], pin.SE3(sol.oR[k], sol.op[k]), float(sol.err[k]), int(sol.iterations[k])
+        )
+        if sol.solved[k]
         else None
         for k in range(len(rows))
     ]

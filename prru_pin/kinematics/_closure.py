@@ -61,10 +61,8 @@ def closure_jacobian(clm: ClosedLoopModel, q: ArrayLike) -> np.ndarray:
 
 
 def linearize_closure(clm: ClosedLoopModel, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    """Closure residual and its exact Jacobian in one pass, for code that builds on them.
-
-    Leaves ``workspace(clm).data`` with the joint Jacobians and frame placements at ``q``, so
-    that frame Jacobians and kinematic regressors can be read from it without another pass.
+    """Closure residual and its exact Jacobian in one pass, for code that builds on them
+    (with the closures' frames: :func:`closure_state`).
 
     Args:
         clm: the model.

@@ -30,6 +30,7 @@ closure's relative twist is frame_b's local twist with respect to frame_a,
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -80,6 +81,60 @@ _NEAR_PI = 1e-3
 
 #: :func:`prru_pin._linalg.numeric_rank` compiled: the Python solver's rank rule, not a copy.
 _numeric_rank = _jit(numeric_rank)
+
+
+class KernelModel(NamedTuple):
+    """A model's tree and closures as the compiled solver's arrays (:func:`compile_closures`),
+    the model argument of every compiled function (numba takes a named tuple of arrays as it
+    takes a tuple).
+
+    Joints are numbered from 0 (Pinocchio's joint j + 1), -1 for the universe; frames are, per
+    closure, frame_a then frame_b, then the measured frame (2K + 1 frames for K closures).
+
+    Attributes:
+        parents: (nj,) int64 each joint's parent joint.
+        placements: (nj, 3, 4) each joint's ``parent_M_joint`` as [R | p] [m].
+        kinds: (nj,) int64 :data:`REVOLUTE` or :data:`PRISMATIC`.
+        axes: (nj, 3) unit axes in the joint frames.
+        idx_q: (nj,) int64 each joint's coordinate in q.
+        frame_joints: (2K + 1,) int64 each frame's parent joint.
+        frame_placements: (2K + 1, 3, 4) each frame's ``parent_M_frame`` as [R | p] [m].
+        codes: (K,) int64 closure type codes (:data:`CODE_6D`, :data:`CODE_3D`,
+            :data:`CODE_REVOLUTE`).
+        rows: (K,) int64 each closure's first row in the stacked residual.
+        support: (K, nv) +1 on the coordinates that move frame_b only, -1 on those that move
+            frame_a only, else 0.
+    """
+
+    parents: np.ndarray
+    placements: np.ndarray
+    kinds: np.ndarray
+    axes: np.ndarray
+    idx_q: np.ndarray
+    frame_joints: np.ndarray
+    frame_placements: np.ndarray
+    codes: np.ndarray
+    rows: np.ndarray
+    support: np.ndarray
+
+
+class _Cache(NamedTuple):
+    """The linearisations a :class:`CompiledClosure` keeps between solves (:func:`_recall`):
+    slot 0 the last solution's, slot 1 the last start linearised afresh (home, for solves from
+    home).
+
+    Attributes:
+        q: (2, nv) [m or rad] where each slot was linearised.
+        res, sres: (2, n_eq) [m and rad] the residual and the Newton steps' residual there.
+        jac: (2, n_eq, nv) the Newton residual's Jacobian there.
+        valid: (2,) int64 1 for a slot that holds one.
+    """
+
+    q: np.ndarray
+    res: np.ndarray
+    sres: np.ndarray
+    jac: np.ndarray
+    valid: np.ndarray
 
 
 def available() -> bool:
@@ -218,12 +273,33 @@ def _log6_linear(w, theta, p, out):
     out[2] = alpha * p[2] - 0.5 * (w[0] * p[1] - w[1] * p[0]) + beta * w[2] * wp
 
 
+class _Scratch(NamedTuple):
+    """Work arrays of :func:`_linearize` (:func:`_scratch`), joints and frames numbered as in
+    :class:`KernelModel`.
+
+    Attributes:
+        oR, op: (nj, 3, 3), (nj, 3) [m] the joints' placements in the world.
+        fR, fp: (nf, 3, 3), (nf, 3) [m] the frames' placements in the world.
+        motion, lR, Rab: (3, 3) a joint's motion, a product, a closure's aRb.
+        v3: (5, 3) five 3-vectors.
+    """
+
+    oR: np.ndarray
+    op: np.ndarray
+    fR: np.ndarray
+    fp: np.ndarray
+    motion: np.ndarray
+    lR: np.ndarray
+    Rab: np.ndarray
+    v3: np.ndarray
+
+
 @_jit
 def _scratch(model):
     """Work arrays of :func:`_linearize` (allocated once per solve: a dozen small allocations
     cost as much as the forward kinematics)."""
-    nj, nf = model[0].shape[0], model[5].shape[0]
-    return (
+    nj, nf = model.parents.shape[0], model.frame_joints.shape[0]
+    return _Scratch(
         np.empty((nj, 3, 3)),
         np.empty((nj, 3)),
         np.empty((nf, 3, 3)),
@@ -501,27 +577,23 @@ def _apply(mode, Jp, lu, piv, pinv, r, out):
 @_jit
 def _recall(cache, q, res, sres, jac):
     """Copy the linearisation cached at exactly q (bit for bit) into res, sres, jac; its
-    residual inf-norm, or -2 when none is cached there. cache: (q (2, nv), res (2, n_eq),
-    sres (2, n_eq), jac (2, n_eq, nv), valid (2,)); slot 0 holds the last solution, slot 1 the
-    last start linearised afresh (home, for solves from home)."""
-    cq, cres, csres, cjac, valid = cache
+    residual inf-norm, or -2 when none is cached there (cache: a :class:`_Cache`)."""
     for slot in range(2):
-        if valid[slot] and np.array_equal(cq[slot], q):
-            res[:] = cres[slot]
-            sres[:] = csres[slot]
-            jac[:, :] = cjac[slot]
+        if cache.valid[slot] and np.array_equal(cache.q[slot], q):
+            res[:] = cache.res[slot]
+            sres[:] = cache.sres[slot]
+            jac[:, :] = cache.jac[slot]
             return np.max(np.abs(res))
     return -2.0
 
 
 @_jit
 def _remember(cache, slot, q, res, sres, jac):
-    cq, cres, csres, cjac, valid = cache
-    cq[slot] = q
-    cres[slot] = res
-    csres[slot] = sres
-    cjac[slot] = jac
-    valid[slot] = 1
+    cache.q[slot] = q
+    cache.res[slot] = res
+    cache.sres[slot] = sres
+    cache.jac[slot] = jac
+    cache.valid[slot] = 1
 
 
 @_jit
@@ -692,8 +764,8 @@ def _closure_parameter_jacobian(model, cols, scratch, BR, Bp, Gp):
     """G_p (n_eq, n_local): the Newton residual's derivative with respect to the blocks' local
     twists, from the frames in scratch: per closure D (s_b - s_a) Ad(bMB_j) on the joint blocks,
     D on frame_b's block, -D Ad(bMa) on frame_a's. False at a rotation near pi."""
-    parents, ctype, crow, support = model[0], model[7], model[8], model[9]
-    fR, fp = scratch[2], scratch[3]
+    parents, ctype, crow, support = model.parents, model.codes, model.rows, model.support
+    fR, fp = scratch.fR, scratch.fp
     K, nj = ctype.shape[0], parents.shape[0]
     R, p, Ad = np.empty((3, 3)), np.empty(3), np.empty((6, 6))
     Rab, pab, w = np.empty((3, 3)), np.empty(3), np.empty(3)
@@ -733,23 +805,16 @@ def _local_twist_jacobian(q, model, cols, pas, scratch, out):
     (6, n_local) = d(local twist of the measured frame) / d(the blocks' local twists), joint
     blocks first, cols = (n_local, frame_b's first column per closure, frame_a's or -1).
     Returns OK, or FALLBACK (a rotation near pi, a singular closure Jacobian)."""
-    parents, kind, axis, iq, fjoint, ctype, crow = (
-        model[0],
-        model[2],
-        model[3],
-        model[4],
-        model[5],
-        model[7],
-        model[8],
-    )
+    parents, kind, axis, iq = model.parents, model.kinds, model.axes, model.idx_q
+    fjoint, ctype, crow = model.frame_joints, model.codes, model.rows
     n_local, K, nv, nj = cols[0], ctype.shape[0], q.shape[0], parents.shape[0]
     n_eq, n_pas = crow[K - 1] + _dim(ctype[K - 1]), pas.shape[0]
     res, sres, jac = np.empty(n_eq), np.empty(n_eq), np.empty((n_eq, nv))
     if n_eq != n_pas or not _linearize(q, True, model, scratch, res, sres, jac) >= 0.0:
         return FALLBACK
-    oR, op, fR, fp = scratch[0], scratch[1], scratch[2], scratch[3]
+    oR, op, fR, fp = scratch.oR, scratch.op, scratch.fR, scratch.fp
     BR, Bp = np.empty((nj, 3, 3)), np.empty((nj, 3))
-    _placements_before_motion(q, kind, axis, iq, oR, op, BR, Bp, scratch[4])
+    _placements_before_motion(q, kind, axis, iq, oR, op, BR, Bp, scratch.motion)
     Gp = np.empty((n_eq, n_local))
     if not _closure_parameter_jacobian(model, cols, scratch, BR, Bp, Gp):
         return FALLBACK
@@ -815,12 +880,12 @@ def _local_twist_jacobians(Q, model, cols, pas, out):
 def _measured_pose(q, model, scratch, R, p):
     """The measured frame's placement in the world at q (the last frame of the model's list)
     into R (3, 3) and p (3,)."""
-    parents, jM, kind, axis, iq, fjoint, fM = model[:7]
-    oR, op, fR, fp, motion, lR = scratch[:6]
-    _forward(q, parents, jM, kind, axis, iq, oR, op, motion, lR)
-    _frames(fjoint, fM, oR, op, fR, fp)
-    R[:, :] = fR[fjoint.shape[0] - 1]
-    p[:] = fp[fjoint.shape[0] - 1]
+    m, s = model, scratch
+    _forward(q, m.parents, m.placements, m.kinds, m.axes, m.idx_q, s.oR, s.op, s.motion, s.lR)
+    _frames(m.frame_joints, m.frame_placements, s.oR, s.op, s.fR, s.fp)
+    last = m.frame_joints.shape[0] - 1
+    R[:, :] = s.fR[last]
+    p[:] = s.fp[last]
 
 
 @_jit
@@ -843,8 +908,8 @@ def _newton_rows(
     A start other than home is taken only within ``reach`` (n_act,) of the row's actuators
     (farther, Newton may land on another solution with the same sign: the row is left to the
     caller's path following, as a row that does not close to tol on its start's assembly mode).
-    Returns (Q (m, nv), residual inf-norms (m,), iterations (m,), solved (m,) 0/1, R (m, 3, 3),
-    p (m, 3)): the solutions and the measured frame's placements of the solved rows.
+    Returns the fields of :class:`RowSolutions`: the solutions and the measured frame's
+    placements of the solved rows.
     """
     m, nv = targets.shape[0], home.shape[0]
     Q, errs = np.empty((m, nv)), np.full(m, np.inf)
@@ -874,16 +939,44 @@ def _newton_rows(
     return Q, errs, its, solved, R, p
 
 
-class CompiledClosure:
-    """One model's closure system as the compiled solver's arrays (built by
-    :func:`compile_closures`).
+class RowSolutions(NamedTuple):
+    """The compiled solves of many rows (:meth:`CompiledClosure.solve_rows`), m rows.
 
-    The arrays, joints numbered from 0 (Pinocchio's joint j + 1) and -1 for the universe:
-    parents (nj,); parent_M_joint (nj, 3, 4) [R | p] [m]; joint kinds (nj,) (REVOLUTE,
-    PRISMATIC); unit axes in the joint frame (nj, 3); idx_q (nj,); per closure frame_a then
-    frame_b, then the measured frame: parent joints (2K + 1,) and parent_M_frame
-    (2K + 1, 3, 4); closure codes (K,); first rows (K,); support (K, nv) (see
-    :func:`compile_closures`).
+    Attributes:
+        q: (m, nv) [m or rad] the solutions (unset where not solved).
+        err: (m,) [m and rad] their closure residuals' inf-norms (inf where not solved).
+        iterations: (m,) int64 Newton iterations of each solve.
+        solved: (m,) int64 1 for a row closed to the tolerance on its start's assembly mode.
+        oR, op: (m, 3, 3), (m, 3) [m] the measured frame's placement in the world at each
+            solved row.
+    """
+
+    q: np.ndarray
+    err: np.ndarray
+    iterations: np.ndarray
+    solved: np.ndarray
+    oR: np.ndarray
+    op: np.ndarray
+
+
+class KernelLinearization(NamedTuple):
+    """The closure system at a configuration as the compiled solver sees it
+    (:meth:`CompiledClosure.linearize`).
+
+    Attributes:
+        residual: (n_eq,) [m and rad] the closure residual (``log6`` for a 6-D closure).
+        step_residual: (n_eq,) [m and rad] the residual the Newton steps solve (module doc).
+        jacobian: (n_eq, nv) [per m or rad] the Jacobian of ``step_residual``.
+    """
+
+    residual: np.ndarray
+    step_residual: np.ndarray
+    jacobian: np.ndarray
+
+
+class CompiledClosure:
+    """One model's closure system as the compiled solver's arrays (a :class:`KernelModel`,
+    built by :func:`compile_closures`).
 
     Attributes:
         n_eq: closure equations; nv: velocity coordinates (= nq).
@@ -893,7 +986,7 @@ class CompiledClosure:
 
     def __init__(
         self,
-        arrays: tuple[np.ndarray, ...],
+        arrays: KernelModel,
         act: np.ndarray,
         pas: np.ndarray,
         basis: tuple[np.ndarray, np.ndarray],
@@ -903,9 +996,9 @@ class CompiledClosure:
         self._arrays = arrays
         self._act = np.ascontiguousarray(act, dtype=np.int64)
         self._pas = np.ascontiguousarray(pas, dtype=np.int64)
-        self.n_eq, self.nv = int(n_eq), int(arrays[4].shape[0])
+        self.n_eq, self.nv = int(n_eq), int(arrays.idx_q.shape[0])
         # linearisations kept between solves (the model never changes: they cannot go stale)
-        cache = (
+        cache = _Cache(
             np.zeros((2, self.nv)),
             np.zeros((2, self.n_eq)),
             np.zeros((2, self.n_eq)),
@@ -932,12 +1025,10 @@ class CompiledClosure:
         reach: np.ndarray,
         tol: float,
         max_iter: int,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> RowSolutions:
         """:meth:`newton` for many rows in one call (see ``_newton_rows``): targets (m, n_act),
         guesses (m, nv), or (0, nv) for a chain (each row from home (nv,) or the last solved
-        row); reach (n_act,) [m or rad]. Returns (Q (m, nv), residual inf-norms (m,),
-        iterations (m,), solved (m,), oR (m, 3, 3), op (m, 3)) [m or rad; the measured frame's
-        placement]."""
+        row); reach (n_act,) [m or rad]."""
         n_act = len(self._act)
         if (
             guesses.shape not in ((0, self.nv), (len(targets), self.nv))
@@ -954,7 +1045,9 @@ class CompiledClosure:
             )
         chain = len(guesses) == 0 < len(targets)
         args = (np.ascontiguousarray(home, dtype=float), np.ascontiguousarray(reach, dtype=float))
-        return _newton_rows(targets, guesses, chain, *args, tol, max_iter, *self._solver)
+        return RowSolutions(
+            *_newton_rows(targets, guesses, chain, *args, tol, max_iter, *self._solver)
+        )
 
     def local_twist_jacobians(
         self, Q: np.ndarray, n_local: int, closure_columns: tuple[tuple[int, int | None], ...]
@@ -963,7 +1056,7 @@ class CompiledClosure:
         (6 m, n_local), or None where it leaves a row to Python (an overconstrained system, a
         singular closure Jacobian, a rotation near pi). closure_columns: the error model's
         (frame_b's first column, frame_a's or None) per closure."""
-        if Q.ndim != 2 or Q.shape[1] != self.nv or len(closure_columns) != len(self._arrays[7]):
+        if Q.ndim != 2 or Q.shape[1] != self.nv or len(closure_columns) != len(self._arrays.codes):
             raise InvalidValueError("configurations", Q.shape, f"(m, {self.nv})")
         cols = np.array(
             [n_local]
@@ -982,9 +1075,9 @@ class CompiledClosure:
         _measured_pose(q, self._arrays, _scratch(self._arrays), R, p)
         return R, p
 
-    def linearize(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(residual (n_eq,), the Newton steps' residual (n_eq,), its Jacobian (n_eq, nv)) at q
-        [m and rad; Jacobian per m or rad of q], or None when a closure rotation is near pi."""
+    def linearize(self, q: np.ndarray) -> KernelLinearization | None:
+        """The closure system at q (nv,) [m or rad], or None when a closure rotation is near
+        pi."""
         res, step_res, jac = (
             np.empty(self.n_eq),
             np.empty(self.n_eq),
@@ -992,7 +1085,7 @@ class CompiledClosure:
         )
         q = np.ascontiguousarray(q, dtype=float)
         err = _linearize(q, True, self._arrays, _scratch(self._arrays), res, step_res, jac)
-        return (res, step_res, jac) if err >= 0.0 else None
+        return KernelLinearization(res, step_res, jac) if err >= 0.0 else None
 
 
 def newton_jacobian_factor(closure: LoopClosure, aMb: pin.SE3) -> np.ndarray:
@@ -1049,7 +1142,7 @@ def compile_closures(
     # per closure frame_a then frame_b, then the measured frame (for the batch's poses)
     frame_ids = [f for c in clm.closures for f in (c.frame_a_id, c.frame_b_id)]
     frame_ids.append(clm.measured_frame_id)
-    arrays = (
+    arrays = KernelModel(
         np.array(list(model.parents)[1:], dtype=np.int64) - 1,
         np.array([_placement(M) for M in list(model.jointPlacements)[1:]]),
         np.array([REVOLUTE if k == "revolute" else PRISMATIC for k in kinds], dtype=np.int64),

@@ -85,6 +85,59 @@ class WorkspaceSamples:
     closure_condition: np.ndarray
 
 
+class ClosureFrames(NamedTuple):
+    """One closure's frames at a configuration (a :class:`ClosureState`'s).
+
+    Attributes:
+        aMb: placement of frame_b in frame_a (``oMa^-1 oMb``).
+        regressor_a, regressor_b: (6, 6 (njoints - 1)) Pinocchio's LOCAL kinematic regressors
+            of frame_a and frame_b: d(the frame's local twist, linear first [m, rad]) / d(the
+            local twists of the joints' placements ``parent_M_joint`` [m, rad]), 6 columns per
+            joint in joint order.
+    """
+
+    aMb: pin.SE3
+    regressor_a: np.ndarray
+    regressor_b: np.ndarray
+
+
+class ClosureState(NamedTuple):
+    """The closure system at a configuration, as a value (:func:`closure_state`).
+
+    Attributes:
+        residual: (n_constraints,) [m, rad] the stacked closure residual, rows
+            ``clm.constraint_rows`` (as :func:`closure_residual`).
+        jacobian: (n_constraints, nv) its exact Jacobian, d(residual) / dv (as
+            :func:`closure_jacobian`).
+        frames: per closure, in ``clm.closures`` order, its :class:`ClosureFrames`.
+    """
+
+    residual: np.ndarray
+    jacobian: np.ndarray
+    frames: tuple[ClosureFrames, ...]
+
+
+class KinematicState(NamedTuple):
+    """The model's kinematic state at a configuration, as a value (:func:`kinematic_state`):
+    what the error model reads of it. Later kinematics calls on the model do not change it.
+
+    Attributes:
+        closure: the closure system there (no rows and no frames for a robot without closures).
+        oMmeasured: placement of the measured frame in ``base``.
+        measured_regressor: (6, 6 (njoints - 1)) the measured frame's LOCAL kinematic regressor
+            (as :attr:`ClosureFrames.regressor_a`).
+        measured_passive_jacobian: (6, n_pas) the passive columns (``clm.passive_idx``) of the
+            measured frame's LOCAL Jacobian [m/s and rad/s per m/s or rad/s of each coordinate]:
+            how it moves with the coordinates that the closures move ((6, 0) for a robot
+            without passive joints).
+    """
+
+    closure: ClosureState
+    oMmeasured: pin.SE3
+    measured_regressor: np.ndarray
+    measured_passive_jacobian: np.ndarray
+
+
 class ClosureSolve(NamedTuple):
     """One Newton solve of the loop closure (the Python solver's and the compiled one's).
 

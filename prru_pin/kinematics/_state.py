@@ -9,11 +9,14 @@ import operator
 import os
 import warnings
 import weakref
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from .._linalg import numeric_rank
+from ..closures import LoopClosure
 from ..exceptions import CompiledSolverWarning
 from ..model import ClosedLoopModel
 from ._policy import NEWTON_POLICY
@@ -110,6 +113,33 @@ class Linearization:
         )
 
 
+class ClosureView(NamedTuple):
+    """One closure as the solvers read it (``Workspace.closures``).
+
+    Attributes:
+        rows: its rows of the stacked residual (``clm.constraint_rows``).
+        closure: the closure.
+        oMa, oMb: the placements of frame_a and frame_b in ``base``: references into the
+            workspace's ``data.oMf`` (not copies), which follow every forward-kinematics pass.
+    """
+
+    rows: slice
+    closure: LoopClosure
+    oMa: pin.SE3
+    oMb: pin.SE3
+
+
+class ResidualView(NamedTuple):
+    """:class:`ClosureView` with the closure's bound ``residual`` method (``aMb`` -> (dim,)
+    [m, rad]) in its place (``Workspace.residuals``: one attribute lookup less per closure and
+    evaluation)."""
+
+    rows: slice
+    residual: Callable[[pin.SE3], np.ndarray]
+    oMa: pin.SE3
+    oMb: pin.SE3
+
+
 class Workspace:
     """The solvers' state for one model: Pinocchio data and the caches that speed them up.
 
@@ -118,11 +148,10 @@ class Workspace:
 
     Attributes:
         data: Pinocchio data that every computation on the model writes into.
-        closures: per closure (rows of the residual, the closure, oMa, oMb), the placements being
-            references into ``data.oMf`` (not copies): they follow every forward-kinematics pass,
-            which saves a vector indexing per frame.
-        residuals: the same with the closure's bound ``residual`` method (one attribute lookup
-            less per closure and evaluation).
+        closures: per closure its :class:`ClosureView`, the placements being references into
+            ``data.oMf`` (not copies): they follow every forward-kinematics pass, which saves a
+            vector indexing per frame.
+        residuals: the same as :class:`ResidualView`.
         measured: reference to the measured frame's placement in ``data.oMf``.
         act, pas: (n_act,), (n_pas,) indices of the actuated and passive joints in ``q``;
             columns: both, passive first.
@@ -173,10 +202,12 @@ class Workspace:
         self.data = clm.model.createData()
         oMf = self.data.oMf
         self.closures = tuple(
-            (rows, c, oMf[c.frame_a_id], oMf[c.frame_b_id])
+            ClosureView(rows, c, oMf[c.frame_a_id], oMf[c.frame_b_id])
             for rows, c in zip(clm.constraint_rows, clm.closures, strict=True)
         )
-        self.residuals = tuple((rows, c.residual, oMa, oMb) for rows, c, oMa, oMb in self.closures)
+        self.residuals = tuple(
+            ResidualView(rows, c.residual, oMa, oMb) for rows, c, oMa, oMb in self.closures
+        )
         self.measured = oMf[clm.measured_frame_id]
         self.act = np.array(clm.actuated_idx)
         self.pas = np.array(clm.passive_idx)
@@ -212,8 +243,10 @@ def share_workspace(clm: ClosedLoopModel, source: ClosedLoopModel) -> None:
 def workspace(clm: ClosedLoopModel) -> Workspace:
     """The solver workspace of a model (created on first use, dropped with the model).
 
-    Code that reads Pinocchio quantities after a kinematics call (frame placements, joint
-    Jacobians, kinematic regressors) reads them from ``workspace(clm).data``.
+    For the kinematics solvers only: each of their calls overwrites ``data``. The tiers above
+    read a configuration's frames as values (:func:`kinematic_state`, :func:`closure_state`),
+    never this state (tests/test_kinematics.py checks that no module outside
+    ``prru_pin/kinematics/`` calls this function).
     """
     ws = _WORKSPACES.get(clm)
     if ws is None:
@@ -261,11 +294,11 @@ def _compiled_solver(ws: Workspace, clm: ClosedLoopModel, support: np.ndarray):
     res, _ = residual_and_jacobian(ws, q_far)  # leaves ws.data's joint Jacobians there
     dJ = ws.data.J.dot(ws.gather)
     nv = clm.model.nv
-    deviation = float(np.max(np.abs(ours[0] - res)))
+    deviation = float(np.max(np.abs(ours.residual - res)))
     for k, (rows, closure, oMa, oMb) in enumerate(ws.closures):
         D = _kernel.newton_jacobian_factor(closure, oMa.actInv(oMb))
         jac = D.dot(oMb.actionInverse).dot(dJ[:, k * nv : (k + 1) * nv])
-        deviation = max(deviation, float(np.max(np.abs(ours[2][rows] - jac))))
+        deviation = max(deviation, float(np.max(np.abs(ours.jacobian[rows] - jac))))
     R, p = kernel.measured_pose(q_far)  # the batch's poses
     oMm = ws.data.oMf[clm.measured_frame_id]
     deviation = max(deviation, float(np.max(np.abs(R - oMm.rotation))))
