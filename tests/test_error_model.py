@@ -1068,3 +1068,28 @@ def test_the_subspace_is_built_once_per_model(monkeypatch):
     assert all(np.array_equal(em.coupling, first.coupling) for em in again)
     pp.build_error_model(pp.load_model(SPHERICAL / "coaxial_rings.urdf"), admissible="auto")
     assert len(calls) == 2
+
+
+#: Compiled against Python identification Jacobians at an assembled q: the compiled one
+#: differentiates the closures' Newton residual, equal to theirs at a solution up to the closure
+#: tolerance times the conditioning (~20 over this workspace): 1e-9 leaves a margin of 50.
+SOLVERS_AGREE = 1e-9
+
+
+def test_identification_jacobian_reads_no_state_left_by_kinematics(em, workspace, monkeypatch):
+    """The same Jacobian at q whatever ran before it (other solves, other poses' Jacobians),
+    and on the compiled and the Python solver's paths (a point kind's reading Jacobian takes
+    the measured frame's placement at q from each path's own result)."""
+    q, other = workspace.q[0], workspace.q[1]
+    first = pp.identification_jacobian(em, em.clm, q)
+    pp.identification_jacobian(em, em.clm, other)
+    pp.solve_forward_kinematics_batch(em.clm, workspace.actuators[2:6])
+    pp.stacked_jacobian(em, workspace.q[6:9])
+    # the same process and inputs: the same operations, bit for bit
+    np.testing.assert_array_equal(pp.identification_jacobian(em, em.clm, q), first)
+    assert not np.array_equal(pp.identification_jacobian(em, em.clm, other), first)
+    monkeypatch.setenv(pp.kinematics.COMPILED_ENV, "0")
+    python = dataclasses.replace(em.clm)  # the same model, a new workspace: no compiled solver
+    np.testing.assert_allclose(
+        pp.identification_jacobian(em, python, q), first, rtol=0, atol=SOLVERS_AGREE
+    )

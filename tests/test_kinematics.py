@@ -8,6 +8,7 @@ mode); every analytic Jacobian against central finite differences.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import itertools
 import math
@@ -1808,3 +1809,176 @@ def test_relative_sign_orients_the_last_factors_by_the_start(rank):
     assert _relative_sign(start, lin((U * s) @ Vt)) == -1.0
     s[0] = 0.0
     assert _relative_sign(start, lin((U * s) @ Vt)) == 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# The kinematic state as a value: the tiers above never read the solvers' workspace
+# --------------------------------------------------------------------------------------------
+#: The per-model workspace's names: the kinematics solvers' own state (kinematics/_state.py).
+_WORKSPACE_NAMES = frozenset({"workspace", "share_workspace", "Workspace"})
+PACKAGE = Path(pp.__file__).resolve().parent
+
+
+def _workspace_readers(source: str, where: str) -> list[str]:
+    """Uses of the kinematics' workspace in a module's source: an import of one of
+    :data:`_WORKSPACE_NAMES`, a call of one by name, or any attribute of that name
+    (``kin.workspace(clm)``, ``pp.kinematics.Workspace``)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom):
+            names = sorted({a.name for a in node.names} & _WORKSPACE_NAMES)
+            if names:
+                out.append(f"{where}:{node.lineno}: imports {', '.join(names)}")
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            if node.func.id in _WORKSPACE_NAMES:
+                out.append(f"{where}:{node.lineno}: calls {node.func.id}()")
+        elif isinstance(node, ast.Attribute) and node.attr in _WORKSPACE_NAMES:
+            out.append(f"{where}:{node.lineno}: reads .{node.attr}")
+    return out
+
+
+def test_no_module_outside_kinematics_reads_the_workspace():
+    """The solvers' Pinocchio data is overwritten by every kinematics call: the error model and
+    the tiers above take a configuration's frames as values (kinematic_state, closure_state,
+    measured_pose), never what kinematics last left in the workspace."""
+    kinematics = PACKAGE / "kinematics"
+    found = [
+        hit
+        for path in sorted(PACKAGE.rglob("*.py"))
+        if kinematics not in path.parents
+        for hit in _workspace_readers(path.read_text(encoding="utf-8"), str(path))
+    ]
+    assert found == []
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        "from ..kinematics import workspace\n",
+        "from prru_pin.kinematics._state import Workspace\n",
+        "ws = workspace(clm)\n",
+        "data = kin.workspace(clm).data\n",
+        "oMm = pp.kinematics.workspace(clm).measured\n",
+        "share_workspace(a, b)\n",
+    ],
+    ids=["import", "import-class", "call", "attribute-call", "package-path", "share"],
+)
+def test_selfcheck_workspace_readers_are_found(source):
+    assert len(_workspace_readers(source, "synthetic.py")) == 1
+
+
+def test_selfcheck_sampling_the_workspace_is_not_reading_it():
+    source = "from ..kinematics import sample_workspace\nws = sample_workspace(clm, 3)\n"
+    assert _workspace_readers(source, "synthetic.py") == []
+
+
+def _fresh_data_at(clm, q) -> pin.Data:
+    """A new Pinocchio data with joint Jacobians and frame placements at q."""
+    data = clm.model.createData()
+    pin.computeJointJacobians(clm.model, data, q)
+    pin.updateFramePlacements(clm.model, data)
+    return data
+
+
+@pytest.mark.parametrize("robot", ["clm", "ur5"], ids=["3-PRRU", "UR5-serial"])
+def test_kinematic_state_is_pinocchio_at_q(request, robot):
+    """Each field of the state is what Pinocchio computes at q on its own data (the closure
+    residual and Jacobian as closure_residual and closure_jacobian), with the documented
+    shapes; a configuration 0.05 rad or m (normal, seeded) from home: no closure closed."""
+    model = request.getfixturevalue(robot)
+    q = model.q_home + 0.05 * np.random.default_rng(8).standard_normal(model.nq)
+    state = pp.kinematics.kinematic_state(model, q)
+    data = _fresh_data_at(model, q)
+    local = pin.ReferenceFrame.LOCAL
+    fid = model.measured_frame_id
+    # one double-precision pass each, in other orders of operations: rounding only
+    np.testing.assert_allclose(state.closure.residual, pp.closure_residual(model, q), atol=TIGHT)
+    np.testing.assert_allclose(state.closure.jacobian, pp.closure_jacobian(model, q), atol=TIGHT)
+    assert state.closure.residual.shape == (model.n_constraints,)
+    assert state.closure.jacobian.shape == (model.n_constraints, model.model.nv)
+    assert len(state.closure.frames) == len(model.closures)
+    for frames, c in zip(state.closure.frames, model.closures, strict=True):
+        aMb = data.oMf[c.frame_a_id].actInv(data.oMf[c.frame_b_id])
+        np.testing.assert_allclose(frames.aMb.homogeneous, aMb.homogeneous, atol=TIGHT)
+        for got, fid_c in ((frames.regressor_a, c.frame_a_id), (frames.regressor_b, c.frame_b_id)):
+            want = pin.computeFrameKinematicRegressor(model.model, data, fid_c, local)
+            np.testing.assert_allclose(got, want, atol=TIGHT)
+    np.testing.assert_allclose(
+        state.oMmeasured.homogeneous, data.oMf[fid].homogeneous, rtol=0, atol=TIGHT
+    )
+    want = pin.computeFrameKinematicRegressor(model.model, data, fid, local)
+    np.testing.assert_allclose(state.measured_regressor, want, rtol=0, atol=TIGHT)
+    want = pin.getFrameJacobian(model.model, data, fid, local)[:, model.passive_idx]
+    assert state.measured_passive_jacobian.shape == (6, len(model.passive_idx))
+    np.testing.assert_allclose(state.measured_passive_jacobian, want, rtol=0, atol=TIGHT)
+
+
+def test_kinematic_state_is_a_value(clm, workspace100):
+    """Solves, and states at other configurations, leave a state already returned unchanged
+    (bit for bit: nothing of it is a reference into the solvers' data)."""
+    q = workspace100.q[0]
+    state = pp.kinematics.kinematic_state(clm, q)
+    closure = pp.kinematics.closure_state(clm, q)
+    before = [
+        state.oMmeasured.homogeneous.copy(),
+        state.measured_regressor.copy(),
+        state.measured_passive_jacobian.copy(),
+        state.closure.residual.copy(),
+        state.closure.jacobian.copy(),
+        *(f.aMb.homogeneous.copy() for f in closure.frames),
+    ]
+    pp.solve_forward_kinematics(clm, workspace100.actuators[1])
+    pp.solve_forward_kinematics_batch(clm, workspace100.actuators[2:5])
+    pp.kinematics.kinematic_state(clm, workspace100.q[5])
+    pp.kinematics.closure_state(clm, workspace100.q[6])
+    pp.conditioning(clm, workspace100.q[7])
+    after = [
+        state.oMmeasured.homogeneous,
+        state.measured_regressor,
+        state.measured_passive_jacobian,
+        state.closure.residual,
+        state.closure.jacobian,
+        *(f.aMb.homogeneous for f in closure.frames),
+    ]
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(before[0], pp.kinematics.measured_pose(clm, workspace100.q[5]).homogeneous)
+
+
+def test_compiled_local_twist_jacobians_declines_what_it_does_not_cover(clm, ur5):
+    """None for a robot without closures (no compiled solver) and for no rows."""
+    em = pp.build_error_model(ur5)
+    compiled = pp.kinematics.compiled_local_twist_jacobians
+    assert compiled(ur5, ur5.q_home[None, :], em.n_local, em.closure_columns) is None
+    em = pp.build_error_model(clm)
+    assert compiled(clm, np.zeros((0, clm.nq)), em.n_local, em.closure_columns) is None
+
+
+def test_compiled_solver_model_is_a_named_tuple_of_consistent_arrays(clm):
+    """The kernel's model (KernelModel): nj joints, 2K + 1 frames (each closure's two, then the
+    measured frame), K closures, each array's shape and integer type as documented."""
+    from prru_pin.kinematics import _kernel
+
+    kernel = workspace(clm).kernel
+    if kernel is None:
+        pytest.skip(reason="the compiled solver is off (PRRU_PIN_COMPILED=0) or numba is missing")
+    arrays = kernel._arrays
+    assert isinstance(arrays, _kernel.KernelModel)
+    nj, K, nv = clm.model.njoints - 1, len(clm.closures), clm.model.nv
+    shapes = {
+        "parents": (nj,),
+        "placements": (nj, 3, 4),
+        "kinds": (nj,),
+        "axes": (nj, 3),
+        "idx_q": (nj,),
+        "frame_joints": (2 * K + 1,),
+        "frame_placements": (2 * K + 1, 3, 4),
+        "codes": (K,),
+        "rows": (K,),
+        "support": (K, nv),
+    }
+    assert {name: getattr(arrays, name).shape for name in arrays._fields} == shapes
+    for name in ("parents", "kinds", "idx_q", "frame_joints", "codes", "rows"):
+        assert getattr(arrays, name).dtype == np.int64, name
+    np.testing.assert_array_equal(arrays.rows, [rows.start for rows in clm.constraint_rows])
+    assert arrays.frame_joints[-1] == clm.model.frames[clm.measured_frame_id].parentJoint - 1
