@@ -129,7 +129,7 @@ def stacked_local_twist_jacobian(
     stacked = compiled_local_twist_jacobians(clm, Q, em.n_local, em.closure_columns)
     if stacked is not None:
         return stacked
-    return np.vstack([_local_twist_jacobian(em, clm, kinematic_state(clm, q)) for q in Q])
+    return np.vstack([_local_twist_jacobian(em, clm, q) for q in Q])
 
 
 def _local_twist_and_pose(
@@ -142,13 +142,18 @@ def _local_twist_and_pose(
     if stacked is not None:
         return stacked, measured_pose(clm, q)
     state = kinematic_state(clm, q)
-    return _local_twist_jacobian(em, clm, state), state.oMmeasured
+    return _state_local_twist_jacobian(em, clm, state), state.oMmeasured
 
 
-def _local_twist_jacobian(
+def _local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:
+    """:func:`local_twist_jacobian` from Pinocchio's kinematic regressors."""
+    return _state_local_twist_jacobian(em, clm, kinematic_state(clm, q))
+
+
+def _state_local_twist_jacobian(
     em: ErrorModel, clm: ClosedLoopModel, state: KinematicState
 ) -> np.ndarray:
-    """:func:`local_twist_jacobian` from Pinocchio's kinematic regressors (``state``: at q)."""
+    """:func:`_local_twist_jacobian` from the kinematic state at q."""
     Y_p = np.zeros((6, em.n_local))
     # joint blocks come first, one per joint in joint order: the regressor's columns as they are
     Y_p[:, : 6 * (clm.model.njoints - 1)] = state.measured_regressor
