@@ -1942,7 +1942,35 @@ def test_kinematic_state_is_a_value(clm, workspace100):
     ]
     for a, b in zip(before, after, strict=True):
         np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(before[0], pp.kinematics.measured_pose(clm, workspace100.q[5]).homogeneous)
+    moved = pp.kinematics.measured_pose(clm, workspace100.q[5])
+    assert not np.array_equal(before[0], moved.homogeneous)
+
+
+@pytest.mark.parametrize("robot", ["clm", "ur5"], ids=["3-PRRU", "UR5-serial"])
+def test_kinematic_states_are_each_rows_state(request, robot):
+    """The batch is each row's own state (the same operations: bit for bit)."""
+    model = request.getfixturevalue(robot)
+    Q = model.q_home + 0.05 * np.random.default_rng(9).standard_normal((3, model.nq))
+    for state, q in zip(pp.kinematics.kinematic_states(model, Q), Q, strict=True):
+        one = pp.kinematics.kinematic_state(model, q)
+        np.testing.assert_array_equal(state.oMmeasured.homogeneous, one.oMmeasured.homogeneous)
+        np.testing.assert_array_equal(state.measured_regressor, one.measured_regressor)
+        np.testing.assert_array_equal(
+            state.measured_passive_jacobian, one.measured_passive_jacobian
+        )
+        np.testing.assert_array_equal(state.closure.jacobian, one.closure.jacobian)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.zeros(15), np.zeros((2, 14)), np.full((2, 15), np.nan)],
+    ids=["one-row-1d", "wrong-width", "nan"],
+)
+def test_kinematic_states_refuse_what_is_not_rows_of_configurations(clm, bad):
+    with pytest.raises(
+        pp.InvalidValueError, match=r"configurations = .* expected \(m, 15\) finite"
+    ):
+        pp.kinematics.kinematic_states(clm, bad)
 
 
 def test_compiled_local_twist_jacobians_declines_what_it_does_not_cover(clm, ur5):

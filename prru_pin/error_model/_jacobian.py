@@ -19,6 +19,7 @@ from ..kinematics import (
     closure_state,
     compiled_local_twist_jacobians,
     kinematic_state,
+    kinematic_states,
     measured_pose,
     solve_forward_kinematics,
 )
@@ -129,7 +130,9 @@ def stacked_local_twist_jacobian(
     stacked = compiled_local_twist_jacobians(clm, Q, em.n_local, em.closure_columns)
     if stacked is not None:
         return stacked
-    return np.vstack([_local_twist_jacobian(em, clm, q) for q in Q])
+    return np.vstack(
+        [_state_local_twist_jacobian(em, clm, state) for state in kinematic_states(clm, Q)]
+    )
 
 
 def _local_twist_and_pose(

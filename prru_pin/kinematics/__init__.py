@@ -32,7 +32,8 @@ One idea per private module, re-exported here:
 - ``_kernel``: the compiled (numba) closure solver, its model arrays a named tuple
   (``KernelModel``);
 - ``_frames``: a configuration's frames as values for the tiers above
-  (:func:`kinematic_state`, :func:`closure_state`, :func:`compiled_local_twist_jacobians`);
+  (:func:`kinematic_state`, :func:`kinematic_states`, :func:`closure_state`,
+  :func:`compiled_local_twist_jacobians`);
 - ``_closure``: the closure residual and Jacobian, the Newton matrices, the assembly mode, the
   Newton solve of the passive joints, :func:`solve_closure`;
 - ``_forward``: :func:`solve_forward_kinematics` (direct Newton, else continuation),
@@ -54,7 +55,12 @@ from ._batch import (
 )
 from ._closure import closure_jacobian, closure_residual, linearize_closure, solve_closure
 from ._forward import FK_MAX_STEPS, assemble_home, measured_pose, solve_forward_kinematics
-from ._frames import closure_state, compiled_local_twist_jacobians, kinematic_state
+from ._frames import (
+    closure_state,
+    compiled_local_twist_jacobians,
+    kinematic_state,
+    kinematic_states,
+)
 from ._inverse import IK_MAX_STEPS, IK_RESTARTS, solve_inverse_kinematics
 from ._policy import CLOSURE_TOL, NEWTON_POLICY, NewtonPolicy
 from ._results import (
@@ -100,6 +106,7 @@ __all__ = [
     "conditioning",
     "default_task",
     "kinematic_state",
+    "kinematic_states",
     "linearize_closure",
     "measured_pose",
     "platform_jacobian",

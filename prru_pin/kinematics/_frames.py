@@ -3,7 +3,8 @@
 The solvers write into one Pinocchio ``Data`` per model (:class:`Workspace`), which the next
 kinematics call on the model overwrites. What the error model reads of a configuration (frame
 placements, kinematic regressors, frame Jacobians) it gets from here, computed in one pass of
-that data and copied out of it: :func:`closure_state`, :func:`kinematic_state`; and the compiled
+that data and copied out of it: :func:`closure_state`, :func:`kinematic_state` (of many
+configurations: :func:`kinematic_states`); and the compiled
 solver's Jacobians with respect to an error model's local twists
 (:func:`compiled_local_twist_jacobians`).
 """
@@ -14,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from ..exceptions import InvalidValueError
 from ..model import ClosedLoopModel
 from ._results import ClosureFrames, ClosureState, KinematicState
 from ._state import LOCAL, Workspace, checked_configuration, residual_and_jacobian, workspace
@@ -62,18 +64,59 @@ def kinematic_state(clm: ClosedLoopModel, q: ArrayLike) -> KinematicState:
     """
     q = checked_configuration(clm, q)
     ws = workspace(clm)
+    return _kinematic_state(clm, ws, q, _no_closure(ws) if not ws.closures else None)
+
+
+def kinematic_states(clm: ClosedLoopModel, configurations: ArrayLike) -> list[KinematicState]:
+    """:func:`kinematic_state` of each configuration, checked once for all (the calibration's
+    rows: a serial robot's state costs a few microseconds, which a check per row would add to).
+
+    Args:
+        clm: the model.
+        configurations: (m, nq) [m or rad].
+
+    Returns:
+        m states, in row order.
+
+    Raises:
+        InvalidValueError: not (m, nq) finite values.
+    """
+    Q = np.asarray(configurations, dtype=float)
+    if Q.ndim != 2 or Q.shape[1] != clm.nq or not np.isfinite(Q).all():
+        raise InvalidValueError("configurations", Q.shape, f"(m, {clm.nq}) finite values")
+    ws = workspace(clm)
+    empty = _no_closure(ws) if not ws.closures else None
+    return [_kinematic_state(clm, ws, q, empty) for q in Q]
+
+
+def _no_closure(ws: Workspace) -> ClosureState:
+    """The closure system of a robot without closures: no rows, no frames (its empty arrays
+    have no entries to change: the states of one batch share them)."""
+    return ClosureState(np.empty(0), np.empty((0, ws.model.nv)), ())
+
+
+def _kinematic_state(
+    clm: ClosedLoopModel, ws: Workspace, q: np.ndarray, no_closure: ClosureState | None
+) -> KinematicState:
+    """:func:`kinematic_state` of a checked q; ``no_closure``: :func:`_no_closure` for a robot
+    without closures, else None."""
     model, data, fid = ws.model, ws.data, clm.measured_frame_id
-    if ws.closures:
+    if no_closure is None:
         closure = _closure_state(ws, q)
     else:  # a serial or tree robot: the regressor needs the placements only
         pin.framesForwardKinematics(model, data, q)
-        closure = ClosureState(np.empty(0), np.empty((0, model.nv)), ())
+        closure = no_closure
     regressor = pin.computeFrameKinematicRegressor(model, data, fid, LOCAL)
     if len(ws.pas):
         passive = pin.getFrameJacobian(model, data, fid, LOCAL)[:, ws.pas]
     else:  # nothing moves with the closures: no joint Jacobians were computed
-        passive = np.zeros((6, 0))
+        passive = _NO_PASSIVE
     return KinematicState(closure, ws.measured.copy(), regressor, passive)
+
+
+#: The measured frame's passive Jacobian without passive joints: (6, 0), no entries to change
+#: (shared by every such state; writable, as an in-place product on it must stay a no-op).
+_NO_PASSIVE = np.zeros((6, 0))
 
 
 def compiled_local_twist_jacobians(
