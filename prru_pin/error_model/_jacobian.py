@@ -112,7 +112,9 @@ def local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) ->
         placement), 6 columns per block in block order; the same arguments as
         :func:`twist_jacobian`.
     """
-    return stacked_local_twist_jacobian(em, clm, np.asarray(q, dtype=float)[None, :])
+    q = np.asarray(q, dtype=float)
+    compiled = _compiled_row(em, clm, q)
+    return _local_twist_jacobian(em, clm, q) if compiled is None else compiled
 
 
 def stacked_local_twist_jacobian(
@@ -141,11 +143,17 @@ def _local_twist_and_pose(
     """:func:`local_twist_jacobian` at q and the measured frame's placement ``oMmeasured``
     there."""
     q = np.asarray(q, dtype=float)
-    stacked = compiled_local_twist_jacobians(clm, q[None, :], em.n_local, em.closure_columns)
-    if stacked is not None:
-        return stacked, measured_pose(clm, q)
+    compiled = _compiled_row(em, clm, q)
+    if compiled is not None:
+        return compiled, measured_pose(clm, q)
     state = kinematic_state(clm, q)
     return _state_local_twist_jacobian(em, clm, state), state.oMmeasured
+
+
+def _compiled_row(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray | None:
+    """(6, em.n_local) the compiled solver's :func:`local_twist_jacobian` at q, or None where
+    it does not apply (:func:`~prru_pin.kinematics.compiled_local_twist_jacobians`)."""
+    return compiled_local_twist_jacobians(clm, q[None, :], em.n_local, em.closure_columns)
 
 
 def _local_twist_jacobian(em: ErrorModel, clm: ClosedLoopModel, q: np.ndarray) -> np.ndarray:

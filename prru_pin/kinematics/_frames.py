@@ -11,14 +11,23 @@ solver's Jacobians with respect to an error model's local twists
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..exceptions import InvalidValueError
 from ..model import ClosedLoopModel
-from ._results import ClosureFrames, ClosureState, KinematicState
-from ._state import LOCAL, Workspace, checked_configuration, residual_and_jacobian, workspace
+from ._results import ClosureFrames, ClosureState, KinematicState, new_result
+from ._state import (
+    LOCAL,
+    Workspace,
+    all_finite,
+    checked_configuration,
+    residual_and_jacobian,
+    workspace,
+)
 
 
 def closure_state(clm: ClosedLoopModel, q: ArrayLike) -> ClosureState:
@@ -64,7 +73,7 @@ def kinematic_state(clm: ClosedLoopModel, q: ArrayLike) -> KinematicState:
     """
     q = checked_configuration(clm, q)
     ws = workspace(clm)
-    return _kinematic_state(clm, ws, q, _no_closure(ws) if not ws.closures else None)
+    return _kinematic_state(clm, ws, q, None if ws.closures else _no_closure(ws.model.nv))
 
 
 def kinematic_states(clm: ClosedLoopModel, configurations: ArrayLike) -> list[KinematicState]:
@@ -82,17 +91,18 @@ def kinematic_states(clm: ClosedLoopModel, configurations: ArrayLike) -> list[Ki
         InvalidValueError: not (m, nq) finite values.
     """
     Q = np.asarray(configurations, dtype=float)
-    if Q.ndim != 2 or Q.shape[1] != clm.nq or not np.isfinite(Q).all():
+    if Q.ndim != 2 or Q.shape[1] != clm.nq or not all_finite(Q.reshape(-1)):
         raise InvalidValueError("configurations", Q.shape, f"(m, {clm.nq}) finite values")
     ws = workspace(clm)
-    empty = _no_closure(ws) if not ws.closures else None
-    return [_kinematic_state(clm, ws, q, empty) for q in Q]
+    no_closure = None if ws.closures else _no_closure(ws.model.nv)
+    return [_kinematic_state(clm, ws, q, no_closure) for q in Q]
 
 
-def _no_closure(ws: Workspace) -> ClosureState:
-    """The closure system of a robot without closures: no rows, no frames (its empty arrays
-    have no entries to change: the states of one batch share them)."""
-    return ClosureState(np.empty(0), np.empty((0, ws.model.nv)), ())
+@functools.cache
+def _no_closure(nv: int) -> ClosureState:
+    """The closure system of a robot without closures and nv velocity coordinates: no rows, no
+    frames (its empty arrays have no entries to change: every such state shares them)."""
+    return ClosureState(np.empty(0), np.empty((0, nv)), ())
 
 
 def _kinematic_state(
@@ -111,7 +121,9 @@ def _kinematic_state(
         passive = pin.getFrameJacobian(model, data, fid, LOCAL)[:, ws.pas]
     else:  # nothing moves with the closures: no joint Jacobians were computed
         passive = _NO_PASSIVE
-    return KinematicState(closure, ws.measured.copy(), regressor, passive)
+    # SE3.copy(): a quarter of the cost of pin.SE3(ws.measured); new_result: a third of the
+    # named tuple's constructor (a serial robot's state costs a few microseconds)
+    return new_result(KinematicState, (closure, ws.measured.copy(), regressor, passive))
 
 
 #: The measured frame's passive Jacobian without passive joints: (6, 0), no entries to change
@@ -143,7 +155,7 @@ def compiled_local_twist_jacobians(
         Jacobian, a closure rotation near pi).
     """
     kernel = workspace(clm).kernel
-    Q = np.atleast_2d(configurations)
-    if kernel is None or not len(Q):
+    if kernel is None:
         return None
-    return kernel.local_twist_jacobians(Q, n_local, closure_columns)
+    Q = np.atleast_2d(configurations)
+    return kernel.local_twist_jacobians(Q, n_local, closure_columns) if len(Q) else None

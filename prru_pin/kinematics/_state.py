@@ -36,7 +36,7 @@ _F64 = np.dtype(np.float64)
 def checked_configuration(clm: ClosedLoopModel, q) -> np.ndarray:
     """``clm.check_configuration``, with a fast path for a float64 (nq,) array (returned as is)."""
     # dtype ==, not is: arrays made by numba carry an equal dtype object of their own
-    if type(q) is np.ndarray and q.dtype == _F64 and q.shape == (clm.model.nq,) and _all_finite(q):
+    if type(q) is np.ndarray and q.dtype == _F64 and q.shape == (clm.model.nq,) and all_finite(q):
         return q
     return clm.check_configuration(q)
 
@@ -60,7 +60,7 @@ def checked_actuators(clm: ClosedLoopModel, ws: Workspace, actuators) -> np.ndar
     return clm.check_actuators(actuators)
 
 
-def _all_finite(v: np.ndarray) -> bool:
+def all_finite(v: np.ndarray) -> bool:
     """All entries of a float vector finite (a sum of squares of finite values is finite unless
     it overflows: only then the slower elementwise test)."""
     return math.isfinite(v.dot(v)) or bool(np.isfinite(v).all())
