@@ -4,9 +4,8 @@ The solvers write into one Pinocchio ``Data`` per model (:class:`Workspace`), wh
 kinematics call on the model overwrites. What the error model reads of a configuration (frame
 placements, kinematic regressors, frame Jacobians) it gets from here, computed in one pass of
 that data and copied out of it: :func:`closure_state`, :func:`kinematic_state` (of many
-configurations: :func:`kinematic_states`); and the compiled
-solver's Jacobians with respect to an error model's local twists
-(:func:`compiled_local_twist_jacobians`).
+configurations: :func:`kinematic_states`); and the compiled solver's Jacobians with respect to
+an error model's local twists (:func:`compiled_local_twist_jacobians`).
 """
 
 from __future__ import annotations
