@@ -866,9 +866,11 @@ def _local_twist_jacobian(q, model, cols, pas, scratch, out):
 
 
 @_jit
-def _local_twist_jacobians(Q, model, cols, pas, out):
+def _local_twist_jacobians(Q, arrays, cols, pas, out):
     """:func:`_local_twist_jacobian` of each row of Q (m, nv) into out (6 m, n_local); the index
-    of the first row left to Python, or -1."""
+    of the first row left to Python, or -1. arrays: a :class:`KernelModel`'s as a plain tuple
+    (see :func:`_newton_entry`)."""
+    model = KernelModel(*arrays)
     scratch = _scratch(model)
     for k in range(Q.shape[0]):
         if _local_twist_jacobian(Q[k], model, cols, pas, scratch, out[6 * k : 6 * k + 6]) != OK:
@@ -898,8 +900,17 @@ def _moves(target, q, act, reach):
 
 
 @_jit
+def _newton_entry(guess, target, tol, max_iter, arrays, act, pas, Wt, V, n_eq, limits, cached):
+    """:func:`_newton` called from Python: the model and the cache come as plain tuples of
+    arrays and are named here (numba types a named tuple argument at every call in Python, a
+    plain one in C: ~2 us a call, a tenth of a warm forward kinematics)."""
+    model, cache = KernelModel(*arrays), _Cache(*cached)
+    return _newton(guess, target, tol, max_iter, model, act, pas, Wt, V, n_eq, limits, cache)
+
+
+@_jit
 def _newton_rows(
-    targets, guesses, chain, home, reach, tol, max_iter, model, act, pas, Wt, V, n_eq, lim, cache
+    targets, guesses, chain, home, reach, tol, max_iter, arrays, act, pas, Wt, V, n_eq, lim, cached
 ):
     """:func:`_newton` for each row of targets (m, n_act): from guesses[k], or with chain from
     the last solved row's solution within ``reach``, else from it or home, whichever is nearer
@@ -909,8 +920,9 @@ def _newton_rows(
     (farther, Newton may land on another solution with the same sign: the row is left to the
     caller's path following, as a row that does not close to tol on its start's assembly mode).
     Returns the fields of :class:`RowSolutions`: the solutions and the measured frame's
-    placements of the solved rows.
+    placements of the solved rows. arrays, cached: plain tuples (see :func:`_newton_entry`).
     """
+    model, cache = KernelModel(*arrays), _Cache(*cached)
     m, nv = targets.shape[0], home.shape[0]
     Q, errs = np.empty((m, nv)), np.full(m, np.inf)
     its, solved = np.zeros(m, np.int64), np.zeros(m, np.int64)
@@ -1006,15 +1018,23 @@ class CompiledClosure:
             np.zeros(2, dtype=np.int64),
         )
         # the compiled solves' arguments after (guess or targets, ..., tol, max_iter): (arrays,
-        # act, pas, Wt, V, n_eq, limits, cache)
-        self._solver = (arrays, self._act, self._pas, *basis, self.n_eq, limits, cache)
+        # act, pas, Wt, V, n_eq, limits, cache), the named tuples as plain ones (_newton_entry)
+        self._solver = (
+            tuple(arrays),
+            self._act,
+            self._pas,
+            *basis,
+            self.n_eq,
+            limits,
+            tuple(cache),
+        )
 
     def newton(
         self, guess: np.ndarray, target: np.ndarray, tol: float, max_iter: int
     ) -> ClosureSolve | None:
         """The closure solve of ``kinematics._closure.newton_closure`` (same arguments and
         return), or None for a case left to the Python solver (:data:`FALLBACK`)."""
-        q, err, it, sign0, sign, status = _newton(guess, target, tol, max_iter, *self._solver)
+        q, err, it, sign0, sign, status = _newton_entry(guess, target, tol, max_iter, *self._solver)
         return None if status != OK else new_result(ClosureSolve, (q, err, it, sign0, sign))
 
     def solve_rows(
@@ -1066,7 +1086,8 @@ class CompiledClosure:
         )
         out = np.empty((6 * len(Q), n_local))
         Q = np.ascontiguousarray(Q, dtype=float)
-        return out if _local_twist_jacobians(Q, self._arrays, cols, self._pas, out) < 0 else None
+        arrays = self._solver[0]  # plain: see _newton_entry
+        return out if _local_twist_jacobians(Q, arrays, cols, self._pas, out) < 0 else None
 
     def measured_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rotation (3, 3), translation (3,) [m]) of the measured frame in the world at q."""
