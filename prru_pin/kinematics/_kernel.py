@@ -85,8 +85,8 @@ _numeric_rank = _jit(numeric_rank)
 
 class KernelModel(NamedTuple):
     """A model's tree and closures as the compiled solver's arrays (:func:`compile_closures`),
-    the model argument of every compiled function (numba takes a named tuple of arrays as it
-    takes a tuple).
+    the model argument of the compiled functions (the entry points from Python take it as a
+    plain tuple and name it inside: :func:`_newton_entry`).
 
     Joints are numbered from 0 (Pinocchio's joint j + 1), -1 for the universe; frames are, per
     closure, frame_a then frame_b, then the measured frame (2K + 1 frames for K closures).
