@@ -3,9 +3,12 @@
 Every figure the guide quotes from a run comes from one of these files, never from console text
 pasted by hand; each file starts with the command that wrote it and the date, and the pages
 include the files as they are. ``tests/test_docs.py`` recomputes what each file quotes and
-compares: counts and ranks exactly, fitted figures within a stated tolerance (a cheap subset in
-the fast suite, whole tables in ``slow`` tests), so they cannot go stale silently; the timings
-cannot be checked that way (they move with the machine) and say so on their page.
+compares: counts and ranks exactly, fitted figures within a stated tolerance, so they cannot go
+stale silently; the timings cannot be checked that way (they move with the machine) and say so on
+their page. A table the suite computes anyway is checked by the test that computes it: the zoo's
+in ``tests/test_zoo.py`` and ``tests/test_thirdparty.py`` (hence the zoo's protocol here is their
+fixtures', :data:`ZOO_PROTOCOL`), the real robots' in ``tests/test_real_data.py``; the
+comparisons are ``tests/_figures.py``.
 
 Run from the repository root (each figure set alone, or all of them):
 
@@ -13,7 +16,7 @@ Run from the repository root (each figure set alone, or all of them):
     .venv/bin/python scripts/docs_figures.py benchmark        # make benchmark's printout (~1 min)
     .venv/bin/python scripts/docs_figures.py fk-profile       # where the FK time goes (~10 s)
     .venv/bin/python scripts/docs_figures.py scaling          # time, memory against rows (minutes)
-    .venv/bin/python scripts/docs_figures.py zoo              # prru-pin zoo (~20 s)
+    .venv/bin/python scripts/docs_figures.py zoo              # prru-pin zoo (~2 min)
     .venv/bin/python scripts/docs_figures.py zoo-thirdparty   # the zoo's third-party rows (~1 min)
     .venv/bin/python scripts/docs_figures.py real-robots      # scripts/real_robots.py (minutes)
     .venv/bin/python scripts/docs_figures.py real-data        # scripts/real_data.py (~1 min)
@@ -24,8 +27,9 @@ Run from the repository root (each figure set alone, or all of them):
 
 Every command runs with ``OPENBLAS_NUM_THREADS=1``, as ``make benchmark`` does. A figure set may
 hold several commands (``identifiability``: each printout under its ``$ command`` line) and may
-keep only some rows of a wide table (an excerpt, said on its command line); the third-party zoo
-exits 3 by design (rows that miss a target), which its file records. ``layers`` runs no
+keep only some rows of a wide table (an excerpt, said on its command line); a zoo exits 3 when a
+row misses a target or its counts disagree (the third-party one by design), which its file
+records. ``layers`` runs no
 command: it renders ``[tool.prru_pin.layers]`` of pyproject.toml (the tier contract the
 architecture test enforces), and ``tests/test_docs.py`` checks the rendered file is current.
 """
@@ -51,18 +55,10 @@ ROOT = Path(__file__).resolve().parents[1]
 GENERATED = ROOT / "docs" / "_generated"
 #: Stands for a run's scratch folder in a command (outputs that are not figures go there).
 WORK = "{work}"
-#: The third-party rows of the zoo as the mechanism page quotes them (``zoo-thirdparty``).
-THIRDPARTY_ROBOTS = tuple(
-    f"thirdparty:gepetto/{robot}"
-    for robot in (
-        "5bar_linkage",
-        "5bar_linkage_iso3d",
-        "5bar_linkage_iso6d",
-        "robot_delta",
-        "talos_like",
-        "cassie_like",
-    )
-)
+#: The zoo's calibration protocol in the docs: the one of the suite's zoo fixtures
+#: (tests/test_zoo.py, tests/test_thirdparty.py: 100 training poses, 30 held out, 2 true robots),
+#: so that the tests that compute the rows anyway check the whole quoted tables.
+ZOO_PROTOCOL = ("--poses", "100", "--test-poses", "30", "--trials", "2")
 
 
 @dataclass(frozen=True)
@@ -164,11 +160,18 @@ def figure_sets() -> dict[str, FigureSet]:
         "benchmark": FigureSet("benchmark.txt", (Run(("scripts/benchmark.py",)),)),
         "fk-profile": FigureSet("fk_profile.txt", (Run(("scripts/fk_profile.py",)),)),
         "scaling": FigureSet("scaling.txt", (Run(("scripts/scaling.py",)),)),
-        "zoo": FigureSet("zoo.txt", (Run((*cli, "zoo")),)),
+        # exit 3: rows that miss a target or whose counts disagree, as the page says (the
+        # warnings go to stderr)
+        "zoo": FigureSet("zoo.txt", (Run((*cli, "zoo", *ZOO_PROTOCOL), exit_codes=(0, 3)),)),
         "zoo-thirdparty": FigureSet(
             "zoo_thirdparty.txt",
-            # exit 3: rows that miss a target, as the page says (the warnings go to stderr)
-            (Run((*cli, "zoo", "--robots", *THIRDPARTY_ROBOTS), exit_codes=(3,)),),
+            # the reference alone, then every third-party row (the order of --thirdparty)
+            (
+                Run(
+                    (*cli, "zoo", "--robots", "3-PRRU", "--thirdparty", *ZOO_PROTOCOL),
+                    exit_codes=(0, 3),
+                ),
+            ),
         ),
         "real-robots": FigureSet(
             "real_robots.md",

@@ -18,6 +18,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _figures import (
+    GENERATED,
+    body,
+    close,
+    same_figures,
+    same_lines,
+    script,
+    text_tables,
+)
 
 import prru_pin
 
@@ -203,19 +212,10 @@ def test_the_pages_hold_the_guide(site):
     assert "HeightMeasurement" in (site / "extending.html").read_text(encoding="utf-8")
 
 
-def _script(name: str):
-    """A script of ``scripts/`` imported as a module (scripts are not part of the package)."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        return importlib.import_module(name)
-    finally:
-        sys.path.remove(str(ROOT / "scripts"))
-
-
 @pytest.fixture(scope="module")
 def figures():
     """``scripts/docs_figures.py``."""
-    return _script("docs_figures")
+    return script("docs_figures")
 
 
 def test_the_layer_table_is_the_contract(figures):
@@ -281,108 +281,9 @@ def test_named_source_files_exist(page):
 
 
 # ------------------------------------------------------------------ every quoted figure generated
-GENERATED = ROOT / "docs" / "_generated"
-#: Figures of a fit, recomputed on this machine, agree with the quoted ones to 2 % plus 2 units
-#: of their last printed digit: a rerun on another machine or BLAS moves the last digit at most
-#: (the fits stop at 1e-10 relative; the demo's tables, measured, move less), while a stale row
-#: differs by 10 % or more.
-FIT_RTOL = 0.02
-
-
-def _close(quoted: str, fresh: str) -> bool:
-    """Two printed figures agree within FIT_RTOL and two units of the quoted last digit."""
-    if quoted == fresh:
-        return True
-    try:
-        a, b = float(quoted), float(fresh)
-    except ValueError:
-        return False
-    digits = len(quoted.split(".")[1]) if "." in quoted else 0
-    return bool(np.isclose(a, b, rtol=FIT_RTOL, atol=2 * 10.0**-digits))
-
-
-def _same_figures(quoted: str, fresh: str) -> bool:
-    """Two cells hold the same words and signs, and numbers that agree (:func:`_close`)."""
-    number = r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?"
-    words = [re.sub(number, "#", cell) for cell in (quoted, fresh)]
-    pairs = zip(re.findall(number, quoted), re.findall(number, fresh), strict=False)
-    counts = len(re.findall(number, quoted)) == len(re.findall(number, fresh))
-    return words[0] == words[1] and counts and all(_close(a, b) for a, b in pairs)
-
-
-def _body(path: Path) -> str:
-    """A generated file without its first line (the command that wrote it, and the date)."""
-    return path.read_text().split("\n", 1)[1]
-
-
-def _text_tables(text: str) -> list[tuple[list[str], dict[str, list[str]]]]:
-    """The fixed-width tables of a printout (a header, a line of dashes, rows up to a blank
-    line), each as (header cells, first cell -> the row's cells); cells are split at 2+ spaces."""
-    lines, tables = text.splitlines(), []
-    for k, line in enumerate(lines[1:], start=1):
-        if not line.startswith("---"):
-            continue
-        header, rows = re.split(r"\s{2,}", lines[k - 1].strip()), {}
-        for row in lines[k + 1 :]:
-            if not row.strip():
-                break
-            cells = re.split(r"\s{2,}", row.strip())
-            rows[cells[0]] = cells
-        tables.append((header, rows))
-    return tables
-
-
-#: The zoo's columns of fitted figures (compared within FIT_RTOL); every other cell is a count
-#: (the analytic and numerical ranks, the formulas) or a name, and is compared exactly.
-ZOO_FITTED = ("held-out [um]", "x 3-PRRU", "nominal [mm]")
-
-
-def _assert_zoo_rows_agree(quoted_text: str, fresh_text: str) -> None:
-    """Every row of the fresh zoo printout is the quoted one: counts and the literature's formula
-    cells equal, the fitted figures within FIT_RTOL (the ``(!)`` marks equal)."""
-    quoted, fresh = _text_tables(quoted_text), _text_tables(fresh_text)
-    assert quoted_text.splitlines()[0] == fresh_text.splitlines()[0]  # the protocol line
-    for (header, quoted_rows), (fresh_header, fresh_rows) in zip(quoted, fresh, strict=True):
-        assert header == fresh_header
-        for name, cells in fresh_rows.items():
-            assert name in quoted_rows, name
-            for column, a, b in zip(header, quoted_rows[name], cells, strict=True):
-                if column in ZOO_FITTED:
-                    assert _same_figures(a, b), (name, column, a, b)
-                else:
-                    assert a == b, (name, column, a, b)
-
-
-@pytest.fixture(scope="module")
-def zoo_quoted() -> str:
-    return _body(GENERATED / "zoo.txt")
-
-
-def test_the_zoo_s_reference_row_is_this_code_s(zoo_quoted):
-    """The fast check of the mechanism page's zoo: the 3-PRRU's row recomputed (the reference,
-    which every zoo computes first: every ratio is to it), and its formulas' row."""
-    from prru_pin.zoo import build_zoo, zoo_text
-
-    _assert_zoo_rows_agree(zoo_quoted, zoo_text(build_zoo(("3-PRRU",)), warnings=False))
-
-
-@pytest.mark.slow
-def test_the_whole_zoo_is_this_code_s(zoo_quoted):
-    from prru_pin.zoo import build_zoo, zoo_text
-
-    fresh = zoo_text(build_zoo(), warnings=False)
-    _assert_zoo_rows_agree(zoo_quoted, fresh)
-    assert _text_tables(fresh)[0][1].keys() == _text_tables(zoo_quoted)[0][1].keys()
-
-
-@pytest.mark.slow
-def test_the_zoo_s_thirdparty_rows_are_this_code_s(figures):
-    from prru_pin.zoo import build_zoo, zoo_text
-
-    quoted = _body(GENERATED / "zoo_thirdparty.txt")
-    fresh = zoo_text(build_zoo(figures.THIRDPARTY_ROBOTS), warnings=False)
-    _assert_zoo_rows_agree(quoted, fresh)
-    assert _text_tables(fresh)[0][1].keys() == _text_tables(quoted)[0][1].keys()
+# The whole zoo, third-party and real-robots tables are checked where the suite computes them
+# anyway, whole (tests/test_zoo.py, test_thirdparty.py, test_real_data.py: the comparisons of
+# tests/_figures.py); here the printouts nothing else computes.
 
 
 def _sections(text: str) -> list[tuple[str, str]]:
@@ -416,11 +317,11 @@ def _assert_singular_values_agree(a: str, b: str) -> None:
     pattern = r"s(\d+) = (\S+), s(\d+) = (\S+) \(gap (\S+) decades\)"
     quoted, fresh = re.search(pattern, a), re.search(pattern, b)
     assert quoted and fresh and quoted[1] == fresh[1] and quoted[3] == fresh[3], (a, b)
-    assert _close(quoted[2], fresh[2]), (a, b)
+    assert close(quoted[2], fresh[2]), (a, b)
     if max(float(quoted[4]), float(fresh[4])) < ROUNDING:
         assert min(float(quoted[5]), float(fresh[5])) > MIN_GAP_DECADES, (a, b)
     else:
-        assert _close(quoted[4], fresh[4]) and _close(quoted[5], fresh[5]), (a, b)
+        assert close(quoted[4], fresh[4]) and close(quoted[5], fresh[5]), (a, b)
 
 
 def _assert_identifiability_agrees(quoted: str, fresh: str) -> None:
@@ -436,9 +337,9 @@ def _assert_identifiability_agrees(quoted: str, fresh: str) -> None:
             assert max(angles) < MAX_ANGLE, (a, b)
         elif a.startswith("  lost by"):
             # a lost direction is known up to its sign (the SVD's, which LAPACK builds choose)
-            assert _same_figures(*(re.sub(r"[-+](\d)", r"\1", line) for line in (a, b))), (a, b)
+            assert same_figures(*(re.sub(r"[-+](\d)", r"\1", line) for line in (a, b))), (a, b)
         elif a.startswith("minimal model:"):
-            assert _same_figures(a, b), (a, b)
+            assert same_figures(a, b), (a, b)
         else:
             assert a == b
 
@@ -449,7 +350,7 @@ def test_the_theory_page_s_printouts_are_this_code_s(name, figures, capsys, monk
     identifiability`` run again (from the repository root, as the generator runs it)."""
     monkeypatch.chdir(ROOT)  # the commands name files relative to it
     figure_set = figures.figure_sets()[name]
-    sections = _sections(_body(GENERATED / figure_set.file_name))
+    sections = _sections(body(GENERATED / figure_set.file_name))
     assert [line.split("   ")[0] for line, _ in sections] == [
         figures.shown(r) for r in figure_set.runs
     ]
@@ -459,51 +360,10 @@ def test_the_theory_page_s_printouts_are_this_code_s(name, figures, capsys, monk
         _assert_identifiability_agrees(quoted, figures.excerpt(fresh, run.keep))
 
 
-def _same_lines(quoted: str, fresh: str) -> None:
-    """Two printouts line by line: the same words, the numbers within FIT_RTOL (spaces
-    normalised: a column's width follows its widest figure)."""
-    a_lines, b_lines = (
-        [" ".join(line.split()) for line in text.strip("\n").splitlines()]
-        for text in (quoted, fresh)
-    )
-    assert len(a_lines) == len(b_lines), (len(a_lines), len(b_lines))
-    for a, b in zip(a_lines, b_lines, strict=True):
-        assert _same_figures(a, b), (a, b)
-
-
-@pytest.fixture(scope="module")
-def real_robots():
-    """``scripts/real_robots.py``."""
-    return _script("real_robots")
-
-
-def test_the_real_data_row_of_the_ur10_is_this_code_s(real_robots, tmp_path):
-    """The fast check of the real-data table: the UR10's even split (its smallest set, 23 poses)
-    calibrated again, its row the quoted one (kept candidate and verdict equal, figures close)."""
-    data = next(d for d in real_robots.SETS if d.csv.parent.name == "ur10")
-    row = real_robots.evaluate(data, tmp_path, "even")
-    fresh = "| " + " | ".join(real_robots._cells(row)) + " |"
-    quoted = _body(GENERATED / "real_robots.md")
-    (line,) = [q for q in quoted.splitlines() if q.startswith(f"| {data.name} | even |")]
-    _same_lines(line, fresh)
-
-
-@pytest.mark.slow
-def test_the_whole_real_data_printout_is_this_code_s(figures, real_robots, capsys):
-    """``scripts/real_robots.py --split all --markdown`` run again: every line of the quoted
-    printout (the table, the notes, the predicted accuracy) has the same words and close
-    figures."""
-    (run,) = figures.figure_sets()["real-robots"].runs
-    capsys.readouterr()
-    real_robots.main(list(run.args[1:]))
-    fresh = figures.markdown_with_text(capsys.readouterr().out)
-    _same_lines(_body(GENERATED / "real_robots.md"), fresh)
-
-
 # ------------------------------------------- figures quoted in sentences, against the printouts
 def _zoo_table(file_name: str, index: int = 0) -> dict[str, dict[str, str]]:
     """Table ``index`` of a generated zoo printout: robot -> column -> cell."""
-    header, rows = _text_tables(_body(GENERATED / file_name))[index]
+    header, rows = text_tables(body(GENERATED / file_name))[index]
     return {name: dict(zip(header, cells, strict=True)) for name, cells in rows.items()}
 
 
@@ -563,6 +423,21 @@ def test_the_thirdparty_reading_quotes_its_rows():
     iso3d = zoo["thirdparty:gepetto/5bar_linkage_iso3d"]
     quoted = re.search(r"\(`iso3d`\) is an under-count \(analytic (\d+), numeric (\d+)", text)
     assert quoted and quoted.groups() == (iso3d["analytic"], iso3d["numeric"])
+    # "the 6 cm Delta ... is an over-count (analytic 23, numeric 20) and misses the noise floor
+    # (125.07 um held out, 28.90 times the 3-PRRU's)"
+    delta = zoo["thirdparty:gepetto/robot_delta"]
+    quoted = re.search(
+        r"over-count \(analytic (\d+), numeric (\d+)\) and misses the noise floor \((\S+) um "
+        r"held out, (\S+) times",
+        text,
+    )
+    ratio = delta["x 3-PRRU"].removesuffix(" (!)")
+    assert quoted and quoted.groups() == (
+        delta["analytic"],
+        delta["numeric"],
+        delta["held-out [um]"],
+        ratio,
+    )
     quoted = re.search(
         r"`5bar_linkage_iso3d` .*?: analytic (\d+), numeric (\d+)", _page("theory.md")
     )
@@ -571,7 +446,7 @@ def test_the_thirdparty_reading_quotes_its_rows():
 
 def _identifiability(index: int) -> str:
     """The printout of the ``index``-th command of docs/_generated/identifiability.txt."""
-    return _sections(_body(GENERATED / "identifiability.txt"))[index][1]
+    return _sections(body(GENERATED / "identifiability.txt"))[index][1]
 
 
 def test_the_theory_page_s_counts_are_the_printouts():
@@ -630,14 +505,14 @@ def test_no_page_holds_a_pasted_printout(page):
 def test_the_simulated_real_data_table_is_this_code_s(capsys):
     """``scripts/real_data.py`` run again: the real-data page's table of simulated cases."""
     capsys.readouterr()
-    _script("real_data").main()
-    _same_lines(_body(GENERATED / "real_data.txt"), capsys.readouterr().out)
+    script("real_data").main()
+    same_lines(body(GENERATED / "real_data.txt"), capsys.readouterr().out)
 
 
 def _error_model_counts() -> dict[tuple[str, str], tuple[str, str, str]]:
     """(urdf stem, admissible mode) -> (parameters, analytic, numeric) of error_models.txt."""
     out = {}
-    for line, printout in _sections(_body(GENERATED / "error_models.txt")):
+    for line, printout in _sections(body(GENERATED / "error_models.txt")):
         found = re.search(r"spherical/(\w+)\.urdf .*--admissible (\w+)", line)
         counts = re.search(r"model\): (\d+)\n.*analytic (\d+), numeric rank (\d+)", printout)
         assert found and counts, line
@@ -671,7 +546,7 @@ def test_the_theory_page_s_error_model_counts_are_the_printouts():
 def _real_rows() -> dict[tuple[str, str], list[str]]:
     """(data set, split) -> the cells of the real-data table (docs/_generated/real_robots.md)."""
     rows = {}
-    for line in _body(GENERATED / "real_robots.md").splitlines():
+    for line in body(GENERATED / "real_robots.md").splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if line.startswith("| ") and cells[1] in ("even", "odd", "blocks", "random"):
             rows[cells[0], cells[1]] = cells
@@ -728,7 +603,7 @@ def test_the_real_data_page_s_accuracy_figures_are_the_printout_s():
     """ "Measured over predicted on the even split ...: TIAGo 1.61 +- 0.24, ...": the ratios of
     the printout's last table (its first four rows are the even split's)."""
     text = _page("real-data.md")
-    table = _body(GENERATED / "real_robots.md").split("measured/predicted\n", 1)[1]
+    table = body(GENERATED / "real_robots.md").split("measured/predicted\n", 1)[1]
     ratios = re.findall(r"(\d+\.\d\d \+- \d+\.\d\d)\n", table)
     quoted = re.search(r"Measured over predicted on the even split .*?: (.*?); on the core", text)
     assert quoted
@@ -753,6 +628,6 @@ def test_the_theory_page_s_reflector_figure_is_the_real_data_table_s():
     """ "a reflector guessed 62 mm off on the UR5's wrist axis: 4.6 um held out with the default"
     is the real-data page's table's row (scripts/real_data.py), rounded."""
     quoted = re.search(r"62 mm off on the UR5's wrist axis: (\S+) um held out", _page("theory.md"))
-    (row,) = [r for r in _body(GENERATED / "real_data.txt").splitlines() if "62 mm off" in r]
+    (row,) = [r for r in body(GENERATED / "real_data.txt").splitlines() if "62 mm off" in r]
     fresh = re.search(r"  (\S+) um;", row)
     assert quoted and fresh and quoted[1] == f"{float(fresh[1]):.1f}"

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _figures import GENERATED, body, same_lines, script
 
 import prru_pin as pp
 from prru_pin import calibration as cal
@@ -618,3 +619,52 @@ def test_reading_variance_is_predict_accuracy(name, tmp_path):
     np.testing.assert_allclose(variance[:, :3].sum(axis=1), predicted.point**2, rtol=1e-9)
     if variance.shape[1] == 6:
         np.testing.assert_allclose(variance[:, 3:].sum(axis=1), predicted.orientation**2, rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def real_accuracy(real_row, real_rows, tmp_path_factory):
+    """``real_accuracy(name, split)``: the predicted and measured held-out accuracy of
+    ``real_row``'s default fit (``real_robots.evaluate_accuracy``): ``real_rows``' on the even
+    split; on the others from the same fit (no fit again: 0.1 s each, measured)."""
+    out: dict[tuple[str, str], real_robots.AccuracyRow] = {}
+
+    def get(name: str, split: str) -> real_robots.AccuracyRow:
+        if split == "even":
+            return real_rows[name][1]
+        if (name, split) not in out:
+            row = real_row(name, split)
+            folder = tmp_path_factory.mktemp(f"{name}-{split}-accuracy")
+            real_robots.split_file(row.data.csv, folder, split)
+            out[name, split] = real_robots.evaluate_accuracy(row.data, folder, row.selection)
+        return out[name, split]
+
+    return get
+
+
+def test_the_docs_real_data_printout_is_this_module_s_rows(
+    real_row, real_accuracy, monkeypatch, capsys
+):
+    """docs/_generated/real_robots.md (``scripts/docs_figures.py real-robots``:
+    ``scripts/real_robots.py --split all --markdown``) is the script's printout of this module's
+    rows: its ``main`` run with ``evaluate`` and ``evaluate_accuracy`` answered by the fixtures
+    (each set and split calibrated once, for the tests above), so that every line is checked
+    (the table, the notes, the predicted accuracy) with the words equal and the figures within
+    tests/_figures.py's tolerance. The simulated 3-PRRU's accuracy rows are computed here, as the
+    script computes them (nothing else in the suite does; 7 s, measured)."""
+    name_of = {real_robots.SETS[index].name: name for name, index in REAL_SETS.items()}
+
+    def accuracy(data, folder, selection):
+        name = name_of[data.name]
+        (split,) = [s for s in real_robots.SPLITS if real_row(name, s).selection is selection]
+        return real_accuracy(name, split)
+
+    monkeypatch.setattr(
+        real_robots, "evaluate", lambda data, folder, split: real_row(name_of[data.name], split)
+    )
+    monkeypatch.setattr(real_robots, "evaluate_accuracy", accuracy)
+    figures = script("docs_figures")
+    (run,) = figures.figure_sets()["real-robots"].runs
+    capsys.readouterr()
+    real_robots.main(list(run.args[1:]))
+    fresh = figures.markdown_with_text(capsys.readouterr().out)
+    same_lines(body(GENERATED / "real_robots.md"), fresh)

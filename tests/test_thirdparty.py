@@ -17,6 +17,7 @@ from collections import Counter
 import numpy as np
 import pinocchio as pin
 import pytest
+from _figures import GENERATED, assert_whole_zoo_agrees, body
 
 from prru_pin.closures import closure_class
 from prru_pin.exceptions import ConvergenceError, UnknownNameError
@@ -310,3 +311,12 @@ def test_unknown_names_list_the_third_party_rows():
         zoo_row(G + "nothing")
     with pytest.raises(UnknownNameError, match=r"unknown mechanism 'nothing'.*3-PRRU.*thirdparty:"):
         zoo_row("nothing")
+
+
+def test_the_docs_thirdparty_table_is_this_module_s_zoo(zoo):
+    """docs/_generated/zoo_thirdparty.txt (``scripts/docs_figures.py zoo-thirdparty``:
+    ``prru-pin zoo --robots 3-PRRU --thirdparty`` at this module's protocol) is the table of the
+    module's zoo, computed once for the tests above: every row in order, counts and formulas
+    equal, the fitted figures within the tolerance of tests/_figures.py."""
+    quoted = body(GENERATED / "zoo_thirdparty.txt")
+    assert_whole_zoo_agrees(quoted, zoo_text(zoo, warnings=False))

@@ -23,10 +23,12 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 import pytest
+from _figures import GENERATED, assert_whole_zoo_agrees, body
 
 import prru_pin as pp
 from prru_pin.cli import main
 from prru_pin.library import load_mechanism, mechanism_names
+from prru_pin.measures import NOISE_ORIENTATION, NOISE_POSITION
 from prru_pin.zoo import (
     MAX_REDRAWS,
     REDRAW_SEED_STRIDE,
@@ -459,3 +461,21 @@ def test_fd_rank_of_in_plane_errors_confirms_the_numeric_rank(name):
     assert rank == NUMERIC[name] - 3
     assert sv[rank - 1] > 100 * noise
     assert sv[rank] < noise
+
+
+# ---------------------------------------------------------------------------- the docs' table
+def test_the_docs_zoo_is_this_module_s_rows(rows):
+    """docs/_generated/zoo.txt (``scripts/docs_figures.py zoo``: ``prru-pin zoo`` at this
+    module's protocol) is the table of this module's rows, computed once for the tests above:
+    every row in order, counts and formulas equal, the fitted figures within the tolerance of
+    tests/_figures.py."""
+    zoo = Zoo(
+        tuple(_row(rows, name) for name in NAMES),
+        POSES,
+        TEST_POSES,
+        TRIALS,
+        0,
+        NOISE_POSITION,
+        NOISE_ORIENTATION,
+    )
+    assert_whole_zoo_agrees(body(GENERATED / "zoo.txt"), zoo_text(zoo, warnings=False))
