@@ -16,7 +16,7 @@ Run from the repository root (each figure set alone, or all of them):
     .venv/bin/python scripts/docs_figures.py benchmark        # make benchmark's printout (~1 min)
     .venv/bin/python scripts/docs_figures.py fk-profile       # where the FK time goes (~10 s)
     .venv/bin/python scripts/docs_figures.py scaling          # time, memory against rows (minutes)
-    .venv/bin/python scripts/docs_figures.py zoo              # prru-pin zoo (~2 min)
+    .venv/bin/python scripts/docs_figures.py zoo              # prru-pin zoo (~1 min)
     .venv/bin/python scripts/docs_figures.py zoo-thirdparty   # the zoo's third-party rows (~1 min)
     .venv/bin/python scripts/docs_figures.py real-robots      # scripts/real_robots.py (minutes)
     .venv/bin/python scripts/docs_figures.py real-data        # scripts/real_data.py (~1 min)

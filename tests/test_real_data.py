@@ -627,6 +627,7 @@ def real_accuracy(real_row, real_rows, tmp_path_factory):
     ``real_row``'s default fit (``real_robots.evaluate_accuracy``): ``real_rows``' on the even
     split; on the others from the same fit (no fit again: 0.1 s each, measured)."""
     out: dict[tuple[str, str], real_robots.AccuracyRow] = {}
+    evaluate_accuracy = real_robots.evaluate_accuracy  # the script's own, whatever a test patches
 
     def get(name: str, split: str) -> real_robots.AccuracyRow:
         if split == "even":
@@ -635,7 +636,7 @@ def real_accuracy(real_row, real_rows, tmp_path_factory):
             row = real_row(name, split)
             folder = tmp_path_factory.mktemp(f"{name}-{split}-accuracy")
             real_robots.split_file(row.data.csv, folder, split)
-            out[name, split] = real_robots.evaluate_accuracy(row.data, folder, row.selection)
+            out[name, split] = evaluate_accuracy(row.data, folder, row.selection)
         return out[name, split]
 
     return get
