@@ -651,7 +651,7 @@ def test_the_docs_real_data_printout_is_this_module_s_rows(
     (each set and split calibrated once, for the tests above), so that every line is checked
     (the table, the notes, the predicted accuracy) with the words equal and the figures within
     tests/_figures.py's tolerance. The simulated 3-PRRU's accuracy rows are computed here, as the
-    script computes them (nothing else in the suite does; 7 s, measured)."""
+    script computes them (nothing else in the suite does; the test takes 5.7 s, measured)."""
     name_of = {real_robots.SETS[index].name: name for name, index in REAL_SETS.items()}
 
     def accuracy(data, folder, selection):
