@@ -421,8 +421,9 @@ def test_the_thirdparty_reading_quotes_its_rows():
     quoted = re.search(r"(\w+) rows meet every target", text)
     assert quoted and numbers[quoted[1]] == len(met), met
     iso3d = zoo["thirdparty:gepetto/5bar_linkage_iso3d"]
-    quoted = re.search(r"\(`iso3d`\) is an under-count \(analytic (\d+), numeric (\d+)", text)
+    quoted = re.search(r"\(`iso3d`\) agrees \(analytic (\d+),\s+numeric (\d+)", text)
     assert quoted and quoted.groups() == (iso3d["analytic"], iso3d["numeric"])
+    assert iso3d["analytic"] == iso3d["numeric"]
     # "the 6 cm Delta ... is an over-count (analytic 23, numeric 20) and misses the noise floor
     # (125.07 um held out, 28.90 times the 3-PRRU's)"
     delta = zoo["thirdparty:gepetto/robot_delta"]
