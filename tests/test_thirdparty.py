@@ -51,11 +51,12 @@ COUNTS = {
 }
 #: Rows that miss the noise floor for a known cause (the test skips only when the row misses).
 NOISE_FLOOR_DEFECTS = {
-    # trials (3.83, 246) um with one BLAS thread: the second true robot assembles and its fit
-    # holds out 246 um; with two threads the same draw does not assemble, is redrawn and holds
-    # out 3.36 um (measured, session 9): the mechanism passes ~0.26 rad from a singular
-    # crossing, which errors of 0.108 mm / 1 mrad move into the workspace
-    G + "robot_delta": "a true robot near a singular crossing decides the row (BLAS-dependent)",
+    # trials (3.83, 246) um with one BLAS thread (with two, the second draw does not assemble,
+    # is redrawn and holds out 3.36 um). The fit of the second true robot holds the 3 directions
+    # the numerical rank drops (analytic 23, numeric 20) at nominal and misses its own training
+    # rows (median 200 um): with unknowns="minimal" (30, none held) the same trial holds out
+    # 5 um (measured, session 9). The rank decision, not the draw, is the defect.
+    G + "robot_delta": "the 3 directions the numerical rank drops are held: the data need them",
 }
 #: The published files exported from the open assembly (README, change 2).
 OPEN_EXPORTS = (G + "talos_like", G + "cassie_like")
