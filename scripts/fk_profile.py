@@ -57,7 +57,8 @@ def _per_call(f) -> float:
 
 
 @numba.njit
-def _loop_linearize(n, q, want_jac, model, res, sres, jac):
+def _loop_linearize(n, q, want_jac, arrays, res, sres, jac):
+    model = _kernel.KernelModel(*arrays)  # named inside, as the kernel's entry points do
     scratch = _kernel._scratch(model)
     for _ in range(n):
         _kernel._linearize(q, want_jac, model, scratch, res, sres, jac)
@@ -73,7 +74,8 @@ def _loop_factorize(n, jac, pas, Wt, V):
 
 
 @numba.njit
-def _loop_newton(n, guess, target, model, act, pas, Wt, V, n_eq, limits, cache):
+def _loop_newton(n, guess, target, arrays, act, pas, Wt, V, n_eq, limits, cached):
+    model, cache = _kernel.KernelModel(*arrays), _kernel._Cache(*cached)
     for _ in range(n):
         _kernel._newton(guess, target, 1e-12, 30, model, act, pas, Wt, V, n_eq, limits, cache)
 
@@ -106,7 +108,8 @@ def main(argv: list[str] | None = None) -> None:
     model, data = clm.model, ws.data
     arrays, act, pas, Wt, V, n_eq, limits, cache = kernel._solver
     res, sres, jac = np.empty(kernel.n_eq), np.empty(kernel.n_eq), np.empty((kernel.n_eq, clm.nq))
-    _kernel._linearize(start, True, arrays, _kernel._scratch(arrays), res, sres, jac)
+    named = _kernel.KernelModel(*arrays)
+    _kernel._linearize(start, True, named, _kernel._scratch(named), res, sres, jac)
     fk = pp.solve_forward_kinematics(clm, target, start)
     newton_args = (act, pas, Wt, V, n_eq, limits, cache)
     lin_args = (start, True, arrays, res, sres, jac)
