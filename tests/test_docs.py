@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import re
 import shutil
 import subprocess
@@ -632,3 +633,232 @@ def test_the_theory_page_s_reflector_figure_is_the_real_data_table_s():
     (row,) = [r for r in body(GENERATED / "real_data.txt").splitlines() if "62 mm off" in r]
     fresh = re.search(r"  (\S+) um;", row)
     assert quoted and fresh and quoted[1] == f"{float(fresh[1]):.1f}"
+
+
+# ------------------------------------------ figures quoted in sentences, against the suite's runs
+# The sentences that quote a figure a test computes are checked where that test's fixtures are
+# (tests/test_identifiability.py: the 3-UPU and small-box counts); the ones that quote a test's
+# acceptance bounds are checked against that test's source, so that the page and the assertion
+# cannot drift apart; the demo's weak directions against the session's demo run.
+def _test_source(file_name: str, function: str | None = None) -> str:
+    """The text of ``tests/FILE_NAME``, or of its function ``FUNCTION`` (up to the next
+    top-level statement)."""
+    text = (ROOT / "tests" / file_name).read_text()
+    if function is None:
+        return text
+    found = re.search(rf"^def {function}\(.*?(?=^\S)", text, flags=re.S | re.M)
+    assert found, (file_name, function)
+    return found[0]
+
+
+def test_the_subspace_calibration_sentence_quotes_its_test():
+    """Theory: "read with 4 urad of orientation noise, stays within 3 times that noise held out
+    with the subspace model and is more than 10 times worse with components" is what
+    test_calibration_with_the_subspace_reaches_the_noise asserts."""
+    name = "test_calibration_with_the_subspace_reaches_the_noise"
+    pattern = (
+        r"read with (\d+) urad of orientation noise, stays within (\d+) times that noise held out "
+        rf"with the subspace model and is more than (\d+) times worse with components \(`{name}`"
+    )
+    quoted = re.search(pattern, _page("theory.md"))
+    source = _test_source("test_error_model.py", name)
+    noise = re.search(r"noise_p, noise_o = \S+, (\S+)\n", source)
+    bound = re.search(r"assert subspace <= (\d+) \* noise_o", source)
+    ratio = re.search(r"assert components >= (\d+) \* subspace", source)
+    assert quoted and noise and bound and ratio
+    assert float(quoted[1]) * 1e-6 == pytest.approx(float(noise[1]), rel=1e-12)  # 4 urad, 4e-6
+    assert (quoted[2], quoted[3]) == (bound[1], ratio[1])
+
+
+def test_the_pose_noise_sentence_quotes_its_test():
+    """Real data: "a reduced chi-square between 0.5 and 1.5, 5 sigma of its scatter" is the
+    acceptance of test_poses_from_reflectors_with_their_noise."""
+    quoted = re.search(
+        r"reduced chi-square between (\S+) and (\S+), (\d+) sigma of its scatter, in "
+        r"`tests/test_reflectors.py`",
+        _page("real-data.md"),
+    )
+    source = _test_source("test_reflectors.py", "test_poses_from_reflectors_with_their_noise")
+    bounds = re.search(r"assert (\S+) <= res\.noise_check\.reduced_chi_square <= (\S+)\n", source)
+    sigmas = re.search(r"(\d+) sigma of its scatter", source)
+    assert quoted and bounds and sigmas
+    assert (quoted[1], quoted[2], quoted[3]) == (bounds[1], bounds[2], sigmas[1])
+
+
+def test_the_accuracy_sentence_quotes_its_test():
+    """Real data: "the held-out mean error over the predicted mean std is between 0.3 and 3" is
+    tests/test_accuracy.py's RATIO_RANGE."""
+    quoted = re.search(
+        r"over the predicted mean std is between (\S+) and (\S+) \(", _page("real-data.md")
+    )
+    fresh = re.search(r"^RATIO_RANGE = \((\S+), (\S+)\)$", _test_source("test_accuracy.py"), re.M)
+    assert quoted and fresh
+    assert (float(quoted[1]), float(quoted[2])) == (float(fresh[1]), float(fresh[2]))
+
+
+def test_the_hazard_count_is_the_table_s():
+    """Real data: "`tests/test_hazards.py` holds 155 such inputs" is the length of its table."""
+    quoted = re.search(r"`tests/test_hazards\.py` holds (\d+) such inputs", _page("real-data.md"))
+    hazards = importlib.import_module("test_hazards")  # tests/ is on sys.path, as for _figures
+    assert quoted and int(quoted[1]) == len(hazards.HAZARDS)
+
+
+def test_the_weak_directions_sentence_quotes_the_demo(demo_run):
+    """Real data: "the demo's CMC fit of the 3-PRRU ... has 33 weak among its 54 placement
+    directions, the weakest seen ... with a std of 46 prior stds without a prior": the demo's
+    report.json (the session's ``prru-pin demo --trials 0``, which the demo tables above read)."""
+    quoted = re.search(
+        r"the demo's CMC fit of the 3-PRRU, (\d+) poses over its whole range, has (\d+) weak among "
+        r"its (\d+) placement directions, the weakest seen by the data with a std of (\d+) prior "
+        r"stds without a prior",
+        _page("real-data.md"),
+    )
+    assert demo_run.rc == 0, demo_run.err
+    cmc = json.loads((demo_run.folder / "report.json").read_text())["cmc"]
+    relative = [w["std_relative_to_prior"] for w in cmc["details"]["weak_directions"]]
+    # posterior std 1 / sqrt(1 + lam) prior stds with the prior, 1 / sqrt(lam) without it
+    weakest = max(r / np.sqrt(1.0 - r**2) for r in relative)
+    assert quoted
+    assert (int(quoted[1]), int(quoted[2])) == (cmc["poses"], len(relative))
+    assert int(quoted[3]) == cmc["n_unknowns"] - 6  # less the device frame's twist (no prior)
+    # a property of the data's Jacobian at the solution: a rerun moves it far below the rounding
+    assert int(quoted[4]) == round(weakest), (quoted[4], weakest)
+
+
+def test_the_conventions_page_s_condition_number_is_the_printout_s():
+    """Conventions: "condition number is ... 1.1e5 at 60 deg (`prru-pin identifiability --poses
+    60`" is the first printout of docs/_generated/identifiability.txt (that command), rounded."""
+    quoted = re.search(
+        r"and (\S+) at 60 deg \(`prru-pin identifiability --poses 60`", _page("conventions.md")
+    )
+    fresh = re.search(r"condition number (\S+) \(unit-norm columns\)", _identifiability(0))
+    assert quoted and fresh and quoted[1] == f"{float(fresh[1]):.1e}".replace("e+0", "e")
+
+
+def test_the_ball_five_bar_s_gap_is_the_printout_s():
+    """Theory: "(its 17th singular value is 3.3e-8, a gap of 5.4 decades only: exit 3)" is the
+    ball-loop five-bar's ``--admissible auto`` printout of docs/_generated/error_models.txt."""
+    quoted = re.search(
+        r"\(its (\d+)th singular value is (\S+), a gap of (\S+) decades only: exit (\d+)\)",
+        _page("theory.md"),
+    )
+    ((line, printout),) = [
+        s
+        for s in _sections(body(GENERATED / "error_models.txt"))
+        if "fivebar_ball.urdf" in s[0] and "auto" in s[0]
+    ]
+    fresh = re.search(r", s(\d+) = (\S+) \(gap (\S+) decades\)", printout)
+    status = re.search(r"# exit (\d+)", line)
+    assert quoted and fresh and status
+    assert quoted[1] == fresh[1] and quoted[4] == status[1]
+    # the page rounds to two significant figures: 3.313e-08 -> 3.3e-8, 5.41 -> 5.4
+    assert quoted[2] == f"{float(fresh[2]):.1e}".replace("e-0", "e-")
+    assert quoted[3] == f"{float(fresh[3]):.1f}"
+
+
+def test_the_jacobian_sentence_quotes_its_acceptance():
+    """Theory: "matches central finite differences ... within 1e-6 relative (`FD_RTOL` of
+    `tests/test_error_model.py`" is that constant."""
+    quoted = re.search(
+        r"central finite differences of the full forward kinematics within (\S+) relative "
+        r"\(`FD_RTOL` of `tests/test_error_model\.py`",
+        _page("theory.md"),
+    )
+    fresh = re.search(r"^FD_RTOL = (\S+)$", _test_source("test_error_model.py"), re.M)
+    assert quoted and fresh and float(quoted[1]) == float(fresh[1])
+
+
+def test_the_gauge_sentence_quotes_its_test():
+    """Extending: "with 10 um gauge noise the held-out height error stays below 10 um and 100 times
+    below the nominal model's" are tests/test_gauge.py's acceptance constants."""
+    quoted = re.search(
+        r"with (\d+) um gauge noise the held-out height error stays below (\d+) um and (\d+) times "
+        r"below the nominal model's",
+        _page("extending.md"),
+    )
+    source = _test_source("test_gauge.py")
+    bound = re.search(r"^MAX_MEAN_HEIGHT_ERROR = (\S+)$", source, re.M)
+    ratio = re.search(r"^MIN_IMPROVEMENT = (\S+)$", source, re.M)
+    noise = re.search(r"the readings have (\d+) um noise each", source)
+    assert quoted and bound and ratio and noise
+    assert (quoted[1], float(quoted[2]) * 1e-6, float(quoted[3])) == (
+        noise[1],
+        pytest.approx(float(bound[1]), rel=1e-12),  # 10 um, 10e-6
+        float(ratio[1]),
+    )
+
+
+def test_the_delta_s_figures_are_the_zoo_s():
+    """Mechanism library: "The Delta keeps 50 error components" is the zoo's ``params`` cell;
+    "the 6 cm Delta (`robot_delta`, joint origins up to 10.8 cm apart at home: its true robots'
+    errors are 0.108 mm and 1 mrad)" is its size and the zoo's draw, 1 mm per metre of it."""
+    from prru_pin.zoo import error_draw, load_thirdparty, mechanism_size
+
+    text = _page("mechanisms.md")
+    quoted = re.search(r"The Delta keeps (\d+) error components", text)
+    assert quoted and quoted[1] == _zoo_table("zoo.txt")["Delta"]["params"]
+    quoted = re.search(
+        r"joint origins up to (\S+) cm apart at home: its true robots' errors are (\S+) mm and "
+        r"(\d+) mrad\)",
+        text,
+    )
+    delta = load_thirdparty("thirdparty:gepetto/robot_delta")
+    size, (position, orientation) = mechanism_size(delta), error_draw(delta)  # [m], ([m], [rad])
+    assert quoted
+    assert (quoted[1], quoted[2], quoted[3]) == (
+        f"{100 * size:.1f}",
+        f"{1e3 * position:.3f}",
+        f"{1e3 * orientation:g}",
+    )
+
+
+def test_the_conventions_page_s_untilted_condition_number_is_this_code_s(tmp_path, capsys):
+    """Conventions: "condition number is 2.9e6 at tilt 0 ... (`prru-pin identifiability --poses
+    60`, with `--params my.yaml` holding `u_tilt_deg: 0.0` for the first)": that command."""
+    quoted = re.search(
+        r"condition number is (\S+) at tilt 0 and \S+ at 60 deg \(`prru-pin identifiability "
+        r"--poses 60`, with `--params my\.yaml` holding `u_tilt_deg: 0\.0` for the first\)",
+        _page("conventions.md"),
+    )
+    params = tmp_path / "my.yaml"
+    # the shipped parameters with the U cross untilted (xacro needs every key)
+    shipped = prru_pin.locate_urdf("prru_params.yaml").read_text()
+    untilted, n = re.subn(r"^u_tilt_deg: \S+", "u_tilt_deg: 0.0", shipped, flags=re.M)
+    assert n == 1
+    params.write_text(untilted)
+    status, fresh = _cli_printout(
+        ["identifiability", "--poses", "60", "--params", str(params)], capsys
+    )
+    condition = re.search(r"condition number (\S+) \(unit-norm columns\)", fresh)
+    assert quoted and status == 0 and condition
+    assert quoted[1] == f"{float(condition[1]):.1e}".replace("e+0", "e")
+
+
+def _closure_condition(clm, q: np.ndarray) -> float:
+    """The closure condition number at configuration ``q``: (nq,) [m or rad]."""
+    return prru_pin.conditioning(clm, q).closure_condition
+
+
+def test_the_conventions_page_s_closure_conditioning_is_this_code_s(clm):
+    """Conventions: "Conditioning (condition number of the 12x12 passive closure Jacobian, SI
+    units): 17.2 at home and at most ... over the 27 points of a 3x3x3 grid of the whole +-0.1 m
+    actuator box", computed again (27 closure solves)."""
+    import itertools
+
+    quoted = re.search(
+        r"passive closure Jacobian, SI units\): (\S+) at home and at most (\S+) over the (\d+) "
+        r"points of a 3x3x3 grid of the whole \+-(\S+) m actuator box",
+        _page("conventions.md"),
+    )
+    assert quoted
+    half = float(quoted[4])  # [m]
+    home = clm.q_home[clm.actuated_idx]
+    grid = [home + np.array(c) for c in itertools.product((-half, 0.0, half), repeat=3)]
+    solved = [prru_pin.solve_forward_kinematics(clm, a).q for a in grid]
+    worst = max(_closure_condition(clm, q) for q in solved)
+    assert int(quoted[3]) == len(grid)
+    # printed to 3 digits: a rerun moves a condition number far below the last one
+    assert (quoted[1], quoted[2]) == (
+        f"{_closure_condition(clm, clm.q_home):.1f}",
+        f"{worst:.1f}",
+    )

@@ -1178,3 +1178,55 @@ def test_report_is_typed_and_versioned(clm):
 def test_report_refuses_a_bad_pose_count(clm, poses):
     with pytest.raises(pp.InvalidValueError, match=r"poses = .* expected an integer >= 1"):
         pp.identifiability.report(clm, poses=poses)
+
+
+# ----------------------------------------------- the figures docs/theory.md quotes from these runs
+def _theory_page() -> str:
+    """docs/theory.md with its line breaks as spaces (a quoted figure may wrap)."""
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "theory.md"
+    return " ".join(page.read_text().split())
+
+
+def test_the_theory_page_quotes_the_3upu_counts():
+    """ "Tsai's 3-UPU (analytic 36, numeric 30, ...)": the counts
+    test_uncovered_mechanism_disagreement_is_the_architecture asserts (its study takes about a
+    minute on a busy 2-core machine: it is not run twice)."""
+    import inspect
+
+    quoted = re.search(r"Tsai's 3-UPU \(analytic (\d+), numeric (\d+),", _theory_page())
+    source = inspect.getsource(test_uncovered_mechanism_disagreement_is_the_architecture)
+    asserted = re.search(
+        r"assert \(study\.formula, study\.n_analytic, study\.numeric_rank\) == \(\d+, (\d+), "
+        r"(\d+)\)",
+        source,
+    )
+    assert quoted and asserted and quoted.groups() == asserted.groups()
+
+
+def test_the_theory_page_quotes_the_small_box_rank(clm, box50):
+    """ "over a +-50 mm box the weakest directions ... fall to about 1e-9 of the largest singular
+    value, so a rank decision at 1e-9 there reads 55": the small-box study of
+    test_rank_study_position_small_box_is_ill_conditioned_not_deficient."""
+    pattern = (
+        r"over a \+-50 mm box the weakest directions .*? fall to about (\S+) of the largest "
+        r"singular value, so a rank decision at (\S+) there reads (\d+)"
+    )
+    quoted = re.search(pattern, _theory_page())
+    assert quoted
+    study = pp.rank_study(_em(clm, "position", REFLECTOR), box50.q)
+    weakest = study.singular_values[study.n_analytic - 1] / study.singular_values[0]
+    # "about 1e-9": within a decade of it, as the small-box test bounds them (measured 6.2e-10)
+    assert float(quoted[1]) / 10 < weakest < 10 * float(quoted[1]), weakest
+    assert float(quoted[2]) == RANK_RTOL
+    assert int(quoted[3]) == study.numeric_rank
+
+
+def test_the_theory_page_quotes_the_null_residual_bound():
+    """ "`tests/test_identifiability.py` checks |J n| <= 1e-12 |J| for every analytic direction":
+    MAX_NULL_RESIDUAL, the bound those checks use."""
+    quoted = re.search(
+        r"checks \|J n\| <= (\S+) \|J\| for every analytic direction", _theory_page()
+    )
+    assert quoted and float(quoted[1]) == MAX_NULL_RESIDUAL
