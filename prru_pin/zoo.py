@@ -16,11 +16,11 @@ specific to a mechanism:
   protocol and noise (:data:`TARGET_RATIO`);
 - the true robots' errors (:func:`error_draw`): every admissible component ~N(0, s) with
   s = 1 mrad for a rotation and 1 mm per metre of the mechanism's size for a translation
-  (:func:`mechanism_size`; 1 mm at :data:`REFERENCE_SIZE` and above: 1 mm / 1 mrad are a 1 m
-  robot's errors, and a 6 cm part made 1 mm off is another design); a true robot that does not
-  assemble over the workspace (the nominal's workspace samples) is drawn again with another seed
-  (:data:`REDRAW_SEED_STRIDE`), up to :data:`MAX_REDRAWS` times, and the row says so
-  (:attr:`ZooRow.redraws`, :attr:`Zoo.warnings`);
+  (:func:`~prru_pin.kinematics.mechanism_size`; 1 mm at :data:`REFERENCE_SIZE` and above:
+  1 mm / 1 mrad are a 1 m robot's errors, and a 6 cm part made 1 mm off is another design); a
+  true robot that does not assemble over the workspace (the nominal's workspace samples) is
+  drawn again with another seed (:data:`REDRAW_SEED_STRIDE`), up to :data:`MAX_REDRAWS` times,
+  and the row says so (:attr:`ZooRow.redraws`, :attr:`Zoo.warnings`);
 - the other counting formulas of the literature
   (:func:`~prru_pin.identifiability.literature_counts`), with their terms.
 
@@ -43,7 +43,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from . import calibration as cal
 from .error_model import ADMISSIBLE_MODES, DEFAULT_ADMISSIBLE, build_error_model
@@ -62,7 +61,7 @@ from .identifiability import (
     minimal_parameters,
     rank_study,
 )
-from .kinematics import closure_jacobian, sample_workspace
+from .kinematics import closure_jacobian, mechanism_size, sample_workspace
 from .library import load_mechanism, mechanism, mechanism_names
 from .measures import NOISE_ORIENTATION, NOISE_POSITION
 from .model import ClosedLoopModel
@@ -80,10 +79,10 @@ from .thirdparty import (
 REFERENCE = "3-PRRU"
 #: Every mechanism's held-out error must be within this factor of the reference's (issue 9).
 TARGET_RATIO = 1.5
-#: [m] The size (:func:`mechanism_size`) whose true robots draw translation errors of
-#: :data:`prru_pin.calibration.ERROR_POSITION` (1 mm); a smaller mechanism draws them in
-#: proportion to its size (the library's: 0.35 m to 0.76 m, UR10 1.02 m; Gepetto's robot_delta
-#: 0.108 m: 0.108 mm).
+#: [m] The size (:func:`~prru_pin.kinematics.mechanism_size`) whose true robots draw
+#: translation errors of :data:`prru_pin.calibration.ERROR_POSITION` (1 mm); a smaller
+#: mechanism draws them in proportion to its size (the library's: 0.35 m to 0.76 m, UR10
+#: 1.02 m; Gepetto's robot_delta 0.108 m: 0.108 mm).
 REFERENCE_SIZE = 1.0
 #: Times a true robot that does not assemble over the workspace is drawn again (another seed).
 MAX_REDRAWS = 6
@@ -91,20 +90,12 @@ MAX_REDRAWS = 6
 REDRAW_SEED_STRIDE = 100_000
 
 
-def mechanism_size(clm: ClosedLoopModel) -> float:
-    """[m] The mechanism's characteristic length: the largest distance between two joint origins
-    at home (the size the error model's unit scale uses, at least 1 mm)."""
-    data = clm.model.createData()
-    pin.forwardKinematics(clm.model, data, clm.q_home)
-    origins = np.array([M.translation for M in data.oMi])
-    return max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
-
-
 def error_draw(clm: ClosedLoopModel) -> tuple[float, float]:
     """The std of the zoo's true-robot errors: ``(position [m], orientation [rad])``,
     :data:`prru_pin.calibration.ERROR_POSITION` (1 mm) times ``min(1, size / REFERENCE_SIZE)``
-    (size: :func:`mechanism_size`), and :data:`prru_pin.calibration.ERROR_ORIENTATION` (1 mrad:
-    an angle is already relative to the size)."""
+    (size: :func:`~prru_pin.kinematics.mechanism_size`), and
+    :data:`prru_pin.calibration.ERROR_ORIENTATION` (1 mrad: an angle is already relative to the
+    size)."""
     scale = min(1.0, mechanism_size(clm) / REFERENCE_SIZE)
     return cal.ERROR_POSITION * scale, cal.ERROR_ORIENTATION
 

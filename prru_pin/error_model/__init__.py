@@ -91,6 +91,7 @@ from numpy.typing import ArrayLike
 from .. import gauge, reflectors  # noqa: F401
 from ..conventions import TWIST_UNITS
 from ..exceptions import InvalidValueError, PrruWarning
+from ..kinematics import mechanism_size
 from ..measures import MeasurementKind, measurement_kind
 from ..model import ClosedLoopModel
 from ._admissible import (
@@ -98,7 +99,6 @@ from ._admissible import (
     EXACT_POSES,
     admissible_components,
     generic_poses,
-    model_size,
     projected,
     row_scale,
 )
@@ -269,7 +269,7 @@ def _missed(
     """:func:`missed_directions`, its decisions without a clear gap added to ``gaps``."""
     clm, kind = components.clm, components.kind
     em = ErrorModel(clm, kind, parameter_blocks(clm, kind, None))
-    size = model_size(clm)
+    size = mechanism_size(clm)
     col = np.where([TWIST_UNITS[c] == "m" for b in em.blocks for c in b.components], size, 1.0)
     rows = row_scale(clm, size)
     if configurations is None:

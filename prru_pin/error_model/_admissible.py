@@ -7,7 +7,6 @@ import contextlib
 from collections.abc import Sequence
 
 import numpy as np
-import pinocchio as pin
 
 from ..exceptions import PrruError
 from ..kinematics import (
@@ -119,15 +118,6 @@ def generic_poses(
             q = solve_closure(clm, q, tol=_POLISH_TOL, max_iter=5).q
         qs.append(q)
     return qs
-
-
-def model_size(clm: ClosedLoopModel) -> float:
-    """[m] the mechanism's size at home: the largest distance between two joint origins (>= 1 mm),
-    the length scale of unit-scale twists (as :mod:`prru_pin.identifiability`'s)."""
-    data = clm.model.createData()
-    pin.forwardKinematics(clm.model, data, clm.q_home)
-    origins = np.array([M.translation for M in data.oMi])
-    return max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
 
 
 def row_scale(clm: ClosedLoopModel, size: float) -> np.ndarray:

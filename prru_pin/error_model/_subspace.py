@@ -17,6 +17,7 @@ from ..exceptions import PrruError, PrruWarning
 from ..kinematics import (
     CLOSURE_TOL,
     linearize_closure,
+    mechanism_size,
     solve_forward_kinematics,
 )
 from ..model import ClosedLoopModel
@@ -24,7 +25,6 @@ from ._admissible import (
     ADMISSIBILITY_STEP,
     ADMISSIBLE_TOL,
     closes_when_applied,
-    model_size,
     projected,
     row_scale,
 )
@@ -87,7 +87,7 @@ def admissible_unit(
         components admissible alone; ``gaps`` gets the decisions without a clear gap.
     """
     clm = em.clm
-    size = model_size(clm)
+    size = mechanism_size(clm)
     col = np.where([TWIST_UNITS[c] == "m" for b in em.blocks for c in b.components], size, 1.0)
     rows = row_scale(clm, size)
     pas = clm.passive_idx
@@ -350,7 +350,7 @@ def parametrized(em: ErrorModel, basis: np.ndarray, single: np.ndarray) -> Error
     but single components: no coupling (the model of :func:`admissible_components`).
     """
     n = em.n
-    size = model_size(em.clm)
+    size = mechanism_size(em.clm)
     col = np.where([TWIST_UNITS[c] == "m" for b in em.blocks for c in b.components], size, 1.0)
     alone = single | (np.linalg.norm(basis @ basis.T - np.eye(n), axis=0) <= ADMISSIBLE_TOL)
     rest = np.where(alone[:, None], 0.0, basis)

@@ -42,7 +42,7 @@ One idea per private module, re-exported here:
 - ``_task``: inverse-kinematics tasks (:func:`pose_components`, :func:`default_task`);
 - ``_inverse``: :func:`solve_inverse_kinematics`;
 - ``_velocity``: :func:`platform_jacobian`, :func:`conditioning`;
-- ``_sampling``: :func:`sample_workspace`.
+- ``_sampling``: :func:`sample_workspace`, :func:`mechanism_size`.
 """
 
 from ..conventions import POSE_COMPONENTS
@@ -72,7 +72,7 @@ from ._results import (
     KinematicState,
     WorkspaceSamples,
 )
-from ._sampling import sample_workspace
+from ._sampling import mechanism_size, sample_workspace
 from ._state import COMPILED_ENV, LOCAL, Workspace, workspace
 from ._task import DEFAULT_TASK, default_task, pose_components
 from ._velocity import conditioning, platform_jacobian
@@ -109,6 +109,7 @@ __all__ = [
     "kinematic_states",
     "linearize_closure",
     "measured_pose",
+    "mechanism_size",
     "platform_jacobian",
     "pose_components",
     "row_blocks",

@@ -93,14 +93,20 @@ def sample_workspace(
     return WorkspaceSamples(np.array(acts), np.array(qs), np.array(conds))
 
 
-def _unit_scale(clm: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column factors that make the passive closure Jacobian unit-free: (n_eq,) 1/size
-    on each closure's three translation rows (every type's first three), (n_passive,) size on
-    prismatic columns; size [m] the largest distance between two joint origins at home."""
+def mechanism_size(clm: ClosedLoopModel) -> float:
+    """[m] The mechanism's characteristic length: the largest distance between two joint origins
+    at home, at least 1 mm (the length scale of unit-scale closure rows and twists)."""
     data = clm.model.createData()
     pin.forwardKinematics(clm.model, data, clm.q_home)
     origins = np.array([M.translation for M in data.oMi])
-    size = max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
+    return max(float(np.linalg.norm(origins[:, None] - origins[None], axis=-1).max()), 1e-3)
+
+
+def _unit_scale(clm: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column factors that make the passive closure Jacobian unit-free: (n_eq,) 1/size
+    on each closure's three translation rows (every type's first three), (n_passive,) size on
+    prismatic columns; size: :func:`mechanism_size`."""
+    size = mechanism_size(clm)
     per_closure = [[1 / size if k < 3 else 1.0 for k in range(c.dim)] for c in clm.closures]
     rows = np.concatenate([np.zeros(0), *per_closure])
     kinds = [clm.joint_kind(j) for j in clm.passive_joints]
